@@ -1,0 +1,315 @@
+//! The gateway's own configuration (`rsi_configs/gateway/*.toml`).
+//!
+//! Files are TOML, every table `deny_unknown_fields` so a typo is an error
+//! naming the key and line instead of a silently ignored setting. Paths inside
+//! a file are relative to that file. Precedence: defaults < file < `--set` <
+//! dedicated CLI flags. Durations are strings (`"12ms"`).
+
+pub mod overrides;
+
+use std::net::{IpAddr, SocketAddr};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Why a gateway config could not be used.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        /// File path.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// TOML syntax or schema error; the message carries line and column.
+    #[error("{path}: {message}")]
+    Parse {
+        /// File path.
+        path: String,
+        /// toml's message with line/column and the offending key.
+        message: String,
+    },
+    /// A `--set` override was malformed.
+    #[error(transparent)]
+    Override(#[from] overrides::OverrideError),
+    /// A value is syntactically fine but not usable.
+    #[error("{path}: {key} = {value}: {why}")]
+    Invalid {
+        /// File path.
+        path: String,
+        /// Dotted key.
+        key: &'static str,
+        /// The value as written.
+        value: String,
+        /// What is required.
+        why: &'static str,
+    },
+}
+
+/// How corrections are sent; must match the robot program (`#ABSOLUTE` /
+/// `ST_SETPARAM(…, 1, 0)` vs `#RELATIVE`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum CorrectionMode {
+    /// Total offset from the pose at RSI start (the default).
+    #[default]
+    Absolute,
+    /// Increment per cycle; the controller accumulates.
+    Relative,
+}
+
+/// `[rsi]`: the controller side.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RsiSection {
+    /// Controller-side Ethernet config (KUKA XML) describing the telegrams.
+    pub ethernet_config: Option<PathBuf>,
+    /// Address to bind; default `IP_NUMBER:PORT` of the Ethernet config.
+    pub listen: Option<SocketAddr>,
+    /// Controller addresses allowed to talk to us; empty = latch the first sender.
+    pub allow: Vec<IpAddr>,
+    /// Absolute or relative corrections.
+    pub correction: CorrectionMode,
+    /// Decimals written in replies.
+    pub decimals: u8,
+    /// Interpolation cycle of the controller.
+    #[serde(with = "humantime_serde")]
+    pub cycle: Duration,
+    /// A reply slower than this counts as late (KR C2: about 10 ms of 12).
+    #[serde(with = "humantime_serde")]
+    pub late_after: Duration,
+    /// RECEIVE element carrying the Cartesian correction.
+    pub correction_element: String,
+    /// Optional SEND field (`Element.Attr` or `Element`) with a run-time setpoint.
+    pub setpoint_field: Option<String>,
+    /// Best-effort real-time settings for the RSI thread.
+    pub realtime: RealtimeSection,
+}
+
+impl Default for RsiSection {
+    fn default() -> Self {
+        Self {
+            ethernet_config: None,
+            listen: None,
+            allow: Vec::new(),
+            correction: CorrectionMode::Absolute,
+            decimals: 4,
+            cycle: Duration::from_millis(12),
+            late_after: Duration::from_millis(10),
+            correction_element: "RKorr".into(),
+            setpoint_field: None,
+            realtime: RealtimeSection::default(),
+        }
+    }
+}
+
+/// Best-effort real-time treatment of the cycle thread; refused requests warn once.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeSection {
+    /// SCHED_FIFO priority (1–99); 0 leaves the normal scheduler.
+    pub fifo_priority: u8,
+    /// `mlockall` the process.
+    pub lock_memory: bool,
+    /// Pin the cycle thread to this CPU.
+    pub cpu: Option<usize>,
+}
+
+impl Default for RealtimeSection {
+    fn default() -> Self {
+        Self {
+            fifo_priority: 80,
+            lock_memory: true,
+            cpu: None,
+        }
+    }
+}
+
+/// One step of a scripted correction profile (tests, demo, commissioning).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptStep {
+    /// Time since the first telegram.
+    #[serde(with = "humantime_serde")]
+    pub at: Duration,
+    /// Absolute correction X Y Z A B C (mm, deg) from then on.
+    pub correction: [f64; 6],
+}
+
+/// `[record]`: MCAP recording.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordSection {
+    /// Directory for recordings; none = do not record.
+    pub dir: Option<PathBuf>,
+}
+
+/// The whole gateway config.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct GatewayConfig {
+    /// Controller side.
+    pub rsi: RsiSection,
+    /// Scripted correction profile; when non-empty it replaces the control law.
+    pub script: Vec<ScriptStep>,
+    /// Recording.
+    pub record: RecordSection,
+}
+
+impl GatewayConfig {
+    /// Loads a file, applies `--set` overrides, validates; relative paths are
+    /// resolved against the file's directory.
+    pub fn load(path: &Path, sets: &[String]) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        Self::parse(&text, &path.display().to_string(), base, sets)
+    }
+
+    /// Parses config text (`origin` names it in errors).
+    pub fn parse(
+        text: &str,
+        origin: &str,
+        base: &Path,
+        sets: &[String],
+    ) -> Result<Self, ConfigError> {
+        let parse_err = |e: &dyn std::fmt::Display| ConfigError::Parse {
+            path: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        };
+        let mut doc: toml::Table = text.parse().map_err(|e: toml::de::Error| parse_err(&e))?;
+        for s in sets {
+            let (key, value) = overrides::parse(s)?;
+            overrides::apply(&mut doc, &key, value)?;
+        }
+        // Re-serialise so serde's errors point at lines of what was validated.
+        let merged = toml::to_string(&doc).map_err(|e| parse_err(&e))?;
+        let source = if sets.is_empty() {
+            text
+        } else {
+            merged.as_str()
+        };
+        let mut cfg: GatewayConfig = toml::from_str(source).map_err(|e| parse_err(&e))?;
+        if let Some(p) = cfg.rsi.ethernet_config.as_mut() {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        }
+        if let Some(d) = cfg.record.dir.as_mut() {
+            if d.is_relative() {
+                *d = base.join(&*d);
+            }
+        }
+        cfg.validate(origin)?;
+        Ok(cfg)
+    }
+
+    fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |key, value: String, why| ConfigError::Invalid {
+            path: origin.to_string(),
+            key,
+            value,
+            why,
+        };
+        let r = &self.rsi;
+        if r.decimals > 9 {
+            return Err(bad("rsi.decimals", r.decimals.to_string(), "must be 0..=9"));
+        }
+        if r.cycle.is_zero() || r.cycle > Duration::from_secs(1) {
+            return Err(bad(
+                "rsi.cycle",
+                format!("{:?}", r.cycle),
+                "must be > 0 and ≤ 1s",
+            ));
+        }
+        if r.late_after.is_zero() {
+            return Err(bad(
+                "rsi.late_after",
+                format!("{:?}", r.late_after),
+                "must be > 0",
+            ));
+        }
+        if r.realtime.fifo_priority > 99 {
+            return Err(bad(
+                "rsi.realtime.fifo_priority",
+                r.realtime.fifo_priority.to_string(),
+                "must be 0..=99",
+            ));
+        }
+        for s in &self.script {
+            if s.correction.iter().any(|v| !v.is_finite()) {
+                return Err(bad(
+                    "script.correction",
+                    format!("{:?}", s.correction),
+                    "must be finite",
+                ));
+            }
+        }
+        if self.script.windows(2).any(|w| w[1].at < w[0].at) {
+            return Err(bad(
+                "script.at",
+                String::new(),
+                "steps must be in time order",
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_and_overrides() {
+        let cfg = GatewayConfig::parse(
+            "[rsi]\ndecimals = 6\n",
+            "t.toml",
+            Path::new("/x"),
+            &["rsi.cycle=\"4ms\"".into()],
+        )
+        .unwrap();
+        assert_eq!(cfg.rsi.decimals, 6);
+        assert_eq!(cfg.rsi.cycle, Duration::from_millis(4));
+        assert_eq!(cfg.rsi.correction, CorrectionMode::Absolute);
+    }
+
+    #[test]
+    fn unknown_key_names_key_and_line() {
+        let err = GatewayConfig::parse("[rsi]\n\ndecimal = 6\n", "cell.toml", Path::new("."), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("cell.toml"), "{err}");
+        assert!(err.contains("decimal"), "{err}");
+        assert!(err.contains('3'), "line number missing: {err}");
+    }
+
+    #[test]
+    fn relative_paths_resolve_against_file() {
+        let cfg = GatewayConfig::parse(
+            "[rsi]\nethernet_config = \"../krc2/a.xml\"\n",
+            "g.toml",
+            Path::new("/etc/fg/gateway"),
+            &[],
+        )
+        .unwrap();
+        assert_eq!(
+            cfg.rsi.ethernet_config.unwrap(),
+            Path::new("/etc/fg/gateway/../krc2/a.xml")
+        );
+    }
+
+    #[test]
+    fn invalid_values_are_named() {
+        let err = GatewayConfig::parse("[rsi]\ndecimals = 12\n", "g.toml", Path::new("."), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("rsi.decimals"), "{err}");
+    }
+}

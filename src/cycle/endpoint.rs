@@ -1,0 +1,227 @@
+//! One controller connection's protocol work, independent of the transport
+//! (sans-IO): telegram bytes and `now` in, reply bytes out. The same endpoint
+//! answers real sockets in `serve` and the mock controller in lockstep runs. Parse → session verdict → cycle step →
+//! encode with the received IPOC echoed byte for byte. Buffers are built once;
+//! the steady state allocates nothing.
+
+use crate::config::GatewayConfig;
+use crate::cycle::{Cycle, CycleOutput, RobotState};
+use crate::rsi::config::RsiConfig;
+use crate::rsi::session::{Session, SessionStats, Verdict};
+use crate::rsi::telegram::{TelegramEncoder, TelegramError, TelegramParser};
+
+const AXES: [&str; 6] = ["X", "Y", "Z", "A", "B", "C"];
+
+/// What happened to one telegram.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Handled {
+    /// A reply is in the output buffer.
+    Reply,
+    /// Valid, but not answered (duplicate or stale IPOC).
+    Skipped(Verdict),
+    /// Rejected; nothing to send.
+    Invalid,
+}
+
+/// Counters beyond the session's.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct EndpointStats {
+    /// Datagrams / documents that were not valid telegrams.
+    pub invalid: u64,
+    /// Datagrams from addresses other than the controller's.
+    pub strangers: u64,
+}
+
+/// Why an endpoint cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum EndpointError {
+    /// The RECEIVE list lacks the correction element.
+    #[error("{origin}: RECEIVE declares no {element}.{axis}; forcegate sends its correction there")]
+    NoCorrection {
+        /// Ethernet config file.
+        origin: String,
+        /// Configured correction element.
+        element: String,
+        /// Missing attribute.
+        axis: &'static str,
+    },
+    /// `rsi.setpoint_field` names a field the SEND list does not declare.
+    #[error("{origin}: rsi.setpoint_field {field:?} is not in the SEND list")]
+    NoSetpoint {
+        /// Ethernet config file.
+        origin: String,
+        /// The configured field.
+        field: String,
+    },
+}
+
+/// The protocol endpoint for one controller.
+pub struct RsiEndpoint {
+    parser: TelegramParser,
+    encoder: TelegramEncoder,
+    session: Session,
+    cycle: Cycle,
+    values: Vec<f64>,
+    rist: [Option<usize>; 6],
+    rsol: [Option<usize>; 6],
+    delay: Option<usize>,
+    setpoint: Option<usize>,
+    corr: [usize; 6],
+    stats: EndpointStats,
+    last_error: Option<TelegramError>,
+    last_output: CycleOutput,
+    last_state: RobotState,
+    cycle_index: u64,
+}
+
+impl RsiEndpoint {
+    /// Builds the endpoint from the controller's Ethernet config and ours.
+    pub fn new(rsi: &RsiConfig, cfg: &GatewayConfig) -> Result<Self, EndpointError> {
+        let send = rsi.send_layout();
+        let recv = rsi.receive_layout();
+        let el = cfg.rsi.correction_element.as_str();
+        let mut corr = [0usize; 6];
+        for (i, axis) in AXES.iter().enumerate() {
+            corr[i] = recv
+                .slot(el, Some(axis))
+                .ok_or_else(|| EndpointError::NoCorrection {
+                    origin: rsi.origin.clone(),
+                    element: el.to_string(),
+                    axis,
+                })?;
+        }
+        let setpoint = match &cfg.rsi.setpoint_field {
+            None => None,
+            Some(f) => {
+                let (e, a) = match f.split_once('.') {
+                    Some((e, a)) => (e, Some(a)),
+                    None => (f.as_str(), None),
+                };
+                Some(send.slot(e, a).ok_or_else(|| EndpointError::NoSetpoint {
+                    origin: rsi.origin.clone(),
+                    field: f.clone(),
+                })?)
+            }
+        };
+        let rist = std::array::from_fn(|i| send.slot("RIst", Some(AXES[i])));
+        let rsol = std::array::from_fn(|i| send.slot("RSol", Some(AXES[i])));
+        let delay = send.slot("Delay", Some("D"));
+        let mut encoder =
+            TelegramEncoder::new(recv.clone(), "Sen", "Type", &rsi.sentype, cfg.rsi.decimals);
+        if let Some(slot) = recv.slot("EStr", None) {
+            encoder.set_text(slot, "forcegate");
+        }
+        Ok(Self {
+            parser: TelegramParser::new(send, "Rob"),
+            values: vec![0.0; recv.slots()],
+            encoder,
+            session: Session::new(cfg.rsi.late_after.as_nanos() as u64),
+            cycle: Cycle::new(cfg.rsi.correction, cfg.rsi.cycle, &cfg.script),
+            cycle_index: 0,
+            rist,
+            rsol,
+            delay,
+            setpoint,
+            corr,
+            stats: EndpointStats::default(),
+            last_error: None,
+            last_output: CycleOutput::default(),
+            last_state: RobotState::default(),
+        })
+    }
+
+    /// Handles one telegram received at `now_ns`; a reply goes into `out`.
+    pub fn handle(&mut self, bytes: &[u8], now_ns: u64, out: &mut Vec<u8>) -> Handled {
+        let telegram = match self.parser.parse(bytes) {
+            Ok(t) => t,
+            Err(e) => {
+                self.stats.invalid += 1;
+                self.last_error = Some(e);
+                return Handled::Invalid;
+            }
+        };
+        let verdict = self.session.on_telegram(telegram.ipoc(), now_ns);
+        if !verdict.answer() {
+            return Handled::Skipped(verdict);
+        }
+        match verdict {
+            Verdict::First => self.cycle_index = 0,
+            Verdict::Restarted => {
+                self.cycle.reset();
+                self.cycle_index = 0;
+            }
+            Verdict::Fresh { missed } => self.cycle_index += missed + 1,
+            Verdict::Duplicate | Verdict::Stale => {}
+        }
+        let read6 = |slots: &[Option<usize>; 6]| -> Option<[f64; 6]> {
+            let mut v = [0.0; 6];
+            for (i, s) in slots.iter().enumerate() {
+                v[i] = telegram.value((*s)?)?;
+            }
+            Some(v)
+        };
+        let state = RobotState {
+            ipoc: telegram.ipoc(),
+            actual: read6(&self.rist),
+            programmed: read6(&self.rsol),
+            delay: self.delay.and_then(|s| telegram.value(s)),
+            setpoint: self.setpoint.and_then(|s| telegram.value(s)),
+            cycle_index: self.cycle_index,
+        };
+        if telegram.is_ipoc_only() {
+            self.session.note_ipoc_only();
+        }
+        let output = self.cycle.step(&state, now_ns);
+        for (i, &slot) in self.corr.iter().enumerate() {
+            self.values[slot] = output.correction[i];
+        }
+        self.encoder.encode(telegram.ipoc_text(), &self.values, out);
+        self.last_output = output;
+        self.last_state = state;
+        Handled::Reply
+    }
+
+    /// Call right after the reply has been sent: turnaround and lateness.
+    pub fn replied(&mut self, now_ns: u64) -> (u64, bool) {
+        self.session.on_reply(now_ns)
+    }
+
+    /// Telegrams left unanswered because newer ones were queued.
+    pub fn note_backlog(&mut self, skipped: u64) {
+        self.session.note_backlog(skipped);
+    }
+
+    /// Counts a datagram from a stranger.
+    pub fn note_stranger(&mut self) {
+        self.stats.strangers += 1;
+    }
+
+    /// Session counters.
+    pub fn session_stats(&self) -> SessionStats {
+        self.session.stats()
+    }
+
+    /// Transport-independent counters.
+    pub fn stats(&self) -> EndpointStats {
+        self.stats
+    }
+
+    /// The most recent rejection, for the off-cycle log.
+    pub fn last_error(&self) -> Option<&TelegramError> {
+        self.last_error.as_ref()
+    }
+
+    /// Last robot state and decision.
+    pub fn last(&self) -> (RobotState, CycleOutput) {
+        (self.last_state, self.last_output)
+    }
+
+    /// A new connection (TCP reconnect): new session, cycle restarts.
+    pub fn new_session(&mut self, late_after_ns: u64) {
+        let old = self.session.stats();
+        self.session = Session::new(late_after_ns);
+        self.session.carry(old);
+        self.cycle.reset();
+        self.cycle_index = 0;
+    }
+}

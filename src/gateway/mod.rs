@@ -1,0 +1,12 @@
+//! Everything that touches the outside world: sockets, threads, clocks,
+//! real-time set-up. The protocol and control work it calls is sans-IO.
+
+pub mod clock;
+pub mod mock_krc;
+pub mod peers;
+pub mod realtime;
+pub mod rsi_tcp;
+pub mod rsi_udp;
+pub mod server;
+pub mod sys;
+pub mod turnaround;

@@ -1,0 +1,96 @@
+//! RSI over UDP: one datagram is one telegram. Replies go to the source
+//! address of each telegram (the robot's port is ephemeral). After a stall
+//! the socket may hold several telegrams; all but the newest are already
+//! stale, so the queue is drained and only the newest is answered.
+
+use std::io;
+use std::net::{SocketAddr, UdpSocket};
+use std::os::fd::AsRawFd;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::cycle::endpoint::{Handled, RsiEndpoint};
+use crate::gateway::clock::now_ns;
+use crate::gateway::peers::Peers;
+use crate::gateway::sys;
+use crate::gateway::turnaround::Turnaround;
+
+/// Receive buffer: larger than any legal telegram (64 KiB) so oversize shows.
+const RX_BUF: usize = 64 * 1024 + 1;
+
+/// Binds the RSI UDP socket: exclusive (no SO_REUSEADDR, so a leftover
+/// server cannot silently share the port), non-blocking, modest buffer.
+pub fn bind(addr: SocketAddr) -> io::Result<UdpSocket> {
+    let domain = socket2::Domain::for_address(addr);
+    let s = socket2::Socket::new(domain, socket2::Type::DGRAM, Some(socket2::Protocol::UDP))?;
+    if addr.is_ipv6() {
+        // Dual-stack when bound to [::] so IPv4 controllers reach us too.
+        let _ = s.set_only_v6(false);
+    }
+    s.bind(&addr.into()).map_err(|e| {
+        io::Error::new(
+            e.kind(),
+            format!("cannot bind RSI UDP socket to {addr}: {e}"),
+        )
+    })?;
+    s.set_nonblocking(true)?;
+    Ok(s.into())
+}
+
+/// Serves telegrams until `stop` is set.
+pub fn serve(
+    socket: &UdpSocket,
+    endpoint: &mut RsiEndpoint,
+    peers: &mut Peers,
+    turnaround: &mut Turnaround,
+    stop: &AtomicBool,
+) -> io::Result<()> {
+    let mut rx = vec![0u8; RX_BUF];
+    let mut newest = vec![0u8; RX_BUF];
+    let mut out = Vec::with_capacity(64 * 1024);
+    let fd = socket.as_raw_fd();
+    while !stop.load(Ordering::Relaxed) {
+        if sys::poll_readable(&[fd], 50)? == 0 {
+            continue;
+        }
+        let t_rx = now_ns();
+        let mut latest: Option<(usize, SocketAddr)> = None;
+        let mut skipped = 0u64;
+        loop {
+            match socket.recv_from(&mut rx) {
+                Ok((n, src)) => {
+                    if !peers.admits(src.ip()) {
+                        endpoint.note_stranger();
+                        continue;
+                    }
+                    if latest.is_some() {
+                        skipped += 1;
+                    }
+                    std::mem::swap(&mut rx, &mut newest);
+                    latest = Some((n, src));
+                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                // ICMP errors from earlier sends surface here; they concern a
+                // peer, not this socket.
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        let Some((n, src)) = latest else { continue };
+        endpoint.note_backlog(skipped);
+        let telegram = newest.get(..n).unwrap_or(&[]);
+        if endpoint.handle(telegram, t_rx, &mut out) == Handled::Reply {
+            match socket.send_to(&out, src) {
+                Ok(_) => {
+                    let (ns, _late) = endpoint.replied(now_ns());
+                    turnaround.record(ns);
+                    peers.confirm(src.ip());
+                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {}
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {}
+                Err(e) => return Err(e),
+            }
+        }
+    }
+    Ok(())
+}

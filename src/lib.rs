@@ -1,0 +1,14 @@
+//! forcegate: a hardware-in-the-loop gateway that closes a force-control loop
+//! around a KUKA robot's position control over RSI.
+//!
+//! Architecture (see `docs/architecture.md`): one pure cycle (`cycle`), thin
+//! I/O around it (`gateway`). `rsi`, `ft`, `control`, `analysis`, `sim` and
+//! `cycle` never read a clock or touch a socket: bytes and `now` go in,
+//! bytes and decisions come out.
+
+pub mod config;
+pub mod cycle;
+pub mod ft;
+pub mod gateway;
+pub mod rsi;
+pub mod sim;

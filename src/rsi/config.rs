@@ -1,0 +1,649 @@
+//! The controller-side Ethernet config in KUKA's own format (`ROOT` →
+//! `CONFIG`, `SEND/ELEMENTS/ELEMENT*`, `RECEIVE/ELEMENTS/ELEMENT*`).
+//!
+//! forcegate reads the *same* file that is copied to the controller, so the
+//! telegram layout the gateway expects cannot drift from what the robot sends
+//! (reference §1.3, §1.4, §2.2). SEND is what the robot sends, RECEIVE what it
+//! receives — the robot's point of view, kept as KUKA names it.
+//!
+//! Loading a file here is config loading, not cycle I/O; everything else is
+//! pure.
+
+use std::net::Ipv4Addr;
+use std::path::Path;
+
+use quick_xml::Reader;
+use quick_xml::events::{BytesStart, Event};
+
+use crate::rsi::layout::{self, ConflictKind, Layout, TagProblem};
+
+/// Transport of the controller's Ethernet object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protocol {
+    /// One datagram per telegram; the only choice on KR C4 and later.
+    Udp,
+    /// KR C2 only (`PROTOCOL` TCP).
+    Tcp,
+}
+
+/// Declared `TYPE` of an element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ValueType {
+    /// `BOOL`: on the wire `0`/`1` (the robot may send `1.000000`).
+    Bool,
+    /// `STRING`: text, e.g. `EStr`.
+    String,
+    /// `LONG`: integer.
+    Long,
+    /// `DOUBLE` (and `FLOAT`, accepted as a synonym as IPA/Orocos do).
+    Double,
+}
+
+/// `INDX` of an element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Index {
+    /// `INTERNAL`: bound to system variables, used by `DEF_` tags.
+    Internal,
+    /// Input/output channel `1..=64` of the RSI Ethernet object.
+    Channel(u8),
+}
+
+/// Highest channel number of the RSI Ethernet object (reference §1.3, §2.2).
+pub const MAX_CHANNEL: u8 = 64;
+
+/// One `ELEMENT` line of SEND or RECEIVE, as written.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ElementDecl {
+    /// `TAG` as written (`DEF_RIst`, `RKorr.X`, `Stop`).
+    pub tag: String,
+    /// `TYPE`.
+    pub value_type: ValueType,
+    /// `INDX`.
+    pub index: Index,
+    /// `HOLDON` (absent → false): the robot keeps the last value when no valid new one arrives.
+    pub holdon: bool,
+    /// `UNIT` (KR C2 files; semantics unknown, kept for round-trips).
+    pub unit: Option<i32>,
+    /// 1-based line of the `<ELEMENT` in the file.
+    pub line: usize,
+}
+
+/// A parsed and validated Ethernet config.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RsiConfig {
+    /// `IP_NUMBER`: address of the PC (the gateway).
+    pub ip: Ipv4Addr,
+    /// `PORT` of the PC, never 0.
+    pub port: u16,
+    /// `PROTOCOL`; UDP when absent (KR C4 files have no such element).
+    pub protocol: Protocol,
+    /// Whether `PROTOCOL` was present (a KR C2 style file).
+    pub protocol_declared: bool,
+    /// `SENTYPE`: the `Type` the PC must put on `<Sen>`.
+    pub sentype: String,
+    /// `PROTCOLLENGTH` (sic) On/Off; Off when absent. Semantics unknown (reference §6.2).
+    pub protocol_length: bool,
+    /// `ONLYSEND`: the robot expects no replies; FALSE when absent.
+    pub only_send: bool,
+    /// SEND list: robot → PC.
+    pub send: Vec<ElementDecl>,
+    /// RECEIVE list: PC → robot.
+    pub receive: Vec<ElementDecl>,
+    /// File name (or other label) used in error messages.
+    pub origin: String,
+}
+
+/// Why a config was rejected. Every variant names the origin and the 1-based
+/// line; element/attribute/value where there is one.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{origin}: cannot read the RSI config: {source}")]
+    Io {
+        origin: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not well-formed XML.
+    #[error("{origin}:{line}: malformed XML: {message}")]
+    Xml {
+        origin: String,
+        line: usize,
+        message: String,
+    },
+    /// The document element is not `ROOT`.
+    #[error("{origin}:{line}: root element is <{found}>, expected <ROOT>")]
+    WrongRoot {
+        origin: String,
+        line: usize,
+        found: String,
+    },
+    /// A required `CONFIG` child is missing or empty.
+    #[error("{origin}:{line}: <CONFIG> lacks <{element}> (required)")]
+    Missing {
+        origin: String,
+        line: usize,
+        element: &'static str,
+    },
+    /// A `CONFIG` child appears twice.
+    #[error("{origin}:{line}: <{element}> appears twice in <CONFIG> (first at line {first_line})")]
+    DuplicateConfig {
+        origin: String,
+        line: usize,
+        element: String,
+        first_line: usize,
+    },
+    /// A `CONFIG` child has an invalid value.
+    #[error("{origin}:{line}: <{element}> value \"{value}\" is invalid: expected {expected}")]
+    BadValue {
+        origin: String,
+        line: usize,
+        element: String,
+        value: String,
+        expected: &'static str,
+    },
+    /// An `ELEMENT` attribute has an invalid value.
+    #[error(
+        "{origin}:{line}: <ELEMENT TAG=\"{tag}\"> attribute {attr}=\"{value}\" is invalid: expected {expected}"
+    )]
+    BadAttribute {
+        origin: String,
+        line: usize,
+        tag: String,
+        attr: &'static str,
+        value: String,
+        expected: &'static str,
+    },
+    /// An `ELEMENT` lacks `TAG`, `TYPE` or `INDX`.
+    #[error("{origin}:{line}: <ELEMENT TAG=\"{tag}\"> lacks required attribute {attr}")]
+    MissingAttribute {
+        origin: String,
+        line: usize,
+        tag: String,
+        attr: &'static str,
+    },
+    /// A `DEF_` tag this parser does not know.
+    #[error(
+        "{origin}:{line}: <ELEMENT TAG=\"{tag}\">: unknown predefined tag (known: DEF_RIst DEF_RSol DEF_AIPos DEF_ASPos DEF_EIPos DEF_ESPos DEF_MACur DEF_MECur DEF_Delay DEF_EStr DEF_Tech.C1..C6 DEF_Tech.T1..T6)"
+    )]
+    UnknownDefTag {
+        origin: String,
+        line: usize,
+        tag: String,
+    },
+    /// A user tag that is not a valid `Name` or `Name.Attr`.
+    #[error("{origin}:{line}: <ELEMENT TAG=\"{tag}\">: invalid tag: {reason}")]
+    BadTag {
+        origin: String,
+        line: usize,
+        tag: String,
+        reason: &'static str,
+    },
+    /// Two declarations produce the same wire field.
+    #[error(
+        "{origin}:{line}: <ELEMENT TAG=\"{tag}\"> in {section}: wire field {field} is already declared at line {first_line}"
+    )]
+    DuplicateField {
+        origin: String,
+        line: usize,
+        section: &'static str,
+        tag: String,
+        field: String,
+        first_line: usize,
+    },
+    /// `Name` used both as text element and as attribute element.
+    #[error(
+        "{origin}:{line}: <ELEMENT TAG=\"{tag}\"> in {section}: element {element} is used both as a text element and with attributes (see line {first_line})"
+    )]
+    TextAndAttributes {
+        origin: String,
+        line: usize,
+        section: &'static str,
+        tag: String,
+        element: String,
+        first_line: usize,
+    },
+    /// `ELEMENT` outside `SEND/ELEMENTS` or `RECEIVE/ELEMENTS`.
+    #[error(
+        "{origin}:{line}: <ELEMENT> must be inside SEND/ELEMENTS or RECEIVE/ELEMENTS, found inside <{parent}>"
+    )]
+    MisplacedElement {
+        origin: String,
+        line: usize,
+        parent: String,
+    },
+}
+
+impl RsiConfig {
+    /// Parse the text of a config; `origin` (usually the file name) appears in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let raw = Parser::new(text, origin).run()?;
+        let config = RsiConfig {
+            ip: raw.ip,
+            port: raw.port,
+            protocol: raw.protocol,
+            protocol_declared: raw.protocol_declared,
+            sentype: raw.sentype,
+            protocol_length: raw.protocol_length,
+            only_send: raw.only_send,
+            send: raw.send,
+            receive: raw.receive,
+            origin: origin.to_owned(),
+        };
+        check_layout(&config.send, "SEND", origin)?;
+        check_layout(&config.receive, "RECEIVE", origin)?;
+        Ok(config)
+    }
+
+    /// Read and parse a file; the path is the origin in errors.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            origin: origin.clone(),
+            source,
+        })?;
+        Self::parse(&text, &origin)
+    }
+
+    /// Layout of the robot → PC telegram (`<Rob>`).
+    ///
+    /// `parse` rejects conflicting declarations; should the public fields have
+    /// been edited since, the first of two conflicting declarations wins.
+    pub fn send_layout(&self) -> Layout {
+        layout::build(&self.send).0
+    }
+
+    /// Layout of the PC → robot telegram (`<Sen>`).
+    pub fn receive_layout(&self) -> Layout {
+        layout::build(&self.receive).0
+    }
+}
+
+fn check_layout(
+    decls: &[ElementDecl],
+    section: &'static str,
+    origin: &str,
+) -> Result<(), ConfigError> {
+    let (_, conflicts) = layout::build(decls);
+    let Some(c) = conflicts.into_iter().next() else {
+        return Ok(());
+    };
+    let line_of = |i: usize| decls.get(i).map_or(0, |d| d.line);
+    let tag = decls
+        .get(c.decl)
+        .map_or_else(String::new, |d| d.tag.clone());
+    let line = line_of(c.decl);
+    let origin = origin.to_owned();
+    Err(match c.kind {
+        ConflictKind::Duplicate { field, first } => ConfigError::DuplicateField {
+            origin,
+            line,
+            section,
+            tag,
+            field,
+            first_line: line_of(first),
+        },
+        ConflictKind::TextAndAttributes { element, first } => ConfigError::TextAndAttributes {
+            origin,
+            line,
+            section,
+            tag,
+            element,
+            first_line: line_of(first),
+        },
+        ConflictKind::Tag(TagProblem::UnknownDef) => {
+            ConfigError::UnknownDefTag { origin, line, tag }
+        }
+        ConflictKind::Tag(TagProblem::BadName(reason)) => ConfigError::BadTag {
+            origin,
+            line,
+            tag,
+            reason,
+        },
+    })
+}
+
+struct Raw {
+    ip: Ipv4Addr,
+    port: u16,
+    protocol: Protocol,
+    protocol_declared: bool,
+    sentype: String,
+    protocol_length: bool,
+    only_send: bool,
+    send: Vec<ElementDecl>,
+    receive: Vec<ElementDecl>,
+}
+
+/// CONFIG children that were seen: (upper-case name, line, trimmed text).
+type Seen = Vec<(String, usize, String)>;
+
+struct Parser<'t> {
+    text: &'t str,
+    origin: &'t str,
+}
+
+impl<'t> Parser<'t> {
+    fn new(text: &'t str, origin: &'t str) -> Self {
+        Self { text, origin }
+    }
+
+    fn line_at(&self, offset: usize) -> usize {
+        let end = offset.min(self.text.len());
+        1 + self
+            .text
+            .as_bytes()
+            .iter()
+            .take(end)
+            .filter(|&&b| b == b'\n')
+            .count()
+    }
+
+    fn xml_error(&self, offset: usize, message: String) -> ConfigError {
+        ConfigError::Xml {
+            origin: self.origin.to_owned(),
+            line: self.line_at(offset),
+            message,
+        }
+    }
+
+    fn run(&self) -> Result<Raw, ConfigError> {
+        let mut reader = Reader::from_str(self.text);
+        reader.config_mut().trim_text(true);
+        // (upper-case name, line) of open elements
+        let mut stack: Vec<(String, usize)> = Vec::new();
+        let mut seen: Seen = Vec::new();
+        let mut text = String::new();
+        let mut send = Vec::new();
+        let mut receive = Vec::new();
+        let mut root_seen = false;
+        let mut config_line = None;
+        loop {
+            let event = reader
+                .read_event()
+                .map_err(|e| self.xml_error(reader.error_position() as usize, e.to_string()))?;
+            let end = reader.buffer_position() as usize;
+            match event {
+                Event::Start(ref e) | Event::Empty(ref e) => {
+                    let empty = matches!(event, Event::Empty(_));
+                    let start = end.saturating_sub(e.len() + if empty { 3 } else { 2 });
+                    let line = self.line_at(start);
+                    let name = String::from_utf8_lossy(e.name().as_ref()).to_ascii_uppercase();
+                    if stack.is_empty() {
+                        if root_seen {
+                            return Err(
+                                self.xml_error(start, "more than one document element".into())
+                            );
+                        }
+                        root_seen = true;
+                        if name != "ROOT" {
+                            return Err(ConfigError::WrongRoot {
+                                origin: self.origin.to_owned(),
+                                line,
+                                found: String::from_utf8_lossy(e.name().as_ref()).into_owned(),
+                            });
+                        }
+                    }
+                    if name == "CONFIG" && stack.len() == 1 {
+                        config_line = Some(line);
+                    }
+                    if name == "ELEMENT" {
+                        let path: Vec<&str> = stack.iter().map(|(n, _)| n.as_str()).collect();
+                        let decl = self.element(e, line)?;
+                        match path.as_slice() {
+                            ["ROOT", "SEND", "ELEMENTS"] => send.push(decl),
+                            ["ROOT", "RECEIVE", "ELEMENTS"] => receive.push(decl),
+                            _ => {
+                                return Err(ConfigError::MisplacedElement {
+                                    origin: self.origin.to_owned(),
+                                    line,
+                                    parent: path.last().copied().unwrap_or("document").to_owned(),
+                                });
+                            }
+                        }
+                    }
+                    text.clear();
+                    if empty {
+                        self.close(&stack, &name, line, "", &mut seen)?;
+                    } else {
+                        stack.push((name, line));
+                    }
+                }
+                Event::Text(t) => {
+                    let s = t.decode().map_err(|e| self.xml_error(end, e.to_string()))?;
+                    text.push_str(&s);
+                }
+                Event::CData(t) => {
+                    text.push_str(&String::from_utf8_lossy(&t));
+                }
+                Event::GeneralRef(r) => {
+                    let name = String::from_utf8_lossy(&r).into_owned();
+                    if let Ok(Some(c)) = r.resolve_char_ref() {
+                        text.push(c);
+                    } else if let Some(s) = quick_xml::escape::resolve_predefined_entity(&name) {
+                        text.push_str(s);
+                    } else {
+                        return Err(self.xml_error(end, format!("unknown entity &{name};")));
+                    }
+                }
+                Event::End(_) => {
+                    let Some((name, line)) = stack.pop() else {
+                        return Err(self.xml_error(end, "unmatched end tag".into()));
+                    };
+                    let value = std::mem::take(&mut text);
+                    self.close(&stack, &name, line, value.trim(), &mut seen)?;
+                }
+                Event::Eof => break,
+                Event::Comment(_) | Event::Decl(_) | Event::PI(_) | Event::DocType(_) => {}
+            }
+        }
+        if !root_seen {
+            return Err(self.xml_error(self.text.len(), "no document element".into()));
+        }
+        self.finish(seen, config_line.unwrap_or(1), send, receive)
+    }
+
+    /// Record the text of a finished `ROOT/CONFIG/X` element.
+    fn close(
+        &self,
+        stack: &[(String, usize)],
+        name: &str,
+        line: usize,
+        value: &str,
+        seen: &mut Seen,
+    ) -> Result<(), ConfigError> {
+        let in_config = stack.len() == 2
+            && stack.first().is_some_and(|(n, _)| n == "ROOT")
+            && stack.get(1).is_some_and(|(n, _)| n == "CONFIG");
+        if !in_config {
+            return Ok(());
+        }
+        // KUKA misspells it; accept the correct spelling too.
+        let name = if name == "PROTOCOLLENGTH" {
+            "PROTCOLLENGTH"
+        } else {
+            name
+        };
+        if let Some((_, first_line, _)) = seen.iter().find(|(n, _, _)| n == name) {
+            return Err(ConfigError::DuplicateConfig {
+                origin: self.origin.to_owned(),
+                line,
+                element: name.to_owned(),
+                first_line: *first_line,
+            });
+        }
+        seen.push((name.to_owned(), line, value.to_owned()));
+        Ok(())
+    }
+
+    fn finish(
+        &self,
+        seen: Seen,
+        config_line: usize,
+        send: Vec<ElementDecl>,
+        receive: Vec<ElementDecl>,
+    ) -> Result<Raw, ConfigError> {
+        let get = |n: &str| {
+            seen.iter()
+                .find(|(k, _, v)| k == n && !v.is_empty())
+                .map(|(_, l, v)| (*l, v.as_str()))
+        };
+        let missing = |element: &'static str| ConfigError::Missing {
+            origin: self.origin.to_owned(),
+            line: config_line,
+            element,
+        };
+        let bad = |element: &str, line: usize, value: &str, expected: &'static str| {
+            ConfigError::BadValue {
+                origin: self.origin.to_owned(),
+                line,
+                element: element.to_owned(),
+                value: value.to_owned(),
+                expected,
+            }
+        };
+        let (l, v) = get("IP_NUMBER").ok_or_else(|| missing("IP_NUMBER"))?;
+        let ip: Ipv4Addr = v.parse().map_err(|_| {
+            bad(
+                "IP_NUMBER",
+                l,
+                v,
+                "a dotted IPv4 address such as 192.168.1.10",
+            )
+        })?;
+        let (l, v) = get("PORT").ok_or_else(|| missing("PORT"))?;
+        let port = match v.parse::<u16>() {
+            Ok(p) if p != 0 => p,
+            _ => return Err(bad("PORT", l, v, "a port number 1..65535")),
+        };
+        let (protocol, protocol_declared) = match get("PROTOCOL") {
+            None => (Protocol::Udp, false),
+            Some((l, v)) => match v.to_ascii_uppercase().as_str() {
+                "UDP" => (Protocol::Udp, true),
+                "TCP" => (Protocol::Tcp, true),
+                _ => return Err(bad("PROTOCOL", l, v, "TCP or UDP")),
+            },
+        };
+        let (_, sentype) = get("SENTYPE").ok_or_else(|| missing("SENTYPE"))?;
+        let protocol_length = match get("PROTCOLLENGTH") {
+            None => false,
+            Some((l, v)) => match v.to_ascii_uppercase().as_str() {
+                "ON" | "TRUE" | "1" => true,
+                "OFF" | "FALSE" | "0" => false,
+                _ => return Err(bad("PROTCOLLENGTH", l, v, "On or Off")),
+            },
+        };
+        let only_send = match get("ONLYSEND") {
+            None => false,
+            Some((l, v)) => match v.to_ascii_uppercase().as_str() {
+                "TRUE" | "1" => true,
+                "FALSE" | "0" => false,
+                _ => return Err(bad("ONLYSEND", l, v, "TRUE or FALSE")),
+            },
+        };
+        Ok(Raw {
+            ip,
+            port,
+            protocol,
+            protocol_declared,
+            sentype: sentype.to_owned(),
+            protocol_length,
+            only_send,
+            send,
+            receive,
+        })
+    }
+
+    /// Parse the attributes of one `<ELEMENT .../>`.
+    fn element(&self, e: &BytesStart<'_>, line: usize) -> Result<ElementDecl, ConfigError> {
+        let mut tag = None;
+        let mut ty = None;
+        let mut indx = None;
+        let mut holdon = None;
+        let mut unit = None;
+        for a in e.attributes() {
+            let a = a.map_err(|err| ConfigError::Xml {
+                origin: self.origin.to_owned(),
+                line,
+                message: format!("<ELEMENT>: {err}"),
+            })?;
+            let key = String::from_utf8_lossy(a.key.as_ref()).to_ascii_uppercase();
+            let value = a
+                .unescape_value()
+                .map_err(|err| ConfigError::Xml {
+                    origin: self.origin.to_owned(),
+                    line,
+                    message: format!("<ELEMENT> attribute {key}: {err}"),
+                })?
+                .trim()
+                .to_owned();
+            match key.as_str() {
+                "TAG" => tag = Some(value),
+                "TYPE" => ty = Some(value),
+                "INDX" => indx = Some(value),
+                "HOLDON" => holdon = Some(value),
+                "UNIT" => unit = Some(value),
+                _ => {} // tolerate attributes of other tools/versions
+            }
+        }
+        let tag_text = tag.clone().unwrap_or_default();
+        let missing = |attr: &'static str| ConfigError::MissingAttribute {
+            origin: self.origin.to_owned(),
+            line,
+            tag: tag_text.clone(),
+            attr,
+        };
+        let bad =
+            |attr: &'static str, value: &str, expected: &'static str| ConfigError::BadAttribute {
+                origin: self.origin.to_owned(),
+                line,
+                tag: tag_text.clone(),
+                attr,
+                value: value.to_owned(),
+                expected,
+            };
+        let tag = match tag {
+            Some(t) if !t.is_empty() => t,
+            _ => return Err(missing("TAG")),
+        };
+        let ty = ty.ok_or_else(|| missing("TYPE"))?;
+        let value_type = match ty.to_ascii_uppercase().as_str() {
+            "BOOL" => ValueType::Bool,
+            "STRING" => ValueType::String,
+            "LONG" => ValueType::Long,
+            "DOUBLE" | "FLOAT" => ValueType::Double,
+            _ => return Err(bad("TYPE", &ty, "BOOL, STRING, LONG, DOUBLE or FLOAT")),
+        };
+        let indx = indx.ok_or_else(|| missing("INDX"))?;
+        let index = if indx.eq_ignore_ascii_case("INTERNAL") {
+            Index::Internal
+        } else {
+            match indx.parse::<u8>() {
+                Ok(n) if (1..=MAX_CHANNEL).contains(&n) => Index::Channel(n),
+                _ => return Err(bad("INDX", &indx, "INTERNAL or a channel number 1..64")),
+            }
+        };
+        let holdon = match holdon.as_deref() {
+            None => false,
+            Some("0") => false,
+            Some("1") => true,
+            Some(v) => return Err(bad("HOLDON", v, "0 or 1")),
+        };
+        let unit = match unit.as_deref() {
+            None | Some("") => None,
+            Some(v) => Some(v.parse::<i32>().map_err(|_| bad("UNIT", v, "an integer"))?),
+        };
+        Ok(ElementDecl {
+            tag,
+            value_type,
+            index,
+            holdon,
+            unit,
+            line,
+        })
+    }
+}
+
+#[cfg(test)]
+#[path = "config_tests.rs"]
+mod tests;

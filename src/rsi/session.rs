@@ -1,0 +1,274 @@
+//! IPOC session tracking (sans-IO).
+//!
+//! The controller owns the clock: every telegram carries an `IPOC` that, on real
+//! hardware, is a millisecond timestamp advancing by the cycle (+12 on a KR C2 at
+//! 12 ms, +4 on a KR C4 at `#IPO_FAST`). Simulators that step by 1 exist too, so
+//! the step is *learned* from the stream (the smallest positive difference seen),
+//! never assumed. With the step known the session classifies every telegram as
+//! fresh (possibly after a gap), a duplicate, or stale (older than one already
+//! answered), and it keeps the per-session statistics an integrator needs to see
+//! why a controller stopped RSI.
+//!
+//! Time comes in as `now_ns` (monotonic nanoseconds); nothing here reads a clock.
+
+/// How a telegram relates to the ones before it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// First telegram of a session.
+    First,
+    /// Newer than the last one; `missed` telegrams were skipped in between
+    /// (0 for the expected next IPOC).
+    Fresh {
+        /// Telegrams the controller sent that never reached us (by the learned step).
+        missed: u64,
+    },
+    /// The same IPOC again (a network duplicate): it was answered already.
+    Duplicate,
+    /// Older than one already seen: answering it could only be late.
+    Stale,
+    /// IPOC went back further than `restart_after_ns` worth of cycles, or
+    /// jumped too far ahead: the controller restarted RSI; a new session began.
+    Restarted,
+}
+
+impl Verdict {
+    /// Whether the gateway should answer a telegram with this verdict.
+    pub fn answer(self) -> bool {
+        matches!(
+            self,
+            Verdict::First | Verdict::Fresh { .. } | Verdict::Restarted
+        )
+    }
+}
+
+/// Per-session counters, all monotonic within a session.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SessionStats {
+    /// Telegrams accepted into the session (any verdict).
+    pub telegrams: u64,
+    /// Replies sent.
+    pub answered: u64,
+    /// Replies whose turnaround exceeded the late budget.
+    pub late: u64,
+    /// Telegrams the controller sent that we never saw (IPOC gaps).
+    pub missed: u64,
+    /// Gap events (each may cover several missed telegrams).
+    pub gaps: u64,
+    /// Duplicate IPOCs (not answered).
+    pub duplicates: u64,
+    /// Telegrams older than one already seen (not answered).
+    pub stale: u64,
+    /// Telegrams dropped unanswered because a newer one was already queued.
+    pub backlog_skipped: u64,
+    /// IPOC-only telegrams (RSI 2.2 start-up quirk).
+    pub ipoc_only: u64,
+    /// Session restarts detected from the IPOC.
+    pub restarts: u64,
+    /// Worst turnaround seen, ns.
+    pub max_turnaround_ns: u64,
+}
+
+/// Tracks one controller's IPOC stream.
+#[derive(Debug, Clone)]
+pub struct Session {
+    last_ipoc: Option<u64>,
+    step: Option<u64>,
+    late_after_ns: u64,
+    /// IPOC distance (in learned steps) beyond which a jump is a restart.
+    restart_steps: u64,
+    stats: SessionStats,
+    rx_ns: u64,
+}
+
+impl Session {
+    /// A new session; a reply slower than `late_after_ns` counts as late.
+    pub fn new(late_after_ns: u64) -> Self {
+        Self {
+            last_ipoc: None,
+            step: None,
+            late_after_ns,
+            restart_steps: 1000,
+            stats: SessionStats::default(),
+            rx_ns: 0,
+        }
+    }
+
+    /// The learned IPOC step, once two telegrams have been seen.
+    pub fn step(&self) -> Option<u64> {
+        self.step
+    }
+
+    /// Counters of this session.
+    pub fn stats(&self) -> SessionStats {
+        self.stats
+    }
+
+    /// Last IPOC accepted as fresh.
+    pub fn last_ipoc(&self) -> Option<u64> {
+        self.last_ipoc
+    }
+
+    /// Classifies a telegram received at `now_ns`.
+    pub fn on_telegram(&mut self, ipoc: u64, now_ns: u64) -> Verdict {
+        self.stats.telegrams += 1;
+        let verdict = match self.last_ipoc {
+            None => Verdict::First,
+            Some(last) if ipoc == last => Verdict::Duplicate,
+            Some(last) if ipoc < last => {
+                let back = last - ipoc;
+                if self.beyond_restart(back) {
+                    Verdict::Restarted
+                } else {
+                    Verdict::Stale
+                }
+            }
+            Some(last) => {
+                let delta = ipoc - last;
+                if self.beyond_restart(delta) {
+                    Verdict::Restarted
+                } else {
+                    // Learn the step as the smallest positive difference: a gap
+                    // can only make a difference larger, never smaller.
+                    let step = match self.step {
+                        Some(s) if s <= delta => s,
+                        _ => delta,
+                    };
+                    self.step = Some(step);
+                    Verdict::Fresh {
+                        missed: (delta / step).saturating_sub(1),
+                    }
+                }
+            }
+        };
+        match verdict {
+            Verdict::First => self.last_ipoc = Some(ipoc),
+            Verdict::Fresh { missed } => {
+                if missed > 0 {
+                    self.stats.gaps += 1;
+                    self.stats.missed += missed;
+                }
+                self.last_ipoc = Some(ipoc);
+            }
+            Verdict::Restarted => {
+                self.stats.restarts += 1;
+                self.step = None;
+                self.last_ipoc = Some(ipoc);
+            }
+            Verdict::Duplicate => self.stats.duplicates += 1,
+            Verdict::Stale => self.stats.stale += 1,
+        }
+        self.rx_ns = now_ns;
+        verdict
+    }
+
+    /// Continues the counters of a previous session (after a reconnect), so
+    /// totals stay cumulative; counts the reconnect as a restart.
+    pub fn carry(&mut self, previous: SessionStats) {
+        self.stats = previous;
+        self.stats.restarts += 1;
+    }
+
+    /// Counts an IPOC-only telegram (answered like any other, but noted).
+    pub fn note_ipoc_only(&mut self) {
+        self.stats.ipoc_only += 1;
+    }
+
+    /// Counts telegrams that were queued behind a newer one and left unanswered.
+    pub fn note_backlog(&mut self, skipped: u64) {
+        self.stats.backlog_skipped += skipped;
+    }
+
+    /// Records that the reply to the last accepted telegram left at `now_ns`;
+    /// returns the turnaround in ns and whether it was late.
+    pub fn on_reply(&mut self, now_ns: u64) -> (u64, bool) {
+        let turnaround = now_ns.saturating_sub(self.rx_ns);
+        self.stats.answered += 1;
+        self.stats.max_turnaround_ns = self.stats.max_turnaround_ns.max(turnaround);
+        let late = turnaround > self.late_after_ns;
+        if late {
+            self.stats.late += 1;
+        }
+        (turnaround, late)
+    }
+
+    fn beyond_restart(&self, distance: u64) -> bool {
+        // Before the step is known, allow a generous 1000 ms-timestamp span.
+        let step = self.step.unwrap_or(12);
+        distance > step.saturating_mul(self.restart_steps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn learns_millisecond_step_and_counts_gaps() {
+        let mut s = Session::new(10_000_000);
+        assert_eq!(s.on_telegram(1_000, 0), Verdict::First);
+        assert_eq!(s.on_telegram(1_012, 1), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.step(), Some(12));
+        assert_eq!(s.on_telegram(1_048, 2), Verdict::Fresh { missed: 2 });
+        assert_eq!(s.stats().missed, 2);
+        assert_eq!(s.stats().gaps, 1);
+    }
+
+    #[test]
+    fn a_first_gap_is_corrected_when_the_true_step_shows_up() {
+        let mut s = Session::new(10_000_000);
+        s.on_telegram(100, 0);
+        // A lost telegram before the step is known looks like a step of 8...
+        assert_eq!(s.on_telegram(108, 0), Verdict::Fresh { missed: 0 });
+        // ...until the real step of 4 is seen; never assumes +1.
+        assert_eq!(s.on_telegram(112, 0), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.step(), Some(4));
+        assert_eq!(s.on_telegram(116, 0), Verdict::Fresh { missed: 0 });
+    }
+
+    #[test]
+    fn step_of_one_works_too() {
+        let mut s = Session::new(1);
+        for i in 0..100u64 {
+            let v = s.on_telegram(i, i);
+            assert!(v.answer());
+        }
+        assert_eq!(s.stats().missed, 0);
+    }
+
+    #[test]
+    fn duplicates_and_stale_are_not_answered() {
+        let mut s = Session::new(10);
+        s.on_telegram(24, 0);
+        s.on_telegram(36, 0);
+        assert_eq!(s.on_telegram(36, 0), Verdict::Duplicate);
+        assert_eq!(s.on_telegram(24, 0), Verdict::Stale);
+        assert!(!Verdict::Duplicate.answer());
+        assert!(!Verdict::Stale.answer());
+        assert_eq!(s.stats().duplicates, 1);
+        assert_eq!(s.stats().stale, 1);
+        assert_eq!(s.last_ipoc(), Some(36));
+    }
+
+    #[test]
+    fn large_jump_backwards_is_a_restart() {
+        let mut s = Session::new(10);
+        s.on_telegram(5_000_000, 0);
+        s.on_telegram(5_000_012, 0);
+        assert_eq!(s.on_telegram(12, 0), Verdict::Restarted);
+        assert_eq!(s.stats().restarts, 1);
+        assert_eq!(s.step(), None);
+        assert_eq!(s.on_telegram(24, 0), Verdict::Fresh { missed: 0 });
+    }
+
+    #[test]
+    fn turnaround_and_late_accounting() {
+        let mut s = Session::new(1_000);
+        s.on_telegram(1, 10_000);
+        assert_eq!(s.on_reply(10_500), (500, false));
+        s.on_telegram(2, 20_000);
+        assert_eq!(s.on_reply(21_500), (1_500, true));
+        assert_eq!(s.stats().late, 1);
+        assert_eq!(s.stats().answered, 2);
+        assert_eq!(s.stats().max_turnaround_ns, 1_500);
+    }
+}

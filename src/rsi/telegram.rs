@@ -1,0 +1,125 @@
+//! RSI XML telegrams: `<Rob TYPE="KUKA">` (robot → PC) and `<Sen Type="…">`
+//! (PC → robot), parsed and encoded against a [`Layout`](crate::rsi::layout::Layout)
+//! derived from the controller's Ethernet config.
+//!
+//! Both directions use the same code so that the mock controller validates the
+//! gateway's replies exactly as the gateway validates the robot's telegrams.
+//! Neither parsing nor encoding allocates once the buffers are warm (see
+//! `tests/telegram_alloc.rs`): a telegram arrives every 4–12 ms and the reply
+//! must leave within the same cycle.
+
+mod encode;
+mod name;
+mod parse;
+
+pub use encode::{MAX_DECIMALS, MAX_TEXT_LEN, TelegramEncoder};
+pub use name::XmlName;
+pub use parse::{MAX_DEPTH, MAX_TELEGRAM_LEN, Telegram, TelegramParser};
+
+/// Why a telegram was rejected. `offset` is the byte offset in the input
+/// where the problem was found.
+///
+/// Names are stored inline ([`XmlName`]) so that rejecting a telegram does not
+/// allocate either.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum TelegramError {
+    /// Larger than [`MAX_TELEGRAM_LEN`].
+    #[error("telegram of {len} bytes exceeds the {max}-byte limit")]
+    TooLarge { len: usize, max: usize },
+    /// Invalid UTF-8 at `offset`.
+    #[error("byte {offset}: not UTF-8")]
+    NotUtf8 { offset: usize },
+    /// `<!DOCTYPE`/`<!ENTITY` — refused: RSI never sends one and DTDs enable entity tricks.
+    #[error("byte {offset}: DTD/DOCTYPE declarations are not accepted")]
+    Doctype { offset: usize },
+    /// An entity reference other than `&lt; &gt; &amp; &apos; &quot;` or a character reference.
+    #[error("byte {offset}: entity reference &{name}; is not one of the 5 predefined")]
+    Entity { offset: usize, name: XmlName },
+    /// The document element is not the one this parser was built for.
+    #[error("byte {offset}: root element <{found}>, expected <{expected}>")]
+    WrongRoot {
+        offset: usize,
+        expected: &'static str,
+        found: XmlName,
+    },
+    /// Input ended inside the document.
+    #[error("byte {offset}: truncated telegram: {context}")]
+    Truncated {
+        offset: usize,
+        context: &'static str,
+    },
+    /// Not well-formed XML (or a construct RSI never sends).
+    #[error("byte {offset}: malformed XML: {reason}")]
+    Malformed { offset: usize, reason: &'static str },
+    /// An end tag that does not close the open element.
+    #[error("byte {offset}: end tag </{found}> does not close <{expected}>")]
+    MismatchedEnd {
+        offset: usize,
+        expected: XmlName,
+        found: XmlName,
+    },
+    /// Elements nested deeper than [`MAX_DEPTH`].
+    #[error("byte {offset}: elements nested deeper than {max}")]
+    TooDeep { offset: usize, max: usize },
+    /// Anything but whitespace, comments or processing instructions after the root.
+    #[error("byte {offset}: trailing data after the root element")]
+    TrailingGarbage { offset: usize },
+    /// The telegram has no `<IPOC>`; `offset` is the end of the root element.
+    #[error("byte {offset}: no <IPOC> element")]
+    NoIpoc { offset: usize },
+    /// A second `<IPOC>`.
+    #[error("byte {offset}: duplicate <IPOC> element")]
+    DuplicateIpoc { offset: usize },
+    /// `<IPOC>` text is not an unsigned 64-bit decimal.
+    #[error("byte {offset}: <IPOC> is not an unsigned 64-bit integer")]
+    BadIpoc { offset: usize },
+    /// A numeric (DOUBLE/LONG/BOOL) field that is not a number.
+    #[error("byte {offset}: {element}{dot}{attr}: value is not a number", dot = if attr.is_empty() { "" } else { "." })]
+    NotNumeric {
+        offset: usize,
+        element: XmlName,
+        attr: XmlName,
+    },
+    /// A numeric field that is NaN or infinite (or overflows f64).
+    #[error("byte {offset}: {element}{dot}{attr}: value is not finite", dot = if attr.is_empty() { "" } else { "." })]
+    NotFinite {
+        offset: usize,
+        element: XmlName,
+        attr: XmlName,
+    },
+    /// The same declared field twice (repeated attribute or element).
+    #[error("byte {offset}: {element}{dot}{attr}: field appears twice", dot = if attr.is_empty() { "" } else { "." })]
+    DuplicateField {
+        offset: usize,
+        element: XmlName,
+        attr: XmlName,
+    },
+}
+
+impl TelegramError {
+    /// Byte offset of the problem (the input length for [`TelegramError::TooLarge`]).
+    pub fn offset(&self) -> usize {
+        match *self {
+            Self::TooLarge { len, .. } => len,
+            Self::NotUtf8 { offset }
+            | Self::Doctype { offset }
+            | Self::Entity { offset, .. }
+            | Self::WrongRoot { offset, .. }
+            | Self::Truncated { offset, .. }
+            | Self::Malformed { offset, .. }
+            | Self::MismatchedEnd { offset, .. }
+            | Self::TooDeep { offset, .. }
+            | Self::TrailingGarbage { offset }
+            | Self::NoIpoc { offset }
+            | Self::DuplicateIpoc { offset }
+            | Self::BadIpoc { offset }
+            | Self::NotNumeric { offset, .. }
+            | Self::NotFinite { offset, .. }
+            | Self::DuplicateField { offset, .. } => offset,
+        }
+    }
+}
+
+#[cfg(test)]
+#[path = "telegram_tests.rs"]
+mod tests;

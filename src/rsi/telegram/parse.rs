@@ -1,0 +1,758 @@
+//! Allocation-free telegram parser.
+//!
+//! The shape of an RSI telegram is tiny (one root, flat children, attributes
+//! or short text), so the parser walks the borrowed bytes itself and uses
+//! quick-xml for the fiddly lexical parts: finding the end of a tag outside
+//! quoted values ([`ElementParser`]) and splitting attributes
+//! ([`Attributes`], duplicate checks off because they allocate — duplicates
+//! of declared fields are detected here through the slot table).
+//! `quick_xml::Reader` itself cannot be used: it allocates its tag-name stack
+//! anew for every document.
+
+use quick_xml::events::attributes::Attributes;
+use quick_xml::parser::{ElementParser, Parser as _};
+
+use super::{TelegramError, XmlName};
+use crate::rsi::config::ValueType;
+use crate::rsi::layout::{ElementShape, Layout};
+
+/// Largest telegram accepted, in bytes (RSIPI saw configs exceed 1 KiB; 64 KiB
+/// is the UDP datagram bound).
+pub const MAX_TELEGRAM_LEN: usize = 64 * 1024;
+
+/// Deepest element nesting accepted, counting the root (RSI uses 2).
+pub const MAX_DEPTH: usize = 16;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TextLoc {
+    None,
+    /// Raw text in the input (no references in it).
+    Input(usize, usize),
+    /// Unescaped text in the scratch buffer.
+    Scratch(usize, usize),
+}
+
+/// Parses telegrams with one root element against one layout, reusing its
+/// buffers: after construction, [`TelegramParser::parse`] does not allocate.
+#[derive(Debug, Clone)]
+pub struct TelegramParser {
+    layout: Layout,
+    root: &'static str,
+    values: Vec<f64>,
+    present: Vec<bool>,
+    texts: Vec<TextLoc>,
+    /// Unescaped STRING values; capacity `MAX_TELEGRAM_LEN` ≥ any total.
+    scratch: String,
+    ipoc: u64,
+    ipoc_range: (usize, usize),
+    ipoc_seen: bool,
+    root_type: Option<(usize, usize)>,
+    unknown_elements: u32,
+    unknown_attributes: u32,
+    other_elements: u32,
+}
+
+/// A parsed telegram, borrowing the input bytes and the parser's buffers.
+#[derive(Debug, Clone, Copy)]
+pub struct Telegram<'a> {
+    p: &'a TelegramParser,
+    input: &'a str,
+}
+
+/// Name of the element, and the attribute (empty for a text element), for error messages.
+type Where<'s> = (&'s str, &'s str);
+
+impl TelegramParser {
+    /// A parser for `<root …>` telegrams (`"Rob"` robot → PC, `"Sen"` PC → robot).
+    pub fn new(layout: Layout, root: &'static str) -> Self {
+        let n = layout.slots();
+        TelegramParser {
+            layout,
+            root,
+            values: vec![f64::NAN; n],
+            present: vec![false; n],
+            texts: vec![TextLoc::None; n],
+            scratch: String::with_capacity(MAX_TELEGRAM_LEN),
+            ipoc: 0,
+            ipoc_range: (0, 0),
+            ipoc_seen: false,
+            root_type: None,
+            unknown_elements: 0,
+            unknown_attributes: 0,
+            other_elements: 0,
+        }
+    }
+
+    /// The layout telegrams are parsed against.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Parse one telegram. Values of the previous telegram are forgotten.
+    pub fn parse<'a>(&'a mut self, bytes: &'a [u8]) -> Result<Telegram<'a>, TelegramError> {
+        self.reset();
+        if bytes.len() > MAX_TELEGRAM_LEN {
+            return Err(TelegramError::TooLarge {
+                len: bytes.len(),
+                max: MAX_TELEGRAM_LEN,
+            });
+        }
+        let s = std::str::from_utf8(bytes).map_err(|e| TelegramError::NotUtf8 {
+            offset: e.valid_up_to(),
+        })?;
+        self.document(s)?;
+        Ok(Telegram { p: self, input: s })
+    }
+
+    fn reset(&mut self) {
+        self.values.fill(f64::NAN);
+        self.present.fill(false);
+        self.texts.fill(TextLoc::None);
+        self.scratch.clear();
+        self.ipoc = 0;
+        self.ipoc_range = (0, 0);
+        self.ipoc_seen = false;
+        self.root_type = None;
+        self.unknown_elements = 0;
+        self.unknown_attributes = 0;
+        self.other_elements = 0;
+    }
+
+    fn document(&mut self, s: &str) -> Result<(), TelegramError> {
+        let b = s.as_bytes();
+        let mut pos = if s.starts_with('\u{feff}') { 3 } else { 0 };
+        // prolog: declaration, comments, processing instructions
+        loop {
+            pos = skip_ws(b, pos);
+            match b.get(pos) {
+                None => {
+                    return Err(TelegramError::Truncated {
+                        offset: pos,
+                        context: "no root element",
+                    });
+                }
+                Some(b'<') => {}
+                Some(_) => return Err(malformed(pos, "text before the root element")),
+            }
+            match b.get(pos + 1) {
+                Some(b'!') | Some(b'?') => match skip_misc(b, pos)? {
+                    Misc::Skipped(next) => pos = next,
+                    Misc::CData => return Err(malformed(pos, "CDATA before the root element")),
+                },
+                Some(b'/') => return Err(malformed(pos, "end tag before the root element")),
+                _ => break,
+            }
+        }
+        let root = read_tag(s, pos)?;
+        if root.name != self.root {
+            return Err(TelegramError::WrongRoot {
+                offset: pos,
+                expected: self.root,
+                found: XmlName::new(root.name),
+            });
+        }
+        let mut attrs = Attributes::new(root.content, root.name_len);
+        attrs.with_checks(false);
+        for a in attrs {
+            let a = a.map_err(|_| malformed(root.lt, "invalid attribute syntax"))?;
+            let (start, value) = attr_value(s, &a.value, root.lt)?;
+            check_refs(value, start)?;
+            if self.root_type.is_none() && a.key.as_ref().eq_ignore_ascii_case(b"type") {
+                self.root_type = Some((start, start + value.len()));
+            }
+        }
+        if root.empty {
+            trailing(b, root.end)?;
+            return Err(TelegramError::NoIpoc { offset: root.end });
+        }
+        pos = root.end;
+        loop {
+            let lt = find_byte(b, pos, b'<');
+            let text_end = lt.unwrap_or(b.len());
+            if let Some(off) = (pos..text_end).find(|&i| b.get(i).is_some_and(|c| !is_ws(*c))) {
+                return Err(malformed(off, "text directly inside the root element"));
+            }
+            let Some(lt) = lt else {
+                return Err(TelegramError::Truncated {
+                    offset: b.len(),
+                    context: "missing end tag of the root element",
+                });
+            };
+            match b.get(lt + 1) {
+                Some(b'/') => {
+                    let (name, end) = read_end_tag(s, lt)?;
+                    if name != self.root {
+                        return Err(TelegramError::MismatchedEnd {
+                            offset: lt,
+                            expected: XmlName::new(self.root),
+                            found: XmlName::new(name),
+                        });
+                    }
+                    pos = end;
+                    break;
+                }
+                Some(b'!') | Some(b'?') => match skip_misc(b, lt)? {
+                    Misc::Skipped(next) => pos = next,
+                    Misc::CData => {
+                        return Err(malformed(lt, "CDATA directly inside the root element"));
+                    }
+                },
+                _ => {
+                    let tag = read_tag(s, lt)?;
+                    pos = self.child(s, &tag)?;
+                }
+            }
+        }
+        let root_end = pos;
+        trailing(b, pos)?;
+        if !self.ipoc_seen {
+            return Err(TelegramError::NoIpoc { offset: root_end });
+        }
+        Ok(())
+    }
+
+    /// One child of the root; returns the offset after it.
+    fn child(&mut self, s: &str, tag: &Tag<'_>) -> Result<usize, TelegramError> {
+        if tag.name == "IPOC" {
+            return self.ipoc(s, tag);
+        }
+        self.other_elements = self.other_elements.saturating_add(1);
+        let Some(index) = self.layout.element_index(tag.name.as_bytes()) else {
+            self.unknown_elements = self.unknown_elements.saturating_add(1);
+            return if tag.empty {
+                Ok(tag.end)
+            } else {
+                skip_subtree(s, tag)
+            };
+        };
+        let Some(el) = self.layout.element_at(index) else {
+            return Ok(tag.end);
+        };
+        let (shape, first_slot) = (el.shape, el.first_slot);
+        let mut attrs = Attributes::new(tag.content, tag.name_len);
+        attrs.with_checks(false);
+        for a in attrs {
+            let a = a.map_err(|_| malformed(tag.lt, "invalid attribute syntax"))?;
+            let (start, value) = attr_value(s, &a.value, tag.lt)?;
+            let slot = match shape {
+                ElementShape::Attributes => self.layout.attr_slot(index, a.key.as_ref()),
+                ElementShape::Text => None,
+            };
+            let Some(slot) = slot else {
+                check_refs(value, start)?;
+                self.unknown_attributes = self.unknown_attributes.saturating_add(1);
+                continue;
+            };
+            let key = std::str::from_utf8(a.key.as_ref()).unwrap_or_default();
+            self.store(slot, value, start, (tag.name, key))?;
+        }
+        match shape {
+            ElementShape::Attributes if tag.empty => Ok(tag.end),
+            ElementShape::Attributes => skip_subtree(s, tag),
+            ElementShape::Text => {
+                let (start, end, after) = if tag.empty {
+                    (tag.end, tag.end, tag.end)
+                } else {
+                    text_content(s, tag)?
+                };
+                let text = s.get(start..end).unwrap_or_default();
+                self.store(first_slot, text, start, (tag.name, ""))?;
+                Ok(after)
+            }
+        }
+    }
+
+    fn ipoc(&mut self, s: &str, tag: &Tag<'_>) -> Result<usize, TelegramError> {
+        if self.ipoc_seen {
+            return Err(TelegramError::DuplicateIpoc { offset: tag.lt });
+        }
+        if tag.empty {
+            return Err(TelegramError::BadIpoc { offset: tag.lt });
+        }
+        let (start, end, after) = text_content(s, tag)?;
+        let b = s.as_bytes();
+        let start = skip_ws(b, start).min(end);
+        let end = (start..end)
+            .rev()
+            .find(|&i| b.get(i).is_some_and(|c| !is_ws(*c)))
+            .map_or(start, |i| i + 1);
+        let digits = b.get(start..end).unwrap_or_default();
+        let mut v: u64 = 0;
+        for d in digits {
+            if !d.is_ascii_digit() {
+                return Err(TelegramError::BadIpoc { offset: start });
+            }
+            v = v
+                .checked_mul(10)
+                .and_then(|v| v.checked_add(u64::from(d - b'0')))
+                .ok_or(TelegramError::BadIpoc { offset: start })?;
+        }
+        if digits.is_empty() {
+            return Err(TelegramError::BadIpoc { offset: start });
+        }
+        self.ipoc = v;
+        self.ipoc_range = (start, end);
+        self.ipoc_seen = true;
+        Ok(after)
+    }
+
+    /// Store the raw text `raw` (found at `offset`) into `slot`.
+    fn store(
+        &mut self,
+        slot: usize,
+        raw: &str,
+        offset: usize,
+        at: Where<'_>,
+    ) -> Result<(), TelegramError> {
+        let names = || (XmlName::new(at.0), XmlName::new(at.1));
+        if self.present.get(slot).copied().unwrap_or(true) {
+            let (element, attr) = names();
+            return Err(TelegramError::DuplicateField {
+                offset,
+                element,
+                attr,
+            });
+        }
+        let has_refs = check_refs(raw, offset)?;
+        let value_type = self.layout.value_type(slot).unwrap_or(ValueType::Double);
+        let value = match value_type {
+            ValueType::String => {
+                let loc = if has_refs {
+                    let start = self.scratch.len();
+                    unescape_into(raw, &mut self.scratch);
+                    TextLoc::Scratch(start, self.scratch.len())
+                } else {
+                    TextLoc::Input(offset, offset + raw.len())
+                };
+                if let Some(t) = self.texts.get_mut(slot) {
+                    *t = loc;
+                }
+                f64::NAN
+            }
+            ValueType::Bool => {
+                let t = raw.trim_matches(|c: char| c.is_ascii_whitespace());
+                if t.eq_ignore_ascii_case("true") {
+                    1.0
+                } else if t.eq_ignore_ascii_case("false") {
+                    0.0
+                } else {
+                    let v = number(t, offset, names)?;
+                    if v != 0.0 { 1.0 } else { 0.0 }
+                }
+            }
+            ValueType::Long | ValueType::Double => number(
+                raw.trim_matches(|c: char| c.is_ascii_whitespace()),
+                offset,
+                names,
+            )?,
+        };
+        if let (Some(v), Some(p)) = (self.values.get_mut(slot), self.present.get_mut(slot)) {
+            *v = value;
+            *p = true;
+        }
+        Ok(())
+    }
+}
+
+fn number(
+    t: &str,
+    offset: usize,
+    names: impl Fn() -> (XmlName, XmlName),
+) -> Result<f64, TelegramError> {
+    // `f64::from_str` also takes "inf"/"nan": caught by the finiteness check.
+    match t.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => {
+            let (element, attr) = names();
+            Err(TelegramError::NotFinite {
+                offset,
+                element,
+                attr,
+            })
+        }
+        Err(_) => {
+            let (element, attr) = names();
+            Err(TelegramError::NotNumeric {
+                offset,
+                element,
+                attr,
+            })
+        }
+    }
+}
+
+impl<'a> Telegram<'a> {
+    /// The IPOC as a number.
+    pub fn ipoc(&self) -> u64 {
+        self.p.ipoc
+    }
+
+    /// The IPOC digits exactly as received (surrounding whitespace trimmed),
+    /// for the byte-for-byte echo.
+    pub fn ipoc_text(&self) -> &'a [u8] {
+        let (a, z) = self.p.ipoc_range;
+        self.input.as_bytes().get(a..z).unwrap_or_default()
+    }
+
+    /// Whether the root held nothing but `<IPOC>` (first telegram of RSI 2.2).
+    pub fn is_ipoc_only(&self) -> bool {
+        self.p.other_elements == 0
+    }
+
+    /// Value of a numeric (DOUBLE/LONG/BOOL; BOOL as 0.0/1.0) slot, `None`
+    /// when absent, out of range or a STRING slot.
+    pub fn value(&self, slot: usize) -> Option<f64> {
+        if !self.present(slot) || self.p.layout.value_type(slot) == Some(ValueType::String) {
+            return None;
+        }
+        self.p.values.get(slot).copied()
+    }
+
+    /// Text of a STRING slot (references resolved), `None` when absent or not STRING.
+    pub fn text(&self, slot: usize) -> Option<&'a str> {
+        match self.p.texts.get(slot)? {
+            TextLoc::None => None,
+            TextLoc::Input(a, z) => self.input.get(*a..*z),
+            TextLoc::Scratch(a, z) => self.p.scratch.get(*a..*z),
+        }
+    }
+
+    /// Whether `slot` was present in this telegram.
+    pub fn present(&self, slot: usize) -> bool {
+        self.p.present.get(slot).copied().unwrap_or(false)
+    }
+
+    /// The root's `TYPE`/`Type` attribute (raw), if any; not checked here.
+    pub fn root_type(&self) -> Option<&'a str> {
+        let (a, z) = self.p.root_type?;
+        self.input.get(a..z)
+    }
+
+    /// Declared slots absent from this telegram.
+    pub fn missing(&self) -> impl Iterator<Item = usize> + '_ {
+        self.p
+            .present
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| !**p)
+            .map(|(i, _)| i)
+    }
+
+    /// Children of the root that the layout does not declare (ignored).
+    pub fn unknown_elements(&self) -> u32 {
+        self.p.unknown_elements
+    }
+
+    /// Attributes of declared elements that the layout does not declare (ignored).
+    pub fn unknown_attributes(&self) -> u32 {
+        self.p.unknown_attributes
+    }
+
+    /// The layout this telegram was parsed against.
+    pub fn layout(&self) -> &'a Layout {
+        &self.p.layout
+    }
+}
+
+/// A start or empty-element tag.
+struct Tag<'s> {
+    /// Offset of `<`.
+    lt: usize,
+    name: &'s str,
+    /// Between `<` and `>` without a trailing `/`.
+    content: &'s str,
+    name_len: usize,
+    empty: bool,
+    /// Offset after `>`.
+    end: usize,
+}
+
+fn malformed(offset: usize, reason: &'static str) -> TelegramError {
+    TelegramError::Malformed { offset, reason }
+}
+
+fn is_ws(b: u8) -> bool {
+    matches!(b, b' ' | b'\t' | b'\r' | b'\n')
+}
+
+fn skip_ws(b: &[u8], mut pos: usize) -> usize {
+    while b.get(pos).is_some_and(|c| is_ws(*c)) {
+        pos += 1;
+    }
+    pos
+}
+
+fn find_byte(b: &[u8], from: usize, c: u8) -> Option<usize> {
+    b.get(from..)?
+        .iter()
+        .position(|x| *x == c)
+        .map(|i| from + i)
+}
+
+fn find(b: &[u8], from: usize, pat: &[u8]) -> Option<usize> {
+    b.get(from..)?
+        .windows(pat.len())
+        .position(|w| w == pat)
+        .map(|i| from + i)
+}
+
+fn is_name_start(c: u8) -> bool {
+    c.is_ascii_alphabetic() || c == b'_' || c == b':' || c >= 0x80
+}
+
+fn is_name_char(c: u8) -> bool {
+    is_name_start(c) || c.is_ascii_digit() || c == b'-' || c == b'.'
+}
+
+fn read_tag(s: &str, lt: usize) -> Result<Tag<'_>, TelegramError> {
+    let b = s.as_bytes();
+    let rest = b.get(lt + 1..).unwrap_or_default();
+    let gt = ElementParser::Outside
+        .feed(rest)
+        .map(|i| lt + 1 + i)
+        .ok_or(TelegramError::Truncated {
+            offset: lt,
+            context: "unclosed start tag",
+        })?;
+    let raw = s.get(lt + 1..gt).ok_or(malformed(lt, "invalid tag"))?;
+    let (content, empty) = match raw.strip_suffix('/') {
+        Some(c) => (c, true),
+        None => (raw, false),
+    };
+    let cb = content.as_bytes();
+    let name_len = cb.iter().position(|c| is_ws(*c)).unwrap_or(cb.len());
+    let name = content.get(..name_len).unwrap_or_default();
+    let nb = name.as_bytes();
+    if !nb.first().is_some_and(|c| is_name_start(*c)) || !nb.iter().all(|c| is_name_char(*c)) {
+        return Err(malformed(lt + 1, "invalid element name"));
+    }
+    Ok(Tag {
+        lt,
+        name,
+        content,
+        name_len,
+        empty,
+        end: gt + 1,
+    })
+}
+
+/// `</name>` at `lt`; returns the name and the offset after `>`.
+fn read_end_tag(s: &str, lt: usize) -> Result<(&str, usize), TelegramError> {
+    let b = s.as_bytes();
+    let start = lt + 2;
+    let gt = find_byte(b, start, b'>').ok_or(TelegramError::Truncated {
+        offset: lt,
+        context: "unclosed end tag",
+    })?;
+    let inner = s.get(start..gt).unwrap_or_default();
+    let name = inner.trim_end_matches(|c: char| c.is_ascii_whitespace());
+    let nb = name.as_bytes();
+    if !nb.first().is_some_and(|c| is_name_start(*c)) || !nb.iter().all(|c| is_name_char(*c)) {
+        return Err(malformed(start, "invalid end tag"));
+    }
+    Ok((name, gt + 1))
+}
+
+/// Character data of a text element up to its end tag: (start, end, after end tag).
+fn text_content(s: &str, tag: &Tag<'_>) -> Result<(usize, usize, usize), TelegramError> {
+    let b = s.as_bytes();
+    let lt = find_byte(b, tag.end, b'<').ok_or(TelegramError::Truncated {
+        offset: b.len(),
+        context: "unclosed element",
+    })?;
+    if b.get(lt + 1) != Some(&b'/') {
+        return Err(malformed(lt, "markup inside a text element"));
+    }
+    let (name, after) = read_end_tag(s, lt)?;
+    if name != tag.name {
+        return Err(TelegramError::MismatchedEnd {
+            offset: lt,
+            expected: XmlName::new(tag.name),
+            found: XmlName::new(name),
+        });
+    }
+    Ok((tag.end, lt, after))
+}
+
+enum Misc {
+    Skipped(usize),
+    CData,
+}
+
+/// `<!--…-->` or `<?…?>` at `lt`: offset after it. `<![CDATA[` reported; other `<!` refused.
+fn skip_misc(b: &[u8], lt: usize) -> Result<Misc, TelegramError> {
+    let rest = b.get(lt..).unwrap_or_default();
+    if rest.starts_with(b"<!--") {
+        let end = find(b, lt + 4, b"-->").ok_or(TelegramError::Truncated {
+            offset: lt,
+            context: "unclosed comment",
+        })?;
+        Ok(Misc::Skipped(end + 3))
+    } else if rest.starts_with(b"<?") {
+        let end = find(b, lt + 2, b"?>").ok_or(TelegramError::Truncated {
+            offset: lt,
+            context: "unclosed processing instruction",
+        })?;
+        Ok(Misc::Skipped(end + 2))
+    } else if rest.starts_with(b"<![CDATA[") {
+        Ok(Misc::CData)
+    } else {
+        Err(TelegramError::Doctype { offset: lt })
+    }
+}
+
+/// Skip the content of a non-empty element up to and including its end tag.
+fn skip_subtree(s: &str, tag: &Tag<'_>) -> Result<usize, TelegramError> {
+    let b = s.as_bytes();
+    // names of open elements; the root and `tag` itself are levels 1 and 2
+    let mut stack: [(usize, usize); MAX_DEPTH] = [(0, 0); MAX_DEPTH];
+    let mut depth = 1;
+    stack[0] = (tag.lt + 1, tag.lt + 1 + tag.name_len);
+    let mut pos = tag.end;
+    loop {
+        let lt = find_byte(b, pos, b'<').ok_or(TelegramError::Truncated {
+            offset: b.len(),
+            context: "unclosed element",
+        })?;
+        check_refs(s.get(pos..lt).unwrap_or_default(), pos)?;
+        match b.get(lt + 1) {
+            Some(b'/') => {
+                let (name, end) = read_end_tag(s, lt)?;
+                let (a, z) = stack.get(depth - 1).copied().unwrap_or_default();
+                let open = s.get(a..z).unwrap_or_default();
+                if name != open {
+                    return Err(TelegramError::MismatchedEnd {
+                        offset: lt,
+                        expected: XmlName::new(open),
+                        found: XmlName::new(name),
+                    });
+                }
+                depth -= 1;
+                pos = end;
+                if depth == 0 {
+                    return Ok(end);
+                }
+            }
+            Some(b'!') | Some(b'?') => match skip_misc(b, lt)? {
+                Misc::Skipped(next) => pos = next,
+                Misc::CData => {
+                    let end = find(b, lt + 9, b"]]>").ok_or(TelegramError::Truncated {
+                        offset: lt,
+                        context: "unclosed CDATA section",
+                    })?;
+                    pos = end + 3;
+                }
+            },
+            _ => {
+                let t = read_tag(s, lt)?;
+                if !t.empty {
+                    // +1 for the root above `tag`
+                    if depth + 2 > MAX_DEPTH {
+                        return Err(TelegramError::TooDeep {
+                            offset: lt,
+                            max: MAX_DEPTH,
+                        });
+                    }
+                    if let Some(e) = stack.get_mut(depth) {
+                        *e = (lt + 1, lt + 1 + t.name_len);
+                    }
+                    depth += 1;
+                }
+                pos = t.end;
+            }
+        }
+    }
+}
+
+/// After the root: only whitespace, comments and processing instructions.
+fn trailing(b: &[u8], mut pos: usize) -> Result<(), TelegramError> {
+    loop {
+        pos = skip_ws(b, pos);
+        match b.get(pos) {
+            None => return Ok(()),
+            Some(b'<') if matches!(b.get(pos + 1), Some(b'!') | Some(b'?')) => {
+                match skip_misc(b, pos) {
+                    Ok(Misc::Skipped(next)) => pos = next,
+                    _ => return Err(TelegramError::TrailingGarbage { offset: pos }),
+                }
+            }
+            Some(_) => return Err(TelegramError::TrailingGarbage { offset: pos }),
+        }
+    }
+}
+
+/// Offset of `value` (a borrowed sub-slice of `s`) and the value as `&str`.
+fn attr_value<'s>(
+    s: &'s str,
+    value: &[u8],
+    tag_offset: usize,
+) -> Result<(usize, &'s str), TelegramError> {
+    let start = (value.as_ptr() as usize).wrapping_sub(s.as_ptr() as usize);
+    s.get(start..start + value.len())
+        .filter(|v| v.as_ptr() == value.as_ptr())
+        .map(|v| (start, v))
+        .ok_or(malformed(tag_offset, "invalid attribute value"))
+}
+
+const PREDEFINED: [(&str, char); 5] = [
+    ("lt", '<'),
+    ("gt", '>'),
+    ("amp", '&'),
+    ("apos", '\''),
+    ("quot", '"'),
+];
+
+/// Resolve the reference `name` (between `&` and `;`).
+fn resolve(name: &str) -> Option<char> {
+    if let Some(num) = name.strip_prefix('#') {
+        let code = match num.strip_prefix('x') {
+            Some(hex) => u32::from_str_radix(hex, 16).ok()?,
+            None => num.parse::<u32>().ok()?,
+        };
+        return char::from_u32(code).filter(|c| *c != '\0');
+    }
+    PREDEFINED.iter().find(|(n, _)| *n == name).map(|(_, c)| *c)
+}
+
+/// Validate every `&…;` in `raw` (at `offset`); true when there is any.
+fn check_refs(raw: &str, offset: usize) -> Result<bool, TelegramError> {
+    let b = raw.as_bytes();
+    let mut any = false;
+    let mut i = 0;
+    while let Some(amp) = find_byte(b, i, b'&') {
+        let semi = find_byte(b, amp, b';')
+            .filter(|s| s - amp <= 12)
+            .ok_or(malformed(
+                offset + amp,
+                "'&' without a terminated reference",
+            ))?;
+        let name = raw.get(amp + 1..semi).unwrap_or_default();
+        if resolve(name).is_none() {
+            return Err(TelegramError::Entity {
+                offset: offset + amp,
+                name: XmlName::new(name),
+            });
+        }
+        any = true;
+        i = semi + 1;
+    }
+    Ok(any)
+}
+
+/// Append `raw` with references resolved (validated by `check_refs` before).
+fn unescape_into(raw: &str, out: &mut String) {
+    let mut rest = raw;
+    while let Some(amp) = rest.find('&') {
+        out.push_str(rest.get(..amp).unwrap_or_default());
+        let after = rest.get(amp + 1..).unwrap_or_default();
+        let Some(semi) = after.find(';') else {
+            out.push_str(rest.get(amp..).unwrap_or_default());
+            return;
+        };
+        if let Some(c) = resolve(after.get(..semi).unwrap_or_default()) {
+            out.push(c);
+        }
+        rest = after.get(semi + 1..).unwrap_or_default();
+    }
+    out.push_str(rest);
+}

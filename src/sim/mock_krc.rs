@@ -1,0 +1,484 @@
+//! The mock KR C2 controller's logic (sans-IO): what a KR C2 running
+//! Ethernet RSI XML sends, how it judges the replies, and how the robot moves.
+//!
+//! Per cycle (`tick`): the reply to the previous telegram is either in (its
+//! correction is applied) or it is late (counted, reported in `Delay D`, and
+//! the output held per the element's `HOLDON`); then the robot model advances
+//! one cycle towards start pose + correction, and the next telegram is built
+//! with the actual pose in `RIst`, the programmed pose in `RSol` and an IPOC
+//! that is a millisecond timestamp advancing by the cycle. Too many late
+//! replies stop RSI the way the KR C2 does (`eERXmaxLatePackages`,
+//! `eERXmaxLateInPercent` over `eERXmaxFieldOfView`).
+//!
+//! The transport around it (UDP/TCP, real-time pacing or lockstep) lives in
+//! `gateway::mock_krc`; the lockstep experiments drive it directly.
+
+use thiserror::Error;
+
+use crate::config::CorrectionMode;
+use crate::rsi::config::RsiConfig;
+use crate::rsi::telegram::{TelegramEncoder, TelegramParser};
+use crate::sim::plant::{Plant, PlantError, PlantParams};
+
+const AXES: [&str; 6] = ["X", "Y", "Z", "A", "B", "C"];
+const JOINTS: [&str; 6] = ["A1", "A2", "A3", "A4", "A5", "A6"];
+
+/// Why the mock cannot be built from a config.
+#[derive(Debug, Error)]
+pub enum MockError {
+    /// The robot model rejected its parameters.
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// The Ethernet config lacks something the mock needs.
+    #[error("{origin}: {what}")]
+    Config {
+        /// Config file.
+        origin: String,
+        /// What is missing.
+        what: String,
+    },
+}
+
+/// Why the mock controller stopped RSI; the texts are the KR C2's.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StopReason {
+    /// More consecutive late replies than `eERXmaxLatePackages`.
+    MaxLatePackages {
+        /// Consecutive late replies when stopped.
+        consecutive: u32,
+    },
+    /// Late share over the window exceeded `eERXmaxLateInPercent`.
+    MaxLateInPercent {
+        /// Late replies in the window.
+        late: u32,
+        /// Window length (`eERXmaxFieldOfView`).
+        window: u32,
+    },
+    /// The gateway asked to stop (RECEIVE `Stop` = 1).
+    StopRequested,
+}
+
+impl StopReason {
+    /// The messages a KR C2 shows (pendant and RSIerrors.log).
+    pub fn controller_messages(&self) -> Vec<String> {
+        match self {
+            StopReason::MaxLatePackages { consecutive } => vec![
+                format!(
+                    "ERX: Defined timeout limit was reached. Answer from server missed! ({consecutive} consecutive late packages, eERXmaxLatePackages)"
+                ),
+                "SEN: RSI execution error <execute> - RSI stopped".into(),
+            ],
+            StopReason::MaxLateInPercent { late, window } => vec![
+                format!(
+                    "ERX: Too many late packages: {late} of the last {window} (eERXmaxLateInPercent / eERXmaxFieldOfView)"
+                ),
+                "SEN: RSI execution error <execute> - RSI stopped".into(),
+            ],
+            StopReason::StopRequested => vec!["RSI stopped by sensor (Stop)".into()],
+        }
+    }
+}
+
+/// Mock parameters (the CLI and scenarios fill these).
+#[derive(Debug, Clone)]
+pub struct MockParams {
+    /// Interpolation cycle, ms (IPOC step).
+    pub cycle_ms: u64,
+    /// How replies are interpreted.
+    pub correction: CorrectionMode,
+    /// Programmed (start) pose X Y Z A B C, mm / deg.
+    pub start_pose: [f64; 6],
+    /// Axis angles reported in AIPos/ASPos, deg (no kinematics is modelled).
+    pub start_axes: [f64; 6],
+    /// Robot model per degree of freedom.
+    pub plant: PlantParams,
+    /// Correction limits ±, per axis (POSCORR-style: saturate, report).
+    pub limits: [f64; 6],
+    /// `eERXmaxLatePackages`: consecutive late replies tolerated.
+    pub max_late_consecutive: u32,
+    /// `eERXmaxLateInPercent`.
+    pub max_late_percent: f64,
+    /// `eERXmaxFieldOfView`: window for the percentage, telegrams.
+    pub window: u32,
+    /// First IPOC (a millisecond timestamp on the real controller).
+    pub ipoc_start: u64,
+    /// Send the RSI 2.2 IPOC-only telegram first.
+    pub ipoc_only_first: bool,
+    /// RECEIVE element that carries the correction.
+    pub correction_element: String,
+}
+
+impl Default for MockParams {
+    fn default() -> Self {
+        Self {
+            cycle_ms: 12,
+            correction: CorrectionMode::Absolute,
+            start_pose: [500.0, 0.0, 800.0, 0.0, 90.0, 0.0],
+            start_axes: [0.0, -90.0, 90.0, 0.0, 0.0, 0.0],
+            plant: PlantParams::default(),
+            limits: [100.0, 100.0, 100.0, 10.0, 10.0, 10.0],
+            max_late_consecutive: 10,
+            max_late_percent: 20.0,
+            window: 100,
+            ipoc_start: 3_000_000,
+            ipoc_only_first: false,
+            correction_element: "RKorr".into(),
+        }
+    }
+}
+
+/// Counters a test or the CLI prints.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct MockStats {
+    /// Telegrams sent.
+    pub sent: u64,
+    /// Valid replies applied.
+    pub replies: u64,
+    /// Cycles whose reply did not arrive in time (or was invalid).
+    pub late: u64,
+    /// Worst run of consecutive late replies.
+    pub max_consecutive_late: u32,
+    /// Replies rejected (wrong IPOC, Type, missing or non-numeric tags, bad XML).
+    pub invalid: u64,
+    /// Replies for an IPOC already judged late.
+    pub stale: u64,
+    /// Cycles in which a correction limit saturated.
+    pub saturated: u64,
+}
+
+/// Outcome of feeding one reply.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReplyOutcome {
+    /// Valid and applied.
+    Applied,
+    /// For an older IPOC (arrived after its cycle ended).
+    Stale,
+    /// Rejected; the message says why.
+    Invalid(String),
+}
+
+/// The mock KR C2.
+pub struct MockKrc {
+    params: MockParams,
+    sentype: String,
+    encoder: TelegramEncoder,
+    parser: TelegramParser,
+    values: Vec<f64>,
+    send: SendSlots,
+    recv_corr: [usize; 6],
+    recv_stop: Option<usize>,
+    recv_holdon: [bool; 6],
+    required: Vec<usize>,
+    plants: [Plant; 6],
+    actual: [f64; 6],
+    ipoc: u64,
+    awaiting: Option<u64>,
+    reply_in: bool,
+    last_input: [f64; 6],
+    correction: [f64; 6],
+    consecutive_late: u32,
+    window: Vec<bool>,
+    window_pos: usize,
+    stats: MockStats,
+    stopped: Option<StopReason>,
+    first: bool,
+    ipoc_only_pending: bool,
+}
+
+#[derive(Default)]
+struct SendSlots {
+    rist: [Option<usize>; 6],
+    rsol: [Option<usize>; 6],
+    aipos: [Option<usize>; 6],
+    aspos: [Option<usize>; 6],
+    delay: Option<usize>,
+}
+
+impl MockKrc {
+    /// Builds the mock from the controller's Ethernet config.
+    pub fn new(config: &RsiConfig, params: MockParams) -> Result<Self, MockError> {
+        let send_layout = config.send_layout();
+        let recv_layout = config.receive_layout();
+        let mut send = SendSlots::default();
+        for i in 0..6 {
+            send.rist[i] = send_layout.slot("RIst", Some(AXES[i]));
+            send.rsol[i] = send_layout.slot("RSol", Some(AXES[i]));
+            send.aipos[i] = send_layout.slot("AIPos", Some(JOINTS[i]));
+            send.aspos[i] = send_layout.slot("ASPos", Some(JOINTS[i]));
+        }
+        send.delay = send_layout.slot("Delay", Some("D"));
+        let el = params.correction_element.as_str();
+        let mut recv_corr = [0; 6];
+        for (i, axis) in AXES.iter().enumerate() {
+            recv_corr[i] = recv_layout
+                .slot(el, Some(axis))
+                .ok_or_else(|| MockError::Config {
+                    origin: config.origin.clone(),
+                    what: format!("RECEIVE declares no {el}.{axis}; the mock needs the correction"),
+                })?;
+        }
+        let mut recv_holdon = [true; 6];
+        for (i, axis) in AXES.iter().enumerate() {
+            let tag = format!("{el}.{axis}");
+            if let Some(decl) = config.receive.iter().find(|d| d.tag == tag) {
+                recv_holdon[i] = decl.holdon;
+            }
+        }
+        let recv_stop = recv_layout.slot("Stop", None);
+        let required: Vec<usize> = recv_layout
+            .fields()
+            .filter(|f| f.value_type != crate::rsi::config::ValueType::String)
+            .map(|f| f.slot)
+            .collect();
+        let mut plants = Vec::with_capacity(6);
+        for v in params.start_pose {
+            plants.push(Plant::new(params.plant, v)?);
+        }
+        let plants: [Plant; 6] = plants.try_into().map_err(|_| MockError::Config {
+            origin: config.origin.clone(),
+            what: "internal: plant count".into(),
+        })?;
+        let window = vec![false; params.window.max(1) as usize];
+        Ok(Self {
+            encoder: TelegramEncoder::new(send_layout.clone(), "Rob", "TYPE", "KUKA", 4),
+            parser: TelegramParser::new(recv_layout, "Sen"),
+            values: vec![0.0; send_layout.slots()],
+            sentype: config.sentype.clone(),
+            send,
+            recv_corr,
+            recv_stop,
+            recv_holdon,
+            required,
+            plants,
+            actual: params.start_pose,
+            ipoc: params.ipoc_start,
+            awaiting: None,
+            reply_in: false,
+            last_input: [0.0; 6],
+            correction: [0.0; 6],
+            consecutive_late: 0,
+            window,
+            window_pos: 0,
+            stats: MockStats::default(),
+            stopped: None,
+            first: params.ipoc_only_first,
+            ipoc_only_pending: false,
+            params,
+        })
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> MockStats {
+        self.stats
+    }
+
+    /// Why RSI stopped, if it did.
+    pub fn stop_reason(&self) -> Option<&StopReason> {
+        self.stopped.as_ref()
+    }
+
+    /// Actual pose (what RIst reports), mm / deg.
+    pub fn actual_pose(&self) -> [f64; 6] {
+        self.actual
+    }
+
+    /// Total correction currently commanded (after limits), mm / deg.
+    pub fn correction(&self) -> [f64; 6] {
+        self.correction
+    }
+
+    /// Programmed pose (RSol).
+    pub fn start_pose(&self) -> [f64; 6] {
+        self.params.start_pose
+    }
+
+    /// The IPOC of the telegram awaiting its reply.
+    pub fn awaiting(&self) -> Option<u64> {
+        self.awaiting
+    }
+
+    /// Sets a user SEND field (e.g. a `Tech.C11` setpoint the KRL program writes).
+    pub fn set_field(&mut self, slot: usize, value: f64) {
+        if let Some(v) = self.values.get_mut(slot) {
+            *v = value;
+        }
+    }
+
+    /// One interpolation cycle: settle the previous reply, move the robot,
+    /// write the next telegram into `out`. Returns its IPOC, or `None` once
+    /// RSI has stopped.
+    pub fn tick(&mut self, out: &mut Vec<u8>) -> Option<u64> {
+        if self.stopped.is_some() {
+            return None;
+        }
+        if self.awaiting.is_some() && !self.ipoc_only_pending {
+            let late = !self.reply_in;
+            self.judge(late);
+            if late {
+                self.hold();
+            }
+            if self.stopped.is_some() {
+                return None;
+            }
+        }
+        let cmd: [f64; 6] = std::array::from_fn(|i| self.params.start_pose[i] + self.correction[i]);
+        for (i, plant) in self.plants.iter_mut().enumerate() {
+            self.actual[i] = plant.step(cmd[i]);
+        }
+        if self.stats.sent > 0 {
+            self.ipoc += self.params.cycle_ms;
+        }
+        self.fill_values();
+        self.ipoc_only_pending = self.first;
+        if self.first {
+            // RSI 2.2: the object's first telegram carries only the IPOC; a
+            // reply to it is accepted but not required (drivers skip it).
+            self.first = false;
+            out.clear();
+            out.extend_from_slice(
+                format!("<Rob TYPE=\"KUKA\"><IPOC>{}</IPOC></Rob>", self.ipoc).as_bytes(),
+            );
+        } else {
+            self.encoder.encode_with_ipoc(self.ipoc, &self.values, out);
+        }
+        self.awaiting = Some(self.ipoc);
+        self.reply_in = false;
+        self.stats.sent += 1;
+        Some(self.ipoc)
+    }
+
+    /// Feeds one reply from the gateway.
+    pub fn on_reply(&mut self, bytes: &[u8]) -> ReplyOutcome {
+        let awaiting = self.awaiting;
+        let sentype = self.sentype.as_str();
+        let t = match self.parser.parse(bytes) {
+            Ok(t) => t,
+            Err(e) => {
+                self.stats.invalid += 1;
+                return ReplyOutcome::Invalid(format!("reply is not a valid <Sen> telegram: {e}"));
+            }
+        };
+        if t.ipoc() != awaiting.unwrap_or(u64::MAX) || self.reply_in {
+            if awaiting.is_some_and(|a| t.ipoc() < a) || self.reply_in {
+                self.stats.stale += 1;
+                return ReplyOutcome::Stale;
+            }
+            self.stats.invalid += 1;
+            return ReplyOutcome::Invalid(format!(
+                "IPOC {} does not match the telegram sent ({:?})",
+                t.ipoc(),
+                awaiting
+            ));
+        }
+        if t.root_type() != Some(sentype) {
+            self.stats.invalid += 1;
+            return ReplyOutcome::Invalid(format!(
+                "<Sen Type={:?}> does not match SENTYPE {sentype:?}",
+                t.root_type().unwrap_or("")
+            ));
+        }
+        for &slot in &self.required {
+            if t.value(slot).is_none() {
+                self.stats.invalid += 1;
+                return ReplyOutcome::Invalid(format!(
+                    "declared RECEIVE field #{slot} missing or not numeric"
+                ));
+            }
+        }
+        let input: [f64; 6] = std::array::from_fn(|i| t.value(self.recv_corr[i]).unwrap_or(0.0));
+        let stop = self
+            .recv_stop
+            .and_then(|s| t.value(s))
+            .is_some_and(|v| v >= 0.5);
+        self.apply(input);
+        self.reply_in = true;
+        self.stats.replies += 1;
+        if stop {
+            self.stopped = Some(StopReason::StopRequested);
+        }
+        ReplyOutcome::Applied
+    }
+
+    fn apply(&mut self, input: [f64; 6]) {
+        self.last_input = input;
+        let mut saturated = false;
+        for (i, (&inc, total)) in input.iter().zip(self.correction.iter_mut()).enumerate() {
+            let wanted = match self.params.correction {
+                CorrectionMode::Absolute => inc,
+                CorrectionMode::Relative => *total + inc,
+            };
+            let lim = self.params.limits[i];
+            let clamped = wanted.clamp(-lim, lim);
+            saturated |= clamped != wanted;
+            *total = clamped;
+        }
+        if saturated {
+            self.stats.saturated += 1;
+        }
+    }
+
+    /// No valid reply this cycle: HOLDON=1 keeps the last value, HOLDON=0 zeroes it.
+    fn hold(&mut self) {
+        let held: [f64; 6] = std::array::from_fn(|i| {
+            if self.recv_holdon[i] {
+                self.last_input[i]
+            } else {
+                0.0
+            }
+        });
+        match self.params.correction {
+            CorrectionMode::Absolute => self.apply(held),
+            // With HOLDON=1 a relative stream re-applies its last increment —
+            // exactly the hazard real cells hit; emulated on purpose.
+            CorrectionMode::Relative => self.apply(held),
+        }
+    }
+
+    fn judge(&mut self, late: bool) {
+        let n = self.window.len();
+        self.window[self.window_pos] = late;
+        self.window_pos = (self.window_pos + 1) % n;
+        if late {
+            self.stats.late += 1;
+            self.consecutive_late += 1;
+            self.stats.max_consecutive_late =
+                self.stats.max_consecutive_late.max(self.consecutive_late);
+        } else {
+            self.consecutive_late = 0;
+        }
+        let late_in_window = self.window.iter().filter(|&&l| l).count() as u32;
+        if self.consecutive_late > self.params.max_late_consecutive {
+            self.stopped = Some(StopReason::MaxLatePackages {
+                consecutive: self.consecutive_late,
+            });
+        } else if self.stats.sent >= n as u64
+            && f64::from(late_in_window) * 100.0 / n as f64 > self.params.max_late_percent
+        {
+            self.stopped = Some(StopReason::MaxLateInPercent {
+                late: late_in_window,
+                window: n as u32,
+            });
+        }
+    }
+
+    fn fill_values(&mut self) {
+        let s = &self.send;
+        for i in 0..6 {
+            if let Some(k) = s.rist[i] {
+                self.values[k] = self.actual[i];
+            }
+            if let Some(k) = s.rsol[i] {
+                self.values[k] = self.params.start_pose[i];
+            }
+            if let Some(k) = s.aipos[i] {
+                self.values[k] = self.params.start_axes[i];
+            }
+            if let Some(k) = s.aspos[i] {
+                self.values[k] = self.params.start_axes[i];
+            }
+        }
+        if let Some(k) = s.delay {
+            self.values[k] = self.stats.late as f64;
+        }
+    }
+}

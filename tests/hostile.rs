@@ -1,0 +1,261 @@
+//! A robot-side peer written from the protocol notes, not from forcegate's
+//! encoder: hand-written KR C2 telegrams in real-world variants, hostile
+//! datagrams, a backlog, a second sender and TCP reconnects.
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream, UdpSocket};
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use forcegate::config::GatewayConfig;
+use forcegate::cycle::endpoint::RsiEndpoint;
+use forcegate::gateway::peers::Peers;
+use forcegate::gateway::rsi_udp;
+use forcegate::gateway::server::Gateway;
+use forcegate::gateway::turnaround::Turnaround;
+use forcegate::rsi::config::RsiConfig;
+
+fn cfg() -> GatewayConfig {
+    GatewayConfig::parse(
+        "[rsi]\n[rsi.realtime]\nfifo_priority = 0\nlock_memory = false\n",
+        "test",
+        Path::new("."),
+        &[],
+    )
+    .unwrap()
+}
+
+fn telegram(ipoc: u64) -> String {
+    format!(
+        "<Rob TYPE=\"KUKA\"><RIst X=\"500.0\" Y=\"0.0\" Z=\"800.0\" A=\"0.0\" B=\"90.0\" C=\"0.0\"/>\
+<RSol X=\"500.0\" Y=\"0.0\" Z=\"800.0\" A=\"0.0\" B=\"90.0\" C=\"0.0\"/>\
+<AIPos A1=\"0.0\" A2=\"-90.0\" A3=\"90.0\" A4=\"0.0\" A5=\"0.0\" A6=\"0.0\"/>\
+<ASPos A1=\"0.0\" A2=\"-90.0\" A3=\"90.0\" A4=\"0.0\" A5=\"0.0\" A6=\"0.0\"/>\
+<Delay D=\"0\"/><IPOC>{ipoc}</IPOC></Rob>"
+    )
+}
+
+/// Real-world variants of the same telegram.
+fn variants(ipoc: u64) -> Vec<String> {
+    vec![
+        telegram(ipoc),
+        // `Type` spelling, CR/LF, tabs, attribute order shuffled, 6 decimals.
+        format!(
+            "<Rob Type=\"KUKA\">\r\n\t<RIst C=\"0.000000\" B=\"90.000000\" A=\"0.000000\" Z=\"800.000000\" Y=\"0.000000\" X=\"500.000000\" />\r\n\
+\t<RSol X=\"500\" Y=\"0\" Z=\"800\" A=\"0\" B=\"90\" C=\"0\"/>\r\n\
+\t<AIPos A1=\"0.0\" A2=\"-90.0\" A3=\"90.0\" A4=\"0.0\" A5=\"0.0\" A6=\"0.0\"/>\r\n\
+\t<ASPos A1=\"0.0\" A2=\"-90.0\" A3=\"90.0\" A4=\"0.0\" A5=\"0.0\" A6=\"0.0\"/>\r\n\
+\t<Delay D=\"0\"/>\r\n\t<IPOC>{ipoc}</IPOC>\r\n</Rob>\r\n"
+        ),
+        // Unknown extra element, missing optional ones.
+        format!(
+            "<Rob TYPE=\"KUKA\"><RIst X=\"500.0\" Y=\"0.0\" Z=\"800.0\" A=\"0.0\" B=\"90.0\" C=\"0.0\"/><Extra V=\"1\"/><IPOC>{ipoc}</IPOC></Rob>"
+        ),
+    ]
+}
+
+fn ipoc_of(reply: &[u8]) -> u64 {
+    let s = std::str::from_utf8(reply).expect("utf-8 reply");
+    let a = s.find("<IPOC>").expect("IPOC in reply") + 6;
+    let b = s.find("</IPOC>").expect("IPOC end");
+    s[a..b].parse().expect("numeric IPOC")
+}
+
+fn recv(sock: &UdpSocket) -> Vec<u8> {
+    let mut buf = [0u8; 65_536];
+    let (n, _) = sock.recv_from(&mut buf).expect("reply within the timeout");
+    buf[..n].to_vec()
+}
+
+fn robot_socket(ip: &str) -> UdpSocket {
+    let s = UdpSocket::bind(format!("{ip}:0")).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    s
+}
+
+#[test]
+fn udp_variants_hostile_datagrams_and_a_stranger() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let addr = gw.local_addr();
+    let robot = robot_socket("127.0.0.1");
+    let stranger = robot_socket("127.0.0.2");
+    let mut ipoc = 1_000_000u64;
+    let hostile: Vec<Vec<u8>> = vec![
+        b"".to_vec(),
+        b"\xff\xfe\x00garbage".to_vec(),
+        b"<Rob TYPE=\"KUKA\"><RIst X=\"nan\"/><IPOC>5</IPOC></Rob>".to_vec(),
+        b"<Rob TYPE=\"KUKA\"><RIst X=\"1.0\"/></Rob>".to_vec(),
+        b"<!DOCTYPE Rob [<!ENTITY x \"y\">]><Rob><IPOC>&x;</IPOC></Rob>".to_vec(),
+        b"<Rob TYPE=\"KUKA\"><RIst X=\"1,5\"/><IPOC>7</IPOC></Rob>".to_vec(),
+        b"<Rob TYPE=\"KUKA\"><IPOC>12".to_vec(),
+        vec![b'<'; 60_000],
+    ];
+    for round in 0..400 {
+        for variant in 0..3 {
+            let v = &variants(ipoc)[variant];
+            robot.send_to(v.as_bytes(), addr).unwrap();
+            let reply = recv(&robot);
+            assert_eq!(ipoc_of(&reply), ipoc, "round {round}");
+            let text = String::from_utf8(reply).unwrap();
+            assert!(text.starts_with("<Sen Type=\"ImFree\">"), "{text}");
+            assert!(text.contains("<RKorr X=\"0.0000\" Y=\"0.0000\" Z=\"0.0000\" A=\"0.0000\" B=\"0.0000\" C=\"0.0000\"/>"), "{text}");
+            ipoc += 12;
+        }
+        let h = &hostile[round % hostile.len()];
+        robot.send_to(h, addr).unwrap();
+        // The stranger sends perfectly valid telegrams and must get nothing.
+        stranger
+            .send_to(telegram(ipoc + 5).as_bytes(), addr)
+            .unwrap();
+    }
+    // Everything the gateway would have sent the stranger was sent before the
+    // robot's last reply arrived; nothing may be waiting.
+    stranger.set_nonblocking(true).unwrap();
+    let mut buf = [0u8; 1024];
+    assert!(
+        stranger.recv_from(&mut buf).is_err(),
+        "the stranger got a reply"
+    );
+    let report = gw.stop().unwrap();
+    assert_eq!(report.session.answered, 1200);
+    assert!(report.endpoint.strangers >= 399, "{report:?}");
+    // A hostile datagram is either parsed and rejected, or skipped because
+    // the next telegram was already queued behind it.
+    assert!(
+        report.endpoint.invalid + report.session.backlog_skipped >= 399,
+        "{report:?}"
+    );
+    assert_eq!(report.controller, Some("127.0.0.1".parse().unwrap()));
+}
+
+#[test]
+fn ipoc_only_first_telegram_is_answered_and_harmless() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let robot = robot_socket("127.0.0.1");
+    robot
+        .send_to(
+            b"<Rob TYPE=\"KUKA\"><IPOC>4711</IPOC></Rob>",
+            gw.local_addr(),
+        )
+        .unwrap();
+    assert_eq!(ipoc_of(&recv(&robot)), 4711);
+    robot
+        .send_to(telegram(4723).as_bytes(), gw.local_addr())
+        .unwrap();
+    assert_eq!(ipoc_of(&recv(&robot)), 4723);
+    let report = gw.stop().unwrap();
+    assert_eq!(report.session.ipoc_only, 1);
+}
+
+#[test]
+fn udp_backlog_answers_only_the_newest() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let cfg = cfg();
+    let socket = rsi_udp::bind("127.0.0.1:0".parse().unwrap()).unwrap();
+    let addr: SocketAddr = socket.local_addr().unwrap();
+    let robot = robot_socket("127.0.0.1");
+    // Queue five telegrams before the gateway reads anything (a stall).
+    for k in 0..5u64 {
+        robot
+            .send_to(telegram(1_000 + 12 * k).as_bytes(), addr)
+            .unwrap();
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    let server = std::thread::spawn(move || {
+        let mut peers = Peers::new(vec![]);
+        let mut t = Turnaround::new();
+        rsi_udp::serve(&socket, &mut endpoint, &mut peers, &mut t, &flag).unwrap();
+        endpoint.session_stats()
+    });
+    assert_eq!(ipoc_of(&recv(&robot)), 1_048, "only the newest is answered");
+    robot.send_to(telegram(1_060).as_bytes(), addr).unwrap();
+    assert_eq!(ipoc_of(&recv(&robot)), 1_060);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let stats = server.join().unwrap();
+    assert_eq!(stats.backlog_skipped, 4);
+    assert_eq!(stats.answered, 2);
+}
+
+fn read_reply(stream: &mut TcpStream, pending: &mut Vec<u8>) -> Vec<u8> {
+    let mut buf = [0u8; 4096];
+    loop {
+        if let Some(end) = pending.windows(6).position(|w| w == b"</Sen>") {
+            let doc: Vec<u8> = pending.drain(..end + 6).collect();
+            return doc;
+        }
+        let n = stream.read(&mut buf).expect("reply within the timeout");
+        assert!(n > 0, "gateway closed the connection");
+        pending.extend_from_slice(&buf[..n]);
+    }
+}
+
+#[test]
+fn tcp_split_writes_batches_and_reconnects() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
+    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let addr = gw.local_addr();
+    let mut ipoc = 50_000u64;
+    for connection in 0..3 {
+        let mut s = TcpStream::connect(addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        s.set_nodelay(true).unwrap();
+        let mut pending = Vec::new();
+        for k in 0..300 {
+            let t = &variants(ipoc)[k % 3];
+            if k % 2 == 0 {
+                // Split one telegram across several writes.
+                for chunk in t.as_bytes().chunks(7) {
+                    s.write_all(chunk).unwrap();
+                }
+            } else {
+                s.write_all(t.as_bytes()).unwrap();
+            }
+            assert_eq!(
+                ipoc_of(&read_reply(&mut s, &mut pending)),
+                ipoc,
+                "connection {connection}"
+            );
+            ipoc += 12;
+        }
+        // Garbage on the stream does not kill the connection.
+        s.write_all(b"\n\nnot xml</Rob>\n").unwrap();
+        s.write_all(telegram(ipoc).as_bytes()).unwrap();
+        assert_eq!(ipoc_of(&read_reply(&mut s, &mut pending)), ipoc);
+        ipoc += 12;
+        // The robot restarts RSI: it drops the connection (next loop
+        // iteration connects again), and its IPOC clock restarts lower.
+        ipoc = ipoc
+            .saturating_sub(100_000)
+            .max(1_000 + connection as u64 * 10_000);
+    }
+    let report = gw.stop().unwrap();
+    assert_eq!(report.session.answered, 3 * 301);
+    assert_eq!(report.tcp.map(|t| t.connections), Some(3));
+}
+
+#[test]
+fn tcp_reconnect_while_old_connection_is_still_open() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
+    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let addr = gw.local_addr();
+    let mut old = TcpStream::connect(addr).unwrap();
+    old.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut pending = Vec::new();
+    old.write_all(telegram(100).as_bytes()).unwrap();
+    assert_eq!(ipoc_of(&read_reply(&mut old, &mut pending)), 100);
+    // The controller reconnects without closing the old socket (it crashed).
+    let mut new = TcpStream::connect(addr).unwrap();
+    new.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut pending2 = Vec::new();
+    new.write_all(telegram(112).as_bytes()).unwrap();
+    assert_eq!(ipoc_of(&read_reply(&mut new, &mut pending2)), 112);
+    drop(old);
+    let report = gw.stop().unwrap();
+    assert_eq!(report.session.answered, 2);
+}

@@ -1,0 +1,164 @@
+//! `serve` ↔ `mock-krc` over real loopback sockets (UDP and TCP), lockstep:
+//! zero late, every IPOC echoed, and the mock robot's pose under a scripted
+//! correction step equals the analytic response of the plant model.
+
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use forcegate::config::{CorrectionMode, GatewayConfig};
+use forcegate::gateway::mock_krc::{self as mock_io, MockRun};
+use forcegate::gateway::server::Gateway;
+use forcegate::rsi::config::RsiConfig;
+use forcegate::sim::mock_krc::{MockKrc, MockParams};
+use forcegate::sim::plant::step_response;
+
+const CYCLES: u64 = 1200;
+const STEP_Z: f64 = -2.0;
+
+fn gateway_config(mode: &str) -> GatewayConfig {
+    let text = format!(
+        r#"
+[rsi]
+correction = "{mode}"
+[rsi.realtime]
+fifo_priority = 0
+lock_memory = false
+[[script]]
+at = "1200ms"
+correction = [0.0, 0.0, {STEP_Z}, 0.0, 0.0, 0.0]
+"#
+    );
+    GatewayConfig::parse(&text, "test", Path::new("."), &[]).expect("test config")
+}
+
+struct Trace {
+    ipocs: Vec<u64>,
+    answered: Vec<bool>,
+    z: Vec<f64>,
+    corr_z: Vec<f64>,
+}
+
+fn run(
+    ethernet: &str,
+    mode: CorrectionMode,
+    mode_name: &str,
+) -> (Trace, MockKrc, forcegate::gateway::server::ServeReport) {
+    let rsi = RsiConfig::load(Path::new(ethernet)).expect("ethernet config");
+    let cfg = gateway_config(mode_name);
+    let listen: SocketAddr = "127.0.0.1:0".parse().unwrap();
+    let gw = Gateway::start(&cfg, &rsi, Some(listen)).expect("gateway starts");
+    let params = MockParams {
+        correction: mode,
+        ..MockParams::default()
+    };
+    let mut mock = MockKrc::new(&rsi, params).expect("mock");
+    let run = MockRun {
+        gateway: gw.local_addr(),
+        protocol: rsi.protocol,
+        lockstep: true,
+        cycle: Duration::from_millis(12),
+        cycles: Some(CYCLES),
+        reply_timeout: Duration::from_secs(5),
+    };
+    let stop = AtomicBool::new(false);
+    let mut trace = Trace {
+        ipocs: vec![],
+        answered: vec![],
+        z: vec![],
+        corr_z: vec![],
+    };
+    let report = mock_io::run(&mut mock, &run, &stop, |x| {
+        trace.ipocs.push(x.ipoc);
+        trace.answered.push(x.answered);
+        trace.z.push(x.mock.actual_pose()[2]);
+        trace.corr_z.push(x.mock.correction()[2]);
+    })
+    .expect("mock runs");
+    assert!(
+        report.invalid_messages.is_empty(),
+        "invalid replies: {:?}",
+        report.invalid_messages
+    );
+    let gw_report = gw.stop().expect("gateway report");
+    (trace, mock, gw_report)
+}
+
+fn check(trace: &Trace, mock: &MockKrc, gw: &forcegate::gateway::server::ServeReport) {
+    let stats = mock.stats();
+    assert_eq!(stats.sent, CYCLES);
+    assert_eq!(stats.replies, CYCLES, "every telegram answered");
+    assert_eq!(stats.late, 0);
+    assert_eq!(stats.invalid, 0);
+    assert!(trace.answered.iter().all(|&a| a));
+    assert_eq!(gw.session.answered, CYCLES);
+    assert_eq!(gw.session.missed, 0);
+    assert_eq!(gw.endpoint.invalid, 0);
+    // IPOC is a millisecond timestamp advancing by the cycle.
+    assert!(trace.ipocs.windows(2).all(|w| w[1] == w[0] + 12));
+
+    // The scripted step starts at robot time 1.2 s = cycle 100; the mock
+    // applies it from the next tick on, through the exact plant model.
+    let k0 = trace
+        .corr_z
+        .iter()
+        .position(|&c| c != 0.0)
+        .expect("step applied");
+    assert_eq!(k0, 100, "step applied at the scripted cycle");
+    let params = MockParams::default();
+    let start_z = params.start_pose[2];
+    for (k, &z) in trace.z.iter().enumerate().skip(k0 + 1) {
+        let t = (k - k0) as f64 * 0.012;
+        let expected = start_z + STEP_Z * step_response(&params.plant, t);
+        let err = (z - expected).abs();
+        // Within 1 % of the step (the reply carries 4 decimals).
+        assert!(
+            err <= 0.01 * STEP_Z.abs(),
+            "cycle {k}: z {z} vs analytic {expected}"
+        );
+    }
+    let final_z = *trace.z.last().unwrap();
+    assert!((final_z - (start_z + STEP_Z)).abs() < 0.01 * STEP_Z.abs());
+}
+
+#[test]
+fn udp_lockstep_absolute() {
+    let (trace, mock, gw) = run(
+        "rsi_configs/krc2/ethernet_udp.xml",
+        CorrectionMode::Absolute,
+        "absolute",
+    );
+    check(&trace, &mock, &gw);
+}
+
+#[test]
+fn udp_lockstep_relative() {
+    let (trace, mock, gw) = run(
+        "rsi_configs/krc2/ethernet_udp.xml",
+        CorrectionMode::Relative,
+        "relative",
+    );
+    check(&trace, &mock, &gw);
+}
+
+#[test]
+fn tcp_lockstep_absolute() {
+    let (trace, mock, gw) = run(
+        "rsi_configs/krc2/ethernet_tcp.xml",
+        CorrectionMode::Absolute,
+        "absolute",
+    );
+    check(&trace, &mock, &gw);
+    assert_eq!(gw.tcp.map(|t| t.connections), Some(1));
+}
+
+#[test]
+fn krc4_udp_lockstep() {
+    let (trace, mock, gw) = run(
+        "rsi_configs/krc4/ethernet.xml",
+        CorrectionMode::Absolute,
+        "absolute",
+    );
+    check(&trace, &mock, &gw);
+}
