@@ -6,7 +6,9 @@
 //! `cycle` never read a clock or touch a socket: bytes and `now` go in,
 //! bytes and decisions come out.
 
+pub mod analysis;
 pub mod config;
+pub mod control;
 pub mod cycle;
 pub mod ft;
 pub mod gateway;

@@ -1,0 +1,56 @@
+//! Closed-loop models of the paper's force-control laws and pre-flight
+//! stability analysis, plus experiment metrics from recorded time series.
+//!
+//! Sans-IO and allocation-tolerant: this runs before a session (or on
+//! recordings after it), never on the per-cycle path.
+
+pub mod critical;
+pub mod discrete;
+pub mod loops;
+pub mod margins;
+pub mod metrics;
+pub mod polynomial;
+pub mod preflight;
+pub mod transfer;
+
+pub use critical::{CriticalParam, Side};
+pub use loops::{CellModel, LawParams};
+pub use preflight::{Preflight, preflight};
+
+use thiserror::Error;
+
+/// Why an analysis could not be carried out.
+#[derive(Debug, Error, PartialEq)]
+pub enum AnalysisError {
+    /// A parameter was not finite or out of range.
+    #[error("analysis: {name} = {value} is invalid ({why})")]
+    Invalid {
+        /// Parameter name (config key where there is one).
+        name: &'static str,
+        /// The rejected value.
+        value: f64,
+        /// What is allowed.
+        why: &'static str,
+    },
+    /// A computed quantity was NaN or infinite.
+    #[error("analysis: non-finite {what}")]
+    NonFinite {
+        /// Which quantity.
+        what: &'static str,
+    },
+    /// Roots of the zero polynomial were asked for.
+    #[error("analysis: the characteristic polynomial is identically zero")]
+    ZeroPolynomial,
+    /// The Schur decomposition of the companion matrix did not converge.
+    #[error("analysis: root finding did not converge for a degree-{degree} polynomial")]
+    RootsDidNotConverge {
+        /// Degree of the polynomial.
+        degree: usize,
+    },
+    /// The model cannot represent this combination.
+    #[error("analysis: unsupported: {what}")]
+    Unsupported {
+        /// What is not supported.
+        what: &'static str,
+    },
+}

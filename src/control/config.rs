@@ -1,0 +1,462 @@
+//! `[control]` section of the gateway config: law choice, parameters, schedule, limits.
+//!
+//! Units (DESIGN.md): mm, deg, N, s, N/mm, N·s/mm, kg. Durations are humantime strings
+//! (`"200ms"`); a zero duration switches an optional filter off (TOML has no null).
+//! Every struct denies unknown keys so a typo is an error, not a silently ignored value.
+
+use super::error::{ControlError, require};
+use serde::{Deserialize, Serialize};
+
+/// Which law runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LawKind {
+    /// Zero correction (no sensor needed).
+    #[default]
+    None,
+    /// Implicit stiffness control (paper eq. 5, Figs. 4, 8, 9).
+    Stiffness,
+    /// Implicit damping control, position based (eq. 7, Fig. 11).
+    Damping,
+    /// Implicit impedance control (eq. 3, Fig. 14).
+    Impedance,
+    /// Explicit P control with positive feedback of the actual position (paper ref. [6]).
+    ExplicitP,
+    /// Explicit I (or PI) control (paper ref. [6]).
+    ExplicitI,
+}
+
+/// Whole control section.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// `control.law`.
+    pub law: LawKind,
+    /// `control.contact_direction`: unit vector n in the base frame (default pressing down).
+    pub contact_direction: [f64; 3],
+    /// `control.axes`: if set, per-axis mode (X Y Z A B C) instead of the contact direction.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub axes: Option<[bool; 6]>,
+    /// `control.stiffness`.
+    pub stiffness: StiffnessConfig,
+    /// `control.damping`.
+    pub damping: DampingConfig,
+    /// `control.impedance`.
+    pub impedance: ImpedanceConfig,
+    /// `control.explicit_p`.
+    pub explicit_p: ExplicitPConfig,
+    /// `control.explicit_i`.
+    pub explicit_i: ExplicitIConfig,
+    /// `control.gain_switching`: contact detection thresholds.
+    pub gain_switching: GainSwitchingConfig,
+    /// `control.schedule`: setpoint over time, in the active law's setpoint unit.
+    pub schedule: Vec<SchedulePoint>,
+    /// `control.limits`.
+    pub limits: LimitsConfig,
+    /// `control.setpoint_source`: name of the telegram field the gateway reads the run-time
+    /// setpoint from (opaque to the control core, which only sees the number).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub setpoint_source: Option<String>,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            law: LawKind::None,
+            contact_direction: [0.0, 0.0, -1.0],
+            axes: None,
+            stiffness: StiffnessConfig::default(),
+            damping: DampingConfig::default(),
+            impedance: ImpedanceConfig::default(),
+            explicit_p: ExplicitPConfig::default(),
+            explicit_i: ExplicitIConfig::default(),
+            gain_switching: GainSwitchingConfig::default(),
+            schedule: Vec::new(),
+            limits: LimitsConfig::default(),
+            setpoint_source: None,
+        }
+    }
+}
+
+/// Stiffness control; setpoint is X_d (or the target X_t with a trajectory), mm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StiffnessConfig {
+    /// `control.stiffness.c`, N/mm (paper: 128 for c_C = 50 N/mm on c_E = 82 N/mm, eq. 13).
+    pub c: f64,
+    /// `control.stiffness.position`: X_d (mm) when no schedule / external setpoint applies.
+    pub position: f64,
+    /// `control.stiffness.filter_f1`: G_F1 on X_d (Fig. 8); paper: 200 ms, the recommended one.
+    #[serde(with = "super::duration::optional_seconds")]
+    pub filter_f1: Option<f64>,
+    /// `control.stiffness.filter_f2`: G_F2 on the measured force (adds lag inside the loop).
+    #[serde(with = "super::duration::optional_seconds")]
+    pub filter_f2: Option<f64>,
+    /// `control.stiffness.filter_f3`: G_F3 on the command X_d − ΔX_d (inside the loop too).
+    #[serde(with = "super::duration::optional_seconds")]
+    pub filter_f3: Option<f64>,
+    /// `control.stiffness.trajectory`: Fig. 9 trajectory generator from X_t.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<TrajectoryConfig>,
+}
+
+impl Default for StiffnessConfig {
+    fn default() -> Self {
+        Self {
+            c: 128.0,
+            position: 0.0,
+            filter_f1: Some(0.2),
+            filter_f2: None,
+            filter_f3: None,
+            trajectory: None,
+        }
+    }
+}
+
+/// Trapezoidal velocity profile limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrajectoryConfig {
+    /// `…trajectory.max_velocity`, mm/s.
+    pub max_velocity: f64,
+    /// `…trajectory.max_acceleration`, mm/s².
+    pub max_acceleration: f64,
+}
+
+/// Damping control; setpoint is Ẋ_d, mm/s.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DampingConfig {
+    /// `control.damping.d`, N·s/mm (paper: 5).
+    pub d: f64,
+    /// `control.damping.velocity`: Ẋ_d, mm/s (paper: 10 → 50 N by eq. 8).
+    pub velocity: f64,
+    /// `control.damping.d_free`: damping used out of contact (gain switching).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub d_free: Option<f64>,
+    /// `control.damping.d_contact`: damping used in contact (gain switching).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub d_contact: Option<f64>,
+}
+
+impl Default for DampingConfig {
+    fn default() -> Self {
+        Self {
+            d: 5.0,
+            velocity: 10.0,
+            d_free: None,
+            d_contact: None,
+        }
+    }
+}
+
+/// Impedance control; setpoint is X_d, mm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImpedanceConfig {
+    /// `control.impedance.m`, kg (converted to N·s²/mm = 1000 kg internally).
+    pub m: f64,
+    /// `control.impedance.d`, N·s/mm.
+    pub d: f64,
+    /// `control.impedance.c`, N/mm (0: mass–damper).
+    pub c: f64,
+    /// `control.impedance.position`: X_d (mm) when no schedule / external setpoint applies.
+    pub position: f64,
+}
+
+impl Default for ImpedanceConfig {
+    fn default() -> Self {
+        Self {
+            m: 10.0,
+            d: 2.0,
+            c: 128.0,
+            position: 0.0,
+        }
+    }
+}
+
+/// Explicit P control; setpoint is F_d, N.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExplicitPConfig {
+    /// `control.explicit_p.kp`, mm/N.
+    pub kp: f64,
+    /// `control.explicit_p.force`: F_d, N.
+    pub force: f64,
+    /// `control.explicit_p.kp_free`, mm/N (gain switching).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kp_free: Option<f64>,
+    /// `control.explicit_p.kp_contact`, mm/N (gain switching).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kp_contact: Option<f64>,
+}
+
+impl Default for ExplicitPConfig {
+    fn default() -> Self {
+        Self {
+            kp: 0.05,
+            force: 50.0,
+            kp_free: None,
+            kp_contact: None,
+        }
+    }
+}
+
+/// Explicit I / PI control; setpoint is F_d, N.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExplicitIConfig {
+    /// `control.explicit_i.ki`, mm/(N·s).
+    pub ki: f64,
+    /// `control.explicit_i.force`: F_d, N.
+    pub force: f64,
+    /// `control.explicit_i.ki_free`, mm/(N·s) (gain switching).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ki_free: Option<f64>,
+    /// `control.explicit_i.ki_contact`, mm/(N·s) (gain switching).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ki_contact: Option<f64>,
+    /// `control.explicit_i.kp`, mm/N: proportional part of a PI (0 = pure I).
+    pub kp: f64,
+    /// `control.explicit_i.integral_limit`, mm: clamp of the integrator state (anti-windup).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub integral_limit: Option<f64>,
+}
+
+impl Default for ExplicitIConfig {
+    fn default() -> Self {
+        Self {
+            ki: 0.1,
+            force: 50.0,
+            ki_free: None,
+            ki_contact: None,
+            kp: 0.0,
+            integral_limit: None,
+        }
+    }
+}
+
+/// Contact detection with hysteresis, used for `in_contact` and gain switching.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GainSwitchingConfig {
+    /// `control.gain_switching.force_on`, N: enter contact above this.
+    pub force_on: f64,
+    /// `control.gain_switching.force_off`, N: leave contact below this (< force_on).
+    pub force_off: f64,
+    /// `control.gain_switching.blend`: time constant with which the P law's re-basing
+    /// offset decays after a switch (only explicit P needs it).
+    #[serde(with = "super::duration::seconds")]
+    pub blend: f64,
+}
+
+impl Default for GainSwitchingConfig {
+    fn default() -> Self {
+        Self {
+            force_on: 5.0,
+            force_off: 2.0,
+            blend: 0.2,
+        }
+    }
+}
+
+/// One schedule entry: from `at` on the setpoint is `setpoint` (step), or, with
+/// `ramp = true`, it ramps linearly from the previous entry and reaches `setpoint` at `at`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SchedulePoint {
+    /// Time since RSI start (humantime, e.g. `"2s"`).
+    #[serde(with = "super::duration::seconds")]
+    pub at: f64,
+    /// Setpoint in the law's unit (X_d mm, Ẋ_d mm/s, or F_d N).
+    pub setpoint: f64,
+    /// Ramp into this value instead of stepping.
+    #[serde(default)]
+    pub ramp: bool,
+}
+
+/// Safety limits on the correction sent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// `control.limits.max_correction`, mm: max |offset| per translational axis / along n.
+    pub max_correction: f64,
+    /// `control.limits.max_rate`, mm/s: max change of the offset per second.
+    pub max_rate: f64,
+    /// `control.limits.max_rotation`, deg (per-axis mode, axes A B C).
+    pub max_rotation: f64,
+    /// `control.limits.max_rotation_rate`, deg/s.
+    pub max_rotation_rate: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        Self {
+            max_correction: 50.0,
+            max_rate: 100.0,
+            max_rotation: 5.0,
+            max_rotation_rate: 10.0,
+        }
+    }
+}
+
+fn positive(key: &'static str, v: f64) -> Result<(), ControlError> {
+    require(key, v, v > 0.0, "must be > 0")
+}
+fn non_negative(key: &'static str, v: f64) -> Result<(), ControlError> {
+    require(key, v, v >= 0.0, "must be ≥ 0")
+}
+fn opt_positive(key: &'static str, v: Option<f64>) -> Result<(), ControlError> {
+    v.map_or(Ok(()), |x| positive(key, x))
+}
+
+impl ControlConfig {
+    /// Checks every value; only the active law's section is checked strictly, so a file may
+    /// carry parameters of other laws. Errors name the key, e.g.
+    /// `control.damping.d = -1: must be > 0`.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        let n = self.contact_direction;
+        for v in n {
+            require(
+                "control.contact_direction",
+                v,
+                true,
+                "components must be finite",
+            )?;
+        }
+        let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        require(
+            "control.contact_direction",
+            norm,
+            (norm - 1.0).abs() < 1e-3,
+            "must be a unit vector (this is its length)",
+        )?;
+        if let Some(axes) = self.axes
+            && !axes.iter().any(|a| *a)
+        {
+            return Err(ControlError::Structure {
+                key: "control.axes",
+                why: "select at least one axis",
+            });
+        }
+        match self.law {
+            LawKind::None => {}
+            LawKind::Stiffness => {
+                let s = &self.stiffness;
+                positive("control.stiffness.c", s.c)?;
+                require(
+                    "control.stiffness.position",
+                    s.position,
+                    true,
+                    "must be finite",
+                )?;
+                opt_positive("control.stiffness.filter_f1", s.filter_f1)?;
+                opt_positive("control.stiffness.filter_f2", s.filter_f2)?;
+                opt_positive("control.stiffness.filter_f3", s.filter_f3)?;
+                if let Some(t) = s.trajectory {
+                    positive("control.stiffness.trajectory.max_velocity", t.max_velocity)?;
+                    positive(
+                        "control.stiffness.trajectory.max_acceleration",
+                        t.max_acceleration,
+                    )?;
+                }
+            }
+            LawKind::Damping => {
+                let d = &self.damping;
+                positive("control.damping.d", d.d)?;
+                require(
+                    "control.damping.velocity",
+                    d.velocity,
+                    true,
+                    "must be finite",
+                )?;
+                opt_positive("control.damping.d_free", d.d_free)?;
+                opt_positive("control.damping.d_contact", d.d_contact)?;
+            }
+            LawKind::Impedance => {
+                let i = &self.impedance;
+                non_negative("control.impedance.m", i.m)?;
+                non_negative("control.impedance.d", i.d)?;
+                non_negative("control.impedance.c", i.c)?;
+                require(
+                    "control.impedance.position",
+                    i.position,
+                    true,
+                    "must be finite",
+                )?;
+                if i.m == 0.0 && i.d == 0.0 {
+                    positive("control.impedance.c", i.c)?;
+                }
+                if i.m > 0.0 && i.d == 0.0 && i.c == 0.0 {
+                    return Err(ControlError::Structure {
+                        key: "control.impedance",
+                        why: "m > 0 with d = 0 and c = 0 is a free double integrator: set d or c",
+                    });
+                }
+            }
+            LawKind::ExplicitP => {
+                let p = &self.explicit_p;
+                positive("control.explicit_p.kp", p.kp)?;
+                require("control.explicit_p.force", p.force, true, "must be finite")?;
+                opt_positive("control.explicit_p.kp_free", p.kp_free)?;
+                opt_positive("control.explicit_p.kp_contact", p.kp_contact)?;
+            }
+            LawKind::ExplicitI => {
+                let i = &self.explicit_i;
+                positive("control.explicit_i.ki", i.ki)?;
+                require("control.explicit_i.force", i.force, true, "must be finite")?;
+                opt_positive("control.explicit_i.ki_free", i.ki_free)?;
+                opt_positive("control.explicit_i.ki_contact", i.ki_contact)?;
+                non_negative("control.explicit_i.kp", i.kp)?;
+                opt_positive("control.explicit_i.integral_limit", i.integral_limit)?;
+            }
+        }
+        let g = &self.gain_switching;
+        non_negative("control.gain_switching.force_off", g.force_off)?;
+        require(
+            "control.gain_switching.force_on",
+            g.force_on,
+            g.force_on > g.force_off,
+            "must be > control.gain_switching.force_off",
+        )?;
+        positive("control.gain_switching.blend", g.blend)?;
+        let mut prev = 0.0;
+        for (index, p) in self.schedule.iter().enumerate() {
+            if !(p.at.is_finite() && p.at >= prev) {
+                return Err(ControlError::Schedule {
+                    index,
+                    field: "at",
+                    value: p.at,
+                    why: "must be ≥ the previous entry's time",
+                });
+            }
+            if !p.setpoint.is_finite() {
+                return Err(ControlError::Schedule {
+                    index,
+                    field: "setpoint",
+                    value: p.setpoint,
+                    why: "must be finite",
+                });
+            }
+            prev = p.at;
+        }
+        let l = &self.limits;
+        positive("control.limits.max_correction", l.max_correction)?;
+        positive("control.limits.max_rate", l.max_rate)?;
+        positive("control.limits.max_rotation", l.max_rotation)?;
+        positive("control.limits.max_rotation_rate", l.max_rotation_rate)?;
+        Ok(())
+    }
+
+    /// The active law's own setpoint (used before the first schedule entry).
+    pub fn default_setpoint(&self) -> f64 {
+        match self.law {
+            LawKind::None => 0.0,
+            LawKind::Stiffness => self.stiffness.position,
+            LawKind::Damping => self.damping.velocity,
+            LawKind::Impedance => self.impedance.position,
+            LawKind::ExplicitP => self.explicit_p.force,
+            LawKind::ExplicitI => self.explicit_i.force,
+        }
+    }
+}

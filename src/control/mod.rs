@@ -1,0 +1,32 @@
+//! Force-control core: the laws of Winkler & Suchý (implicit stiffness, damping, impedance)
+//! and the explicit P / I controllers they compare with, plus filters, trajectory
+//! generation, contact-based gain switching, setpoint schedules and safety limits.
+//!
+//! Pure: every law is a plain struct stepped with an explicit `dt`; nothing here reads a
+//! clock, touches I/O or allocates in `step`. Corrections are ABSOLUTE offsets from the
+//! pose at RSI start (mm, deg); the gateway converts to relative mode if configured.
+
+pub mod axis;
+pub mod config;
+pub mod contact;
+pub mod controller;
+pub mod damping;
+mod duration;
+pub mod error;
+pub mod explicit_i;
+pub mod explicit_p;
+pub mod filter;
+pub mod impedance;
+pub mod limits;
+pub mod schedule;
+pub mod stiffness;
+pub mod task_space;
+pub mod trajectory;
+
+pub use config::{
+    ControlConfig, DampingConfig, ExplicitIConfig, ExplicitPConfig, GainSwitchingConfig,
+    ImpedanceConfig, LawKind, LimitsConfig, SchedulePoint, StiffnessConfig, TrajectoryConfig,
+};
+pub use controller::{ControlInput, ControlOutput, Controller};
+pub use error::ControlError;
+pub use task_space::TaskSpace;

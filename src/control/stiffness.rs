@@ -1,0 +1,109 @@
+//! Position-based stiffness control (paper eq. 5, Figs. 4, 8, 9):
+//! `ΔX_d = F/c`, command `X_cmd = X_d − ΔX_d`.
+//!
+//! Sign (Fig. 4): the correction backs the robot off by F/c, so with the environment at
+//! X = 0 and `F = c_E·X` the steady state is `X = X_d − c_E·X/c`, i.e.
+//! `F = c_E·c/(c_E + c)·X_d` (eq. 6).
+//!
+//! Filters (Fig. 8): G_F1 smooths X_d only and leaves the loop untouched (recommended,
+//! T_F = 0.2 s); G_F2 filters the measured force before 1/c, G_F3 the command in front of
+//! the robot — both sit inside the force loop and add lag to it ("the signal of the contact
+//! force will be additionally filtered, which leads to a time delay in the closed loop").
+//! Optional trajectory generation (Fig. 9) turns a target X_t into X_d before G_F1.
+
+use super::axis::AxisInput;
+use super::filter::FirstOrder;
+use super::trajectory::Trajectory;
+
+/// Stiffness law of one axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stiffness {
+    c: f64,
+    f1: Option<FirstOrder>,
+    f2: Option<FirstOrder>,
+    f3: Option<FirstOrder>,
+    trajectory: Option<Trajectory>,
+}
+
+impl Stiffness {
+    /// `c` in N/mm; filter time constants in s; trajectory as (v_max mm/s, a_max mm/s²).
+    pub fn new(
+        c: f64,
+        f1: Option<f64>,
+        f2: Option<f64>,
+        f3: Option<f64>,
+        trajectory: Option<(f64, f64)>,
+    ) -> Self {
+        Self {
+            c,
+            f1: f1.map(FirstOrder::new),
+            f2: f2.map(FirstOrder::new),
+            f3: f3.map(FirstOrder::new),
+            trajectory: trajectory.map(|(v, a)| Trajectory::new(v, a)),
+        }
+    }
+
+    /// One cycle: `setpoint` is X_d (or X_t with a trajectory); returns X_cmd (mm).
+    pub fn step(&mut self, i: &AxisInput) -> f64 {
+        let mut xd = i.setpoint;
+        if let Some(t) = &mut self.trajectory {
+            xd = t.step(xd, i.dt);
+        }
+        if let Some(f) = &mut self.f1 {
+            xd = f.step(xd, i.dt);
+        }
+        let force = match &mut self.f2 {
+            Some(f) => f.step_primed(i.force, i.dt),
+            None => i.force,
+        };
+        let cmd = xd - force / self.c;
+        match &mut self.f3 {
+            Some(f) => f.step(cmd, i.dt),
+            None => cmd,
+        }
+    }
+
+    /// Back to the state at start.
+    pub fn reset(&mut self) {
+        for f in [&mut self.f1, &mut self.f2, &mut self.f3]
+            .into_iter()
+            .flatten()
+        {
+            f.reset();
+        }
+        if let Some(t) = &mut self.trajectory {
+            t.reset();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(force: f64, setpoint: f64) -> AxisInput {
+        AxisInput {
+            force,
+            position: 0.0,
+            setpoint,
+            in_contact: false,
+            dt: 0.012,
+        }
+    }
+
+    #[test]
+    fn eq5_backs_off_by_force_over_c() {
+        let mut s = Stiffness::new(128.0, None, None, None, None);
+        assert!((s.step(&input(64.0, 1.0)) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gf1_step_response_is_first_order() {
+        let mut s = Stiffness::new(128.0, Some(0.2), None, None, None);
+        for k in 1..=100 {
+            let y = s.step(&input(0.0, 1.0));
+            let e = 1.0 - (-(k as f64) * 0.012 / 0.2).exp();
+            assert!((y - e).abs() <= 0.01 * e);
+        }
+    }
+}
