@@ -5,7 +5,6 @@ use forcegate::ft::Wrench;
 use forcegate::ft::processing::{ProcessingConfig, TareAccumulator, WrenchProcessor};
 
 const SECTION: &str = r#"
-contact_direction = [0, 0, -1]
 [sensor_to_tool]
 translation = [0, 0, 80]
 [tool_load]
@@ -21,6 +20,7 @@ force = 0.2
 
 #[test]
 fn tare_pointing_down_then_press() {
+    // `contact_direction` comes from `control.contact_direction`; default pressing down.
     let config: ProcessingConfig = toml::from_str(SECTION).unwrap();
     let mut p = WrenchProcessor::new(&config).unwrap();
     let down = [0.0, 0.0, 180.0];

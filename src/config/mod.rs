@@ -148,12 +148,62 @@ pub struct RecordSection {
     pub dir: Option<PathBuf>,
 }
 
+/// Which status-word bit map the sensor uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorModel {
+    /// ATI Net F/T (and SCHUNK rebrands).
+    #[default]
+    NetFt,
+    /// ATI Ethernet Axia.
+    Axia,
+}
+
+/// `[sensor]`: the force/torque sensor and the wrench processing.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorSection {
+    /// RDT address of the sensor (`--sensor` overrides); none = no sensor.
+    pub address: Option<SocketAddr>,
+    /// Status-word bit map.
+    pub model: SensorModel,
+    /// Counts per N (the sensor's calibration; `cfgcpf` on its web page).
+    pub counts_per_force: f64,
+    /// Counts per N·m (`cfgcpt`).
+    pub counts_per_torque: f64,
+    /// A sample older than this is not used for control.
+    #[serde(with = "humantime_serde")]
+    pub stale_after: Duration,
+    /// Send the device's set-bias command (0x0042) before streaming.
+    pub hardware_bias: bool,
+    /// Frames, tool load, tare, filter, deadband.
+    pub processing: crate::ft::processing::ProcessingConfig,
+}
+
+impl Default for SensorSection {
+    fn default() -> Self {
+        Self {
+            address: None,
+            model: SensorModel::NetFt,
+            counts_per_force: 1_000_000.0,
+            counts_per_torque: 1_000_000.0,
+            stale_after: Duration::from_millis(20),
+            hardware_bias: false,
+            processing: crate::ft::processing::ProcessingConfig::default(),
+        }
+    }
+}
+
 /// The whole gateway config.
 #[derive(Debug, Clone, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct GatewayConfig {
     /// Controller side.
     pub rsi: RsiSection,
+    /// Force/torque sensor.
+    pub sensor: SensorSection,
+    /// The force-control law.
+    pub control: crate::control::ControlConfig,
     /// Scripted correction profile; when non-empty it replaces the control law.
     pub script: Vec<ScriptStep>,
     /// Recording.
@@ -206,6 +256,7 @@ impl GatewayConfig {
                 *d = base.join(&*d);
             }
         }
+        cfg.sensor.processing.contact_direction = cfg.control.contact_direction;
         cfg.validate(origin)?;
         Ok(cfg)
     }

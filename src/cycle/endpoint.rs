@@ -5,7 +5,7 @@
 //! the steady state allocates nothing.
 
 use crate::config::GatewayConfig;
-use crate::cycle::{Cycle, CycleOutput, RobotState};
+use crate::cycle::{Cycle, CycleError, CycleOutput, RobotState, SensorInput};
 use crate::rsi::config::RsiConfig;
 use crate::rsi::session::{Session, SessionStats, Verdict};
 use crate::rsi::telegram::{TelegramEncoder, TelegramError, TelegramParser};
@@ -45,6 +45,9 @@ pub enum EndpointError {
         /// Missing attribute.
         axis: &'static str,
     },
+    /// The law or the sensor processing cannot be built.
+    #[error(transparent)]
+    Cycle(#[from] CycleError),
     /// `rsi.setpoint_field` names a field the SEND list does not declare.
     #[error("{origin}: rsi.setpoint_field {field:?} is not in the SEND list")]
     NoSetpoint {
@@ -116,7 +119,7 @@ impl RsiEndpoint {
             values: vec![0.0; recv.slots()],
             encoder,
             session: Session::new(cfg.rsi.late_after.as_nanos() as u64),
-            cycle: Cycle::new(cfg.rsi.correction, cfg.rsi.cycle, &cfg.script),
+            cycle: Cycle::new(cfg)?,
             cycle_index: 0,
             rist,
             rsol,
@@ -130,8 +133,15 @@ impl RsiEndpoint {
         })
     }
 
-    /// Handles one telegram received at `now_ns`; a reply goes into `out`.
-    pub fn handle(&mut self, bytes: &[u8], now_ns: u64, out: &mut Vec<u8>) -> Handled {
+    /// Handles one telegram received at `now_ns` with the sensor's latest
+    /// contribution; a reply goes into `out`.
+    pub fn handle(
+        &mut self,
+        bytes: &[u8],
+        sensor: &SensorInput,
+        now_ns: u64,
+        out: &mut Vec<u8>,
+    ) -> Handled {
         let telegram = match self.parser.parse(bytes) {
             Ok(t) => t,
             Err(e) => {
@@ -171,7 +181,7 @@ impl RsiEndpoint {
         if telegram.is_ipoc_only() {
             self.session.note_ipoc_only();
         }
-        let output = self.cycle.step(&state, now_ns);
+        let output = self.cycle.step(&state, sensor, now_ns);
         for (i, &slot) in self.corr.iter().enumerate() {
             self.values[slot] = output.correction[i];
         }

@@ -1,13 +1,21 @@
-//! The pure per-telegram step: robot state (+ force sample) and `now` in, the
-//! correction to send out. The same code runs behind real sockets in `serve`
-//! and in the lockstep simulation, which is what makes the simulation a test
-//! of the product rather than of a model of it.
+//! The pure per-telegram step: robot state, the sensor's wrench and `now` in,
+//! the correction to send out. The same code runs behind real sockets in
+//! `serve` and in the lockstep simulation (`sim::experiment`), which is what
+//! makes the simulation a test of the product rather than of a model of it.
 //!
-//! No allocation, no clock, no I/O: everything it needs is built in `new`.
+//! Order inside one step: tare (first cycles only) → wrench processing
+//! (bias, gravity, frames, filter, deadband, contact force) → control law →
+//! limits → absolute or relative correction. No allocation, no clock, no I/O:
+//! everything it needs is built in `new`.
 
 pub mod endpoint;
 
-use crate::config::{CorrectionMode, ScriptStep};
+use thiserror::Error;
+
+use crate::config::{CorrectionMode, GatewayConfig};
+use crate::control::{ControlError, ControlInput, Controller, LawKind};
+use crate::ft::Wrench;
+use crate::ft::processing::{ProcessingError, TareAccumulator, WrenchProcessor};
 
 /// What the gateway knows about the robot after parsing one telegram.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -28,6 +36,27 @@ pub struct RobotState {
     pub cycle_index: u64,
 }
 
+/// The sensor's contribution to one cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SensorInput {
+    /// Raw wrench in the sensor frame (N, N·m): the mean of the samples since
+    /// the previous cycle (decimation without aliasing), or the newest sample.
+    pub wrench: Option<Wrench>,
+    /// Samples behind `wrench`.
+    pub samples: u32,
+    /// Fresh, status-clean and finite (decided by the sensor's health tracking).
+    pub usable: bool,
+}
+
+impl SensorInput {
+    /// No sensor (law `none`, or the sensor is not configured).
+    pub const NONE: SensorInput = SensorInput {
+        wrench: None,
+        samples: 0,
+        usable: false,
+    };
+}
+
 /// What one step decided.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CycleOutput {
@@ -37,51 +66,101 @@ pub struct CycleOutput {
     pub absolute: [f64; 6],
     /// Robot time since the first telegram of the session, s.
     pub t: f64,
+    /// Pressing force F along the contact direction, N (0 without a sensor).
+    pub force: f64,
+    /// Processed reaction wrench in the base frame (Fx..Tz).
+    pub reaction_base: [f64; 6],
+    /// Whether the force was usable this cycle.
+    pub force_usable: bool,
+    /// Setpoint in effect (X_d mm, Ẋ_d mm/s or F_d N by law).
+    pub setpoint: f64,
+    /// Contact state from the law's gain switching.
+    pub in_contact: bool,
+    /// A correction limit clipped the output.
+    pub saturated: bool,
+    /// Still collecting the start-up tare: the law has not run yet.
+    pub taring: bool,
 }
 
-/// Correction source: a scripted profile or (later) a control law.
+/// Why the cycle cannot be built from a config.
+#[derive(Debug, Error)]
+pub enum CycleError {
+    /// The control section is invalid.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+    /// The sensor processing section is invalid.
+    #[error("sensor.processing: {0}")]
+    Processing(#[from] ProcessingError),
+}
+
+/// Correction source: a scripted profile or the control law.
 #[derive(Debug, Clone)]
 enum Source {
-    Zero,
+    Law,
     Script(Vec<(u64, [f64; 6])>),
 }
 
 /// The per-session cycle state.
-#[derive(Debug, Clone)]
 pub struct Cycle {
     mode: CorrectionMode,
     source: Source,
     cycle_ns: u64,
+    cycle_s: f64,
+    controller: Controller,
+    processor: WrenchProcessor,
+    tare: TareAccumulator,
+    tare_samples: u32,
+    tared: bool,
     sent_total: [f64; 6],
     start_pose: Option<[f64; 6]>,
+    last_index: Option<u64>,
+    law: LawKind,
 }
 
 impl Cycle {
-    /// A cycle with a zero correction, or the scripted profile if non-empty.
-    pub fn new(mode: CorrectionMode, cycle: std::time::Duration, script: &[ScriptStep]) -> Self {
-        let source = if script.is_empty() {
-            Source::Zero
+    /// Builds the cycle from the gateway config (law, processing, script).
+    pub fn new(cfg: &GatewayConfig) -> Result<Self, CycleError> {
+        let cycle_s = cfg.rsi.cycle.as_secs_f64();
+        let source = if cfg.script.is_empty() {
+            Source::Law
         } else {
             Source::Script(
-                script
+                cfg.script
                     .iter()
                     .map(|s| (s.at.as_nanos() as u64, s.correction))
                     .collect(),
             )
         };
-        Self {
-            mode,
+        let processing = &cfg.sensor.processing;
+        Ok(Self {
+            mode: cfg.rsi.correction,
             source,
-            cycle_ns: cycle.as_nanos() as u64,
+            cycle_ns: cfg.rsi.cycle.as_nanos() as u64,
+            cycle_s,
+            controller: Controller::new(&cfg.control, cycle_s)?,
+            processor: WrenchProcessor::new(processing)?,
+            tare: TareAccumulator::new(),
+            tare_samples: processing.tare.samples,
+            tared: false,
             sent_total: [0.0; 6],
             start_pose: None,
-        }
+            last_index: None,
+            law: cfg.control.law,
+        })
     }
 
-    /// Forgets the session (controller restarted RSI): time and totals restart.
+    /// The law this cycle runs.
+    pub fn law(&self) -> LawKind {
+        self.law
+    }
+
+    /// Forgets the session (controller restarted RSI): time, totals and law
+    /// state restart; the tare is kept (the sensor did not move).
     pub fn reset(&mut self) {
         self.sent_total = [0.0; 6];
         self.start_pose = None;
+        self.last_index = None;
+        self.controller.reset();
     }
 
     /// Pose at the first telegram of the session, if RIst is sent.
@@ -90,39 +169,125 @@ impl Cycle {
     }
 
     /// One telegram's worth of control.
-    pub fn step(&mut self, state: &RobotState, _now_ns: u64) -> CycleOutput {
+    pub fn step(&mut self, state: &RobotState, sensor: &SensorInput, _now_ns: u64) -> CycleOutput {
         if self.start_pose.is_none() {
             self.start_pose = state.actual;
         }
-        let elapsed = state.cycle_index.saturating_mul(self.cycle_ns);
+        let elapsed_ns = state.cycle_index.saturating_mul(self.cycle_ns);
+        let t = elapsed_ns as f64 * 1e-9;
+        // dt spans any IPOC gap: the robot moved on for every missed cycle.
+        let cycles = self
+            .last_index
+            .map_or(1, |l| state.cycle_index.saturating_sub(l).max(1));
+        self.last_index = Some(state.cycle_index);
+        let dt = cycles as f64 * self.cycle_s;
+        let mut out = CycleOutput {
+            t,
+            ..CycleOutput::default()
+        };
         let absolute = match &self.source {
-            Source::Zero => [0.0; 6],
             Source::Script(steps) => steps
                 .iter()
-                .take_while(|(at, _)| *at <= elapsed)
+                .take_while(|(at, _)| *at <= elapsed_ns)
                 .last()
                 .map_or([0.0; 6], |(_, c)| *c),
+            Source::Law => self.run_law(state, sensor, t, dt, &mut out),
         };
-        let correction = match self.mode {
+        out.correction = match self.mode {
             CorrectionMode::Absolute => absolute,
             CorrectionMode::Relative => std::array::from_fn(|i| absolute[i] - self.sent_total[i]),
         };
         self.sent_total = absolute;
-        CycleOutput {
-            correction,
-            absolute,
-            t: elapsed as f64 * 1e-9,
+        out.absolute = absolute;
+        out
+    }
+
+    fn run_law(
+        &mut self,
+        state: &RobotState,
+        sensor: &SensorInput,
+        t: f64,
+        dt: f64,
+        out: &mut CycleOutput,
+    ) -> [f64; 6] {
+        if self.law == LawKind::None {
+            return [0.0; 6];
         }
+        let abc = state.actual.map_or([0.0; 3], |p| [p[3], p[4], p[5]]);
+        let raw = if sensor.usable { sensor.wrench } else { None };
+        if !self.tared {
+            if self.tare_samples == 0 {
+                self.tared = true;
+            } else {
+                if let Some(w) = raw {
+                    for _ in 0..sensor.samples.max(1) {
+                        self.tare.push(w);
+                    }
+                }
+                if self.tare.count() >= self.tare_samples {
+                    if let Some(mean) = self.tare.mean() {
+                        self.tared = self.processor.tare(mean, abc).is_ok();
+                    }
+                }
+                if !self.tared {
+                    out.taring = true;
+                    return self.sent_total;
+                }
+            }
+        }
+        let processed = raw.and_then(|w| self.processor.process(w, abc, dt).ok());
+        let (force, reaction, usable) = match processed {
+            Some(p) => (p.contact_force, p.base.to_array(), true),
+            None => (0.0, [0.0; 6], false),
+        };
+        let offset = match (state.actual, self.start_pose) {
+            (Some(a), Some(s)) => std::array::from_fn(|i| a[i] - s[i]),
+            _ => [0.0; 6],
+        };
+        let control = self.controller.step(&ControlInput {
+            t,
+            dt,
+            reaction_base: reaction,
+            contact_force: force,
+            actual_offset: offset,
+            force_usable: usable && state.actual.is_some(),
+            external_setpoint: state.setpoint,
+        });
+        out.force = force;
+        out.reaction_base = reaction;
+        out.force_usable = usable;
+        out.setpoint = control.setpoint;
+        out.in_contact = control.in_contact;
+        out.saturated = control.saturated;
+        control.correction
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::ScriptStep;
+    use std::path::Path;
     use std::time::Duration;
 
-    fn script() -> Vec<ScriptStep> {
-        vec![
+    fn cfg(text: &str) -> GatewayConfig {
+        GatewayConfig::parse(text, "t", Path::new("."), &[]).unwrap()
+    }
+
+    #[test]
+    fn zero_law_sends_zero() {
+        let mut c = Cycle::new(&cfg("")).unwrap();
+        assert_eq!(
+            c.step(&RobotState::default(), &SensorInput::NONE, 5)
+                .correction,
+            [0.0; 6]
+        );
+    }
+
+    #[test]
+    fn script_absolute_and_relative() {
+        let mut base = cfg("");
+        base.script = vec![
             ScriptStep {
                 at: Duration::from_millis(100),
                 correction: [0.0, 0.0, -1.0, 0.0, 0.0, 0.0],
@@ -131,28 +296,19 @@ mod tests {
                 at: Duration::from_millis(200),
                 correction: [0.0, 0.0, -3.0, 0.0, 0.0, 0.0],
             },
-        ]
-    }
-
-    #[test]
-    fn zero_law_sends_zero() {
-        let mut c = Cycle::new(CorrectionMode::Absolute, Duration::from_millis(12), &[]);
-        assert_eq!(c.step(&RobotState::default(), 5).correction, [0.0; 6]);
-    }
-
-    #[test]
-    fn script_absolute_and_relative() {
-        let cycle = Duration::from_millis(12);
-        let mut abs = Cycle::new(CorrectionMode::Absolute, cycle, &script());
-        let mut rel = Cycle::new(CorrectionMode::Relative, cycle, &script());
+        ];
+        let mut rel_cfg = base.clone();
+        rel_cfg.rsi.correction = CorrectionMode::Relative;
+        let mut abs = Cycle::new(&base).unwrap();
+        let mut rel = Cycle::new(&rel_cfg).unwrap();
         let mut rel_sum = 0.0;
         for k in 0..30u64 {
             let st = RobotState {
                 cycle_index: k,
                 ..RobotState::default()
             };
-            let a = abs.step(&st, 0);
-            let r = rel.step(&st, 0);
+            let a = abs.step(&st, &SensorInput::NONE, 0);
+            let r = rel.step(&st, &SensorInput::NONE, 0);
             rel_sum += r.correction[2];
             assert_eq!(a.absolute, r.absolute);
             assert!((rel_sum - a.correction[2]).abs() < 1e-12);
@@ -161,6 +317,59 @@ mod tests {
             cycle_index: 40,
             ..RobotState::default()
         };
-        assert_eq!(abs.step(&late, 0).correction[2], -3.0);
+        assert_eq!(abs.step(&late, &SensorInput::NONE, 0).correction[2], -3.0);
+    }
+
+    #[test]
+    fn damping_presses_along_n_and_holds_on_stale_force() {
+        let mut c = Cycle::new(&cfg("[control]\nlaw = \"damping\"\n")).unwrap();
+        let pose = [500.0, 0.0, 800.0, 0.0, 0.0, 0.0];
+        let st = |k| RobotState {
+            cycle_index: k,
+            actual: Some(pose),
+            ..RobotState::default()
+        };
+        let free = SensorInput {
+            wrench: Some(Wrench::ZERO),
+            samples: 10,
+            usable: true,
+        };
+        let mut last = 0.0;
+        for k in 0..10 {
+            let out = c.step(&st(k), &free, 0);
+            // Default n = [0,0,-1]: moving towards the surface is −Z.
+            assert!(out.absolute[2] <= last);
+            last = out.absolute[2];
+        }
+        assert!(last < 0.0);
+        let stale = SensorInput {
+            usable: false,
+            ..free
+        };
+        let held = c.step(&st(10), &stale, 0);
+        assert_eq!(held.absolute[2], last);
+        assert!(!held.force_usable);
+    }
+
+    #[test]
+    fn tare_runs_before_the_law() {
+        let text = "[control]\nlaw = \"damping\"\n[sensor.processing.tare]\nsamples = 20\n";
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        let offset = Wrench::from([0.0, 0.0, 7.0, 0.0, 0.0, 0.0]);
+        let input = SensorInput {
+            wrench: Some(offset),
+            samples: 10,
+            usable: true,
+        };
+        let st = |k| RobotState {
+            cycle_index: k,
+            actual: Some([0.0; 6]),
+            ..RobotState::default()
+        };
+        assert!(c.step(&st(0), &input, 0).taring);
+        let out = c.step(&st(1), &input, 0);
+        assert!(!out.taring);
+        // The 7 N offset is tared away: free space reads 0 N.
+        assert!(out.force.abs() < 1e-9, "{}", out.force);
     }
 }

@@ -8,6 +8,7 @@ use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::cycle::SensorInput;
 use crate::cycle::endpoint::{Handled, RsiEndpoint};
 use crate::gateway::clock::now_ns;
 use crate::gateway::peers::Peers;
@@ -106,7 +107,7 @@ pub fn serve(
         }
         if let Some(skipped) = framer.take_latest(&mut doc) {
             endpoint.note_backlog(skipped as u64);
-            if endpoint.handle(&doc, t_rx, &mut out) == Handled::Reply {
+            if endpoint.handle(&doc, &SensorInput::NONE, t_rx, &mut out) == Handled::Reply {
                 if write_all(&mut c.stream, &out).is_ok() {
                     let (ns, _late) = endpoint.replied(now_ns());
                     turnaround.record(ns);

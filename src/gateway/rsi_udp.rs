@@ -8,6 +8,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use crate::cycle::SensorInput;
 use crate::cycle::endpoint::{Handled, RsiEndpoint};
 use crate::gateway::clock::now_ns;
 use crate::gateway::peers::Peers;
@@ -79,7 +80,7 @@ pub fn serve(
         let Some((n, src)) = latest else { continue };
         endpoint.note_backlog(skipped);
         let telegram = newest.get(..n).unwrap_or(&[]);
-        if endpoint.handle(telegram, t_rx, &mut out) == Handled::Reply {
+        if endpoint.handle(telegram, &SensorInput::NONE, t_rx, &mut out) == Handled::Reply {
             match socket.send_to(&out, src) {
                 Ok(_) => {
                     let (ns, _late) = endpoint.replied(now_ns());

@@ -121,5 +121,4 @@ impl TelegramError {
 }
 
 #[cfg(test)]
-#[path = "telegram_tests.rs"]
 mod tests;

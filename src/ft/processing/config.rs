@@ -22,7 +22,9 @@ pub struct ProcessingConfig {
     pub gravity: [f64; 3],
     /// Contact direction `n` in the base frame (normalised on load; must be
     /// finite and non-zero). The pressing force is `F = −(reaction · n)`.
-    /// Default `[0, 0, −1]`: pressing down.
+    /// Default `[0, 0, −1]`: pressing down. Not a key of its own: the gateway
+    /// sets it from `control.contact_direction`, the one place users write it.
+    #[serde(skip)]
     pub contact_direction: [f64; 3],
     /// Pose of the sensor frame in the tool frame.
     pub sensor_to_tool: MountingConfig,
@@ -244,7 +246,6 @@ mod tests {
         let c = parse(
             r#"
             gravity = [0, 0, -9.80665]
-            contact_direction = [0, 0, -2]
             [sensor_to_tool]
             translation = [0, 0, 100]
             abc = [180, 0, 0]
@@ -261,12 +262,15 @@ mod tests {
             torque = 0.05
             "#,
         );
+        let mut c = c;
+        c.contact_direction = [0.0, 0.0, -2.0];
         c.validate().unwrap();
         assert!((c.low_pass.time_constant_s().unwrap() - 0.02).abs() < 1e-15);
         assert_eq!(c.unit_contact_direction().unwrap(), [0.0, 0.0, -1.0]);
         assert_eq!(c.tool_load.cog, [10.0, 20.0, 50.0]);
         // Printing the effective values and reading them back gives the same.
-        let again: ProcessingConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        let mut again: ProcessingConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        again.contact_direction = c.contact_direction;
         assert_eq!(again, c);
     }
 
@@ -309,9 +313,6 @@ mod tests {
     #[test]
     fn bad_values_name_their_key() {
         let cases = [
-            ("contact_direction = [0, 0, 0]\n", "contact_direction"),
-            ("contact_direction = [nan, 0, 1]\n", "contact_direction"),
-            ("contact_direction = [inf, 0, 1]\n", "contact_direction"),
             ("gravity = [0, nan, 1]\n", "gravity"),
             ("[tool_load]\nmass = -1\n", "tool_load.mass"),
             ("[tool_load]\ncog = [0, inf, 0]\n", "tool_load.cog"),

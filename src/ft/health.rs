@@ -1,0 +1,779 @@
+//! Stream health of an RDT sensor: sequence accounting, ft_sequence watch, status decoding,
+//! rate, age, and the single "is this sample usable" rule.
+//!
+//! Why: the existing drivers either drop this information or keep only a counter, and then
+//! hand the last value to control as if it were fresh. Here every record is classified and a
+//! sample is usable only when it is fresh, status-clean, finite and a new measurement.
+use super::Sample;
+use super::rdt::Record;
+
+/// Which status bit map the sensor uses (config `sensor.model`: `"net_ft"` or `"axia"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorModel {
+    /// ATI Net F/T box (and SCHUNK rebrands).
+    #[default]
+    NetFt,
+    /// ATI Ethernet Axia.
+    Axia,
+}
+
+/// Errors of this module.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HealthError {
+    /// `sensor.model` holds an unknown name.
+    #[error("unknown sensor.model {found:?}, expected \"net_ft\" or \"axia\"")]
+    UnknownModel { found: String },
+}
+
+impl std::str::FromStr for SensorModel {
+    type Err = HealthError;
+    fn from_str(s: &str) -> Result<Self, HealthError> {
+        match s {
+            "net_ft" | "netft" => Ok(SensorModel::NetFt),
+            "axia" => Ok(SensorModel::Axia),
+            _ => Err(HealthError::UnknownModel {
+                found: s.to_owned(),
+            }),
+        }
+    }
+}
+
+/// Net F/T status bits (manual §18.2 as decoded by netft-cpp `src/status.cpp`).
+const NETFT_BITS: &[(u32, &str)] = &[
+    (0x8000_0000, "error_summary"),
+    (0x4000_0000, "cpu_ram_error"),
+    (0x2000_0000, "digital_board_error"),
+    (0x1000_0000, "analog_board_error"),
+    (0x0800_0000, "serial_link_error"),
+    (0x0400_0000, "program_memory_error"),
+    (0x0200_0000, "halted_configuration_error"),
+    (0x0100_0000, "settings_validation_error"),
+    (0x0080_0000, "configuration_incompatible_with_calibration"),
+    (0x0040_0000, "network_failure"),
+    (0x0020_0000, "can_error"),
+    (0x0010_0000, "rdt_error"),
+    (0x0008_0000, "ethernet_ip_failure"),
+    (0x0004_0000, "devicenet_failure"),
+    (0x0002_0000, "saturation_or_adc_error"),
+    (0x0001_0000, "monitor_condition_latched"),
+    (0x0000_4000, "watchdog_timeout"),
+    (0x0000_2000, "stack_check"),
+    (0x0000_1000, "serial_eeprom"),
+    (0x0000_0800, "serial_flash"),
+    (0x0000_0400, "analog_board_watchdog"),
+    (0x0000_0200, "excitation_current_high"),
+    (0x0000_0100, "excitation_current_low"),
+    (0x0000_0080, "artificial_ground_out_of_range"),
+    (0x0000_0040, "analog_supply_high"),
+    (0x0000_0020, "analog_supply_low"),
+    (0x0000_0010, "serial_data_unavailable"),
+    (0x0000_0008, "reference_voltage_or_power"),
+    (0x0000_0004, "internal_temperature"),
+    (0x0000_0002, "http_failure"),
+];
+
+/// Ethernet Axia status bits (Axia manual Table 8.4).
+const AXIA_BITS: &[(u32, &str)] = &[
+    (1 << 31, "any_error"),
+    (1 << 30, "ft_out_of_range"),
+    (1 << 29, "calibration_checksum_error"),
+    (1 << 28, "simulated_error"),
+    (1 << 27, "gage_out_of_range"),
+    (1 << 7, "calibration_not_accessible"),
+    (1 << 5, "other_error"),
+    (1 << 3, "busy"),
+    (1 << 2, "broken_gage"),
+    (1 << 1, "supply_voltage"),
+    (1 << 0, "temperature"),
+];
+
+/// Net F/T's "summary + monitor condition latched": a user threshold was crossed at some
+/// time and latched; the measurement itself is still valid.
+pub const NETFT_LATCHED_MONITOR: u32 = 0x8001_0000;
+/// The status bits the Net F/T emulator sets on saturation.
+pub const NETFT_SATURATION: u32 = 0x8002_0000;
+/// The status bits the Axia sets on saturation ("F/T out of range" + "any error").
+pub const AXIA_SATURATION: u32 = 0xC000_0000;
+
+/// Iterator over the names of the set bits of a status word (no allocation).
+#[derive(Debug, Clone)]
+pub struct StatusFlags {
+    table: &'static [(u32, &'static str)],
+    status: u32,
+}
+
+impl Iterator for StatusFlags {
+    type Item = &'static str;
+    fn next(&mut self) -> Option<&'static str> {
+        while let Some((&(mask, name), rest)) = self.table.split_first() {
+            self.table = rest;
+            if self.status & mask != 0 {
+                return Some(name);
+            }
+        }
+        None
+    }
+}
+
+/// How bad a status word is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StatusClass {
+    /// 0: all good.
+    Clean,
+    /// Net F/T 0x80010000 exactly (latched monitor condition).
+    Warning,
+    /// Anything else non-zero.
+    Error,
+}
+
+impl SensorModel {
+    /// The named flags set in `status` under this model's bit map; unnamed bits are skipped
+    /// (they stay visible in the raw word).
+    pub fn status_flags(self, status: u32) -> StatusFlags {
+        let table = match self {
+            SensorModel::NetFt => NETFT_BITS,
+            SensorModel::Axia => AXIA_BITS,
+        };
+        StatusFlags { table, status }
+    }
+
+    /// Clean, warning or error. Only the Net F/T has a warning value (0x80010000, as
+    /// netft-cpp and netft-docs treat it); any non-zero Axia status is an error.
+    pub fn classify_status(self, status: u32) -> StatusClass {
+        match (self, status) {
+            (_, 0) => StatusClass::Clean,
+            (SensorModel::NetFt, NETFT_LATCHED_MONITOR) => StatusClass::Warning,
+            _ => StatusClass::Error,
+        }
+    }
+
+    /// The status word a saturated channel produces.
+    pub fn saturation_status(self) -> u32 {
+        match self {
+            SensorModel::NetFt => NETFT_SATURATION,
+            SensorModel::Axia => AXIA_SATURATION,
+        }
+    }
+}
+
+/// Classification of one rdt_sequence step by the unsigned wrapping difference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SequenceStep {
+    /// Difference 0.
+    Duplicate,
+    /// Difference 1 (including 0xFFFF_FFFF → 0).
+    Contiguous,
+    /// Difference 2..2^31: `lost` = difference − 1 records never arrived.
+    Gap { lost: u32 },
+    /// Difference ≥ 2^31: an older record arriving late.
+    OutOfOrder,
+}
+
+/// Classifies `cur` against the previous accepted `prev` (netft-cpp's rule).
+pub fn classify_sequence(prev: u32, cur: u32) -> SequenceStep {
+    match cur.wrapping_sub(prev) {
+        0 => SequenceStep::Duplicate,
+        1 => SequenceStep::Contiguous,
+        d if d < 1 << 31 => SequenceStep::Gap { lost: d - 1 },
+        _ => SequenceStep::OutOfOrder,
+    }
+}
+
+/// What the tracker decided about one record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Verdict {
+    /// The rdt_sequence step (first record of a stream: `Contiguous` or `Gap`).
+    pub step: SequenceStep,
+    /// False for duplicates and out-of-order records: do not use their values.
+    pub accept: bool,
+    /// False when ft_sequence did not advance (stall, or backward jump): the values are
+    /// not a new measurement.
+    pub new_measurement: bool,
+    /// This record showed a device restart (ft_sequence fell to a low value).
+    pub device_restart: bool,
+}
+
+/// Rules for [`usable`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UsabilityPolicy {
+    /// Status bit map.
+    pub model: SensorModel,
+    /// A sample older than this is stale (default 20 ms: under two 12 ms RSI cycles).
+    pub stale_after_ns: u64,
+    /// Whether Net F/T 0x80010000 (latched monitor condition) is usable. Default true: the
+    /// latch records that a *user-configured threshold* was crossed at some point; the
+    /// gauges, ADC and calibration are fine, so the value is a valid measurement. forcegate
+    /// has its own force limits, and the warning stays visible in `last_status`.
+    pub accept_latched_monitor: bool,
+}
+
+impl Default for UsabilityPolicy {
+    fn default() -> Self {
+        UsabilityPolicy {
+            model: SensorModel::NetFt,
+            stale_after_ns: 20_000_000,
+            accept_latched_monitor: true,
+        }
+    }
+}
+
+impl UsabilityPolicy {
+    /// Whether a record with this status may be used for control.
+    pub fn status_ok(&self, status: u32) -> bool {
+        match self.model.classify_status(status) {
+            StatusClass::Clean => true,
+            StatusClass::Warning => self.accept_latched_monitor,
+            StatusClass::Error => false,
+        }
+    }
+}
+
+/// A sample is usable only when fresh (age ≤ `stale_after_ns` at `now_ns`), status-clean
+/// per the policy, all six values finite, and a new measurement (`ft_stalled` false: the
+/// sensor's ft_sequence advanced, so the value is not a frozen repeat).
+pub fn usable(sample: &Sample, ft_stalled: bool, policy: &UsabilityPolicy, now_ns: u64) -> bool {
+    let age = now_ns.saturating_sub(sample.t_ns);
+    age <= policy.stale_after_ns
+        && policy.status_ok(sample.status)
+        && sample.wrench.is_finite()
+        && !ft_stalled
+}
+
+/// Health tracker settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HealthConfig {
+    /// Usability rule (model, staleness).
+    pub policy: UsabilityPolicy,
+    /// Window of the rate estimate (default 250 ms).
+    pub rate_window_ns: u64,
+}
+
+impl Default for HealthConfig {
+    fn default() -> Self {
+        HealthConfig {
+            policy: UsabilityPolicy::default(),
+            rate_window_ns: 250_000_000,
+        }
+    }
+}
+
+/// A plain copy of the health counters at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct HealthSnapshot {
+    /// Records decoded (including duplicates and out-of-order).
+    pub received: u64,
+    /// Records never received (sum of gap sizes).
+    pub lost: u64,
+    pub duplicates: u64,
+    pub out_of_order: u64,
+    /// Datagrams that did not decode.
+    pub malformed: u64,
+    /// Episodes of an unchanged ft_sequence.
+    pub ft_stalls: u64,
+    /// ft_sequence went backward (not to a low value).
+    pub ft_backward: u64,
+    /// ft_sequence jumped to a low value after a higher one (sensor rebooted).
+    pub device_restarts: u64,
+    /// Accepted records whose status was a warning / an error.
+    pub status_warnings: u64,
+    pub status_errors: u64,
+    /// Status word of the newest accepted record.
+    pub last_status: u32,
+    /// True while the newest accepted record repeated the previous ft_sequence.
+    pub ft_stalled: bool,
+    /// Age of the newest accepted record at snapshot time; None before the first.
+    pub age_ns: Option<u64>,
+    /// Accepted records per second over the last rate window.
+    pub rate_hz: f64,
+    /// Times the client re-sent the start command after silence.
+    pub reconnects: u64,
+    /// Times a new stream was requested (start command sent).
+    pub stream_restarts: u64,
+    /// Datagrams from an address other than the sensor's (ignored).
+    pub foreign: u64,
+}
+
+/// An ft_sequence below this after a backward jump counts as a device restart (≈9 s at
+/// 7 kHz after power-up); a backward jump landing higher is just "backward".
+pub const FT_RESTART_LOW: u32 = 1 << 16;
+/// After a restart command, a first record with rdt_sequence ≤ this starts the new stream.
+pub const NEW_STREAM_WINDOW: u32 = 4096;
+
+/// The tracker. Feed it every decoded record and every malformed datagram.
+#[derive(Debug, Clone)]
+pub struct Health {
+    config: HealthConfig,
+    snap: HealthSnapshot,
+    prev_rdt: Option<u32>,
+    pending_restart: bool,
+    prev_ft: Option<u32>,
+    last_rx_ns: Option<u64>,
+    window_start_ns: Option<u64>,
+    window_count: u64,
+}
+
+impl Health {
+    /// A tracker with no history.
+    pub fn new(config: HealthConfig) -> Health {
+        Health {
+            config,
+            snap: HealthSnapshot::default(),
+            prev_rdt: None,
+            pending_restart: false,
+            prev_ft: None,
+            last_rx_ns: None,
+            window_start_ns: None,
+            window_count: 0,
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &HealthConfig {
+        &self.config
+    }
+
+    /// Call when a start command has been sent: the sensor restarts rdt_sequence at 1.
+    /// The first record with rdt_sequence in 1..=[`NEW_STREAM_WINDOW`] then starts the new
+    /// stream (records before it in that stream count as lost). A record that instead
+    /// continues the old stream (a late datagram, or the command was lost) is classified
+    /// against the old stream.
+    pub fn on_stream_restart(&mut self) {
+        self.pending_restart = true;
+        self.snap.stream_restarts += 1;
+    }
+
+    /// Call when the start command was re-sent because the sensor went silent.
+    pub fn on_reconnect(&mut self) {
+        self.snap.reconnects += 1;
+    }
+
+    /// Call for every datagram from an address other than the sensor's.
+    pub fn on_foreign(&mut self) {
+        self.snap.foreign += 1;
+    }
+
+    /// Call for every datagram that did not decode.
+    pub fn on_malformed(&mut self) {
+        self.snap.malformed += 1;
+    }
+
+    /// Classifies one record received at `now_ns` and updates the counters.
+    pub fn on_record(&mut self, rec: &Record, now_ns: u64) -> Verdict {
+        self.snap.received += 1;
+        let seq = rec.rdt_sequence;
+        // After a restart command a small rdt_sequence may start the new stream, or be the
+        // old stream going on (a datagram in flight, or the command was lost during an
+        // outage). Take the reading that implies fewer lost records; ties go to the new
+        // stream.
+        let continues_old = self
+            .prev_rdt
+            .is_some_and(|p| match classify_sequence(p, seq) {
+                SequenceStep::Contiguous => seq != 1,
+                SequenceStep::Gap { lost } => lost < seq.saturating_sub(1),
+                SequenceStep::Duplicate | SequenceStep::OutOfOrder => false,
+            });
+        let new_stream = (1..=NEW_STREAM_WINDOW).contains(&seq) && !continues_old;
+        let step = match self.prev_rdt {
+            Some(prev) if !(self.pending_restart && new_stream) => classify_sequence(prev, seq),
+            // First record ever, or the first of a requested new stream.
+            _ => {
+                self.pending_restart = false;
+                if new_stream {
+                    classify_sequence(0, seq)
+                } else {
+                    // Joined a stream in progress (no restart seen): nothing to compare.
+                    SequenceStep::Contiguous
+                }
+            }
+        };
+        let accept = match step {
+            SequenceStep::Duplicate => {
+                self.snap.duplicates += 1;
+                false
+            }
+            SequenceStep::OutOfOrder => {
+                self.snap.out_of_order += 1;
+                false
+            }
+            SequenceStep::Contiguous => true,
+            SequenceStep::Gap { lost } => {
+                self.snap.lost += u64::from(lost);
+                true
+            }
+        };
+        if !accept {
+            return Verdict {
+                step,
+                accept,
+                new_measurement: false,
+                device_restart: false,
+            };
+        }
+        self.prev_rdt = Some(seq);
+        let restarts_before = self.snap.device_restarts;
+        let new_measurement = self.track_ft(rec.ft_sequence);
+        match self.config.policy.model.classify_status(rec.status) {
+            StatusClass::Clean => {}
+            StatusClass::Warning => self.snap.status_warnings += 1,
+            StatusClass::Error => self.snap.status_errors += 1,
+        }
+        self.snap.last_status = rec.status;
+        self.last_rx_ns = Some(now_ns);
+        self.count_rate(now_ns);
+        Verdict {
+            step,
+            accept,
+            new_measurement,
+            device_restart: self.snap.device_restarts != restarts_before,
+        }
+    }
+
+    fn track_ft(&mut self, ft: u32) -> bool {
+        let prev = self.prev_ft.replace(ft);
+        let Some(prev) = prev else {
+            return true;
+        };
+        let d = ft.wrapping_sub(prev);
+        let was_stalled = self.snap.ft_stalled;
+        self.snap.ft_stalled = d == 0;
+        if d == 0 {
+            if !was_stalled {
+                self.snap.ft_stalls += 1;
+            }
+            false
+        } else if d >= 1 << 31 {
+            if ft < FT_RESTART_LOW {
+                // Sensor rebooted: a new, valid measurement series.
+                self.snap.device_restarts += 1;
+                true
+            } else {
+                self.snap.ft_backward += 1;
+                false
+            }
+        } else {
+            true
+        }
+    }
+
+    fn count_rate(&mut self, now_ns: u64) {
+        let start = *self.window_start_ns.get_or_insert(now_ns);
+        self.window_count += 1;
+        let elapsed = now_ns.saturating_sub(start);
+        if elapsed >= self.config.rate_window_ns && elapsed > 0 {
+            self.snap.rate_hz = self.window_count as f64 * 1e9 / elapsed as f64;
+            self.window_start_ns = Some(now_ns);
+            self.window_count = 0;
+        }
+    }
+
+    /// Time of the newest accepted record.
+    pub fn last_rx_ns(&self) -> Option<u64> {
+        self.last_rx_ns
+    }
+
+    /// The counters at `now_ns`; the rate decays towards 0 while nothing arrives.
+    pub fn snapshot(&self, now_ns: u64) -> HealthSnapshot {
+        let mut s = self.snap;
+        s.age_ns = self.last_rx_ns.map(|t| now_ns.saturating_sub(t));
+        if let Some(start) = self.window_start_ns {
+            let elapsed = now_ns.saturating_sub(start);
+            if elapsed >= self.config.rate_window_ns && elapsed > 0 {
+                s.rate_hz = self.window_count as f64 * 1e9 / elapsed as f64;
+            }
+        }
+        s
+    }
+
+    /// [`usable`] with this tracker's policy and current stall state.
+    pub fn usable(&self, sample: &Sample, now_ns: u64) -> bool {
+        usable(sample, self.snap.ft_stalled, &self.config.policy, now_ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ft::Wrench;
+
+    fn rec(rdt: u32, ft: u32) -> Record {
+        Record {
+            rdt_sequence: rdt,
+            ft_sequence: ft,
+            ..Record::default()
+        }
+    }
+
+    fn feed(h: &mut Health, pairs: &[(u32, u32)]) -> Vec<Verdict> {
+        pairs
+            .iter()
+            .enumerate()
+            .map(|(i, &(r, f))| h.on_record(&rec(r, f), i as u64 * 1_000_000))
+            .collect()
+    }
+
+    #[test]
+    fn classification_boundaries() {
+        assert_eq!(classify_sequence(5, 5), SequenceStep::Duplicate);
+        assert_eq!(classify_sequence(5, 6), SequenceStep::Contiguous);
+        assert_eq!(classify_sequence(5, 8), SequenceStep::Gap { lost: 2 });
+        assert_eq!(classify_sequence(0xFFFF_FFFF, 0), SequenceStep::Contiguous);
+        assert_eq!(
+            classify_sequence(0xFFFF_FFFE, 1),
+            SequenceStep::Gap { lost: 2 }
+        );
+        assert_eq!(classify_sequence(0, 0xFFFF_FFFF), SequenceStep::OutOfOrder);
+        assert_eq!(classify_sequence(0, 1 << 31), SequenceStep::OutOfOrder);
+        assert_eq!(
+            classify_sequence(0, (1 << 31) - 1),
+            SequenceStep::Gap {
+                lost: (1 << 31) - 2
+            }
+        );
+    }
+
+    #[test]
+    fn gap_dup_out_of_order() {
+        let mut h = Health::new(HealthConfig::default());
+        h.on_stream_restart();
+        let v = feed(
+            &mut h,
+            &[(1, 10), (2, 11), (5, 14), (5, 14), (4, 13), (6, 15)],
+        );
+        assert!(v[0].accept && v[1].accept && v[2].accept);
+        assert!(!v[3].accept && !v[4].accept && v[5].accept);
+        let s = h.snapshot(10_000_000);
+        assert_eq!(
+            (s.received, s.lost, s.duplicates, s.out_of_order),
+            (6, 2, 1, 1)
+        );
+    }
+
+    #[test]
+    fn new_stream_counts_missing_first_records() {
+        let mut h = Health::new(HealthConfig::default());
+        h.on_stream_restart();
+        feed(&mut h, &[(3, 100)]);
+        assert_eq!(h.snapshot(0).lost, 2);
+    }
+
+    #[test]
+    fn out_of_order_across_wrap() {
+        let mut h = Health::new(HealthConfig::default());
+        // join a stream in progress right before the wrap
+        let v = feed(
+            &mut h,
+            &[
+                (0xFFFF_FFFE, 1),
+                (0xFFFF_FFFF, 2),
+                (0, 3),
+                (0xFFFF_FFFF, 2),
+                (2, 5),
+            ],
+        );
+        assert!(v[2].accept, "wrap to 0 is contiguous");
+        assert!(!v[3].accept);
+        let s = h.snapshot(0);
+        assert_eq!((s.out_of_order, s.lost, s.duplicates), (1, 1, 0));
+    }
+
+    #[test]
+    fn restart_resets_expectation_and_late_old_record() {
+        let mut h = Health::new(HealthConfig::default());
+        h.on_stream_restart();
+        feed(&mut h, &[(1, 10), (2, 11), (3, 12)]);
+        h.on_stream_restart();
+        // a late record of the old stream, then the new stream from 1
+        let v = feed(&mut h, &[(4, 13), (1, 14), (2, 15)]);
+        assert!(v.iter().all(|v| v.accept));
+        let s = h.snapshot(0);
+        assert_eq!((s.lost, s.out_of_order, s.duplicates), (0, 0, 0));
+        assert_eq!(s.stream_restarts, 2);
+    }
+
+    #[test]
+    fn outage_with_lost_restart_commands_counts_the_real_gap() {
+        let mut h = Health::new(HealthConfig::default());
+        h.on_stream_restart();
+        feed(&mut h, &[(1, 10), (50, 59)]);
+        h.on_stream_restart(); // re-sent during the outage, never arrived
+        h.on_stream_restart();
+        feed(&mut h, &[(450, 459), (451, 460)]);
+        assert_eq!(h.snapshot(0).lost, 48 + 399);
+        // the next real restart is still recognised
+        h.on_stream_restart();
+        let v = feed(&mut h, &[(1, 470)]);
+        assert!(v[0].accept);
+        assert_eq!(h.snapshot(0).lost, 48 + 399);
+    }
+
+    #[test]
+    fn restart_command_lost_old_stream_continues() {
+        let mut h = Health::new(HealthConfig::default());
+        h.on_stream_restart();
+        feed(&mut h, &[(5000, 10), (5001, 11)]);
+        h.on_stream_restart();
+        feed(&mut h, &[(5010, 20)]);
+        assert_eq!(h.snapshot(0).lost, 8);
+    }
+
+    #[test]
+    fn ft_stall_backward_and_device_restart() {
+        let mut h = Health::new(HealthConfig::default());
+        h.on_stream_restart();
+        let v = feed(
+            &mut h,
+            &[
+                (1, 1_000_000),
+                (2, 1_000_000), // stall
+                (3, 1_000_000), // same episode
+                (4, 1_000_001),
+                (5, 900_000), // backward (still high)
+                (6, 900_001),
+                (7, 12), // device restart
+                (8, 13),
+            ],
+        );
+        let nm: Vec<bool> = v.iter().map(|v| v.new_measurement).collect();
+        assert_eq!(nm, [true, false, false, true, false, true, true, true]);
+        let s = h.snapshot(0);
+        assert_eq!((s.ft_stalls, s.ft_backward, s.device_restarts), (1, 1, 1));
+        assert!(!s.ft_stalled);
+    }
+
+    #[test]
+    fn ft_wrap_is_not_backward() {
+        let mut h = Health::new(HealthConfig::default());
+        let v = feed(&mut h, &[(1, u32::MAX), (2, 0), (3, 1)]);
+        assert!(v.iter().all(|v| v.new_measurement));
+        let s = h.snapshot(0);
+        assert_eq!((s.ft_backward, s.device_restarts), (0, 0));
+    }
+
+    #[test]
+    fn staleness_and_usable() {
+        let policy = UsabilityPolicy::default();
+        let mut s = Sample {
+            t_ns: 1_000_000_000,
+            ..Sample::default()
+        };
+        assert!(usable(&s, false, &policy, 1_000_000_000));
+        assert!(usable(&s, false, &policy, 1_020_000_000));
+        assert!(!usable(&s, false, &policy, 1_020_000_001), "stale");
+        assert!(!usable(&s, true, &policy, 1_000_000_000), "ft stalled");
+        s.status = NETFT_LATCHED_MONITOR;
+        assert!(
+            usable(&s, false, &policy, 1_000_000_000),
+            "warning accepted"
+        );
+        let strict = UsabilityPolicy {
+            accept_latched_monitor: false,
+            ..policy
+        };
+        assert!(!usable(&s, false, &strict, 1_000_000_000));
+        s.status = 0x8002_0000;
+        assert!(!usable(&s, false, &policy, 1_000_000_000));
+        s.status = 0;
+        s.wrench = Wrench::from([0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0]);
+        assert!(!usable(&s, false, &policy, 1_000_000_000));
+    }
+
+    #[test]
+    fn age_and_rate() {
+        let mut h = Health::new(HealthConfig::default());
+        assert_eq!(h.snapshot(5).age_ns, None);
+        // 1 kHz for 0.5 s
+        for i in 0..=500u32 {
+            h.on_record(&rec(i + 1, i), u64::from(i) * 1_000_000);
+        }
+        let s = h.snapshot(500_000_000);
+        assert_eq!(s.age_ns, Some(0));
+        assert!((s.rate_hz - 1000.0).abs() < 10.0, "{}", s.rate_hz);
+        // silence: rate decays, age grows
+        let s = h.snapshot(2_000_000_000);
+        assert_eq!(s.age_ns, Some(1_500_000_000));
+        assert!(s.rate_hz < 1.0, "{}", s.rate_hz);
+    }
+
+    #[test]
+    fn netft_status_map() {
+        let names: Vec<&str> = SensorModel::NetFt.status_flags(0x8001_0000).collect();
+        assert_eq!(names, ["error_summary", "monitor_condition_latched"]);
+        let names: Vec<&str> = SensorModel::NetFt.status_flags(0x8002_0004).collect();
+        assert_eq!(
+            names,
+            [
+                "error_summary",
+                "saturation_or_adc_error",
+                "internal_temperature"
+            ]
+        );
+        assert_eq!(SensorModel::NetFt.status_flags(0).count(), 0);
+        assert_eq!(SensorModel::NetFt.classify_status(0), StatusClass::Clean);
+        assert_eq!(
+            SensorModel::NetFt.classify_status(0x8001_0000),
+            StatusClass::Warning
+        );
+        assert_eq!(
+            SensorModel::NetFt.classify_status(0x8001_0004),
+            StatusClass::Error
+        );
+    }
+
+    #[test]
+    fn axia_status_map() {
+        // manual example: 0x80000005 = temperature + broken gage + any error
+        let names: Vec<&str> = SensorModel::Axia.status_flags(0x8000_0005).collect();
+        assert_eq!(names, ["any_error", "broken_gage", "temperature"]);
+        assert_eq!(
+            SensorModel::Axia.classify_status(0x8001_0000),
+            StatusClass::Error,
+            "no warning value on the Axia"
+        );
+        assert_eq!("axia".parse::<SensorModel>(), Ok(SensorModel::Axia));
+        assert!("gamma".parse::<SensorModel>().is_err());
+    }
+
+    #[test]
+    fn malformed_and_status_counters() {
+        let mut h = Health::new(HealthConfig::default());
+        h.on_malformed();
+        h.on_record(
+            &Record {
+                rdt_sequence: 1,
+                status: 0x8002_0000,
+                ..Record::default()
+            },
+            0,
+        );
+        let s = h.snapshot(0);
+        assert_eq!(
+            (s.malformed, s.status_errors, s.last_status),
+            (1, 1, 0x8002_0000)
+        );
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn arbitrary_streams_keep_accounts(
+            recs in proptest::collection::vec((proptest::num::u32::ANY, proptest::num::u32::ANY, 0u8..8), 0..200)
+        ) {
+            let mut h = Health::new(HealthConfig::default());
+            let mut accepted = 0u64;
+            for (i, &(rdt, ft, op)) in recs.iter().enumerate() {
+                match op {
+                    0 => h.on_stream_restart(),
+                    1 => h.on_malformed(),
+                    _ => {}
+                }
+                if h.on_record(&rec(rdt, ft), i as u64).accept {
+                    accepted += 1;
+                }
+            }
+            let s = h.snapshot(u64::MAX);
+            proptest::prop_assert_eq!(s.received, recs.len() as u64);
+            proptest::prop_assert_eq!(accepted + s.duplicates + s.out_of_order, s.received);
+        }
+    }
+}

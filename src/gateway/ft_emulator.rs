@@ -1,0 +1,209 @@
+//! UDP RDT server around the sans-IO [`FtDevice`]: `forcegate ft-emulator`.
+//!
+//! Paced by absolute deadlines: it waits on the socket (read timeout = time left to the
+//! next datagram minus a spin margin, so requests are still served while waiting), then
+//! spins the last stretch. Never tokio timers (measured 1.5–2 ms late at 4 ms).
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::time::Duration;
+
+use crate::ft::Wrench;
+use crate::gateway::clock::now_ns;
+use crate::gateway::handover::SeqCell;
+use crate::sim::ft_device::{DeviceConfig, DeviceError, DeviceStats, Fault, FtDevice};
+
+/// Errors of the emulator server.
+#[derive(Debug, thiserror::Error)]
+pub enum EmulatorError {
+    #[error("ft-emulator: cannot bind UDP {addr}: {source}")]
+    Bind {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("ft-emulator on {addr}: socket error: {source}")]
+    Socket {
+        addr: SocketAddr,
+        source: std::io::Error,
+    },
+    #[error("ft-emulator: {0}")]
+    Config(#[from] DeviceError),
+}
+
+/// The true wrench of the simulated world, shared between the thread that moves the world
+/// and the emulator (a seqlock over six f64 words; `get` never waits for a lock).
+pub struct SharedWrench {
+    cell: SeqCell<6>,
+}
+
+impl SharedWrench {
+    /// A cell holding `w`.
+    pub fn new(w: Wrench) -> SharedWrench {
+        SharedWrench {
+            cell: SeqCell::new(w.to_array().map(f64::to_bits)),
+        }
+    }
+
+    /// Replaces the wrench.
+    pub fn set(&self, w: Wrench) {
+        self.cell.set(&w.to_array().map(f64::to_bits));
+    }
+
+    /// The current wrench.
+    pub fn get(&self) -> Wrench {
+        Wrench::from(self.cell.get().map(f64::from_bits))
+    }
+}
+
+impl Default for SharedWrench {
+    fn default() -> Self {
+        SharedWrench::new(Wrench::ZERO)
+    }
+}
+
+/// Injects faults into a running emulator from any thread.
+#[derive(Clone)]
+pub struct EmulatorControl {
+    tx: Sender<Fault>,
+}
+
+impl EmulatorControl {
+    /// Queues a fault; it takes effect at the emulator's next loop turn. Returns false if
+    /// the emulator has stopped.
+    pub fn inject(&self, fault: Fault) -> bool {
+        self.tx.send(fault).is_ok()
+    }
+}
+
+/// The default seed of [`serve`]: runs are reproducible unless a seed is chosen.
+pub const DEFAULT_SEED: u64 = 0x5EED_F0CE;
+
+/// Waiting shorter than this is done by spinning (sleep overshoots by ~50–100 µs).
+const SPIN_MARGIN_NS: u64 = 200_000;
+/// Longest single wait, so `stop` and faults are noticed promptly.
+const MAX_WAIT_NS: u64 = 10_000_000;
+
+/// A bound emulator, not yet running.
+pub struct FtEmulator {
+    socket: UdpSocket,
+    addr: SocketAddr,
+    device: FtDevice<SocketAddr>,
+    wrench: Arc<SharedWrench>,
+    faults: Receiver<Fault>,
+    control: EmulatorControl,
+}
+
+impl FtEmulator {
+    /// Binds `listen` (port 0 for an ephemeral port) and builds the device.
+    pub fn bind(
+        listen: SocketAddr,
+        config: DeviceConfig,
+        seed: u64,
+    ) -> Result<Self, EmulatorError> {
+        let device = FtDevice::new(config, seed)?;
+        let socket = UdpSocket::bind(listen).map_err(|source| EmulatorError::Bind {
+            addr: listen,
+            source,
+        })?;
+        let addr = socket.local_addr().map_err(|source| EmulatorError::Bind {
+            addr: listen,
+            source,
+        })?;
+        let (tx, faults) = channel();
+        Ok(FtEmulator {
+            socket,
+            addr,
+            device,
+            wrench: Arc::new(SharedWrench::default()),
+            faults,
+            control: EmulatorControl { tx },
+        })
+    }
+
+    /// The bound address (tells tests the ephemeral port).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The world wrench this emulator measures.
+    pub fn wrench(&self) -> Arc<SharedWrench> {
+        Arc::clone(&self.wrench)
+    }
+
+    /// Measure a wrench shared with a simulated world instead.
+    pub fn with_wrench(mut self, wrench: Arc<SharedWrench>) -> Self {
+        self.wrench = wrench;
+        self
+    }
+
+    /// A handle to inject faults while running.
+    pub fn control(&self) -> EmulatorControl {
+        self.control.clone()
+    }
+
+    /// Serves until `stop` is set; returns what the device did.
+    pub fn run(mut self, stop: Arc<AtomicBool>) -> Result<DeviceStats, EmulatorError> {
+        let addr = self.addr;
+        let sock_err = |source| EmulatorError::Socket { addr, source };
+        let mut out = Vec::with_capacity(40 * 36);
+        let mut buf = [0u8; 1500];
+        let mut current_timeout = Duration::ZERO;
+        while !stop.load(Ordering::Relaxed) {
+            let now = now_ns();
+            while let Ok(f) = self.faults.try_recv() {
+                self.device.inject(f, now);
+            }
+            let wrench = &self.wrench;
+            while let Some((peer, len)) = self.device.poll(now, |_| wrench.get(), &mut out) {
+                // A send failure (peer gone) is the peer's problem; the device keeps going.
+                let _ = self.socket.send_to(out.get(..len).unwrap_or(&[]), peer);
+            }
+            let now = now_ns();
+            let wait = self
+                .device
+                .next_deadline()
+                .map_or(MAX_WAIT_NS, |d| d.saturating_sub(now))
+                .min(MAX_WAIT_NS);
+            if wait <= SPIN_MARGIN_NS {
+                let until = now + wait;
+                while now_ns() < until {
+                    std::hint::spin_loop();
+                }
+                continue;
+            }
+            let timeout = Duration::from_nanos(wait - SPIN_MARGIN_NS);
+            // Skip the syscall when the timeout barely changed.
+            if timeout.abs_diff(current_timeout) > Duration::from_micros(50) {
+                self.socket
+                    .set_read_timeout(Some(timeout))
+                    .map_err(sock_err)?;
+                current_timeout = timeout;
+            }
+            match self.socket.recv_from(&mut buf) {
+                Ok((len, from)) => {
+                    // Malformed requests are counted by the device and otherwise ignored.
+                    let _ = self
+                        .device
+                        .on_request(from, buf.get(..len).unwrap_or(&[]), now_ns());
+                }
+                Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+                // ICMP "port unreachable" from a vanished client surfaces here on some
+                // systems; it is not the emulator's failure.
+                Err(e) if e.kind() == ErrorKind::ConnectionRefused => {}
+                Err(e) => return Err(sock_err(e)),
+            }
+        }
+        Ok(self.device.stats())
+    }
+}
+
+/// Binds `listen` and serves with [`DEFAULT_SEED`] until `stop` is set.
+pub fn serve(
+    listen: SocketAddr,
+    config: DeviceConfig,
+    stop: Arc<AtomicBool>,
+) -> Result<DeviceStats, EmulatorError> {
+    FtEmulator::bind(listen, config, DEFAULT_SEED)?.run(stop)
+}

@@ -1,0 +1,126 @@
+//! Proof that the per-cycle telegram path does not allocate: a counting
+//! global allocator records allocations made by this test's thread while
+//! ~1000 parse + encode cycles run after warm-up.
+
+use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
+use std::cell::Cell;
+
+use forcegate::rsi::{RsiConfig, TelegramEncoder, TelegramParser};
+
+struct Counting;
+
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn note() {
+    // `try_with`: the allocator may run while thread-locals are torn down.
+    let _ = COUNTING.try_with(|c| {
+        if c.get() {
+            let _ = ALLOCATIONS.try_with(|a| a.set(a.get() + 1));
+        }
+    });
+}
+
+// SAFETY: forwards to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: AllocLayout) -> *mut u8 {
+        note();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: AllocLayout) -> *mut u8 {
+        note();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: AllocLayout, new_size: usize) -> *mut u8 {
+        note();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: AllocLayout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+const KRC2: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
+const ROB: [&[u8]; 6] = [
+    include_bytes!("../src/rsi/fixtures/rob_krc2_full.xml"),
+    include_bytes!("../src/rsi/fixtures/rob_whitespace.xml"),
+    include_bytes!("../src/rsi/fixtures/rob_unknown.xml"),
+    include_bytes!("../src/rsi/fixtures/rob_missing_tech.xml"),
+    include_bytes!("../src/rsi/fixtures/rob_ipoc_only.xml"),
+    include_bytes!("../src/rsi/fixtures/rob_shuffled.xml"),
+];
+const REJECTED: [&[u8]; 4] = [
+    include_bytes!("../src/rsi/fixtures/rej_nan.xml"),
+    include_bytes!("../src/rsi/fixtures/rej_mismatched.xml"),
+    include_bytes!("../src/rsi/fixtures/rej_entity.xml"),
+    include_bytes!("../src/rsi/fixtures/rej_trailing.xml"),
+];
+
+#[test]
+fn parse_and_encode_do_not_allocate_after_warm_up() {
+    let config = RsiConfig::parse(KRC2, "ethernet_udp.xml").expect("shipped config parses");
+    let send = config.send_layout();
+    let receive = config.receive_layout();
+    let rist_z = send.slot("RIst", Some("Z")).expect("RIst.Z");
+    let estr = receive.slot("EStr", None).expect("EStr");
+    let mut rob = TelegramParser::new(send.clone(), "Rob");
+    let mut sen = TelegramParser::new(receive.clone(), "Sen");
+    let mut reply = TelegramEncoder::new(receive.clone(), "Sen", "Type", &config.sentype, 4);
+    let mut mock = TelegramEncoder::new(send.clone(), "Rob", "TYPE", "KUKA", 6);
+    let mut correction = vec![0.0; receive.slots()];
+    let mut state = vec![0.0; send.slots()];
+    let mut out = Vec::new();
+    let mut mock_out = Vec::new();
+    let mut checksum = 0.0;
+
+    let mut cycle = |i: usize, checksum: &mut f64| {
+        // mock robot builds a telegram, gateway parses it and replies, mock validates
+        state[rist_z] = 780.0 + i as f64 * 0.001;
+        mock.encode_with_ipoc(1_000 + 12 * i as u64, &state, &mut mock_out);
+        let t = rob.parse(&mock_out).expect("mock telegram parses");
+        *checksum += t.value(rist_z).unwrap_or(0.0);
+        correction[2] = -0.01 * (i % 100) as f64;
+        correction[3] = if i % 7 == 0 { f64::NAN } else { 0.5 };
+        reply.set_text(estr, if i % 2 == 0 { "ok & fine" } else { "<contact>" });
+        reply.encode(t.ipoc_text(), &correction, &mut out);
+        let r = sen.parse(&out).expect("reply parses");
+        *checksum += r.value(2).unwrap_or(0.0) + r.text(estr).map_or(0, str::len) as f64;
+        // fixtures with varied shapes, and rejected input
+        let f = rob.parse(ROB[i % ROB.len()]).expect("fixture parses");
+        *checksum += f.ipoc() as f64 + f.missing().count() as f64;
+        let e = rob
+            .parse(REJECTED[i % REJECTED.len()])
+            .expect_err("fixture is rejected");
+        *checksum += e.offset() as f64;
+    };
+
+    for i in 0..10 {
+        cycle(i, &mut checksum);
+    }
+    COUNTING.with(|c| c.set(true));
+    for i in 0..1000 {
+        cycle(i, &mut checksum);
+    }
+    COUNTING.with(|c| c.set(false));
+    let allocations = ALLOCATIONS.with(Cell::get);
+    assert!(checksum.is_finite());
+    assert_eq!(allocations, 0, "allocations during 1000 warm cycles");
+}
+
+#[test]
+fn the_counter_counts() {
+    COUNTING.with(|c| c.set(true));
+    let v: Vec<u8> = Vec::with_capacity(std::hint::black_box(16));
+    COUNTING.with(|c| c.set(false));
+    drop(v);
+    assert!(ALLOCATIONS.with(Cell::get) >= 1);
+}
