@@ -12,5 +12,6 @@ pub mod control;
 pub mod cycle;
 pub mod ft;
 pub mod gateway;
+pub mod report;
 pub mod rsi;
 pub mod sim;

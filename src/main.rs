@@ -16,7 +16,9 @@ use forcegate::gateway::server::Gateway;
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
 
-mod demo;
+mod cli;
+
+use cli::demo;
 
 #[derive(Parser)]
 #[command(
@@ -100,6 +102,103 @@ enum Command {
         #[arg(long)]
         ipoc_only_first: bool,
     },
+    /// ATI Net F/T RDT emulator (UDP).
+    FtEmulator {
+        /// Address to listen on.
+        #[arg(long, default_value = "0.0.0.0:49152")]
+        listen: SocketAddr,
+        /// Output rate, Hz (1–7000).
+        #[arg(long, default_value_t = 1000)]
+        rate: u32,
+        /// Constant wrench Fx,Fy,Fz,Tx,Ty,Tz in N and N·m.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        wrench: Vec<f64>,
+        /// Gaussian noise σ on each force channel, N (torque: σ/100 N·m).
+        #[arg(long, default_value_t = 0.0)]
+        noise: f64,
+        /// Records per datagram in buffered mode (0x0003).
+        #[arg(long, default_value_t = 10)]
+        records_per_packet: u32,
+        /// Drop this fraction (0..1) of records.
+        #[arg(long, default_value_t = 0.0)]
+        drop: f64,
+        /// Counts per N.
+        #[arg(long, default_value_t = 1_000_000.0)]
+        counts_per_force: f64,
+        /// Counts per N·m.
+        #[arg(long, default_value_t = 1_000_000.0)]
+        counts_per_torque: f64,
+        /// Status-word bit map.
+        #[arg(long, value_enum, default_value_t = ModelArg::NetFt)]
+        model: ModelArg,
+        /// Noise seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// Read a real or emulated sensor and print samples and stream health.
+    FtProbe {
+        /// Sensor address (port 49152 on the device).
+        addr: SocketAddr,
+        /// Samples to read.
+        #[arg(long, default_value_t = 10)]
+        count: u32,
+        /// Print one JSON document.
+        #[arg(long)]
+        json: bool,
+        /// Send the device's set-bias command first (off by default: see what it really reads).
+        #[arg(long)]
+        bias: bool,
+        /// Give up after this long.
+        #[arg(long, default_value = "2s", value_parser = humantime::parse_duration)]
+        timeout: Duration,
+        /// Counts per N (`cfgcpf` on the sensor's web page).
+        #[arg(long, default_value_t = 1_000_000.0)]
+        counts_per_force: f64,
+        /// Counts per N·m (`cfgcpt`).
+        #[arg(long, default_value_t = 1_000_000.0)]
+        counts_per_torque: f64,
+        /// Status-word bit map.
+        #[arg(long, value_enum, default_value_t = ModelArg::NetFt)]
+        model: ModelArg,
+    },
+    /// Mock KR C2 + sensor emulator sharing one simulated world, against a gateway.
+    Sim {
+        /// Scenario (TOML), e.g. rsi_configs/scenarios/fig12_damping_free_space.toml.
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Gateway address (default: IP_NUMBER:PORT of the Ethernet config).
+        #[arg(long)]
+        gateway: Option<SocketAddr>,
+        /// Where the RDT emulator listens.
+        #[arg(long, default_value = "127.0.0.1:49152")]
+        sensor_listen: SocketAddr,
+        /// Controller-side Ethernet config (default: the embedded KR C2 UDP one).
+        #[arg(long)]
+        rsi_config: Option<PathBuf>,
+        /// Print one JSON document.
+        #[arg(long)]
+        json: bool,
+        /// Override scenario keys (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
+    /// Lockstep simulation of a scenario with the gateway's own cycle, with metrics.
+    Experiment {
+        /// Scenario (TOML), e.g. rsi_configs/scenarios/fig10_stiffness_steps.toml.
+        scenario: PathBuf,
+        /// Print one JSON document.
+        #[arg(long)]
+        json: bool,
+        /// Write CSV and SVG plots (force, position, correction) into this directory.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Override scenario keys (repeatable), e.g. --set environment.stiffness=40.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Sweep one key: KEY=A..B:N (N values), with a progress bar and a summary table.
+        #[arg(long, value_name = "KEY=A..B:N")]
+        sweep: Option<String>,
+    },
     /// Validate a config (gateway TOML or controller XML) and print the effective values.
     CheckConfig {
         /// The file to check.
@@ -108,6 +207,24 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
     },
+}
+
+/// Status-word bit maps on the command line.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ModelArg {
+    /// ATI Net F/T.
+    NetFt,
+    /// ATI Ethernet Axia.
+    Axia,
+}
+
+impl From<ModelArg> for forcegate::config::SensorModel {
+    fn from(m: ModelArg) -> Self {
+        match m {
+            ModelArg::NetFt => Self::NetFt,
+            ModelArg::Axia => Self::Axia,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -165,6 +282,71 @@ fn run(command: Command) -> Result<ExitCode> {
             mock_krc(&rsi, params, gateway, lockstep, cycle, cycles)
         }
         Command::CheckConfig { file, sets } => check_config(&file, &sets),
+        Command::FtEmulator {
+            listen,
+            rate,
+            wrench,
+            noise,
+            records_per_packet,
+            drop,
+            counts_per_force,
+            counts_per_torque,
+            model,
+            seed,
+        } => cli::sensor::emulator(
+            cli::sensor::EmulatorArgs {
+                listen,
+                rate,
+                wrench,
+                noise,
+                records_per_packet,
+                drop,
+                counts_per_force,
+                counts_per_torque,
+                model: model.into(),
+                seed,
+            },
+            stop_on_signals()?,
+        ),
+        Command::FtProbe {
+            addr,
+            count,
+            json,
+            bias,
+            timeout,
+            counts_per_force,
+            counts_per_torque,
+            model,
+        } => {
+            let cal = forcegate::ft::rdt::Calibration::new(counts_per_force, counts_per_torque)?;
+            cli::sensor::probe(addr, count, json, bias, timeout, cal, model.into())
+        }
+        Command::Sim {
+            scenario,
+            gateway,
+            sensor_listen,
+            rsi_config,
+            json,
+            sets,
+        } => {
+            let stop = stop_on_signals()?;
+            cli::sim::run(
+                &scenario,
+                rsi_config.as_deref(),
+                gateway,
+                sensor_listen,
+                &sets,
+                json,
+                &stop,
+            )
+        }
+        Command::Experiment {
+            scenario,
+            json,
+            plot,
+            sets,
+            sweep,
+        } => cli::experiment::run(&scenario, json, plot.as_deref(), &sets, sweep.as_deref()),
     }
 }
 

@@ -12,7 +12,9 @@ use std::time::Duration;
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::endpoint::RsiEndpoint;
 use forcegate::gateway::peers::Peers;
+use forcegate::gateway::responder::Responder;
 use forcegate::gateway::rsi_udp;
+use forcegate::gateway::sensor_source::SensorSource;
 use forcegate::gateway::server::Gateway;
 use forcegate::gateway::turnaround::Turnaround;
 use forcegate::rsi::config::RsiConfig;
@@ -166,12 +168,15 @@ fn udp_backlog_answers_only_the_newest() {
     }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    let mut r = Responder {
+        endpoint: RsiEndpoint::new(&rsi, &cfg).unwrap(),
+        sensor: SensorSource::None,
+        peers: Peers::new(vec![]),
+        turnaround: Turnaround::new(),
+    };
     let server = std::thread::spawn(move || {
-        let mut peers = Peers::new(vec![]);
-        let mut t = Turnaround::new();
-        rsi_udp::serve(&socket, &mut endpoint, &mut peers, &mut t, &flag).unwrap();
-        endpoint.session_stats()
+        rsi_udp::serve(&socket, &mut r, &flag).unwrap();
+        r.endpoint.session_stats()
     });
     assert_eq!(ipoc_of(&recv(&robot)), 1_048, "only the newest is answered");
     robot.send_to(telegram(1_060).as_bytes(), addr).unwrap();

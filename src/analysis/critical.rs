@@ -125,6 +125,13 @@ fn tunables(law: &LawParams) -> Vec<(&'static str, &'static str, f64, Side)> {
         LawParams::ExplicitI { ki, .. } => {
             vec![("control.explicit_i.ki", "mm/(N·s)", ki, Side::StableBelow)]
         }
+        LawParams::ExplicitPi { ki, kp, .. } => {
+            let mut v = vec![("control.explicit_i.ki", "mm/(N·s)", ki, Side::StableBelow)];
+            if kp > 0.0 {
+                v.push(("control.explicit_i.kp", "mm/N", kp, Side::StableBelow));
+            }
+            v
+        }
     }
 }
 
@@ -138,6 +145,8 @@ pub fn with_param(law: &LawParams, name: &str, value: f64) -> LawParams {
         (LawParams::Impedance { d, .. }, "control.impedance.d") => *d = value,
         (LawParams::ExplicitP { kp, .. }, "control.explicit_p.kp") => *kp = value,
         (LawParams::ExplicitI { ki, .. }, "control.explicit_i.ki") => *ki = value,
+        (LawParams::ExplicitPi { ki, .. }, "control.explicit_i.ki") => *ki = value,
+        (LawParams::ExplicitPi { kp, .. }, "control.explicit_i.kp") => *kp = value,
         _ => {}
     }
     out

@@ -40,8 +40,8 @@ impl DiscretePlant {
     /// ZOH discretisation of `e^{-sT_d}/(1 + T s)` at cycle `h`.
     pub fn new(time_constant: f64, dead_time: f64, cycle: f64) -> Result<Self, AnalysisError> {
         positive("cell.cycle", cycle)?;
-        non_negative("cell.t_rob", time_constant)?;
-        non_negative("cell.t_d", dead_time)?;
+        non_negative("cell.time_constant", time_constant)?;
+        non_negative("cell.dead_time", dead_time)?;
         let cycles = dead_time / cycle;
         let snapped = cycles.round();
         let (d, tau) = if (cycles - snapped).abs() < 1e-9 {
@@ -51,7 +51,7 @@ impl DiscretePlant {
         };
         if d > MAX_DELAY_CYCLES as f64 {
             return Err(AnalysisError::Invalid {
-                name: "cell.t_d",
+                name: "cell.dead_time",
                 value: dead_time,
                 why: "longer than 250 cycles",
             });
@@ -154,6 +154,57 @@ pub fn is_stable(plant: &DiscretePlant, ctrl: &DiscreteController) -> Result<boo
     Ok(spectral_radius(plant, ctrl)? < 1.0 - 1e-9)
 }
 
+/// Output of `num(z)/den(z)` (causal: `deg num ≤ deg den`) driven by `input`, from rest.
+///
+/// The difference equation `Σ den_i y[k−n+i] = Σ num_i u[k−n+i]` run forward; this is how the
+/// closed-loop step response is computed sample by sample.
+pub fn response(
+    num: &Polynomial,
+    den: &Polynomial,
+    input: &[f64],
+) -> Result<Vec<f64>, AnalysisError> {
+    let n = den.degree();
+    let a = den.coeffs();
+    let b = num.coeffs();
+    let lead = a.last().copied().unwrap_or(0.0);
+    if lead == 0.0 || !lead.is_finite() {
+        return Err(AnalysisError::ZeroPolynomial);
+    }
+    if num.degree() > n && !num.is_zero() {
+        return Err(AnalysisError::Unsupported {
+            what: "non-causal transfer function (numerator degree above the denominator's)",
+        });
+    }
+    let mut y = vec![0.0; input.len()];
+    for k in 0..input.len() {
+        let mut acc = 0.0;
+        for i in 0..=n {
+            // term of power i acts on sample k − n + i
+            let Some(j) = (k + i).checked_sub(n) else {
+                continue;
+            };
+            if let (Some(bi), Some(u)) = (b.get(i), input.get(j)) {
+                acc += bi * u;
+            }
+            if i < n
+                && let (Some(ai), Some(yj)) = (a.get(i), y.get(j))
+            {
+                acc -= ai * yj;
+            }
+        }
+        let v = acc / lead;
+        if !v.is_finite() {
+            return Err(AnalysisError::NonFinite {
+                what: "closed-loop response",
+            });
+        }
+        if let Some(slot) = y.get_mut(k) {
+            *slot = v;
+        }
+    }
+    Ok(y)
+}
+
 fn positive(name: &'static str, v: f64) -> Result<(), AnalysisError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -193,6 +244,20 @@ mod tests {
         assert!((p.den.coeffs()[4] + a).abs() < 1e-15);
         // DC gain 1: B(1)/A(1) = (1 − a)/(1 − a)
         assert!((p.num.eval(1.0) / p.den.eval(1.0) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn response_of_a_first_order_lag_is_its_recursion() {
+        // y[k] = 0.5 y[k−1] + u[k−1]: 1/(z − 0.5), unit step → 2(1 − 0.5^k)
+        let y = response(
+            &Polynomial::constant(1.0),
+            &Polynomial::new(vec![-0.5, 1.0]),
+            &[1.0; 20],
+        )
+        .unwrap();
+        for (k, v) in y.iter().enumerate() {
+            assert!((v - 2.0 * (1.0 - 0.5f64.powi(k as i32))).abs() < 1e-15);
+        }
     }
 
     #[test]

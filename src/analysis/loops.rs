@@ -13,58 +13,29 @@
 //! | impedance (Fig. 14) | `G_Rob c_E/(m s² + d s + c)` | eq. (16); `c = 0`: eq. (17)/(19), `L` = eq. (20) |
 //! | explicit P, `X_cmd = X + K_p (F_d − F)` | `c_E K_p G_Rob/(1 − G_Rob)` | see [`PositionFeedbackLoop`] |
 //! | explicit I, `Ẋ_cmd = K_i (F_d − F)` | `G_Rob c_E K_i/s` | |
+//! | explicit PI, `X_cmd = ∫K_i e + K_p e` | `G_Rob c_E (K_p s + K_i)/s` | |
 //!
 //! Units: `c_E`, `c` in N/mm, `d` in N·s/mm, forces in N, positions in mm, so
 //! the virtual mass must enter in N·s²/mm: **1 kg = 1 N·s²/m = 10⁻³ N·s²/mm**.
 //! With that conversion Routh–Hurwitz on eq. (19) gives the paper's critical
 //! mass (51.3 kg for d = 2 N·s/mm, c_E = 82 N/mm, T_Rob = 0.5 s).
 //!
-//! Discrete controllers (what [`discrete_controller`] assumes the control
-//! module does each cycle, `h` the cycle, force `F[k]` of the pose `X[k]`):
-//! - filters `G_F = 1/(1+T_F s)`: `y[k] = α y[k−1] + (1−α) x[k]`, `α = e^{−h/T_F}`;
-//! - integrations (damping, explicit I, impedance states): implicit (backward)
-//!   Euler, i.e. `u[k] = u[k−1] + h·v[k]` with `v[k]` from the current force;
-//! - impedance `m ẍ + d ẋ + c x = F` by backward Euler:
-//!   `K(z) = c_E h² z² / (m (z−1)² + d h z (z−1) + c h² z²)`.
-//!
-//! A control module that integrates differently (e.g. semi-implicit Euler or
-//! one cycle later) builds its own [`DiscreteController`] and calls
-//! [`crate::analysis::discrete::is_stable`].
+//! Discrete controllers: derived from what `crate::control` computes each cycle, see
+//! [`crate::analysis::law_model`]; [`discrete_controller`] is its feedback part.
 
 use nalgebra::Complex;
 use serde::Serialize;
 
 use super::AnalysisError;
 use super::discrete::DiscreteController;
+use super::law_model;
 use super::polynomial::Polynomial;
 use super::transfer::{FrequencyResponse, PositionFeedbackLoop, TransferFunction};
 
 /// kg → N·s²/mm (positions in mm, forces in N).
 pub const KG_TO_N_S2_PER_MM: f64 = 1e-3;
 
-/// The robot cell: environment and robot model.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct CellModel {
-    /// Environment stiffness `c_E`, N/mm (paper: 82).
-    pub c_e: f64,
-    /// Robot time constant `T_Rob`, s (paper: 0.5).
-    pub t_rob: f64,
-    /// Robot dead time `T_d`, s (paper: 0.036).
-    pub t_d: f64,
-    /// Interpolation cycle `h`, s (KR C2: 0.012).
-    pub cycle: f64,
-}
-
-impl Default for CellModel {
-    fn default() -> Self {
-        Self {
-            c_e: 82.0,
-            t_rob: 0.5,
-            t_d: 0.036,
-            cycle: 0.012,
-        }
-    }
-}
+pub use super::cell::CellModel;
 
 /// Control law and its parameters in config units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -96,6 +67,8 @@ pub enum LawParams {
     ExplicitP { kp: f64, force: f64 },
     /// Explicit I, `ki` in mm/(N·s), desired force N.
     ExplicitI { ki: f64, force: f64 },
+    /// Explicit PI (`control.explicit_i` with `kp > 0`): `ki` mm/(N·s), `kp` mm/N, force N.
+    ExplicitPi { ki: f64, kp: f64, force: f64 },
 }
 
 impl LawParams {
@@ -106,7 +79,7 @@ impl LawParams {
             LawParams::Damping { .. } => "damping",
             LawParams::Impedance { .. } => "impedance",
             LawParams::ExplicitP { .. } => "explicit_p",
-            LawParams::ExplicitI { .. } => "explicit_i",
+            LawParams::ExplicitI { .. } | LawParams::ExplicitPi { .. } => "explicit_i",
         }
     }
 }
@@ -170,9 +143,14 @@ fn check(name: &'static str, v: f64, ok: bool, why: &'static str) -> Result<(), 
 
 /// Validates the cell parameters.
 pub fn check_cell(cell: &CellModel) -> Result<(), AnalysisError> {
-    check("cell.c_e", cell.c_e, cell.c_e > 0.0, "must be > 0")?;
-    check("cell.t_rob", cell.t_rob, cell.t_rob >= 0.0, "must be ≥ 0")?;
-    check("cell.t_d", cell.t_d, cell.t_d >= 0.0, "must be ≥ 0")?;
+    check("cell.stiffness", cell.c_e, cell.c_e > 0.0, "must be > 0")?;
+    check(
+        "cell.time_constant",
+        cell.t_rob,
+        cell.t_rob >= 0.0,
+        "must be ≥ 0",
+    )?;
+    check("cell.dead_time", cell.t_d, cell.t_d >= 0.0, "must be ≥ 0")?;
     check("cell.cycle", cell.cycle, cell.cycle > 0.0, "must be > 0")
 }
 
@@ -240,6 +218,11 @@ pub fn check_law(law: &LawParams) -> Result<(), AnalysisError> {
             check("control.explicit_i.ki", ki, ki > 0.0, "must be > 0")?;
             check("control.explicit_i.force", force, true, "must be finite")
         }
+        LawParams::ExplicitPi { ki, kp, force } => {
+            check("control.explicit_i.ki", ki, ki > 0.0, "must be > 0")?;
+            check("control.explicit_i.kp", kp, kp >= 0.0, "must be ≥ 0")?;
+            check("control.explicit_i.force", force, true, "must be finite")
+        }
     }
 }
 
@@ -271,6 +254,13 @@ pub fn open_loop(cell: &CellModel, law: &LawParams) -> Result<OpenLoop, Analysis
             rational(cell.c_e, Polynomial::new(vec![c, d, m * KG_TO_N_S2_PER_MM]))
         }
         LawParams::ExplicitI { ki, .. } => rational(cell.c_e * ki, Polynomial::new(vec![0.0, 1.0])),
+        LawParams::ExplicitPi { ki, kp, .. } => OpenLoop::Rational(
+            TransferFunction::rational(
+                Polynomial::new(vec![cell.c_e * ki, cell.c_e * kp]),
+                robot.mul(&Polynomial::new(vec![0.0, 1.0])),
+            )
+            .with_dead_time(cell.t_d),
+        ),
         LawParams::ExplicitP { kp, .. } => {
             if cell.t_rob == 0.0 {
                 return Err(AnalysisError::Unsupported {
@@ -286,49 +276,13 @@ pub fn open_loop(cell: &CellModel, law: &LawParams) -> Result<OpenLoop, Analysis
     })
 }
 
-/// First-order filter `(1−α) z/(z − α)`, `α = e^{−h/T_F}`.
-fn filter(t: f64, h: f64) -> DiscreteController {
-    let alpha = (-h / t).exp();
-    DiscreteController {
-        num: Polynomial::new(vec![0.0, 1.0 - alpha]),
-        den: Polynomial::new(vec![-alpha, 1.0]),
-    }
-}
-
-/// Discrete controller `K(z)` (position → minus command) of a law, with the
-/// discretisation conventions in the module documentation.
+/// Discrete controller `K(z)` (position → minus command) of a law, as
+/// `crate::control` computes it (see [`law_model::discrete_law`]).
 pub fn discrete_controller(
     cell: &CellModel,
     law: &LawParams,
 ) -> Result<DiscreteController, AnalysisError> {
-    check_cell(cell)?;
-    check_law(law)?;
-    let h = cell.cycle;
-    let integrator = |gain: f64| DiscreteController {
-        num: Polynomial::new(vec![0.0, gain * h]),
-        den: Polynomial::new(vec![-1.0, 1.0]),
-    };
-    Ok(match *law {
-        LawParams::Stiffness { c, tf2, tf3, .. } => {
-            let mut k = DiscreteController::gain(cell.c_e / c);
-            for t in [tf2, tf3].into_iter().flatten() {
-                k = k.series(&filter(t, h));
-            }
-            k
-        }
-        LawParams::Damping { d, .. } => integrator(cell.c_e / d),
-        LawParams::ExplicitI { ki, .. } => integrator(cell.c_e * ki),
-        LawParams::ExplicitP { kp, .. } => DiscreteController::gain(cell.c_e * kp - 1.0),
-        LawParams::Impedance { m, d, c, .. } => {
-            let m = m * KG_TO_N_S2_PER_MM;
-            // m (z−1)² + d h (z² − z) + c h² z²
-            let den = Polynomial::new(vec![m, -2.0 * m - d * h, m + d * h + c * h * h]);
-            DiscreteController {
-                num: Polynomial::new(vec![0.0, 0.0, cell.c_e * h * h]),
-                den,
-            }
-        }
-    })
+    Ok(law_model::discrete_law(cell, law)?.feedback(cell))
 }
 
 /// Steady-state contact force and the relation it comes from.
@@ -360,7 +314,9 @@ pub fn steady_state_force(cell: &CellModel, law: &LawParams) -> (Option<f64>, &'
                 (Some(d * velocity), "eq. (17) with a ramp X_d: d·Ẋ_d")
             }
         }
-        LawParams::ExplicitP { force, .. } | LawParams::ExplicitI { force, .. } => (
+        LawParams::ExplicitP { force, .. }
+        | LawParams::ExplicitI { force, .. }
+        | LawParams::ExplicitPi { force, .. } => (
             Some(force),
             "F_d (integral action, zero steady-state error)",
         ),

@@ -4,17 +4,23 @@
 //! Sans-IO and allocation-tolerant: this runs before a session (or on
 //! recordings after it), never on the per-cycle path.
 
+pub mod cell;
 pub mod critical;
 pub mod discrete;
+mod duration;
+pub mod law_model;
 pub mod loops;
 pub mod margins;
 pub mod metrics;
+pub mod plot;
 pub mod polynomial;
 pub mod preflight;
+pub mod report;
 pub mod transfer;
 
+pub use cell::CellModel;
 pub use critical::{CriticalParam, Side};
-pub use loops::{CellModel, LawParams};
+pub use loops::LawParams;
 pub use preflight::{Preflight, preflight};
 
 use thiserror::Error;
@@ -46,6 +52,17 @@ pub enum AnalysisError {
     RootsDidNotConverge {
         /// Degree of the polynomial.
         degree: usize,
+    },
+    /// The control section itself is invalid (the same check the controller runs).
+    #[error("analysis: {0}")]
+    Control(#[from] crate::control::ControlError),
+    /// A plot file could not be written.
+    #[error("analysis: cannot write {path}: {why}")]
+    Write {
+        /// File or directory.
+        path: String,
+        /// The I/O error.
+        why: String,
     },
     /// The model cannot represent this combination.
     #[error("analysis: unsupported: {what}")]

@@ -27,6 +27,10 @@ pub const MIN_PHASE_MARGIN_DEG: f64 = 30.0;
 /// The pre-flight report of one law on one cell.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Preflight {
+    /// The cell analysed.
+    pub cell: CellModel,
+    /// The law's parameters as analysed (contact gains).
+    pub params: LawParams,
     /// Law name (`stiffness`, `damping`, `impedance`, `explicit_p`, `explicit_i`).
     pub law: &'static str,
     /// Continuous model stable (Routh–Hurwitz if `T_d = 0`, else Nyquist).
@@ -145,6 +149,8 @@ pub fn preflight(cell: &CellModel, law: &LawParams) -> Result<Preflight, Analysi
 
     let (steady_state_force, steady_state_basis) = loops::steady_state_force(cell, law);
     Ok(Preflight {
+        cell: *cell,
+        params: *law,
         law: law.name(),
         stable_continuous,
         stable_discrete,

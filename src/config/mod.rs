@@ -148,16 +148,7 @@ pub struct RecordSection {
     pub dir: Option<PathBuf>,
 }
 
-/// Which status-word bit map the sensor uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SensorModel {
-    /// ATI Net F/T (and SCHUNK rebrands).
-    #[default]
-    NetFt,
-    /// ATI Ethernet Axia.
-    Axia,
-}
+pub use crate::ft::health::SensorModel;
 
 /// `[sensor]`: the force/torque sensor and the wrench processing.
 #[derive(Debug, Clone, Serialize, Deserialize)]

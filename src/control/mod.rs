@@ -11,7 +11,7 @@ pub mod config;
 pub mod contact;
 pub mod controller;
 pub mod damping;
-mod duration;
+pub mod duration;
 pub mod error;
 pub mod explicit_i;
 pub mod explicit_p;

@@ -167,6 +167,18 @@ pub fn run(
     mock: &mut MockKrc,
     run: &MockRun,
     stop: &AtomicBool,
+    observe: impl FnMut(Exchange<'_>),
+) -> io::Result<MockReport> {
+    run_with(mock, run, stop, |_| {}, observe)
+}
+
+/// Like [`run`], with `on_tick` called right after the robot moved and
+/// before its telegram is sent (a shared world updates its sensor here).
+pub fn run_with(
+    mock: &mut MockKrc,
+    run: &MockRun,
+    stop: &AtomicBool,
+    mut on_tick: impl FnMut(&MockKrc),
     mut observe: impl FnMut(Exchange<'_>),
 ) -> io::Result<MockReport> {
     let mut link = Link::open(run)?;
@@ -180,6 +192,7 @@ pub fn run(
         let Some(ipoc) = mock.tick(&mut out) else {
             break;
         };
+        on_tick(mock);
         link.send(&out)?;
         sent += 1;
         let replied_before = mock.stats().replies;

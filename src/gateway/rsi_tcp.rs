@@ -8,12 +8,11 @@ use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::cycle::SensorInput;
-use crate::cycle::endpoint::{Handled, RsiEndpoint};
+use crate::cycle::endpoint::RsiEndpoint;
 use crate::gateway::clock::now_ns;
 use crate::gateway::peers::Peers;
+use crate::gateway::responder::Responder;
 use crate::gateway::sys;
-use crate::gateway::turnaround::Turnaround;
 use crate::rsi::framing::Framer;
 
 /// Binds the RSI TCP listener (non-blocking).
@@ -55,9 +54,7 @@ pub struct TcpStats {
 /// Serves the robot's connections until `stop` is set.
 pub fn serve(
     listener: &TcpListener,
-    endpoint: &mut RsiEndpoint,
-    peers: &mut Peers,
-    turnaround: &mut Turnaround,
+    r: &mut Responder,
     late_after_ns: u64,
     stop: &AtomicBool,
     stats: &mut TcpStats,
@@ -77,10 +74,10 @@ pub fn serve(
             accept(
                 listener,
                 &mut conn,
-                peers,
+                &r.peers,
                 stats,
                 &mut framer,
-                endpoint,
+                &mut r.endpoint,
                 late_after_ns,
             )?;
         }
@@ -106,12 +103,10 @@ pub fn serve(
             }
         }
         if let Some(skipped) = framer.take_latest(&mut doc) {
-            endpoint.note_backlog(skipped as u64);
-            if endpoint.handle(&doc, &SensorInput::NONE, t_rx, &mut out) == Handled::Reply {
+            r.endpoint.note_backlog(skipped as u64);
+            if r.respond(&doc, t_rx, &mut out) {
                 if write_all(&mut c.stream, &out).is_ok() {
-                    let (ns, _late) = endpoint.replied(now_ns());
-                    turnaround.record(ns);
-                    peers.confirm(c.peer.ip());
+                    r.sent(c.peer.ip());
                 } else {
                     closed = true;
                 }

@@ -8,12 +8,9 @@ use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::cycle::SensorInput;
-use crate::cycle::endpoint::{Handled, RsiEndpoint};
 use crate::gateway::clock::now_ns;
-use crate::gateway::peers::Peers;
+use crate::gateway::responder::Responder;
 use crate::gateway::sys;
-use crate::gateway::turnaround::Turnaround;
 
 /// Receive buffer: larger than any legal telegram (64 KiB) so oversize shows.
 const RX_BUF: usize = 64 * 1024 + 1;
@@ -38,13 +35,7 @@ pub fn bind(addr: SocketAddr) -> io::Result<UdpSocket> {
 }
 
 /// Serves telegrams until `stop` is set.
-pub fn serve(
-    socket: &UdpSocket,
-    endpoint: &mut RsiEndpoint,
-    peers: &mut Peers,
-    turnaround: &mut Turnaround,
-    stop: &AtomicBool,
-) -> io::Result<()> {
+pub fn serve(socket: &UdpSocket, r: &mut Responder, stop: &AtomicBool) -> io::Result<()> {
     let mut rx = vec![0u8; RX_BUF];
     let mut newest = vec![0u8; RX_BUF];
     let mut out = Vec::with_capacity(64 * 1024);
@@ -59,8 +50,8 @@ pub fn serve(
         loop {
             match socket.recv_from(&mut rx) {
                 Ok((n, src)) => {
-                    if !peers.admits(src.ip()) {
-                        endpoint.note_stranger();
+                    if !r.peers.admits(src.ip()) {
+                        r.endpoint.note_stranger();
                         continue;
                     }
                     if latest.is_some() {
@@ -78,15 +69,11 @@ pub fn serve(
             }
         }
         let Some((n, src)) = latest else { continue };
-        endpoint.note_backlog(skipped);
+        r.endpoint.note_backlog(skipped);
         let telegram = newest.get(..n).unwrap_or(&[]);
-        if endpoint.handle(telegram, &SensorInput::NONE, t_rx, &mut out) == Handled::Reply {
+        if r.respond(telegram, t_rx, &mut out) {
             match socket.send_to(&out, src) {
-                Ok(_) => {
-                    let (ns, _late) = endpoint.replied(now_ns());
-                    turnaround.record(ns);
-                    peers.confirm(src.ip());
-                }
+                Ok(_) => r.sent(src.ip()),
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {}
                 Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {}
                 Err(e) => return Err(e),

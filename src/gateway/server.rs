@@ -10,12 +10,15 @@ use std::thread::JoinHandle;
 use thiserror::Error;
 
 use crate::config::GatewayConfig;
+use crate::control::LawKind;
 use crate::cycle::CycleOutput;
 use crate::cycle::endpoint::{EndpointError, EndpointStats, RsiEndpoint};
 use crate::gateway::peers::Peers;
 use crate::gateway::realtime;
+use crate::gateway::responder::Responder;
 use crate::gateway::rsi_tcp::{self, TcpStats};
 use crate::gateway::rsi_udp;
+use crate::gateway::sensor_source::{self, SensorSource};
 use crate::gateway::turnaround::{Turnaround, TurnaroundSummary};
 use crate::rsi::config::{Protocol, RsiConfig};
 use crate::rsi::session::SessionStats;
@@ -29,6 +32,15 @@ pub enum ServeError {
     /// The configs do not fit together.
     #[error(transparent)]
     Endpoint(#[from] EndpointError),
+    /// The law needs a sensor but none is configured.
+    #[error("control.law = {law} needs a force sensor: set sensor.address or pass --sensor")]
+    NoSensor {
+        /// The configured law.
+        law: String,
+    },
+    /// The sensor client could not start.
+    #[error(transparent)]
+    Sensor(#[from] crate::gateway::sensor::SensorError),
     /// The cycle thread panicked (a bug; reported, never silent).
     #[error("the RSI cycle thread panicked")]
     Panicked,
@@ -55,6 +67,8 @@ pub struct ServeReport {
     pub last_error: Option<String>,
     /// Real-time set-up refusals.
     pub warnings: Vec<String>,
+    /// Sensor stream health at the end (if a sensor was used).
+    pub sensor: Option<crate::ft::health::HealthSnapshot>,
 }
 
 enum Transport {
@@ -67,6 +81,7 @@ pub struct Gateway {
     local: SocketAddr,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<Result<ServeReport, ServeError>>>,
+    sensor: Option<crate::gateway::sensor::SensorClient>,
 }
 
 impl Gateway {
@@ -97,8 +112,25 @@ impl Gateway {
             Transport::Udp(s) => s.local_addr()?,
             Transport::Tcp(l) => l.local_addr()?,
         };
-        let mut endpoint = RsiEndpoint::new(rsi, cfg)?;
-        let mut peers = Peers::new(cfg.rsi.allow.clone());
+        let endpoint = RsiEndpoint::new(rsi, cfg)?;
+        let (client, sensor) = match cfg.sensor.address {
+            Some(addr) => {
+                let (client, handle) = sensor_source::start(addr, &cfg.sensor)?;
+                (Some(client), SensorSource::Rdt(handle))
+            }
+            None if cfg.control.law != LawKind::None && cfg.script.is_empty() => {
+                return Err(ServeError::NoSensor {
+                    law: format!("{:?}", cfg.control.law).to_lowercase(),
+                });
+            }
+            None => (None, SensorSource::None),
+        };
+        let mut r = Responder {
+            endpoint,
+            sensor,
+            peers: Peers::new(cfg.rsi.allow.clone()),
+            turnaround: Turnaround::new(),
+        };
         let rt = cfg.rsi.realtime.clone();
         let late_after = cfg.rsi.late_after.as_nanos() as u64;
         let flag = stop.clone();
@@ -106,45 +138,36 @@ impl Gateway {
             .name("rsi-cycle".into())
             .spawn(move || {
                 let warnings = realtime::apply(&rt);
-                let mut turnaround = Turnaround::new();
                 let mut tcp = None;
-                let result = match &transport {
-                    Transport::Udp(s) => {
-                        rsi_udp::serve(s, &mut endpoint, &mut peers, &mut turnaround, &flag)
-                    }
+                match &transport {
+                    Transport::Udp(s) => rsi_udp::serve(s, &mut r, &flag)?,
                     Transport::Tcp(l) => {
                         let mut stats = TcpStats::default();
-                        let r = rsi_tcp::serve(
-                            l,
-                            &mut endpoint,
-                            &mut peers,
-                            &mut turnaround,
-                            late_after,
-                            &flag,
-                            &mut stats,
-                        );
+                        let result = rsi_tcp::serve(l, &mut r, late_after, &flag, &mut stats);
                         tcp = Some(stats);
-                        r
+                        result?;
                     }
-                };
-                result?;
-                let (state, out): (_, CycleOutput) = endpoint.last();
+                }
+                let (state, out): (_, CycleOutput) = r.endpoint.last();
+                let sensor = r.sensor.read(crate::gateway::clock::now_ns()).1;
                 Ok(ServeReport {
-                    session: endpoint.session_stats(),
-                    endpoint: endpoint.stats(),
+                    session: r.endpoint.session_stats(),
+                    endpoint: r.endpoint.stats(),
                     tcp,
-                    turnaround: turnaround.summary(),
-                    controller: peers.latched(),
+                    turnaround: r.turnaround.summary(),
+                    controller: r.peers.latched(),
                     last_correction: out.absolute,
                     last_pose: state.actual,
-                    last_error: endpoint.last_error().map(|e| e.to_string()),
+                    last_error: r.endpoint.last_error().map(|e| e.to_string()),
                     warnings,
+                    sensor,
                 })
             })?;
         Ok(Self {
             local,
             stop,
             thread: Some(thread),
+            sensor: client,
         })
     }
 
@@ -166,10 +189,14 @@ impl Gateway {
 
     /// Waits for the cycle thread to end (after the stop flag is set elsewhere).
     pub fn join(&mut self) -> Result<ServeReport, ServeError> {
-        match self.thread.take() {
+        let report = match self.thread.take() {
             Some(t) => t.join().map_err(|_| ServeError::Panicked)?,
             None => Ok(ServeReport::default()),
+        };
+        if let Some(client) = self.sensor.take() {
+            client.stop()?;
         }
+        report
     }
 }
 

@@ -1,6 +1,12 @@
-//! Simulation models (sans-IO): the robot plant, the mock controller's
-//! logic, and (later) the environment and sensor emulator.
+//! Simulation models (sans-IO): the robot plant, the mock controller's logic,
+//! the contact environment, the sensor emulator and model, one shared world,
+//! scenarios and lockstep experiments.
 
+pub mod environment;
+pub mod experiment;
 pub mod ft_device;
 pub mod mock_krc;
+pub mod noise;
 pub mod plant;
+pub mod scenario;
+pub mod world;

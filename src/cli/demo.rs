@@ -18,7 +18,7 @@ use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
 use forcegate::sim::plant::step_response;
 
-const ETHERNET: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
+const ETHERNET: &str = include_str!("../../rsi_configs/krc2/ethernet_udp.xml");
 const GATEWAY: &str = r#"
 [rsi]
 listen = "127.0.0.1:0"

@@ -1,0 +1,368 @@
+//! Plot data for `forcegate analyze --plot DIR`: Nyquist and Nichols of the open loop
+//! (continuous, as in the paper's Fig. 16, and discrete at the cycle, which the simulation
+//! follows) and the discrete closed-loop force step response, as CSV plus simple SVG.
+//!
+//! The SVG is written by hand: three line charts need a polyline, axes and a few `<text>`
+//! labels, which is less code than wiring up a plotting crate and needs no fonts or
+//! system libraries (the viewer renders the text). This is the only place in `analysis`
+//! that writes files: it is report output, never on the cycle path.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::Complex;
+
+use super::AnalysisError;
+use super::cell::CellModel;
+use super::discrete::DiscretePlant;
+use super::law_model::{self, DiscreteLaw};
+use super::loops::{self, LawParams};
+use super::transfer::FrequencyResponse;
+
+/// Frequencies of the plots: 0.01 rad/s up to the cycle's Nyquist frequency `π/h`.
+pub fn frequency_grid(cell: &CellModel, points: usize) -> Vec<f64> {
+    let lo: f64 = 1e-2;
+    let hi = std::f64::consts::PI / cell.cycle;
+    let n = points.max(2);
+    (0..n)
+        .map(|i| lo * (hi / lo).powf(i as f64 / (n - 1) as f64))
+        .collect()
+}
+
+/// Discrete open loop `L(e^{jωh}) = c_E·Q·P/(1 − S·P)`: `1 + L = 0` are the closed-loop poles,
+/// and for explicit P it is the sampled counterpart of `c_E K_p G/(1 − G)`.
+pub fn discrete_open_loop(
+    cell: &CellModel,
+    law: &DiscreteLaw,
+    plant: &DiscretePlant,
+    omega: f64,
+) -> Complex<f64> {
+    let z = Complex::new(0.0, omega * cell.cycle).exp();
+    let p = plant.num.eval_complex(z) / plant.den.eval_complex(z);
+    let q = law.force_path.num.eval_complex(z) / law.force_path.den.eval_complex(z);
+    q * p * cell.c_e / (Complex::new(1.0, 0.0) - p * law.position_feedback)
+}
+
+/// One frequency of the plots: `(ω, L_continuous, L_discrete)`; the continuous loop is
+/// `None` where the model has none (explicit P with `T_Rob = 0`).
+pub type FrequencyPoint = (f64, Option<Complex<f64>>, Complex<f64>);
+
+/// Open-loop frequency responses on [`frequency_grid`].
+pub fn frequency_response(
+    cell: &CellModel,
+    law: &LawParams,
+    points: usize,
+) -> Result<Vec<FrequencyPoint>, AnalysisError> {
+    let dl = law_model::discrete_law(cell, law)?;
+    let plant = DiscretePlant::new(cell.t_rob, cell.t_d, cell.cycle)?;
+    let cont = match loops::open_loop(cell, law) {
+        Ok(l) => Some(l),
+        Err(AnalysisError::Unsupported { .. }) => None,
+        Err(e) => return Err(e),
+    };
+    Ok(frequency_grid(cell, points)
+        .into_iter()
+        .map(|w| {
+            (
+                w,
+                cont.as_ref().map(|l| l.response(w)),
+                discrete_open_loop(cell, &dl, &plant, w),
+            )
+        })
+        .collect())
+}
+
+/// Phase (unwrapped, degrees) and gain (dB) along a frequency sweep.
+fn nichols(points: &[Complex<f64>]) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(points.len());
+    let mut phase = points.first().map_or(0.0, |c| c.arg());
+    let mut prev = points.first().copied().unwrap_or(Complex::new(1.0, 0.0));
+    for &c in points {
+        phase += (c / prev).arg();
+        prev = c;
+        out.push((phase.to_degrees(), 20.0 * c.norm().log10()));
+    }
+    out
+}
+
+fn cell_text(v: Option<f64>) -> String {
+    v.map_or_else(String::new, |x| format!("{x:.9e}"))
+}
+
+/// Simulated length of the step response.
+const STEP_SECONDS: f64 = 20.0;
+/// Points of the frequency sweeps.
+const SWEEP_POINTS: usize = 600;
+
+struct Series<'a> {
+    name: &'a str,
+    color: &'a str,
+    points: Vec<(f64, f64)>,
+}
+
+struct Chart<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+    x_range: Option<(f64, f64)>,
+    y_range: Option<(f64, f64)>,
+    marker: Option<(f64, f64)>,
+    series: Vec<Series<'a>>,
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9);
+    (lo - pad, hi + pad)
+}
+
+fn svg(chart: &Chart) -> String {
+    let (w, h, left, right, top, bottom) = (720.0, 480.0, 70.0, 20.0, 40.0, 50.0);
+    let xr = chart.x_range.unwrap_or_else(|| {
+        range(
+            chart
+                .series
+                .iter()
+                .flat_map(|s| s.points.iter().map(|p| p.0)),
+        )
+    });
+    let yr = chart.y_range.unwrap_or_else(|| {
+        range(
+            chart
+                .series
+                .iter()
+                .flat_map(|s| s.points.iter().map(|p| p.1)),
+        )
+    });
+    let sx = |x: f64| left + (x - xr.0) / (xr.1 - xr.0) * (w - left - right);
+    let sy = |y: f64| h - bottom - (y - yr.0) / (yr.1 - yr.0) * (h - top - bottom);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let (pw, ph) = (w - left - right, h - top - bottom);
+    let _ = writeln!(
+        s,
+        r#"<defs><clipPath id="plot"><rect x="{left}" y="{top}" width="{pw}" height="{ph}"/></clipPath></defs>"#
+    );
+    let _ = writeln!(
+        s,
+        r#"<rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="black"/>"#
+    );
+    for i in 0..=5 {
+        let f = f64::from(i) / 5.0;
+        let (x, y) = (xr.0 + f * (xr.1 - xr.0), yr.0 + f * (yr.1 - yr.0));
+        let _ = writeln!(
+            s,
+            r##"<line x1="{0:.1}" y1="{top}" x2="{0:.1}" y2="{1}" stroke="#ddd"/><text x="{0:.1}" y="{2}" text-anchor="middle">{x:.3}</text>"##,
+            sx(x),
+            h - bottom,
+            h - bottom + 16.0
+        );
+        let _ = writeln!(
+            s,
+            r##"<line x1="{left}" y1="{0:.1}" x2="{1}" y2="{0:.1}" stroke="#ddd"/><text x="{2}" y="{0:.1}" text-anchor="end" dominant-baseline="middle">{y:.3}</text>"##,
+            sy(y),
+            w - right,
+            left - 6.0
+        );
+    }
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#,
+        w / 2.0,
+        chart.title
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+        left + pw / 2.0,
+        h - 10.0,
+        chart.x_label
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="16" y="{0}" text-anchor="middle" transform="rotate(-90 16 {0})">{1}</text>"#,
+        top + ph / 2.0,
+        chart.y_label
+    );
+    let _ = writeln!(s, r#"<g clip-path="url(#plot)">"#);
+    for series in &chart.series {
+        let mut pts = String::new();
+        for &(x, y) in &series.points {
+            if x.is_finite() && y.is_finite() {
+                // keep far-off points bounded so the polyline stays valid SVG
+                let px = sx(x).clamp(-1e5, 1e5);
+                let py = sy(y).clamp(-1e5, 1e5);
+                let _ = write!(pts, "{px:.2},{py:.2} ");
+            }
+        }
+        let _ = writeln!(
+            s,
+            r#"<polyline points="{pts}" fill="none" stroke="{}" stroke-width="1.5"/>"#,
+            series.color
+        );
+    }
+    if let Some((x, y)) = chart.marker {
+        let _ = writeln!(
+            s,
+            r#"<circle cx="{:.2}" cy="{:.2}" r="4" fill="red"/>"#,
+            sx(x),
+            sy(y)
+        );
+    }
+    let _ = writeln!(s, "</g>");
+    for (i, series) in chart.series.iter().enumerate() {
+        let y = top + 16.0 + 16.0 * i as f64;
+        let _ = writeln!(
+            s,
+            r#"<line x1="{0}" y1="{y}" x2="{1}" y2="{y}" stroke="{2}" stroke-width="2"/><text x="{3}" y="{y}" dominant-baseline="middle">{4}</text>"#,
+            left + 10.0,
+            left + 30.0,
+            series.color,
+            left + 36.0,
+            series.name
+        );
+    }
+    let _ = writeln!(s, "</svg>");
+    s
+}
+
+fn write(dir: &Path, name: &str, text: &str, out: &mut Vec<PathBuf>) -> Result<(), AnalysisError> {
+    let path = dir.join(name);
+    std::fs::write(&path, text).map_err(|e| AnalysisError::Write {
+        path: path.display().to_string(),
+        why: e.to_string(),
+    })?;
+    out.push(path);
+    Ok(())
+}
+
+/// Writes `nyquist.csv`, `nichols.csv`, `step.csv` and an SVG of each into `dir` (created if
+/// missing); returns the paths written.
+pub fn write_plots(
+    dir: &Path,
+    cell: &CellModel,
+    law: &LawParams,
+) -> Result<Vec<PathBuf>, AnalysisError> {
+    let freq = frequency_response(cell, law, SWEEP_POINTS)?;
+    let steps = (STEP_SECONDS / cell.cycle).ceil().clamp(1.0, 1e6) as usize;
+    let step = law_model::force_step_response(cell, law, steps)?;
+    std::fs::create_dir_all(dir).map_err(|e| AnalysisError::Write {
+        path: dir.display().to_string(),
+        why: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+
+    let mut csv = String::from("omega_rad_s,re_continuous,im_continuous,re_discrete,im_discrete\n");
+    for (w, c, d) in &freq {
+        let _ = writeln!(
+            csv,
+            "{w:.9e},{},{},{:.9e},{:.9e}",
+            cell_text(c.map(|c| c.re)),
+            cell_text(c.map(|c| c.im)),
+            d.re,
+            d.im
+        );
+    }
+    write(dir, "nyquist.csv", &csv, &mut out)?;
+
+    let cont: Vec<Complex<f64>> = freq.iter().filter_map(|p| p.1).collect();
+    let disc: Vec<Complex<f64>> = freq.iter().map(|p| p.2).collect();
+    let nc = nichols(&cont);
+    let nd = nichols(&disc);
+    let mut csv = String::from(
+        "omega_rad_s,phase_continuous_deg,gain_continuous_db,phase_discrete_deg,gain_discrete_db\n",
+    );
+    let mut ci = nc.iter();
+    for ((w, c, _), d) in freq.iter().zip(&nd) {
+        let cp = if c.is_some() { ci.next() } else { None };
+        let _ = writeln!(
+            csv,
+            "{w:.9e},{},{},{:.9e},{:.9e}",
+            cell_text(cp.map(|p| p.0)),
+            cell_text(cp.map(|p| p.1)),
+            d.0,
+            d.1
+        );
+    }
+    write(dir, "nichols.csv", &csv, &mut out)?;
+
+    let mut csv = String::from("t_s,force_n\n");
+    for (t, f) in &step {
+        let _ = writeln!(csv, "{t:.6},{f:.9e}");
+    }
+    write(dir, "step.csv", &csv, &mut out)?;
+
+    let title = format!(
+        "{} on c_E = {} N/mm, T_Rob = {} s, T_d = {} ms, cycle {} ms",
+        law.name(),
+        cell.c_e,
+        cell.t_rob,
+        cell.t_d * 1e3,
+        cell.cycle * 1e3
+    );
+    let both = |c: Vec<(f64, f64)>, d: Vec<(f64, f64)>| {
+        let mut v = Vec::new();
+        if !c.is_empty() {
+            v.push(Series {
+                name: "continuous",
+                color: "#1f77b4",
+                points: c,
+            });
+        }
+        v.push(Series {
+            name: "discrete (what the simulation runs)",
+            color: "#d62728",
+            points: d,
+        });
+        v
+    };
+    let nyq = Chart {
+        title: &title,
+        x_label: "Re L",
+        y_label: "Im L",
+        x_range: Some((-3.0, 1.0)),
+        y_range: Some((-3.0, 1.0)),
+        marker: Some((-1.0, 0.0)),
+        series: both(
+            cont.iter().map(|c| (c.re, c.im)).collect(),
+            disc.iter().map(|c| (c.re, c.im)).collect(),
+        ),
+    };
+    write(dir, "nyquist.svg", &svg(&nyq), &mut out)?;
+    let nic = Chart {
+        title: &title,
+        x_label: "phase of L, deg",
+        y_label: "gain of L, dB",
+        x_range: None,
+        y_range: Some((-40.0, 40.0)),
+        marker: Some((-180.0, 0.0)),
+        series: both(nc, nd),
+    };
+    write(dir, "nichols.svg", &svg(&nic), &mut out)?;
+    let st = Chart {
+        title: &title,
+        x_label: "t, s",
+        y_label: "force F, N (discrete closed loop)",
+        x_range: None,
+        y_range: None,
+        marker: None,
+        series: vec![Series {
+            name: "F(t)",
+            color: "#2ca02c",
+            points: step,
+        }],
+    };
+    write(dir, "step.svg", &svg(&st), &mut out)?;
+    Ok(out)
+}

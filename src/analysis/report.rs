@@ -1,0 +1,300 @@
+//! What `forcegate analyze` needs from the analysis: the gateway's `[control]` section
+//! mapped to the model, the pre-flight run on it, and the human table.
+//!
+//! Gain switching: the pre-flight is about the contact loop, the one that can go unstable
+//! against the environment spring, so the contact gains (`d_contact`, `kp_contact`,
+//! `ki_contact`) are analysed and the critical values are reported under their keys. The
+//! free-space gains only set the approach speed. The setpoint is the final one (last
+//! schedule entry, else the law's own value), which is what the steady state is about.
+
+use std::fmt::Write as _;
+
+use super::AnalysisError;
+use super::cell::CellModel;
+use super::critical::Side;
+use super::loops::LawParams;
+use super::preflight::{Preflight, preflight};
+use crate::control::{ControlConfig, LawKind};
+
+pub use super::plot::write_plots;
+
+/// The setpoint in effect at the end of the schedule.
+fn final_setpoint(cfg: &ControlConfig) -> f64 {
+    cfg.schedule
+        .last()
+        .map_or_else(|| cfg.default_setpoint(), |p| p.setpoint)
+}
+
+/// Maps the gateway's control section to the model's parameters (contact gains, final
+/// setpoint). Checks the section as the controller would.
+pub fn law_params(cfg: &ControlConfig) -> Result<LawParams, AnalysisError> {
+    cfg.validate()?;
+    let r = final_setpoint(cfg);
+    Ok(match cfg.law {
+        LawKind::None => {
+            return Err(AnalysisError::Unsupported {
+                what: "control.law = \"none\" sends zero correction: there is no loop to analyse",
+            });
+        }
+        LawKind::Stiffness => {
+            let s = &cfg.stiffness;
+            LawParams::Stiffness {
+                c: s.c,
+                tf1: s.filter_f1,
+                tf2: s.filter_f2,
+                tf3: s.filter_f3,
+                x_d: r,
+            }
+        }
+        LawKind::Damping => {
+            let d = &cfg.damping;
+            let dc = d.d_contact.unwrap_or(d.d);
+            // Ẋ_cmd = (d·Ẋ_d − F)/d_c ≡ Ẋ' − F/d_c with Ẋ' = d·Ẋ_d/d_c: same loop, same F = d·Ẋ_d.
+            LawParams::Damping {
+                d: dc,
+                velocity: d.d * r / dc,
+            }
+        }
+        LawKind::Impedance => {
+            let i = &cfg.impedance;
+            LawParams::Impedance {
+                m: i.m,
+                d: i.d,
+                c: i.c,
+                x_d: r,
+                velocity: 0.0,
+            }
+        }
+        LawKind::ExplicitP => {
+            let p = &cfg.explicit_p;
+            LawParams::ExplicitP {
+                kp: p.kp_contact.unwrap_or(p.kp),
+                force: r,
+            }
+        }
+        LawKind::ExplicitI => {
+            let i = &cfg.explicit_i;
+            let ki = i.ki_contact.unwrap_or(i.ki);
+            if i.kp > 0.0 {
+                LawParams::ExplicitPi {
+                    ki,
+                    kp: i.kp,
+                    force: r,
+                }
+            } else {
+                LawParams::ExplicitI { ki, force: r }
+            }
+        }
+    })
+}
+
+/// Config key of the gain the model's parameter stands for.
+fn config_key(cfg: &ControlConfig, name: &'static str) -> &'static str {
+    match name {
+        "control.damping.d" if cfg.damping.d_contact.is_some() => "control.damping.d_contact",
+        "control.explicit_p.kp" if cfg.explicit_p.kp_contact.is_some() => {
+            "control.explicit_p.kp_contact"
+        }
+        "control.explicit_i.ki" if cfg.explicit_i.ki_contact.is_some() => {
+            "control.explicit_i.ki_contact"
+        }
+        other => other,
+    }
+}
+
+/// The pre-flight of the configured law on `cell`, with critical values named by the
+/// config keys that set them and notes on what the linear model leaves out.
+pub fn analyze(cfg: &ControlConfig, cell: &CellModel) -> Result<Preflight, AnalysisError> {
+    let law = law_params(cfg)?;
+    let mut p = preflight(cell, &law)?;
+    for c in &mut p.critical {
+        let key = config_key(cfg, c.name);
+        if key != c.name {
+            for w in &mut p.warnings {
+                *w = w.replace(&format!("{} =", c.name), &format!("{key} ="));
+            }
+            c.name = key;
+        }
+    }
+    let switching = match cfg.law {
+        LawKind::Damping => cfg.damping.d_free.is_some() || cfg.damping.d_contact.is_some(),
+        LawKind::ExplicitP => {
+            cfg.explicit_p.kp_free.is_some() || cfg.explicit_p.kp_contact.is_some()
+        }
+        LawKind::ExplicitI => {
+            cfg.explicit_i.ki_free.is_some() || cfg.explicit_i.ki_contact.is_some()
+        }
+        _ => false,
+    };
+    if switching {
+        p.warnings.push(
+            "gain switching: the contact gain is analysed; the free-space gain only sets the approach"
+                .into(),
+        );
+    }
+    if cfg.axes.is_some() {
+        p.warnings
+            .push("per-axis mode: every selected axis is analysed as this 1-D loop".into());
+    }
+    if !cfg.schedule.is_empty() {
+        p.warnings.push(format!(
+            "setpoint: the final schedule value {} is used for the steady state",
+            final_setpoint(cfg)
+        ));
+    }
+    Ok(p)
+}
+
+fn opt(v: Option<f64>, digits: usize, unit: &str) -> String {
+    v.map_or_else(|| "none".to_string(), |x| format!("{x:.digits$} {unit}"))
+}
+
+fn yes_no(b: bool) -> &'static str {
+    if b { "stable" } else { "UNSTABLE" }
+}
+
+/// The human-readable pre-flight table.
+pub fn render_text(p: &Preflight) -> String {
+    let mut s = String::new();
+    let c = &p.cell;
+    let _ = writeln!(s, "law              {}", p.law);
+    let _ = writeln!(
+        s,
+        "cell             c_E = {} N/mm, T_Rob = {} s, T_d = {} ms, cycle {} ms",
+        c.c_e,
+        c.t_rob,
+        c.t_d * 1e3,
+        c.cycle * 1e3
+    );
+    let _ = writeln!(
+        s,
+        "stability        discrete ({} ms cycle): {}   continuous: {}",
+        c.cycle * 1e3,
+        yes_no(p.stable_discrete),
+        yes_no(p.stable_continuous)
+    );
+    let _ = writeln!(
+        s,
+        "largest pole     |z| = {:.6} (stable below 1)",
+        p.spectral_radius
+    );
+    let _ = writeln!(
+        s,
+        "margins (cont.)  gain {} at {}, phase {} at {}, delay {}",
+        opt(p.gain_margin_db, 1, "dB"),
+        opt(p.phase_crossover_rad_s, 2, "rad/s"),
+        opt(p.phase_margin_deg, 1, "°"),
+        opt(p.gain_crossover_rad_s, 2, "rad/s"),
+        opt(p.delay_margin_s.map(|d| d * 1e3), 1, "ms"),
+    );
+    if !p.critical.is_empty() {
+        let _ = writeln!(s, "critical parameters");
+        let _ = writeln!(
+            s,
+            "  {:<32} {:>12} {:>16} {:>16}  {:<12} unit",
+            "parameter", "current", "bound (discrete)", "(continuous)", "side"
+        );
+        for k in &p.critical {
+            let side = match k.direction {
+                Side::StableAbove => "stable above",
+                Side::StableBelow => "stable below",
+            };
+            let b = |v: Option<f64>| v.map_or_else(|| "none".to_string(), |x| format!("{x:.5}"));
+            let _ = writeln!(
+                s,
+                "  {:<32} {:>12} {:>16} {:>16}  {:<12} {}",
+                k.name,
+                k.current,
+                b(k.value),
+                b(k.continuous),
+                side,
+                k.unit
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "steady state     {} ({})",
+        opt(p.steady_state_force, 2, "N"),
+        p.steady_state_basis
+    );
+    if p.warnings.is_empty() {
+        let _ = writeln!(s, "warnings         none");
+    } else {
+        let _ = writeln!(s, "warnings");
+        for w in &p.warnings {
+            let _ = writeln!(s, "  - {w}");
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::SchedulePoint;
+
+    #[test]
+    fn maps_contact_gains_and_final_setpoint() {
+        let mut cfg = ControlConfig {
+            law: LawKind::Damping,
+            ..Default::default()
+        };
+        cfg.damping.d_contact = Some(10.0);
+        cfg.damping.d_free = Some(1.0);
+        let LawParams::Damping { d, velocity } = law_params(&cfg).unwrap() else {
+            panic!("not damping")
+        };
+        assert_eq!(d, 10.0);
+        assert!(
+            (d * velocity - 50.0).abs() < 1e-12,
+            "F = d·Ẋ_d = 5·10 N kept"
+        );
+        let p = analyze(&cfg, &CellModel::default()).unwrap();
+        assert_eq!(p.critical[0].name, "control.damping.d_contact");
+        assert_eq!(p.steady_state_force, Some(50.0));
+
+        let mut cfg = ControlConfig {
+            law: LawKind::ExplicitI,
+            ..Default::default()
+        };
+        cfg.explicit_i.kp = 0.01;
+        cfg.schedule = vec![SchedulePoint {
+            at: 1.0,
+            setpoint: 30.0,
+            ramp: true,
+        }];
+        assert_eq!(
+            law_params(&cfg).unwrap(),
+            LawParams::ExplicitPi {
+                ki: 0.1,
+                kp: 0.01,
+                force: 30.0
+            }
+        );
+    }
+
+    #[test]
+    fn rejects_none_and_invalid_sections() {
+        assert!(law_params(&ControlConfig::default()).is_err());
+        let mut cfg = ControlConfig {
+            law: LawKind::Damping,
+            ..Default::default()
+        };
+        cfg.damping.d = -1.0;
+        let e = law_params(&cfg).unwrap_err();
+        assert!(e.to_string().contains("control.damping.d"), "{e}");
+    }
+
+    #[test]
+    fn text_names_verdicts_bounds_and_force() {
+        let cfg = ControlConfig {
+            law: LawKind::Damping,
+            ..Default::default()
+        };
+        let t = render_text(&analyze(&cfg, &CellModel::default()).unwrap());
+        assert!(t.contains("discrete (12 ms cycle): stable"), "{t}");
+        assert!(t.contains("control.damping.d"), "{t}");
+        assert!(t.contains("50.00 N"), "{t}");
+    }
+}

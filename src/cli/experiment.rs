@@ -1,0 +1,171 @@
+//! `forcegate experiment`: lockstep runs of a scenario, one or a sweep.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+
+use forcegate::analysis::metrics::ExperimentMetrics;
+use forcegate::sim::experiment::{self, Outcome};
+use forcegate::sim::scenario::Scenario;
+
+/// A parsed `--sweep KEY=A..B:N`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sweep {
+    /// Dotted key.
+    pub key: String,
+    /// The values, A to B inclusive, N of them.
+    pub values: Vec<f64>,
+}
+
+/// Parses `KEY=A..B:N` (N ≥ 2 evenly spaced values from A to B).
+pub fn parse_sweep(arg: &str) -> Result<Sweep> {
+    let usage = || format!("--sweep {arg:?}: expected KEY=A..B:N, e.g. control.damping.d=2..10:9");
+    let (key, range) = arg.split_once('=').with_context(usage)?;
+    let (span, n) = range.rsplit_once(':').with_context(usage)?;
+    let (a, b) = span.split_once("..").with_context(usage)?;
+    let a: f64 = a.trim().parse().with_context(usage)?;
+    let b: f64 = b.trim().parse().with_context(usage)?;
+    let n: usize = n.trim().parse().with_context(usage)?;
+    if key.trim().is_empty() || !(a.is_finite() && b.is_finite()) || !(2..=1000).contains(&n) {
+        bail!("{}; N must be 2..=1000", usage());
+    }
+    let values = (0..n)
+        .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
+        .collect();
+    Ok(Sweep {
+        key: key.trim().to_string(),
+        values,
+    })
+}
+
+/// Runs the command.
+pub fn run(
+    scenario: &Path,
+    json: bool,
+    plot: Option<&Path>,
+    sets: &[String],
+    sweep: Option<&str>,
+) -> Result<ExitCode> {
+    if let Some(spec) = sweep {
+        return run_sweep(scenario, json, sets, &parse_sweep(spec)?);
+    }
+    let s = Scenario::load(scenario, sets)?;
+    let outcome = experiment::run(&s)?;
+    if let Some(dir) = plot {
+        let files = super::sim::write_plots(dir, &s.name, &outcome.trace)?;
+        for f in files {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&outcome.metrics)?);
+    } else {
+        print_table(&s, &outcome);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_table(s: &Scenario, o: &Outcome) {
+    let m = &o.metrics;
+    println!(
+        "experiment {} — law {} ({} s robot time, lockstep)",
+        m.scenario, m.law, s.duration
+    );
+    if !s.description.is_empty() {
+        println!("  {}", s.description);
+    }
+    println!("  {:<24} {}", "stable", if m.stable { "yes" } else { "NO" });
+    println!(
+        "  {:<24} {}",
+        "time to contact",
+        m.time_to_contact_s
+            .map_or("never".into(), |t| format!("{t:.3} s"))
+    );
+    println!("  {:<24} {:.2} N", "peak force", m.peak_force_n);
+    println!("  {:<24} {:.2} N", "final force", m.final_force_n);
+    if let Some(r) = &o.stopped {
+        println!("  controller stopped RSI: {r}");
+    }
+    println!(
+        "  {:>8} {:>8} {:>10} {:>12} {:>10} {:>10} {:>10}",
+        "start s", "end s", "setpoint", "steady N", "overshoot", "settle s", "p-p N"
+    );
+    for g in &m.segments {
+        println!(
+            "  {:>8.2} {:>8.2} {:>10.3} {:>12.3} {:>9.1}% {:>10} {:>10.3}",
+            g.start_s,
+            g.end_s,
+            g.setpoint,
+            g.steady_state_force_n,
+            g.overshoot_pct,
+            g.settling_time_s.map_or("—".into(), |t| format!("{t:.3}")),
+            g.oscillation_pp_n
+        );
+    }
+}
+
+fn run_sweep(scenario: &Path, json: bool, sets: &[String], sweep: &Sweep) -> Result<ExitCode> {
+    let bar = indicatif::ProgressBar::new(sweep.values.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut rows: Vec<(f64, ExperimentMetrics)> = Vec::new();
+    for &v in &sweep.values {
+        bar.set_message(format!("{}={v}", sweep.key));
+        let mut all = sets.to_vec();
+        all.push(format!("{}={v}", sweep.key));
+        let s = Scenario::load(scenario, &all)?;
+        rows.push((v, experiment::run(&s)?.metrics));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if json {
+        let doc: Vec<_> = rows
+            .iter()
+            .map(|(v, m)| serde_json::json!({ "value": v, "metrics": m }))
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "key": sweep.key, "runs": doc }))?
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("sweep of {} over {} values", sweep.key, rows.len());
+    println!(
+        "  {:>12} {:>7} {:>10} {:>10} {:>12} {:>10} {:>10}",
+        "value", "stable", "contact s", "peak N", "steady N", "settle s", "p-p N"
+    );
+    for (v, m) in &rows {
+        let last = m.segments.last();
+        println!(
+            "  {:>12.4} {:>7} {:>10} {:>10.2} {:>12.3} {:>10} {:>10.3}",
+            v,
+            if m.stable { "yes" } else { "NO" },
+            m.time_to_contact_s
+                .map_or("never".into(), |t| format!("{t:.3}")),
+            m.peak_force_n,
+            last.map_or(f64::NAN, |g| g.steady_state_force_n),
+            last.and_then(|g| g.settling_time_s)
+                .map_or("—".into(), |t| format!("{t:.3}")),
+            last.map_or(f64::NAN, |g| g.oscillation_pp_n),
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweep_syntax() {
+        let s = parse_sweep("control.damping.d=2..10:5").unwrap();
+        assert_eq!(s.key, "control.damping.d");
+        assert_eq!(s.values, vec![2.0, 4.0, 6.0, 8.0, 10.0]);
+        assert!(parse_sweep("x=1..2:1").is_err());
+        assert!(parse_sweep("x=1..2").is_err());
+        assert!(parse_sweep("=1..2:3").is_err());
+    }
+}

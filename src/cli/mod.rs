@@ -1,0 +1,7 @@
+//! Command implementations of the `forcegate` binary (argument parsing is in
+//! `main.rs`; the work is in the library).
+
+pub mod demo;
+pub mod experiment;
+pub mod sensor;
+pub mod sim;

@@ -1,0 +1,142 @@
+//! `forcegate sim`: the mock KR C2 and the RDT emulator sharing one world,
+//! against a running gateway; and the CSV/SVG plots shared with `experiment`.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+
+use forcegate::gateway::sim_cell::{self, Sensor};
+use forcegate::report::{csv, svg};
+use forcegate::rsi::config::RsiConfig;
+use forcegate::sim::experiment::Recorded;
+use forcegate::sim::scenario::Scenario;
+
+/// Runs the simulated cell against `gateway`.
+pub fn run(
+    scenario: &Path,
+    rsi_config: Option<&Path>,
+    gateway: Option<SocketAddr>,
+    sensor_listen: SocketAddr,
+    sets: &[String],
+    json: bool,
+    stop: &AtomicBool,
+) -> Result<ExitCode> {
+    let s = Scenario::load(scenario, sets)?;
+    let rsi = match rsi_config {
+        Some(p) => RsiConfig::load(p)?,
+        None => RsiConfig::parse(
+            forcegate::sim::experiment::ETHERNET_CONFIG,
+            "embedded rsi_configs/krc2/ethernet_udp.xml",
+        )?,
+    };
+    let gateway = gateway.unwrap_or_else(|| SocketAddr::new(rsi.ip.into(), rsi.port));
+    let sensor = Sensor::start(&s, sensor_listen)?;
+    eprintln!(
+        "sim: scenario {} — mock KR C2 → {gateway} ({:?}, {} ms), RDT emulator on {}",
+        s.name,
+        rsi.protocol,
+        (s.robot.cycle * 1000.0).round(),
+        sensor.local_addr()
+    );
+    let report = sim_cell::run(&s, &rsi, gateway, &sensor, stop)?;
+    for m in &report.invalid_replies {
+        eprintln!("sim: invalid reply: {m}");
+    }
+    if let Some(r) = &report.stopped {
+        eprintln!("KRC: {r}");
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let m = &report.metrics;
+        println!("sim {} — law {}", m.scenario, m.law);
+        println!(
+            "  telegrams {}  replies {}  late {}",
+            report.mock.sent, report.mock.replies, report.mock.late
+        );
+        println!(
+            "  contact at {}  peak {:.2} N  final {:.2} N  stable {}",
+            m.time_to_contact_s
+                .map_or("never".into(), |t| format!("{t:.3} s")),
+            m.peak_force_n,
+            m.final_force_n,
+            if m.stable { "yes" } else { "NO" }
+        );
+    }
+    Ok(if report.stopped.is_some() {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// Writes `<name>.csv` and `<name>.svg` (force, position, correction over time).
+pub fn write_plots(dir: &Path, name: &str, r: &Recorded) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let csv_path = dir.join(format!("{name}.csv"));
+    let text = csv::table(
+        &[
+            "t_s",
+            "force_n",
+            "true_force_n",
+            "setpoint",
+            "position_mm",
+            "correction_mm",
+        ],
+        &[
+            &r.t,
+            &r.force,
+            &r.true_force,
+            &r.setpoint,
+            &r.position,
+            &r.correction,
+        ],
+    );
+    std::fs::write(&csv_path, text).with_context(|| format!("writing {}", csv_path.display()))?;
+    let svg_path = dir.join(format!("{name}.svg"));
+    let charts = [
+        svg::Chart {
+            title: &format!("{name}: contact force"),
+            x_label: "t / s",
+            y_label: "F / N",
+            series: vec![
+                svg::Series {
+                    name: "true F",
+                    x: &r.t,
+                    y: &r.true_force,
+                },
+                svg::Series {
+                    name: "measured F",
+                    x: &r.t,
+                    y: &r.force,
+                },
+            ],
+        },
+        svg::Chart {
+            title: "position along n",
+            x_label: "t / s",
+            y_label: "X / mm",
+            series: vec![svg::Series {
+                name: "X",
+                x: &r.t,
+                y: &r.position,
+            }],
+        },
+        svg::Chart {
+            title: "correction along n",
+            x_label: "t / s",
+            y_label: "ΔX / mm",
+            series: vec![svg::Series {
+                name: "correction",
+                x: &r.t,
+                y: &r.correction,
+            }],
+        },
+    ];
+    std::fs::write(&svg_path, svg::render(&charts))
+        .with_context(|| format!("writing {}", svg_path.display()))?;
+    Ok(vec![csv_path, svg_path])
+}

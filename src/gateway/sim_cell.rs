@@ -1,0 +1,206 @@
+//! `forcegate sim`: a whole simulated cell on real sockets — the mock KR C2
+//! and the ATI RDT emulator sharing one world — against a gateway. The robot
+//! pose from the mock's plant drives the environment; the emulator streams the
+//! reaction the sensor would measure. The gateway cannot tell it from a cell.
+
+use std::io;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use thiserror::Error;
+
+use crate::analysis::metrics::{self, ExperimentMetrics, MetricsConfig, Trace};
+use crate::ft::rdt::Calibration;
+use crate::gateway::ft_emulator::{EmulatorError, FtEmulator};
+use crate::gateway::mock_krc::{self as mock_io, MockReport, MockRun};
+use crate::rsi::config::RsiConfig;
+use crate::sim::experiment::{self, Recorded};
+use crate::sim::ft_device::DeviceConfig;
+use crate::sim::mock_krc::{MockError, MockKrc, MockParams, MockStats};
+use crate::sim::scenario::Scenario;
+use crate::sim::world::World;
+
+/// Why the simulated cell could not run.
+#[derive(Debug, Error)]
+pub enum SimError {
+    /// The emulator could not start.
+    #[error(transparent)]
+    Emulator(#[from] EmulatorError),
+    /// The mock could not be built.
+    #[error(transparent)]
+    Mock(#[from] MockError),
+    /// Socket trouble on the robot side.
+    #[error("mock KR C2: {0}")]
+    Io(#[from] io::Error),
+    /// The sensor model rejected its parameters.
+    #[error("sensor: {0}")]
+    Sensor(#[from] crate::ft::processing::ProcessingError),
+    /// Metrics failed.
+    #[error("metrics: {0}")]
+    Metrics(String),
+}
+
+/// What the cell saw.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CellReport {
+    /// Metrics of the true contact force, as in `experiment`.
+    pub metrics: ExperimentMetrics,
+    /// The mock controller's counters (late replies!).
+    pub mock: MockStats,
+    /// Why the mock stopped RSI, if it did.
+    pub stopped: Option<String>,
+    /// Invalid replies (first few).
+    pub invalid_replies: Vec<String>,
+    /// Time series.
+    #[serde(skip)]
+    pub trace: Recorded,
+}
+
+/// A running RDT emulator driven by the world.
+pub struct Sensor {
+    addr: SocketAddr,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    wrench: Arc<crate::gateway::ft_emulator::SharedWrench>,
+}
+
+impl Sensor {
+    /// Binds the emulator at `listen` with the scenario's sensor settings.
+    pub fn start(s: &Scenario, listen: SocketAddr) -> Result<Self, SimError> {
+        let rate = (f64::from(s.sensor.samples_per_cycle.max(1)) / s.robot.cycle)
+            .round()
+            .clamp(1.0, 7000.0);
+        let config = DeviceConfig {
+            calibration: Calibration::default(),
+            output_rate_hz: rate as u32,
+            records_per_packet: 1,
+            noise_force_n: s.sensor.noise_force,
+            noise_torque_nm: s.sensor.noise_torque,
+            ..DeviceConfig::default()
+        };
+        let emulator = FtEmulator::bind(listen, config, s.sensor.seed)?;
+        let addr = emulator.local_addr();
+        let wrench = emulator.wrench();
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("ft-emulator".into())
+            .spawn(move || {
+                let _ = emulator.run(flag);
+            })?;
+        Ok(Self {
+            addr,
+            stop,
+            thread: Some(thread),
+            wrench,
+        })
+    }
+
+    /// Where the emulator listens.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+}
+
+impl Drop for Sensor {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Runs the robot side of the cell against `gateway`, with the sensor already
+/// started. Real-time pacing at the scenario's cycle.
+pub fn run(
+    s: &Scenario,
+    rsi: &RsiConfig,
+    gateway: SocketAddr,
+    sensor: &Sensor,
+    stop: &AtomicBool,
+) -> Result<CellReport, SimError> {
+    let mut params = MockParams {
+        cycle_ms: (s.robot.cycle * 1000.0).round() as u64,
+        correction: s.robot.correction,
+        start_pose: s.robot.start_pose,
+        ..MockParams::default()
+    };
+    params.plant.time_constant = s.robot.time_constant;
+    params.plant.dead_time = s.robot.dead_time;
+    params.plant.cycle = s.robot.cycle;
+    params.plant.quantum = s.robot.quantum;
+    let mut mock = MockKrc::new(rsi, params)?;
+    let mut world = World::new(
+        s.environment,
+        s.sensor.clone(),
+        s.control.contact_direction,
+        s.robot.start_pose,
+    )?;
+    // Robot at rest at the start pose: the sensor streams that before RSI starts.
+    sensor
+        .wrench
+        .set(world.update(s.robot.start_pose, s.robot.cycle));
+    let run = MockRun {
+        gateway,
+        protocol: rsi.protocol,
+        lockstep: false,
+        cycle: Duration::from_secs_f64(s.robot.cycle),
+        cycles: Some((s.duration / s.robot.cycle).round() as u64),
+        reply_timeout: Duration::from_secs(1),
+    };
+    let mut rec = Recorded::default();
+    let cycle = s.robot.cycle;
+    let n = s.control.contact_direction;
+    let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        .sqrt()
+        .max(f64::MIN_POSITIVE);
+    let mut k = 0u64;
+    let shared = sensor.wrench.clone();
+    let world_pos = std::cell::Cell::new(0.0);
+    let true_force = std::cell::Cell::new(0.0);
+    let report: MockReport = mock_io::run_with(
+        &mut mock,
+        &run,
+        stop,
+        |m| {
+            let pose = m.actual_pose();
+            shared.set(world.update(pose, cycle));
+            world_pos.set(world.position(pose));
+            true_force.set(world.true_force());
+        },
+        |x| {
+            let c = x.mock.correction();
+            rec.t.push(k as f64 * cycle);
+            rec.true_force.push(true_force.get());
+            rec.force.push(true_force.get());
+            rec.position.push(world_pos.get());
+            rec.correction
+                .push((c[0] * n[0] + c[1] * n[1] + c[2] * n[2]) / norm);
+            k += 1;
+        },
+    )?;
+    let segments = experiment::segments(s, &rec);
+    let metrics = metrics::compute(
+        &s.name,
+        &experiment::law_name(s),
+        &Trace {
+            t: &rec.t,
+            force: &rec.true_force,
+        },
+        &segments,
+        &MetricsConfig::default(),
+    )
+    .map_err(|e| SimError::Metrics(e.to_string()))?;
+    Ok(CellReport {
+        metrics,
+        mock: mock.stats(),
+        stopped: mock
+            .stop_reason()
+            .map(|r| r.controller_messages().join(" / ")),
+        invalid_replies: report.invalid_messages,
+        trace: rec,
+    })
+}
