@@ -199,6 +199,21 @@ enum Command {
         #[arg(long, value_name = "KEY=A..B:N")]
         sweep: Option<String>,
     },
+    /// Pre-flight stability analysis of a config's law on its `[cell]` (exit 1 if unstable).
+    Analyze {
+        /// Gateway config (TOML).
+        #[arg(long)]
+        config: PathBuf,
+        /// Print one JSON document.
+        #[arg(long)]
+        json: bool,
+        /// Write Nyquist, Nichols and step-response CSV/SVG into this directory.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Override config keys (repeatable), e.g. --set cell.dead_time=60ms.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
     /// Validate a config (gateway TOML or controller XML) and print the effective values.
     CheckConfig {
         /// The file to check.
@@ -282,6 +297,12 @@ fn run(command: Command) -> Result<ExitCode> {
             mock_krc(&rsi, params, gateway, lockstep, cycle, cycles)
         }
         Command::CheckConfig { file, sets } => check_config(&file, &sets),
+        Command::Analyze {
+            config,
+            json,
+            plot,
+            sets,
+        } => cli::analyze::run(&config, json, plot.as_deref(), &sets),
         Command::FtEmulator {
             listen,
             rate,
@@ -381,10 +402,8 @@ fn serve(
         cfg.record.dir = record;
     }
     let rsi = load_rsi(&cfg, rsi_config)?;
-    if let Some(s) = sensor {
-        eprintln!(
-            "forcegate: note: --sensor {s} given; the sensor path is not wired into serve yet"
-        );
+    if sensor.is_some() {
+        cfg.sensor.address = sensor;
     }
     let stop = stop_on_signals()?;
     let mut gw = Gateway::start_with_stop(&cfg, &rsi, listen, stop.clone())?;

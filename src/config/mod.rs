@@ -84,8 +84,6 @@ pub struct RsiSection {
     pub late_after: Duration,
     /// RECEIVE element carrying the Cartesian correction.
     pub correction_element: String,
-    /// Optional SEND field (`Element.Attr` or `Element`) with a run-time setpoint.
-    pub setpoint_field: Option<String>,
     /// Best-effort real-time settings for the RSI thread.
     pub realtime: RealtimeSection,
 }
@@ -101,7 +99,6 @@ impl Default for RsiSection {
             cycle: Duration::from_millis(12),
             late_after: Duration::from_millis(10),
             correction_element: "RKorr".into(),
-            setpoint_field: None,
             realtime: RealtimeSection::default(),
         }
     }
@@ -195,6 +192,9 @@ pub struct GatewayConfig {
     pub sensor: SensorSection,
     /// The force-control law.
     pub control: crate::control::ControlConfig,
+    /// The cell the law is expected to meet (`forcegate analyze`): environment
+    /// stiffness, robot lag and dead time; defaults are the paper's cell.
+    pub cell: crate::analysis::CellModel,
     /// Scripted correction profile; when non-empty it replaces the control law.
     pub script: Vec<ScriptStep>,
     /// Recording.

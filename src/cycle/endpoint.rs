@@ -48,8 +48,8 @@ pub enum EndpointError {
     /// The law or the sensor processing cannot be built.
     #[error(transparent)]
     Cycle(#[from] CycleError),
-    /// `rsi.setpoint_field` names a field the SEND list does not declare.
-    #[error("{origin}: rsi.setpoint_field {field:?} is not in the SEND list")]
+    /// `control.setpoint_source` names a field the SEND list does not declare.
+    #[error("{origin}: control.setpoint_source {field:?} is not in the SEND list")]
     NoSetpoint {
         /// Ethernet config file.
         origin: String,
@@ -93,7 +93,7 @@ impl RsiEndpoint {
                     axis,
                 })?;
         }
-        let setpoint = match &cfg.rsi.setpoint_field {
+        let setpoint = match &cfg.control.setpoint_source {
             None => None,
             Some(f) => {
                 let (e, a) = match f.split_once('.') {

@@ -110,6 +110,7 @@ pub struct Cycle {
     processor: WrenchProcessor,
     tare: TareAccumulator,
     tare_samples: u32,
+    processing: crate::ft::processing::ProcessingConfig,
     tared: bool,
     sent_total: [f64; 6],
     start_pose: Option<[f64; 6]>,
@@ -140,7 +141,12 @@ impl Cycle {
             controller: Controller::new(&cfg.control, cycle_s)?,
             processor: WrenchProcessor::new(processing)?,
             tare: TareAccumulator::new(),
-            tare_samples: processing.tare.samples,
+            tare_samples: if processing.tare.at_start {
+                processing.tare.samples
+            } else {
+                0
+            },
+            processing: processing.clone(),
             tared: false,
             sent_total: [0.0; 6],
             start_pose: None,
@@ -213,7 +219,9 @@ impl Cycle {
         if self.law == LawKind::None {
             return [0.0; 6];
         }
-        let abc = state.actual.map_or([0.0; 3], |p| [p[3], p[4], p[5]]);
+        let abc = self
+            .processing
+            .tool_abc(state.actual.map(|p| [p[3], p[4], p[5]]));
         let raw = if sensor.usable { sensor.wrench } else { None };
         if !self.tared {
             if self.tare_samples == 0 {
@@ -322,7 +330,8 @@ mod tests {
 
     #[test]
     fn damping_presses_along_n_and_holds_on_stale_force() {
-        let mut c = Cycle::new(&cfg("[control]\nlaw = \"damping\"\n")).unwrap();
+        let text = "[control]\nlaw = \"damping\"\n[sensor.processing.tare]\nat_start = false\n";
+        let mut c = Cycle::new(&cfg(text)).unwrap();
         let pose = [500.0, 0.0, 800.0, 0.0, 0.0, 0.0];
         let st = |k| RobotState {
             cycle_index: k,
@@ -353,7 +362,7 @@ mod tests {
 
     #[test]
     fn tare_runs_before_the_law() {
-        let text = "[control]\nlaw = \"damping\"\n[sensor.processing.tare]\nsamples = 20\n";
+        let text = "[control]\nlaw = \"damping\"\n[sensor.processing.tare]\nsamples = 20\nat_start = true\n";
         let mut c = Cycle::new(&cfg(text)).unwrap();
         let offset = Wrench::from([0.0, 0.0, 7.0, 0.0, 0.0, 0.0]);
         let input = SensorInput {

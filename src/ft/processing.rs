@@ -55,8 +55,8 @@ mod tare;
 use nalgebra::{Rotation3, Unit, Vector3};
 
 pub use config::{
-    DeadbandConfig, LowPassConfig, MountingConfig, ProcessingConfig, STANDARD_GRAVITY, TareConfig,
-    ToolLoadConfig,
+    DeadbandConfig, LowPassConfig, MountingConfig, OrientationSource, ProcessingConfig,
+    STANDARD_GRAVITY, TareConfig, ToolLoadConfig,
 };
 pub use tare::TareAccumulator;
 

@@ -95,7 +95,11 @@ impl World {
     pub fn raw_wrench(&self, f: f64, pose: [f64; 6]) -> Wrench {
         let n = self.env.direction();
         let reaction_base = Vector3::new(-f * n[0], -f * n[1], -f * n[2]);
-        let r_bt = rotation_from_abc(pose[3], pose[4], pose[5]);
+        let [a, b, c] = self
+            .params
+            .processing
+            .tool_abc(Some([pose[3], pose[4], pose[5]]));
+        let r_bt = rotation_from_abc(a, b, c);
         let f_tool = r_bt.inverse() * reaction_base;
         // Tool frame: force at the TCP, no moment about it. Into the sensor
         // frame (child of the tool): f_s = Rᵀ·f_t, τ_s = −Rᵀ·(p × f_t).
@@ -167,6 +171,7 @@ mod tests {
             surface: 0.0,
             damping: 0.0,
         };
+        sensor.processing.orientation = crate::ft::processing::OrientationSource::Robot;
         let start = [500.0, 0.0, 800.0, 10.0, 20.0, 170.0];
         let n = [0.0, 0.0, -1.0];
         let mut world = World::new(env, sensor.clone(), n, start).unwrap();

@@ -26,6 +26,15 @@ pub struct ProcessingConfig {
     /// sets it from `control.contact_direction`, the one place users write it.
     #[serde(skip)]
     pub contact_direction: [f64; 3],
+    /// Where the tool's orientation (tool → base rotation) comes from:
+    /// `fixed` (default) uses `fixed_abc`, so the sensor → base rotation is
+    /// purely configured, as DESIGN.md's sign convention states ("with the
+    /// default identity mounting, pressing down reads Fz = +F"); `robot` uses
+    /// the actual A B C of every telegram (`RIst`), for tools that reorient
+    /// during the task, and makes gravity compensation follow the robot.
+    pub orientation: OrientationSource,
+    /// Tool orientation `[A, B, C]` (deg, KUKA Z-Y-X) when `orientation = "fixed"`.
+    pub fixed_abc: [f64; 3],
     /// Pose of the sensor frame in the tool frame.
     pub sensor_to_tool: MountingConfig,
     /// What hangs below the sensor's measuring plate.
@@ -43,11 +52,34 @@ impl Default for ProcessingConfig {
         ProcessingConfig {
             gravity: [0.0, 0.0, -STANDARD_GRAVITY],
             contact_direction: [0.0, 0.0, -1.0],
+            orientation: OrientationSource::Fixed,
+            fixed_abc: [0.0; 3],
             sensor_to_tool: MountingConfig::default(),
             tool_load: ToolLoadConfig::default(),
             tare: TareConfig::default(),
             low_pass: LowPassConfig::default(),
             deadband: DeadbandConfig::default(),
+        }
+    }
+}
+
+/// Source of the tool → base rotation used by the wrench path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OrientationSource {
+    /// The configured `fixed_abc`.
+    #[default]
+    Fixed,
+    /// The robot's actual A B C from each telegram.
+    Robot,
+}
+
+impl ProcessingConfig {
+    /// The tool orientation to use, given the robot's actual A B C (if sent).
+    pub fn tool_abc(&self, robot_abc: Option<[f64; 3]>) -> [f64; 3] {
+        match self.orientation {
+            OrientationSource::Fixed => self.fixed_abc,
+            OrientationSource::Robot => robot_abc.unwrap_or(self.fixed_abc),
         }
     }
 }
@@ -85,6 +117,10 @@ pub struct TareConfig {
     pub bias: [f64; 6],
     /// How many samples a tare averages (≥ 1); used by `TareAccumulator`.
     pub samples: u32,
+    /// Tare at the start of every RSI session, before the law runs (the
+    /// robot must be out of contact then: a tare in contact zeroes the
+    /// contact force). Off: the configured `bias` is used as it is.
+    pub at_start: bool,
 }
 
 impl Default for TareConfig {
@@ -92,6 +128,7 @@ impl Default for TareConfig {
         TareConfig {
             bias: [0.0; 6],
             samples: 100,
+            at_start: true,
         }
     }
 }
@@ -159,6 +196,7 @@ impl ProcessingConfig {
         finite3("sensor_to_tool.abc", &self.sensor_to_tool.abc)?;
         non_negative("tool_load.mass", self.tool_load.mass)?;
         finite3("tool_load.cog", &self.tool_load.cog)?;
+        finite3("fixed_abc", &self.fixed_abc)?;
         if !self.tare.bias.iter().all(|v| v.is_finite()) {
             return Err(invalid("tare.bias", "every component must be finite"));
         }

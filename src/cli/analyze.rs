@@ -1,0 +1,36 @@
+//! `forcegate analyze`: pre-flight stability analysis of a gateway config's
+//! law on the cell described by its `[cell]` section.
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::Result;
+
+use forcegate::analysis::report;
+use forcegate::config::GatewayConfig;
+
+/// Runs the command; exit 1 when the loop would be unstable.
+pub fn run(config: &Path, json: bool, plot: Option<&Path>, sets: &[String]) -> Result<ExitCode> {
+    let cfg = GatewayConfig::load(config, sets)?;
+    if cfg.control.law == forcegate::control::LawKind::None {
+        println!("law none: zero correction, no force loop to analyse");
+        return Ok(ExitCode::SUCCESS);
+    }
+    let pre = report::analyze(&cfg.control, &cfg.cell)?;
+    if let Some(dir) = plot {
+        let law = report::law_params(&cfg.control)?;
+        for f in report::write_plots(dir, &cfg.cell, &law)? {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&pre)?);
+    } else {
+        print!("{}", report::render_text(&pre));
+    }
+    Ok(if pre.stable_discrete {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
