@@ -60,7 +60,7 @@ enum Command {
     /// Run gateway, mock KR C2 (and later the sensor emulator) over loopback with the embedded default.
     Demo {
         /// Robot time to run.
-        #[arg(long, default_value = "3s", value_parser = humantime::parse_duration)]
+        #[arg(long, default_value = "8s", value_parser = humantime::parse_duration)]
         duration: Duration,
     },
     /// Mock KR C2: send the telegrams a KR C2 would and move a simulated robot.

@@ -124,3 +124,44 @@ fn the_counter_counts() {
     drop(v);
     assert!(ALLOCATIONS.with(Cell::get) >= 1);
 }
+
+/// The whole per-telegram cycle of `serve` — parse, session, tare, wrench
+/// processing, law, limits, encode — allocates nothing in steady state, for
+/// every shipped law. The mock controller and world produce the inputs
+/// (outside the counted region).
+#[test]
+fn the_whole_cycle_does_not_allocate_for_any_law() {
+    use forcegate::config::GatewayConfig;
+    use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
+    use forcegate::sim::mock_krc::{MockKrc, MockParams};
+    use forcegate::sim::world::World;
+    let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
+    for law in ["none", "stiffness", "damping", "impedance", "explicit_p", "explicit_i"] {
+        let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
+        let cfg = GatewayConfig::load(&path, &[]).unwrap();
+        let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
+        let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
+        let env = forcegate::sim::environment::EnvironmentParams { surface: 1.0, ..Default::default() };
+        let mut world = World::new(env, Default::default(), cfg.control.contact_direction, mock.start_pose()).unwrap();
+        let mut telegram = Vec::with_capacity(4096);
+        let mut reply = Vec::with_capacity(4096);
+        let mut counted = 0u64;
+        for k in 0..1500u64 {
+            mock.tick(&mut telegram).unwrap();
+            let input = world.sense(mock.actual_pose(), 0.012);
+            let measure = k >= 500;
+            if measure {
+                COUNTING.with(|c| c.set(true));
+            }
+            let handled = endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply);
+            if measure {
+                COUNTING.with(|c| c.set(false));
+                counted += 1;
+            }
+            assert_eq!(handled, Handled::Reply, "{law}: cycle {k}");
+            mock.on_reply(&reply);
+        }
+        let allocations = ALLOCATIONS.with(|a| a.replace(0));
+        assert_eq!(allocations, 0, "{law}: {allocations} allocations in {counted} cycles");
+    }
+}

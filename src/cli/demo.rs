@@ -1,9 +1,10 @@
-//! `forcegate demo`: the whole exchange in one process over loopback with the
-//! embedded default — the gateway answering a mock KR C2 in real time (12 ms
-//! cycle, absolute-deadline pacing) under a scripted correction profile —
-//! then a short result table.
+//! `forcegate demo`: the whole loop in one process over loopback with the
+//! embedded default — the gateway running the shipped damping law
+//! (`rsi_configs/gateway/damping.toml`) against a mock KR C2 and an ATI RDT
+//! emulator that share one simulated cell (`fig12_damping_free_space`): the
+//! robot starts 5 mm above an 82 N/mm surface, approaches at 10 mm/s and
+//! presses with d·Ẋ_d = 50 N. Real time, 12 ms cycle, absolute-deadline pacing.
 
-use std::net::SocketAddr;
 use std::path::Path;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
@@ -12,116 +13,89 @@ use std::time::Duration;
 use anyhow::Result;
 
 use forcegate::config::GatewayConfig;
-use forcegate::gateway::mock_krc::{self as mock_io, MockRun};
 use forcegate::gateway::server::Gateway;
+use forcegate::gateway::sim_cell::{self, Sensor};
 use forcegate::rsi::config::RsiConfig;
-use forcegate::sim::mock_krc::{MockKrc, MockParams};
-use forcegate::sim::plant::step_response;
+use forcegate::sim::scenario::Scenario;
 
 const ETHERNET: &str = include_str!("../../rsi_configs/krc2/ethernet_udp.xml");
-const GATEWAY: &str = r#"
-[rsi]
-listen = "127.0.0.1:0"
-correction = "absolute"
-[rsi.realtime]
-fifo_priority = 0
-lock_memory = false
-
-# A 1 mm step down along Z at 0.5 s, as a commissioning check would do.
-[[script]]
-at = "500ms"
-correction = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]
-"#;
+const GATEWAY: &str = include_str!("../../rsi_configs/gateway/damping.toml");
+const SCENARIO: &str = include_str!("../../rsi_configs/scenarios/fig12_damping_free_space.toml");
 
 /// Runs the demo for `duration` of robot time.
 pub fn run(duration: Duration) -> Result<ExitCode> {
     let rsi = RsiConfig::parse(ETHERNET, "embedded rsi_configs/krc2/ethernet_udp.xml")?;
-    let cfg = GatewayConfig::parse(GATEWAY, "embedded demo config", Path::new("."), &[])?;
+    let mut cfg = GatewayConfig::parse(
+        GATEWAY,
+        "embedded rsi_configs/gateway/damping.toml",
+        Path::new("rsi_configs/gateway"),
+        &[
+            "rsi.listen=\"127.0.0.1:0\"".into(),
+            // A demo shares the machine with a desktop: no SCHED_FIFO, no mlockall.
+            "rsi.realtime.fifo_priority=0".into(),
+            "rsi.realtime.lock_memory=false".into(),
+        ],
+    )?;
+    let mut scenario = Scenario::parse(SCENARIO, "embedded rsi_configs/scenarios/fig12_damping_free_space.toml", &[])?;
+    scenario.name = "fig12_damping_free_space".into();
+    scenario.duration = duration.as_secs_f64();
+    // The world's law-dependent bits (metrics' setpoint) follow the served law.
+    scenario.control = cfg.control.clone();
+    let sensor = Sensor::start(&scenario, "127.0.0.1:0".parse()?)?;
+    cfg.sensor.address = Some(sensor.local_addr());
     let gw = Gateway::start(&cfg, &rsi, None)?;
-    let params = MockParams::default();
-    let cycle = Duration::from_millis(params.cycle_ms);
-    let plant = params.plant;
-    let start_z = params.start_pose[2];
-    let mut mock = MockKrc::new(&rsi, params)?;
-    let cycles = (duration.as_secs_f64() / cycle.as_secs_f64()).ceil() as u64;
-    let run = MockRun {
-        gateway: gw.local_addr(),
-        protocol: rsi.protocol,
-        lockstep: false,
-        cycle,
-        cycles: Some(cycles),
-        reply_timeout: Duration::from_secs(1),
-    };
-    let stop = AtomicBool::new(false);
     eprintln!(
-        "demo: gateway on {} ↔ mock KR C2 ({:?}, {} ms cycle), {} cycles, scripted −1 mm Z step at 0.5 s",
+        "demo: gateway on {} (damping, d = {} → {} in contact, Ẋ_d = {} mm/s) ↔ mock KR C2 ({:?}, 12 ms) + ATI RDT emulator on {}; {:.0} s robot time…",
         gw.local_addr(),
+        cfg.control.damping.d,
+        cfg.control.damping.d_contact.unwrap_or(cfg.control.damping.d),
+        cfg.control.damping.velocity,
         rsi.protocol,
-        cycle.as_millis(),
-        cycles
+        sensor.local_addr(),
+        scenario.duration
     );
-    // The step's first telegram: the gateway's clock starts at the first
-    // telegram; record where the robot's commanded Z first changed.
-    let mut step_at: Option<u64> = None;
-    let mut k = 0u64;
-    let mut worst_err = 0.0f64;
-    let report = mock_io::run(&mut mock, &run, &stop, |x| {
-        k += 1;
-        if step_at.is_none() && x.mock.correction()[2] != 0.0 {
-            step_at = Some(k);
-        }
-        if let Some(k0) = step_at {
-            let t = (k - k0) as f64 * cycle.as_secs_f64();
-            let expected = start_z - step_response(&plant, t);
-            worst_err = worst_err.max((x.mock.actual_pose()[2] - expected).abs());
-        }
-    })?;
-    let stats = mock.stats();
-    let gw_report = gw.stop()?;
-    let pose = mock.actual_pose();
-    let t = &gw_report.turnaround;
-    println!(
-        "forcegate demo — gateway ↔ mock KR C2 over loopback ({})",
-        addr_kind(run.gateway)
-    );
-    println!("  {:<34} {:>12}", "cycles (telegrams sent)", stats.sent);
-    println!("  {:<34} {:>12}", "replies applied", stats.replies);
-    println!(
-        "  {:<34} {:>12}",
-        "late replies (robot's count)", stats.late
-    );
-    println!(
-        "  {:<34} {:>12}",
-        "late replies (gateway's count)", gw_report.session.late
-    );
-    println!("  {:<34} {:>9.1} µs", "turnaround p50", t.p50_us);
-    println!("  {:<34} {:>9.1} µs", "turnaround p99", t.p99_us);
-    println!("  {:<34} {:>9.1} µs", "turnaround max", t.max_us);
-    println!(
-        "  {:<34} X {:.3}  Y {:.3}  Z {:.3}  A {:.3}  B {:.3}  C {:.3}",
-        "final pose (mm, deg)", pose[0], pose[1], pose[2], pose[3], pose[4], pose[5]
-    );
-    println!(
-        "  {:<34} {:>9.4} mm",
-        "max |Z − analytic plant response|", worst_err
-    );
-    for m in &report.invalid_messages {
-        println!("  invalid reply: {m}");
+    let stop = AtomicBool::new(false);
+    let cell = sim_cell::run(&scenario, &rsi, gw.local_addr(), &sensor, &stop)?;
+    let report = gw.stop()?;
+    drop(sensor);
+    let m = &cell.metrics;
+    let t = &report.turnaround;
+    let expected = cfg.control.damping.d * cfg.control.damping.velocity;
+    println!("forcegate demo — damping control from free space, gateway ↔ mock KR C2 + RDT emulator over loopback");
+    row("cycles (telegrams sent)", cell.mock.sent.to_string());
+    row("replies applied", cell.mock.replies.to_string());
+    row("late replies (robot's count)", cell.mock.late.to_string());
+    row("late replies (gateway's count)", report.session.late.to_string());
+    row("turnaround p50 / p99 / max", format!("{:.1} / {:.1} / {:.1} µs", t.p50_us, t.p99_us, t.max_us));
+    if let Some(h) = &report.sensor {
+        row("sensor samples / lost", format!("{} / {}", h.received, h.lost));
     }
-    if let Some(r) = mock.stop_reason() {
-        for line in r.controller_messages() {
-            println!("  KRC: {line}");
-        }
+    row(
+        "time to contact",
+        m.time_to_contact_s.map_or("never".into(), |v| format!("{v:.3} s")),
+    );
+    row("peak force", format!("{:.1} N", m.peak_force_n));
+    row("final force (eq. 8: d·Ẋ_d)", format!("{:.2} N ({expected:.1} N)", m.final_force_n));
+    if let Some(p) = report.last_pose {
+        row(
+            "final pose (mm, deg)",
+            format!("X {:.3}  Y {:.3}  Z {:.3}  A {:.2}  B {:.2}  C {:.2}", p[0], p[1], p[2], p[3], p[4], p[5]),
+        );
+    }
+    for w in &report.warnings {
+        println!("  warning: {w}");
+    }
+    for msg in &cell.invalid_replies {
+        println!("  invalid reply: {msg}");
+    }
+    if let Some(r) = &cell.stopped {
+        println!("  KRC: {r}");
         return Ok(ExitCode::from(1));
     }
-    let ok = stats.replies > 0 && step_at.is_some();
-    Ok(if ok {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    let ok = cell.mock.replies == cell.mock.sent && m.time_to_contact_s.is_some();
+    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }
 
-fn addr_kind(a: SocketAddr) -> String {
-    a.to_string()
+fn row(label: &str, value: String) {
+    println!("  {label:<34} {value}");
 }
