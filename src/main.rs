@@ -405,13 +405,23 @@ fn serve(
     if sensor.is_some() {
         cfg.sensor.address = sensor;
     }
+    if let Some(dir) = &cfg.record.dir {
+        eprintln!(
+            "forcegate: note: MCAP recording is not implemented yet; nothing is written to {}",
+            dir.display()
+        );
+    }
     let stop = stop_on_signals()?;
     let mut gw = Gateway::start_with_stop(&cfg, &rsi, listen, stop.clone())?;
     eprintln!(
-        "forcegate: serving RSI ({:?}) on {} for SENTYPE {:?}, {} corrections; Ctrl-C stops",
+        "forcegate: serving RSI ({:?}) on {} for SENTYPE {:?}, law {:?}, sensor {}, {} corrections; Ctrl-C stops",
         rsi.protocol,
         gw.local_addr(),
         rsi.sentype,
+        cfg.control.law,
+        cfg.sensor
+            .address
+            .map_or("none".to_string(), |a| a.to_string()),
         match cfg.rsi.correction {
             CorrectionMode::Absolute => "absolute",
             CorrectionMode::Relative => "relative",

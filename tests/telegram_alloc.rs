@@ -136,13 +136,29 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
     use forcegate::sim::world::World;
     let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
-    for law in ["none", "stiffness", "damping", "impedance", "explicit_p", "explicit_i"] {
+    for law in [
+        "none",
+        "stiffness",
+        "damping",
+        "impedance",
+        "explicit_p",
+        "explicit_i",
+    ] {
         let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
         let cfg = GatewayConfig::load(&path, &[]).unwrap();
         let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
         let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
-        let env = forcegate::sim::environment::EnvironmentParams { surface: 1.0, ..Default::default() };
-        let mut world = World::new(env, Default::default(), cfg.control.contact_direction, mock.start_pose()).unwrap();
+        let env = forcegate::sim::environment::EnvironmentParams {
+            surface: 1.0,
+            ..Default::default()
+        };
+        let mut world = World::new(
+            env,
+            Default::default(),
+            cfg.control.contact_direction,
+            mock.start_pose(),
+        )
+        .unwrap();
         let mut telegram = Vec::with_capacity(4096);
         let mut reply = Vec::with_capacity(4096);
         let mut counted = 0u64;
@@ -162,6 +178,9 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
             mock.on_reply(&reply);
         }
         let allocations = ALLOCATIONS.with(|a| a.replace(0));
-        assert_eq!(allocations, 0, "{law}: {allocations} allocations in {counted} cycles");
+        assert_eq!(
+            allocations, 0,
+            "{law}: {allocations} allocations in {counted} cycles"
+        );
     }
 }

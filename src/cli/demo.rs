@@ -36,7 +36,11 @@ pub fn run(duration: Duration) -> Result<ExitCode> {
             "rsi.realtime.lock_memory=false".into(),
         ],
     )?;
-    let mut scenario = Scenario::parse(SCENARIO, "embedded rsi_configs/scenarios/fig12_damping_free_space.toml", &[])?;
+    let mut scenario = Scenario::parse(
+        SCENARIO,
+        "embedded rsi_configs/scenarios/fig12_damping_free_space.toml",
+        &[],
+    )?;
     scenario.name = "fig12_damping_free_space".into();
     scenario.duration = duration.as_secs_f64();
     // The world's law-dependent bits (metrics' setpoint) follow the served law.
@@ -48,7 +52,10 @@ pub fn run(duration: Duration) -> Result<ExitCode> {
         "demo: gateway on {} (damping, d = {} → {} in contact, Ẋ_d = {} mm/s) ↔ mock KR C2 ({:?}, 12 ms) + ATI RDT emulator on {}; {:.0} s robot time…",
         gw.local_addr(),
         cfg.control.damping.d,
-        cfg.control.damping.d_contact.unwrap_or(cfg.control.damping.d),
+        cfg.control
+            .damping
+            .d_contact
+            .unwrap_or(cfg.control.damping.d),
         cfg.control.damping.velocity,
         rsi.protocol,
         sensor.local_addr(),
@@ -61,25 +68,43 @@ pub fn run(duration: Duration) -> Result<ExitCode> {
     let m = &cell.metrics;
     let t = &report.turnaround;
     let expected = cfg.control.damping.d * cfg.control.damping.velocity;
-    println!("forcegate demo — damping control from free space, gateway ↔ mock KR C2 + RDT emulator over loopback");
+    println!(
+        "forcegate demo — damping control from free space, gateway ↔ mock KR C2 + RDT emulator over loopback"
+    );
     row("cycles (telegrams sent)", cell.mock.sent.to_string());
     row("replies applied", cell.mock.replies.to_string());
     row("late replies (robot's count)", cell.mock.late.to_string());
-    row("late replies (gateway's count)", report.session.late.to_string());
-    row("turnaround p50 / p99 / max", format!("{:.1} / {:.1} / {:.1} µs", t.p50_us, t.p99_us, t.max_us));
+    row(
+        "late replies (gateway's count)",
+        report.session.late.to_string(),
+    );
+    row(
+        "turnaround p50 / p99 / max",
+        format!("{:.1} / {:.1} / {:.1} µs", t.p50_us, t.p99_us, t.max_us),
+    );
     if let Some(h) = &report.sensor {
-        row("sensor samples / lost", format!("{} / {}", h.received, h.lost));
+        row(
+            "sensor samples / lost",
+            format!("{} / {}", h.received, h.lost),
+        );
     }
     row(
         "time to contact",
-        m.time_to_contact_s.map_or("never".into(), |v| format!("{v:.3} s")),
+        m.time_to_contact_s
+            .map_or("never".into(), |v| format!("{v:.3} s")),
     );
     row("peak force", format!("{:.1} N", m.peak_force_n));
-    row("final force (eq. 8: d·Ẋ_d)", format!("{:.2} N ({expected:.1} N)", m.final_force_n));
+    row(
+        "final force (eq. 8: d·Ẋ_d)",
+        format!("{:.2} N ({expected:.1} N)", m.final_force_n),
+    );
     if let Some(p) = report.last_pose {
         row(
             "final pose (mm, deg)",
-            format!("X {:.3}  Y {:.3}  Z {:.3}  A {:.2}  B {:.2}  C {:.2}", p[0], p[1], p[2], p[3], p[4], p[5]),
+            format!(
+                "X {:.3}  Y {:.3}  Z {:.3}  A {:.2}  B {:.2}  C {:.2}",
+                p[0], p[1], p[2], p[3], p[4], p[5]
+            ),
         );
     }
     for w in &report.warnings {
@@ -93,7 +118,11 @@ pub fn run(duration: Duration) -> Result<ExitCode> {
         return Ok(ExitCode::from(1));
     }
     let ok = cell.mock.replies == cell.mock.sent && m.time_to_contact_s.is_some();
-    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn row(label: &str, value: String) {
