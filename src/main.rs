@@ -101,6 +101,12 @@ enum Command {
         /// Send the RSI 2.2 IPOC-only first telegram.
         #[arg(long)]
         ipoc_only_first: bool,
+        /// Position resolution of the actual pose, mm (0: exact).
+        #[arg(long, default_value_t = 0.0)]
+        quantum: f64,
+        /// Correction limits ± X,Y,Z,A,B,C (mm, deg), POSCORR-style: saturate and count.
+        #[arg(long, value_delimiter = ',', default_value = "100,100,100,10,10,10")]
+        limits: Vec<f64>,
     },
     /// ATI Net F/T RDT emulator (UDP).
     FtEmulator {
@@ -134,6 +140,10 @@ enum Command {
         /// Noise seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Inject a fault at a time after start (repeatable): silence@5s:2s,
+        /// status@3s:1s, freeze@4s:1s, restart@6s, latch@2s, drop@1s:0.2 (fraction).
+        #[arg(long = "fault", value_name = "KIND@AT[:ARG]")]
+        faults: Vec<String>,
     },
     /// Read a real or emulated sensor and print samples and stream health.
     FtProbe {
@@ -280,6 +290,8 @@ fn run(command: Command) -> Result<ExitCode> {
             max_late_percent,
             window,
             ipoc_only_first,
+            quantum,
+            limits,
         } => {
             let rsi = RsiConfig::load(&rsi_config)?;
             let mut params = MockParams {
@@ -294,6 +306,11 @@ fn run(command: Command) -> Result<ExitCode> {
             params.plant.cycle = cycle.as_secs_f64();
             params.plant.time_constant = time_constant;
             params.plant.dead_time = dead_time.as_secs_f64();
+            params.plant.quantum = quantum;
+            params.limits = <[f64; 6]>::try_from(limits.as_slice())
+                .ok()
+                .filter(|l| l.iter().all(|v| v.is_finite() && *v >= 0.0))
+                .context("--limits takes six non-negative values X,Y,Z,A,B,C")?;
             mock_krc(&rsi, params, gateway, lockstep, cycle, cycles)
         }
         Command::CheckConfig { file, sets } => check_config(&file, &sets),
@@ -314,6 +331,7 @@ fn run(command: Command) -> Result<ExitCode> {
             counts_per_torque,
             model,
             seed,
+            faults,
         } => cli::sensor::emulator(
             cli::sensor::EmulatorArgs {
                 listen,
@@ -326,6 +344,7 @@ fn run(command: Command) -> Result<ExitCode> {
                 counts_per_torque,
                 model: model.into(),
                 seed,
+                faults,
             },
             stop_on_signals()?,
         ),

@@ -264,3 +264,20 @@ fn tcp_reconnect_while_old_connection_is_still_open() {
     let report = gw.stop().unwrap();
     assert_eq!(report.session.answered, 2);
 }
+
+#[test]
+fn duplicates_and_stale_telegrams_are_answered_without_running_the_law_twice() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let robot = robot_socket("127.0.0.1");
+    for ipoc in [1_000u64, 1_012, 1_012, 1_024, 1_000, 1_036] {
+        robot
+            .send_to(telegram(ipoc).as_bytes(), gw.local_addr())
+            .unwrap();
+        assert_eq!(ipoc_of(&recv(&robot)), ipoc);
+    }
+    let report = gw.stop().unwrap();
+    assert_eq!(report.session.answered, 6);
+    assert_eq!(report.session.duplicates, 1);
+    assert_eq!(report.session.stale, 1);
+}

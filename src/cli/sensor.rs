@@ -37,6 +37,58 @@ pub struct EmulatorArgs {
     pub model: SensorModel,
     /// Noise seed.
     pub seed: Option<u64>,
+    /// Scheduled faults, `KIND@AT[:ARG]`.
+    pub faults: Vec<String>,
+}
+
+/// Parses `KIND@AT[:ARG]` into (time after start, fault).
+pub fn parse_fault(spec: &str) -> Result<(Duration, Fault)> {
+    let usage = || {
+        format!(
+            "--fault {spec:?}: expected KIND@AT[:ARG] with KIND silence|status|freeze (ARG = duration), restart, latch, drop (ARG = fraction 0..1)"
+        )
+    };
+    let (kind, rest) = spec
+        .split_once('@')
+        .ok_or_else(|| anyhow::anyhow!(usage()))?;
+    let (at, arg) = match rest.split_once(':') {
+        Some((a, b)) => (a, Some(b)),
+        None => (rest, None),
+    };
+    let at = humantime::parse_duration(at.trim()).map_err(|_| anyhow::anyhow!(usage()))?;
+    let dur = |a: Option<&str>| -> Result<u64> {
+        let d = humantime::parse_duration(a.unwrap_or("1s").trim())
+            .map_err(|_| anyhow::anyhow!(usage()))?;
+        Ok(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+    };
+    let fault = match kind.trim() {
+        "silence" => Fault::Silence {
+            duration_ns: dur(arg)?,
+        },
+        // Net F/T "error summary + analog board error".
+        "status" => Fault::StatusError {
+            status: 0x9000_0000,
+            duration_ns: dur(arg)?,
+        },
+        "freeze" => Fault::Freeze {
+            duration_ns: dur(arg)?,
+        },
+        "restart" => Fault::Restart,
+        "latch" => Fault::LatchMonitor,
+        "drop" => {
+            let f: f64 = arg
+                .unwrap_or("0.1")
+                .trim()
+                .parse()
+                .map_err(|_| anyhow::anyhow!(usage()))?;
+            if !(0.0..=1.0).contains(&f) {
+                bail!("{}", usage());
+            }
+            Fault::DropFraction(f)
+        }
+        _ => bail!("{}", usage()),
+    };
+    Ok((at, fault))
 }
 
 /// Runs the RDT emulator until SIGINT/SIGTERM.
@@ -62,7 +114,32 @@ pub fn emulator(a: EmulatorArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
         noise_torque_nm: a.noise / 100.0,
         ..DeviceConfig::default()
     };
+    let mut schedule = a
+        .faults
+        .iter()
+        .map(|f| parse_fault(f))
+        .collect::<Result<Vec<_>>>()?;
+    schedule.sort_by_key(|(at, _)| *at);
     let emu = FtEmulator::bind(a.listen, config, a.seed.unwrap_or(DEFAULT_SEED))?;
+    if !schedule.is_empty() {
+        let control = emu.control();
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let start = std::time::Instant::now();
+            for (at, fault) in schedule {
+                while start.elapsed() < at {
+                    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        return;
+                    }
+                    std::thread::sleep(
+                        Duration::from_millis(10).min(at.saturating_sub(start.elapsed())),
+                    );
+                }
+                eprintln!("ft-emulator: injecting {fault:?}");
+                control.inject(fault);
+            }
+        });
+    }
     emu.wrench().set(Wrench::from(w));
     if a.drop > 0.0 {
         emu.control().inject(Fault::DropFraction(a.drop));
@@ -102,4 +179,26 @@ pub fn probe(
         print!("{report}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fault_specs() {
+        assert!(
+            matches!(parse_fault("silence@5s:2s").unwrap(), (at, Fault::Silence { duration_ns: 2_000_000_000 }) if at == Duration::from_secs(5))
+        );
+        assert!(matches!(
+            parse_fault("restart@1s").unwrap().1,
+            Fault::Restart
+        ));
+        assert!(
+            matches!(parse_fault("drop@0s:0.25").unwrap().1, Fault::DropFraction(f) if f == 0.25)
+        );
+        assert!(parse_fault("drop@0s:2").is_err());
+        assert!(parse_fault("boom@1s").is_err());
+        assert!(parse_fault("silence").is_err());
+    }
 }

@@ -4,7 +4,7 @@
 //! encode with the received IPOC echoed byte for byte. Buffers are built once;
 //! the steady state allocates nothing.
 
-use crate::config::GatewayConfig;
+use crate::config::{CorrectionMode, GatewayConfig};
 use crate::cycle::{Cycle, CycleError, CycleOutput, RobotState, SensorInput};
 use crate::rsi::config::RsiConfig;
 use crate::rsi::session::{Session, SessionStats, Verdict};
@@ -17,8 +17,9 @@ const AXES: [&str; 6] = ["X", "Y", "Z", "A", "B", "C"];
 pub enum Handled {
     /// A reply is in the output buffer.
     Reply,
-    /// Valid, but not answered (duplicate or stale IPOC).
-    Skipped(Verdict),
+    /// A duplicate or stale IPOC: answered with the correction already
+    /// decided (the law did not run).
+    Repeated(Verdict),
     /// Rejected; nothing to send.
     Invalid,
 }
@@ -70,6 +71,7 @@ pub struct RsiEndpoint {
     delay: Option<usize>,
     setpoint: Option<usize>,
     corr: [usize; 6],
+    mode: CorrectionMode,
     stats: EndpointStats,
     last_error: Option<TelegramError>,
     last_output: CycleOutput,
@@ -126,6 +128,7 @@ impl RsiEndpoint {
             delay,
             setpoint,
             corr,
+            mode: cfg.rsi.correction,
             stats: EndpointStats::default(),
             last_error: None,
             last_output: CycleOutput::default(),
@@ -151,8 +154,17 @@ impl RsiEndpoint {
             }
         };
         let verdict = self.session.on_telegram(telegram.ipoc(), now_ns);
-        if !verdict.answer() {
-            return Handled::Skipped(verdict);
+        if !verdict.advances() {
+            // Re-send what was decided; in relative mode that is no increment.
+            let repeat = match self.mode {
+                CorrectionMode::Absolute => self.last_output.absolute,
+                CorrectionMode::Relative => [0.0; 6],
+            };
+            for (i, &slot) in self.corr.iter().enumerate() {
+                self.values[slot] = repeat[i];
+            }
+            self.encoder.encode(telegram.ipoc_text(), &self.values, out);
+            return Handled::Repeated(verdict);
         }
         match verdict {
             Verdict::First => self.cycle_index = 0,

@@ -26,7 +26,10 @@ impl Responder {
     /// Handles a telegram received at `t_rx`; `true` if `out` holds a reply.
     pub fn respond(&mut self, telegram: &[u8], t_rx: u64, out: &mut Vec<u8>) -> bool {
         let (input, _) = self.sensor.read(t_rx);
-        self.endpoint.handle(telegram, &input, t_rx, out) == Handled::Reply
+        matches!(
+            self.endpoint.handle(telegram, &input, t_rx, out),
+            Handled::Reply | Handled::Repeated(_)
+        )
     }
 
     /// The reply left: account for it and latch the sender.

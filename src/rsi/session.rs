@@ -26,20 +26,31 @@ pub enum Verdict {
     Duplicate,
     /// Older than one already seen: answering it could only be late.
     Stale,
-    /// IPOC went back further than `restart_after_ns` worth of cycles, or
-    /// jumped too far ahead: the controller restarted RSI; a new session began.
+    /// IPOC jumped more than [`RESTART_STEPS`] cycles back or ahead: RSI was
+    /// stopped and started again (a live controller stops RSI after a handful
+    /// of late replies, so such a gap cannot happen inside one RSI run). A new
+    /// session begins: the start pose and the law's state must be forgotten,
+    /// because the robot's absolute correction now refers to the new start.
     Restarted,
 }
 
 impl Verdict {
-    /// Whether the gateway should answer a telegram with this verdict.
-    pub fn answer(self) -> bool {
+    /// Whether this telegram advances the control law. Duplicates and stale
+    /// telegrams are still answered (a peer that waits for every reply gets
+    /// one; a real controller discards a reply whose IPOC it has moved past),
+    /// but with the correction already decided, so no law integrates twice.
+    pub fn advances(self) -> bool {
         matches!(
             self,
             Verdict::First | Verdict::Fresh { .. } | Verdict::Restarted
         )
     }
 }
+
+/// An IPOC distance, in learned steps, beyond which a jump is a restart.
+/// 100 cycles is 1.2 s on a KR C2: far more than any controller's late-reply
+/// tolerance (`eERXmaxLatePackages`, `Timeout`) lets a live RSI run miss.
+pub const RESTART_STEPS: u64 = 100;
 
 /// Per-session counters, all monotonic within a session.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
@@ -54,9 +65,9 @@ pub struct SessionStats {
     pub missed: u64,
     /// Gap events (each may cover several missed telegrams).
     pub gaps: u64,
-    /// Duplicate IPOCs (not answered).
+    /// Duplicate IPOCs (answered with the correction already sent).
     pub duplicates: u64,
-    /// Telegrams older than one already seen (not answered).
+    /// Telegrams older than one already seen (answered with the current correction).
     pub stale: u64,
     /// Telegrams dropped unanswered because a newer one was already queued.
     pub backlog_skipped: u64,
@@ -74,8 +85,6 @@ pub struct Session {
     last_ipoc: Option<u64>,
     step: Option<u64>,
     late_after_ns: u64,
-    /// IPOC distance (in learned steps) beyond which a jump is a restart.
-    restart_steps: u64,
     stats: SessionStats,
     rx_ns: u64,
 }
@@ -87,7 +96,6 @@ impl Session {
             last_ipoc: None,
             step: None,
             late_after_ns,
-            restart_steps: 1000,
             stats: SessionStats::default(),
             rx_ns: 0,
         }
@@ -192,9 +200,9 @@ impl Session {
     }
 
     fn beyond_restart(&self, distance: u64) -> bool {
-        // Before the step is known, allow a generous 1000 ms-timestamp span.
+        // Before the step is known, assume the KR C2's 12 ms timestamp step.
         let step = self.step.unwrap_or(12);
-        distance > step.saturating_mul(self.restart_steps)
+        distance > step.saturating_mul(RESTART_STEPS)
     }
 }
 
@@ -230,7 +238,7 @@ mod tests {
         let mut s = Session::new(1);
         for i in 0..100u64 {
             let v = s.on_telegram(i, i);
-            assert!(v.answer());
+            assert!(v.advances());
         }
         assert_eq!(s.stats().missed, 0);
     }
@@ -242,8 +250,8 @@ mod tests {
         s.on_telegram(36, 0);
         assert_eq!(s.on_telegram(36, 0), Verdict::Duplicate);
         assert_eq!(s.on_telegram(24, 0), Verdict::Stale);
-        assert!(!Verdict::Duplicate.answer());
-        assert!(!Verdict::Stale.answer());
+        assert!(!Verdict::Duplicate.advances());
+        assert!(!Verdict::Stale.advances());
         assert_eq!(s.stats().duplicates, 1);
         assert_eq!(s.stats().stale, 1);
         assert_eq!(s.last_ipoc(), Some(36));
@@ -258,6 +266,23 @@ mod tests {
         assert_eq!(s.stats().restarts, 1);
         assert_eq!(s.step(), None);
         assert_eq!(s.on_telegram(24, 0), Verdict::Fresh { missed: 0 });
+    }
+
+    #[test]
+    fn a_long_silence_is_a_restart_not_a_gap() {
+        let mut s = Session::new(10);
+        s.on_telegram(1_000, 0);
+        s.on_telegram(1_012, 0);
+        // 90 missed cycles: still the same run (a burst of losses).
+        assert_eq!(
+            s.on_telegram(1_012 + 91 * 12, 0),
+            Verdict::Fresh { missed: 90 }
+        );
+        // 5 s of silence: RSI was restarted.
+        assert_eq!(
+            s.on_telegram(1_012 + 91 * 12 + 5_000, 0),
+            Verdict::Restarted
+        );
     }
 
     #[test]
