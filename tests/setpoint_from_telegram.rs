@@ -1,0 +1,60 @@
+//! "Press with 30 N": the robot program writes the setpoint into a telegram
+//! field (`Tech.C11` in the shipped Ethernet configs) and the gateway's law uses
+//! it, overriding the configured one.
+
+use std::path::Path;
+
+use forcegate::config::GatewayConfig;
+use forcegate::cycle::SensorInput;
+use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
+use forcegate::ft::Wrench;
+use forcegate::rsi::config::RsiConfig;
+
+fn telegram(ipoc: u64, c11: f64) -> String {
+    format!(
+        "<Rob TYPE=\"KUKA\"><RIst X=\"500.0\" Y=\"0.0\" Z=\"800.0\" A=\"0.0\" B=\"0.0\" C=\"0.0\"/>\
+<Tech C11=\"{c11}\" C12=\"1\"/><IPOC>{ipoc}</IPOC></Rob>"
+    )
+}
+
+#[test]
+fn explicit_i_takes_its_force_setpoint_from_tech_c11() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let cfg = GatewayConfig::load(
+        Path::new("rsi_configs/gateway/explicit_i.toml"),
+        &[
+            "control.setpoint_source=\"Tech.C11\"".into(),
+            "sensor.processing.tare.at_start=false".into(),
+        ],
+    )
+    .unwrap();
+    let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    let mut out = Vec::new();
+    let free = SensorInput {
+        wrench: Some(Wrench::ZERO),
+        samples: 10,
+        usable: true,
+    };
+    for (k, f) in [(0u64, 30.0), (1, 30.0), (2, 12.5)] {
+        assert_eq!(
+            e.handle(telegram(1_000 + 12 * k, f).as_bytes(), &free, 0, &mut out),
+            Handled::Reply
+        );
+        assert_eq!(e.last().1.setpoint, f, "cycle {k}");
+    }
+}
+
+#[test]
+fn an_undeclared_setpoint_field_is_a_config_error() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let cfg = GatewayConfig::load(
+        Path::new("rsi_configs/gateway/explicit_i.toml"),
+        &["control.setpoint_source=\"Tech.C99\"".into()],
+    )
+    .unwrap();
+    let err = RsiEndpoint::new(&rsi, &cfg)
+        .err()
+        .expect("undeclared field rejected")
+        .to_string();
+    assert!(err.contains("Tech.C99"), "{err}");
+}
