@@ -53,6 +53,12 @@ pub struct ControlConfig {
     pub schedule: Vec<SchedulePoint>,
     /// `control.limits`.
     pub limits: LimitsConfig,
+    /// `control.per_axis.<X|Y|Z|A|B|C>`: in per-axis mode (`control.axes`), that axis's
+    /// own law parameters (any of the law sections); its setpoint is then that
+    /// section's constant (`force`, `velocity`, `position`), while axes without an
+    /// override follow the schedule / run-time setpoint.
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub per_axis: std::collections::BTreeMap<String, AxisOverride>,
     /// `control.setpoint_source`: name of the telegram field the gateway reads the run-time
     /// setpoint from (opaque to the control core, which only sees the number).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -73,8 +79,67 @@ impl Default for ControlConfig {
             gain_switching: GainSwitchingConfig::default(),
             schedule: Vec::new(),
             limits: LimitsConfig::default(),
+            per_axis: std::collections::BTreeMap::new(),
             setpoint_source: None,
         }
+    }
+}
+
+/// One axis's own parameters in per-axis mode: any law section present replaces
+/// the common one for that axis.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AxisOverride {
+    /// Stiffness parameters for this axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stiffness: Option<StiffnessConfig>,
+    /// Damping parameters for this axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping: Option<DampingConfig>,
+    /// Impedance parameters for this axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub impedance: Option<ImpedanceConfig>,
+    /// Explicit P parameters for this axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub explicit_p: Option<ExplicitPConfig>,
+    /// Explicit I parameters for this axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub explicit_i: Option<ExplicitIConfig>,
+}
+
+/// Axis names of `control.axes` and `control.per_axis`.
+pub const AXIS_NAMES: [&str; 6] = ["X", "Y", "Z", "A", "B", "C"];
+
+impl ControlConfig {
+    /// The configuration axis `k` runs with: the common one with that axis's
+    /// overrides applied, and whether it has its own setpoint.
+    pub fn for_axis(&self, k: usize) -> (ControlConfig, bool) {
+        let mut c = self.clone();
+        let Some(o) = AXIS_NAMES.get(k).and_then(|n| self.per_axis.get(*n)) else {
+            return (c, false);
+        };
+        let mut own = false;
+        if let Some(v) = &o.stiffness {
+            c.stiffness = v.clone();
+            own |= c.law == LawKind::Stiffness;
+        }
+        if let Some(v) = &o.damping {
+            c.damping = v.clone();
+            own |= c.law == LawKind::Damping;
+        }
+        if let Some(v) = &o.impedance {
+            c.impedance = v.clone();
+            own |= c.law == LawKind::Impedance;
+        }
+        if let Some(v) = &o.explicit_p {
+            c.explicit_p = v.clone();
+            own |= c.law == LawKind::ExplicitP;
+        }
+        if let Some(v) = &o.explicit_i {
+            c.explicit_i = v.clone();
+            own |= c.law == LawKind::ExplicitI;
+        }
+        (c, own)
     }
 }
 
@@ -338,6 +403,34 @@ impl ControlConfig {
                 key: "control.axes",
                 why: "select at least one axis",
             });
+        }
+        if !self.per_axis.is_empty() {
+            if self.axes.is_none() {
+                return Err(ControlError::Structure {
+                    key: "control.per_axis",
+                    why: "per-axis parameters need per-axis mode (set control.axes)",
+                });
+            }
+            if self
+                .per_axis
+                .keys()
+                .any(|k| !AXIS_NAMES.contains(&k.as_str()))
+            {
+                return Err(ControlError::Structure {
+                    key: "control.per_axis",
+                    why: "axis names are X, Y, Z, A, B, C",
+                });
+            }
+            for (k, axis) in AXIS_NAMES.iter().enumerate() {
+                if self.per_axis.contains_key(*axis) {
+                    let (mut c, _) = self.for_axis(k);
+                    c.per_axis.clear();
+                    c.validate().map_err(|e| ControlError::PerAxis {
+                        axis,
+                        source: Box::new(e),
+                    })?;
+                }
+            }
         }
         match self.law {
             LawKind::None => {}

@@ -103,6 +103,8 @@ impl AxisLaw {
 #[derive(Debug, Clone, PartialEq)]
 struct Channel {
     law: AxisLaw,
+    /// This axis's own constant setpoint (`control.per_axis`), if any.
+    own_setpoint: Option<f64>,
     contact: ContactDetector,
     limit: AxisLimit,
     last: f64,
@@ -177,23 +179,26 @@ impl Controller {
             None => TaskSpace::Contact(Vector3::from(cfg.contact_direction)),
         };
         let l = &cfg.limits;
-        let law = build_law(cfg, dt);
         let g = &cfg.gain_switching;
-        let channels = std::array::from_fn(|i| Channel {
-            law: law.clone(),
-            contact: ContactDetector::new(g.force_on, g.force_off),
-            limit: if i < 3 {
-                AxisLimit {
-                    max_abs: l.max_correction,
-                    max_rate: l.max_rate,
-                }
-            } else {
-                AxisLimit {
-                    max_abs: l.max_rotation,
-                    max_rate: l.max_rotation_rate,
-                }
-            },
-            last: 0.0,
+        let channels = std::array::from_fn(|i| {
+            let (axis_cfg, own) = cfg.for_axis(i);
+            Channel {
+                law: build_law(&axis_cfg, dt),
+                own_setpoint: own.then(|| axis_cfg.default_setpoint()),
+                contact: ContactDetector::new(g.force_on, g.force_off),
+                limit: if i < 3 {
+                    AxisLimit {
+                        max_abs: l.max_correction,
+                        max_rate: l.max_rate,
+                    }
+                } else {
+                    AxisLimit {
+                        max_abs: l.max_rotation,
+                        max_rate: l.max_rotation_rate,
+                    }
+                },
+                last: 0.0,
+            }
         });
         Ok(Self {
             kind: cfg.law,
@@ -261,11 +266,12 @@ impl Controller {
                         continue;
                     }
                     let force = -input.reaction_base[k];
+                    let axis_setpoint = ch.own_setpoint.unwrap_or(setpoint);
                     let (v, s) = run(
                         ch,
                         force,
                         input.actual_offset[k],
-                        setpoint,
+                        axis_setpoint,
                         input.force_usable,
                         dt,
                     );

@@ -27,6 +27,14 @@ pub enum ControlError {
         /// What is allowed.
         why: &'static str,
     },
+    /// An error inside `control.per_axis.<axis>` (the inner key names the section).
+    #[error("control.per_axis.{axis}: {source}")]
+    PerAxis {
+        /// Axis name (X Y Z A B C).
+        axis: &'static str,
+        /// The error of that axis's parameters.
+        source: Box<ControlError>,
+    },
     /// A structural problem (e.g. no axis selected).
     #[error("{key}: {why}")]
     Structure {
