@@ -253,6 +253,7 @@ impl From<ModelArg> for forcegate::config::SensorModel {
 }
 
 fn main() -> ExitCode {
+    forcegate::gateway::sys::default_sigpipe();
     let cli = Cli::parse();
     match run(cli.command) {
         Ok(code) => code,

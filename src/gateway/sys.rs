@@ -102,3 +102,14 @@ pub fn pin_to_cpu(cpu: usize) -> io::Result<()> {
         Err(io::Error::last_os_error())
     }
 }
+
+/// Restores the default SIGPIPE action, so `forcegate … | head` ends quietly
+/// like any Unix tool instead of panicking in `println!` (Rust ignores
+/// SIGPIPE by default). Called once at start, before any thread exists.
+pub fn default_sigpipe() {
+    // SAFETY: installing SIG_DFL for SIGPIPE has no memory-safety
+    // preconditions; it runs before other threads are spawned.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}

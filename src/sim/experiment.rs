@@ -179,5 +179,9 @@ pub fn segments(s: &Scenario, rec: &Recorded) -> Vec<SegmentSpec> {
         .iter()
         .map(|p| (p.at, p.setpoint))
         .collect();
+    // A schedule entry at (or after) the end of the run has no samples: drop it.
     metrics::segments_from_schedule(&steps, end)
+        .into_iter()
+        .filter(|g| rec.t.iter().any(|&t| t >= g.start_s && t < g.end_s))
+        .collect()
 }
