@@ -236,6 +236,5 @@ pub fn run_with(
             answered,
         });
     }
-    // Settle the last cycle so its reply (or lateness) is counted.
     Ok(report)
 }

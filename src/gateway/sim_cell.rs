@@ -126,6 +126,9 @@ pub fn run(
         cycle_ms: (s.robot.cycle * 1000.0).round() as u64,
         correction: s.robot.correction,
         start_pose: s.robot.start_pose,
+        max_late_consecutive: s.robot.max_late_consecutive,
+        max_late_percent: s.robot.max_late_percent,
+        window: s.robot.late_window,
         ..MockParams::default()
     };
     params.plant.time_constant = s.robot.time_constant;

@@ -97,6 +97,9 @@ pub fn run(s: &Scenario) -> Result<Outcome, ExperimentError> {
         cycle_ms: (s.robot.cycle * 1000.0).round() as u64,
         correction: s.robot.correction,
         start_pose: s.robot.start_pose,
+        max_late_consecutive: s.robot.max_late_consecutive,
+        max_late_percent: s.robot.max_late_percent,
+        window: s.robot.late_window,
         // The experiment judges the law, not POSCORR: wide limits.
         limits: [1000.0, 1000.0, 1000.0, 90.0, 90.0, 90.0],
         ..MockParams::default()

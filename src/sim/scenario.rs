@@ -55,6 +55,12 @@ pub struct RobotParams {
     pub correction: CorrectionMode,
     /// Start pose X Y Z A B C (mm, deg).
     pub start_pose: [f64; 6],
+    /// `eERXmaxLatePackages` of the mock controller (real-time `sim` runs).
+    pub max_late_consecutive: u32,
+    /// `eERXmaxLateInPercent`.
+    pub max_late_percent: f64,
+    /// `eERXmaxFieldOfView`, telegrams.
+    pub late_window: u32,
 }
 
 impl Default for RobotParams {
@@ -66,6 +72,9 @@ impl Default for RobotParams {
             quantum: 0.0,
             correction: CorrectionMode::Absolute,
             start_pose: [500.0, 0.0, 800.0, 0.0, 0.0, 180.0],
+            max_late_consecutive: 10,
+            max_late_percent: 20.0,
+            late_window: 100,
         }
     }
 }
