@@ -128,15 +128,8 @@ enum Command {
         /// Drop this fraction (0..1) of records.
         #[arg(long, default_value_t = 0.0)]
         drop: f64,
-        /// Counts per N.
-        #[arg(long, default_value_t = 1_000_000.0)]
-        counts_per_force: f64,
-        /// Counts per N·m.
-        #[arg(long, default_value_t = 1_000_000.0)]
-        counts_per_torque: f64,
-        /// Status-word bit map.
-        #[arg(long, value_enum, default_value_t = ModelArg::NetFt)]
-        model: ModelArg,
+        #[command(flatten)]
+        device: DeviceArgs,
         /// Noise seed.
         #[arg(long)]
         seed: Option<u64>,
@@ -161,15 +154,8 @@ enum Command {
         /// Give up after this long.
         #[arg(long, default_value = "2s", value_parser = humantime::parse_duration)]
         timeout: Duration,
-        /// Counts per N (`cfgcpf` on the sensor's web page).
-        #[arg(long, default_value_t = 1_000_000.0)]
-        counts_per_force: f64,
-        /// Counts per N·m (`cfgcpt`).
-        #[arg(long, default_value_t = 1_000_000.0)]
-        counts_per_torque: f64,
-        /// Status-word bit map.
-        #[arg(long, value_enum, default_value_t = ModelArg::NetFt)]
-        model: ModelArg,
+        #[command(flatten)]
+        device: DeviceArgs,
     },
     /// Mock KR C2 + sensor emulator sharing one simulated world, against a gateway.
     Sim {
@@ -232,6 +218,29 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
     },
+}
+
+/// The sensor's calibration and status map, shared by the emulator and the probe.
+#[derive(clap::Args)]
+struct DeviceArgs {
+    /// Counts per N (`cfgcpf` on the sensor's web page).
+    #[arg(long, default_value_t = 1_000_000.0)]
+    counts_per_force: f64,
+    /// Counts per N·m (`cfgcpt`).
+    #[arg(long, default_value_t = 1_000_000.0)]
+    counts_per_torque: f64,
+    /// Status-word bit map.
+    #[arg(long, value_enum, default_value_t = ModelArg::NetFt)]
+    model: ModelArg,
+}
+
+impl DeviceArgs {
+    fn calibration(&self) -> Result<forcegate::ft::rdt::Calibration> {
+        Ok(forcegate::ft::rdt::Calibration::new(
+            self.counts_per_force,
+            self.counts_per_torque,
+        )?)
+    }
 }
 
 /// Status-word bit maps on the command line.
@@ -328,9 +337,7 @@ fn run(command: Command) -> Result<ExitCode> {
             noise,
             records_per_packet,
             drop,
-            counts_per_force,
-            counts_per_torque,
-            model,
+            device,
             seed,
             faults,
         } => cli::sensor::emulator(
@@ -341,9 +348,8 @@ fn run(command: Command) -> Result<ExitCode> {
                 noise,
                 records_per_packet,
                 drop,
-                counts_per_force,
-                counts_per_torque,
-                model: model.into(),
+                calibration: device.calibration()?,
+                model: device.model.into(),
                 seed,
                 faults,
             },
@@ -355,13 +361,16 @@ fn run(command: Command) -> Result<ExitCode> {
             json,
             bias,
             timeout,
-            counts_per_force,
-            counts_per_torque,
-            model,
-        } => {
-            let cal = forcegate::ft::rdt::Calibration::new(counts_per_force, counts_per_torque)?;
-            cli::sensor::probe(addr, count, json, bias, timeout, cal, model.into())
-        }
+            device,
+        } => cli::sensor::probe(
+            addr,
+            count,
+            json,
+            bias,
+            timeout,
+            device.calibration()?,
+            device.model.into(),
+        ),
         Command::Sim {
             scenario,
             gateway,

@@ -29,10 +29,8 @@ pub struct EmulatorArgs {
     pub records_per_packet: u32,
     /// Drop this fraction of records.
     pub drop: f64,
-    /// Counts per N.
-    pub counts_per_force: f64,
-    /// Counts per N·m.
-    pub counts_per_torque: f64,
+    /// Counts per N and per N·m.
+    pub calibration: Calibration,
     /// Status bit map.
     pub model: SensorModel,
     /// Noise seed.
@@ -107,7 +105,7 @@ pub fn emulator(a: EmulatorArgs, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     };
     let config = DeviceConfig {
         model: a.model,
-        calibration: Calibration::new(a.counts_per_force, a.counts_per_torque)?,
+        calibration: a.calibration,
         output_rate_hz: a.rate,
         records_per_packet: a.records_per_packet,
         noise_force_n: a.noise,

@@ -11,16 +11,15 @@ use std::time::Duration;
 
 use thiserror::Error;
 
-use crate::analysis::metrics::{self, ExperimentMetrics, MetricsConfig, Trace};
+use crate::analysis::metrics::ExperimentMetrics;
 use crate::ft::rdt::Calibration;
 use crate::gateway::ft_emulator::{EmulatorError, FtEmulator};
 use crate::gateway::mock_krc::{self as mock_io, MockReport, MockRun};
 use crate::rsi::config::RsiConfig;
 use crate::sim::experiment::{self, Recorded};
 use crate::sim::ft_device::DeviceConfig;
-use crate::sim::mock_krc::{MockError, MockKrc, MockParams, MockStats};
+use crate::sim::mock_krc::{MockError, MockKrc, MockStats};
 use crate::sim::scenario::Scenario;
-use crate::sim::world::World;
 
 /// Why the simulated cell could not run.
 #[derive(Debug, Error)]
@@ -122,26 +121,8 @@ pub fn run(
     sensor: &Sensor,
     stop: &AtomicBool,
 ) -> Result<CellReport, SimError> {
-    let mut params = MockParams {
-        cycle_ms: (s.robot.cycle * 1000.0).round() as u64,
-        correction: s.robot.correction,
-        start_pose: s.robot.start_pose,
-        max_late_consecutive: s.robot.max_late_consecutive,
-        max_late_percent: s.robot.max_late_percent,
-        window: s.robot.late_window,
-        ..MockParams::default()
-    };
-    params.plant.time_constant = s.robot.time_constant;
-    params.plant.dead_time = s.robot.dead_time;
-    params.plant.cycle = s.robot.cycle;
-    params.plant.quantum = s.robot.quantum;
-    let mut mock = MockKrc::new(rsi, params)?;
-    let mut world = World::new(
-        s.environment,
-        s.sensor.clone(),
-        s.control.contact_direction,
-        s.robot.start_pose,
-    )?;
+    let mut mock = MockKrc::new(rsi, s.mock_params())?;
+    let mut world = s.world()?;
     // Robot at rest at the start pose: the sensor streams that before RSI starts.
     sensor
         .wrench
@@ -185,18 +166,7 @@ pub fn run(
             k += 1;
         },
     )?;
-    let segments = experiment::segments(s, &rec);
-    let metrics = metrics::compute(
-        &s.name,
-        &experiment::law_name(s),
-        &Trace {
-            t: &rec.t,
-            force: &rec.true_force,
-        },
-        &segments,
-        &MetricsConfig::default(),
-    )
-    .map_err(|e| SimError::Metrics(e.to_string()))?;
+    let metrics = experiment::metrics_of(s, &rec).map_err(SimError::Metrics)?;
     Ok(CellReport {
         metrics,
         mock: mock.stats(),

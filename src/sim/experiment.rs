@@ -11,9 +11,8 @@ use crate::analysis::metrics::{self, ExperimentMetrics, MetricsConfig, SegmentSp
 use crate::config::GatewayConfig;
 use crate::cycle::endpoint::{EndpointError, Handled, RsiEndpoint};
 use crate::rsi::config::{ConfigError, RsiConfig};
-use crate::sim::mock_krc::{MockError, MockKrc, MockParams, MockStats};
+use crate::sim::mock_krc::{MockError, MockKrc, MockStats};
 use crate::sim::scenario::Scenario;
-use crate::sim::world::World;
 
 /// The KR C2 UDP Ethernet config the experiments speak (telegram layout).
 pub const ETHERNET_CONFIG: &str = include_str!("../../rsi_configs/krc2/ethernet_udp.xml");
@@ -93,28 +92,8 @@ pub fn run(s: &Scenario) -> Result<Outcome, ExperimentError> {
     gw.sensor.processing = s.sensor.processing.clone();
     gw.sensor.processing.contact_direction = s.control.contact_direction;
     let mut endpoint = RsiEndpoint::new(&rsi, &gw)?;
-    let mut params = MockParams {
-        cycle_ms: (s.robot.cycle * 1000.0).round() as u64,
-        correction: s.robot.correction,
-        start_pose: s.robot.start_pose,
-        max_late_consecutive: s.robot.max_late_consecutive,
-        max_late_percent: s.robot.max_late_percent,
-        window: s.robot.late_window,
-        // The experiment judges the law, not POSCORR: wide limits.
-        limits: [1000.0, 1000.0, 1000.0, 90.0, 90.0, 90.0],
-        ..MockParams::default()
-    };
-    params.plant.time_constant = s.robot.time_constant;
-    params.plant.dead_time = s.robot.dead_time;
-    params.plant.cycle = s.robot.cycle;
-    params.plant.quantum = s.robot.quantum;
-    let mut mock = MockKrc::new(&rsi, params)?;
-    let mut world = World::new(
-        s.environment,
-        s.sensor.clone(),
-        s.control.contact_direction,
-        s.robot.start_pose,
-    )?;
+    let mut mock = MockKrc::new(&rsi, s.mock_params())?;
+    let mut world = s.world()?;
     let n = s.control.contact_direction;
     let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
         .sqrt()
@@ -143,19 +122,7 @@ pub fn run(s: &Scenario) -> Result<Outcome, ExperimentError> {
         rec.correction.push(along(out.absolute));
         rec.in_contact.push(out.in_contact);
     }
-    let segments = segments(s, &rec);
-    let law = law_name(s);
-    let metrics = metrics::compute(
-        &s.name,
-        &law,
-        &Trace {
-            t: &rec.t,
-            force: &rec.true_force,
-        },
-        &segments,
-        &MetricsConfig::default(),
-    )
-    .map_err(|e| ExperimentError::Metrics(e.to_string()))?;
+    let metrics = metrics_of(s, &rec).map_err(ExperimentError::Metrics)?;
     Ok(Outcome {
         metrics,
         mock: mock.stats(),
@@ -164,6 +131,21 @@ pub fn run(s: &Scenario) -> Result<Outcome, ExperimentError> {
             .map(|r| r.controller_messages().join(" / ")),
         trace: rec,
     })
+}
+
+/// The metrics of a recorded run (true contact force, schedule segments).
+pub fn metrics_of(s: &Scenario, rec: &Recorded) -> Result<ExperimentMetrics, String> {
+    metrics::compute(
+        &s.name,
+        &law_name(s),
+        &Trace {
+            t: &rec.t,
+            force: &rec.true_force,
+        },
+        &segments(s, rec),
+        &MetricsConfig::default(),
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// Segments: one per schedule entry, or the whole run at the law's setpoint.

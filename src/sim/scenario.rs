@@ -10,8 +10,10 @@ use thiserror::Error;
 
 use crate::config::{CorrectionMode, overrides};
 use crate::control::{ControlConfig, SchedulePoint};
+use crate::ft::processing::ProcessingError;
 use crate::sim::environment::EnvironmentParams;
-use crate::sim::world::SensorModelParams;
+use crate::sim::mock_krc::MockParams;
+use crate::sim::world::{SensorModelParams, World};
 
 /// Why a scenario could not be used.
 #[derive(Debug, Error)]
@@ -55,6 +57,9 @@ pub struct RobotParams {
     pub correction: CorrectionMode,
     /// Start pose X Y Z A B C (mm, deg).
     pub start_pose: [f64; 6],
+    /// Correction limits ± X Y Z A B C (mm, deg) of the mock controller,
+    /// POSCORR-style: saturate and count.
+    pub limits: [f64; 6],
     /// `eERXmaxLatePackages` of the mock controller (real-time `sim` runs).
     pub max_late_consecutive: u32,
     /// `eERXmaxLateInPercent`.
@@ -72,6 +77,7 @@ impl Default for RobotParams {
             quantum: 0.0,
             correction: CorrectionMode::Absolute,
             start_pose: [500.0, 0.0, 800.0, 0.0, 0.0, 180.0],
+            limits: [100.0, 100.0, 100.0, 10.0, 10.0, 10.0],
             max_late_consecutive: 10,
             max_late_percent: 20.0,
             late_window: 100,
@@ -119,6 +125,36 @@ impl Default for Scenario {
 }
 
 impl Scenario {
+    /// The mock KR C2 this scenario's robot is.
+    pub fn mock_params(&self) -> MockParams {
+        let r = &self.robot;
+        let mut p = MockParams {
+            cycle_ms: (r.cycle * 1000.0).round() as u64,
+            correction: r.correction,
+            start_pose: r.start_pose,
+            limits: r.limits,
+            max_late_consecutive: r.max_late_consecutive,
+            max_late_percent: r.max_late_percent,
+            window: r.late_window,
+            ..MockParams::default()
+        };
+        p.plant.time_constant = r.time_constant;
+        p.plant.dead_time = r.dead_time;
+        p.plant.cycle = r.cycle;
+        p.plant.quantum = r.quantum;
+        p
+    }
+
+    /// The world (environment + sensor model) seen from the start pose.
+    pub fn world(&self) -> Result<World, ProcessingError> {
+        World::new(
+            self.environment,
+            self.sensor.clone(),
+            self.control.contact_direction,
+            self.robot.start_pose,
+        )
+    }
+
     /// Loads a scenario file and applies `--set` overrides.
     pub fn load(path: &Path, sets: &[String]) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
@@ -201,6 +237,14 @@ impl Scenario {
         non_neg("robot.quantum", self.robot.quantum)?;
         non_neg("sensor.noise_force", self.sensor.noise_force)?;
         non_neg("sensor.noise_torque", self.sensor.noise_torque)?;
+        if self
+            .robot
+            .limits
+            .iter()
+            .any(|v| !(v.is_finite() && *v >= 0.0))
+        {
+            return Err("robot.limits: must be finite and ≥ 0".into());
+        }
         if self.robot.start_pose.iter().any(|v| !v.is_finite()) {
             return Err("robot.start_pose: must be finite".into());
         }
