@@ -456,10 +456,14 @@ fn serve(
             CorrectionMode::Relative => "relative",
         }
     );
-    while !stop.load(Ordering::Relaxed) {
+    while !stop.load(Ordering::Relaxed) && !gw.finished() {
         std::thread::sleep(Duration::from_millis(100));
     }
+    let died = !stop.load(Ordering::Relaxed);
     let report = gw.join()?;
+    if died {
+        bail!("the RSI cycle thread ended unexpectedly");
+    }
     for w in &report.warnings {
         eprintln!("forcegate: warning: {w}");
     }

@@ -258,10 +258,11 @@ fn freeze_is_an_ft_stall() {
         duration_ns: 300_000_000,
     });
     let r = wait_for(&mut h, "stall", |r| r.health.ft_stalled);
-    assert!(!r.usable);
+    // Reported, but fresh records stay usable (fresh + clean + finite).
+    assert!(r.usable);
     assert!(r.health.ft_stalls >= 1);
-    let r = wait_for(&mut h, "unfrozen", |r| r.usable);
-    assert!(!r.health.ft_stalled);
+    let r = wait_for(&mut h, "unfrozen", |r| !r.health.ft_stalled);
+    assert!(r.usable);
     c.stop().unwrap();
 }
 

@@ -431,14 +431,16 @@ fn status_error_holds_the_law_and_is_counted() {
 }
 
 #[test]
-fn freeze_holds_the_law_and_is_counted_as_a_stall() {
-    let (seen, served, _) = run_fault(&[
-        Step::Inject(Fault::Freeze {
-            duration_ns: FAULT_NS,
-        }),
-        Step::Await(Motion::Hold),
-    ]);
-    check_held(&seen);
+fn freeze_is_counted_as_a_stall_and_the_fresh_values_stay_in_use() {
+    // The usability rule is fresh + status-clean + finite: a frozen
+    // ft_sequence is reported (ft_stalls) but its fresh records are still used,
+    // so the law keeps following the force through the freeze.
+    let mut script = vec![Step::Inject(Fault::Freeze {
+        duration_ns: FAULT_NS,
+    })];
+    script.extend(marker_rounds(3));
+    let (seen, served, _) = run_fault(&script);
+    assert!(seen.holds.is_empty(), "{seen:?}");
     let h = health(&served);
     // Records kept coming with a frozen ft_sequence: one stall episode.
     assert_eq!(h.ft_stalls, 1, "{h:?}");

@@ -31,6 +31,8 @@ pub struct EndpointStats {
     pub invalid: u64,
     /// Datagrams from addresses other than the controller's.
     pub strangers: u64,
+    /// Replies the OS refused to send (unreachable peer, port 0, …).
+    pub send_errors: u64,
 }
 
 /// Why an endpoint cannot be built.
@@ -77,6 +79,13 @@ pub struct RsiEndpoint {
     last_output: CycleOutput,
     last_state: RobotState,
     cycle_index: u64,
+    cycle_ms: u64,
+}
+
+fn cycle_ms(cfg: &GatewayConfig) -> u64 {
+    u64::try_from(cfg.rsi.cycle.as_millis())
+        .unwrap_or(12)
+        .max(1)
 }
 
 impl RsiEndpoint {
@@ -120,7 +129,8 @@ impl RsiEndpoint {
             parser: TelegramParser::new(send, "Rob"),
             values: vec![0.0; recv.slots()],
             encoder,
-            session: Session::new(cfg.rsi.late_after.as_nanos() as u64),
+            session: Session::new(cfg.rsi.late_after.as_nanos() as u64, cycle_ms(cfg)),
+            cycle_ms: cycle_ms(cfg),
             cycle: Cycle::new(cfg)?,
             cycle_index: 0,
             rist,
@@ -134,6 +144,25 @@ impl RsiEndpoint {
             last_output: CycleOutput::default(),
             last_state: RobotState::default(),
         })
+    }
+
+    /// Checks a candidate telegram without acting on it: its IPOC if it is a
+    /// valid telegram, else `None` (counted as invalid, like `handle` would).
+    /// Transports use it to pick the newest *valid* telegram of a backlog.
+    pub fn classify(&mut self, bytes: &[u8]) -> Option<u64> {
+        match self.parser.parse(bytes) {
+            Ok(t) => Some(t.ipoc()),
+            Err(e) => {
+                self.stats.invalid += 1;
+                self.last_error = Some(e);
+                None
+            }
+        }
+    }
+
+    /// Counts a reply that could not be sent (the peer's problem, never fatal).
+    pub fn note_send_error(&mut self) {
+        self.stats.send_errors += 1;
     }
 
     /// Handles one telegram received at `now_ns` with the sensor's latest
@@ -241,7 +270,7 @@ impl RsiEndpoint {
     /// A new connection (TCP reconnect): new session, cycle restarts.
     pub fn new_session(&mut self, late_after_ns: u64) {
         let old = self.session.stats();
-        self.session = Session::new(late_after_ns);
+        self.session = Session::new(late_after_ns, self.cycle_ms);
         self.session.carry(old);
         self.cycle.reset();
         self.cycle_index = 0;

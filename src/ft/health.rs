@@ -231,14 +231,14 @@ impl UsabilityPolicy {
 }
 
 /// A sample is usable only when fresh (age ≤ `stale_after_ns` at `now_ns`), status-clean
-/// per the policy, all six values finite, and a new measurement (`ft_stalled` false: the
-/// sensor's ft_sequence advanced, so the value is not a frozen repeat).
-pub fn usable(sample: &Sample, ft_stalled: bool, policy: &UsabilityPolicy, now_ns: u64) -> bool {
+/// per the policy and all six values finite — the definition. An ft_sequence
+/// stall (a frozen sensor, or a device or emulator that never advances ft_sequence)
+/// is counted and shown (`ft_stalls`, `ft_stalled`) but does not by itself make the
+/// value unusable: a robot at rest against a noise-free sensor reads constant values
+/// too, and refusing them would stall the tare and the law for good.
+pub fn usable(sample: &Sample, _ft_stalled: bool, policy: &UsabilityPolicy, now_ns: u64) -> bool {
     let age = now_ns.saturating_sub(sample.t_ns);
-    age <= policy.stale_after_ns
-        && policy.status_ok(sample.status)
-        && sample.wrench.is_finite()
-        && !ft_stalled
+    age <= policy.stale_after_ns && policy.status_ok(sample.status) && sample.wrench.is_finite()
 }
 
 /// Health tracker settings.
@@ -661,7 +661,11 @@ mod tests {
         assert!(usable(&s, false, &policy, 1_000_000_000));
         assert!(usable(&s, false, &policy, 1_020_000_000));
         assert!(!usable(&s, false, &policy, 1_020_000_001), "stale");
-        assert!(!usable(&s, true, &policy, 1_000_000_000), "ft stalled");
+        // A stall is reported in the health, not a reason to refuse the value.
+        assert!(
+            usable(&s, true, &policy, 1_000_000_000),
+            "ft stalled but fresh"
+        );
         s.status = NETFT_LATCHED_MONITOR;
         assert!(
             usable(&s, false, &policy, 1_000_000_000),

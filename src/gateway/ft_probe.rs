@@ -157,7 +157,7 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
     let mut buf = vec![0u8; 65_536];
     while !complete && now_ns() < deadline {
         match socket.recv_from(&mut buf) {
-            Ok((len, from)) if from == addr => {
+            Ok((len, from)) if from.ip() == addr.ip() => {
                 let now = now_ns();
                 let Some(Ok(records)) = buf.get(..len).map(decode_datagram) else {
                     health.on_malformed();

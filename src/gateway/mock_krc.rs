@@ -143,8 +143,8 @@ impl Link {
                         Err(e) => return Err(e),
                     }
                 }
-                // Every complete reply counts (older ones are stale, judged by IPOC).
-                while framer.take_latest(doc).is_some() {
+                // Every complete reply is judged, in order (older ones by IPOC as stale).
+                while framer.next_document(doc) {
                     feed(mock, report, doc);
                 }
                 Ok(())

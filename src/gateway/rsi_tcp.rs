@@ -38,6 +38,8 @@ pub fn bind(addr: SocketAddr) -> io::Result<TcpListener> {
 struct Conn {
     stream: TcpStream,
     peer: SocketAddr,
+    /// A valid telegram was answered on it: it is the controller's.
+    confirmed: bool,
 }
 
 /// Connection counters.
@@ -63,6 +65,7 @@ pub fn serve(
     let mut framer = Framer::new("Rob");
     let mut rx = vec![0u8; 16 * 1024];
     let mut doc = Vec::with_capacity(64 * 1024);
+    let mut best = Vec::with_capacity(64 * 1024);
     let mut out = Vec::with_capacity(64 * 1024);
     while !stop.load(Ordering::Relaxed) {
         let lfd = listener.as_raw_fd();
@@ -102,11 +105,24 @@ pub fn serve(
                 }
             }
         }
-        if let Some(skipped) = framer.take_latest(&mut doc) {
-            r.endpoint.note_backlog(skipped as u64);
-            if r.respond(&doc, t_rx, &mut out) {
+        // Several documents may be in: answer the valid one with the highest IPOC.
+        let mut chosen: Option<u64> = None;
+        let mut valid = 0u64;
+        while framer.next_document(&mut doc) {
+            if let Some(ipoc) = r.endpoint.classify(&doc) {
+                valid += 1;
+                if chosen.is_none_or(|b| ipoc >= b) {
+                    std::mem::swap(&mut doc, &mut best);
+                    chosen = Some(ipoc);
+                }
+            }
+        }
+        if chosen.is_some() {
+            r.endpoint.note_backlog(valid.saturating_sub(1));
+            if r.respond(&best, t_rx, &mut out) {
                 if write_all(&mut c.stream, &out).is_ok() {
                     r.sent(c.peer.ip());
+                    c.confirmed = true;
                 } else {
                     closed = true;
                 }
@@ -133,14 +149,24 @@ fn accept(
     loop {
         match listener.accept() {
             Ok((stream, peer)) => {
-                if !peers.admits(peer.ip()) {
+                // Once a connection carried a valid telegram, only the same IP
+                // may take over (the robot restarted RSI); anyone else is a
+                // stranger. An unconfirmed connection can be replaced, so a
+                // silent squatter cannot lock the robot out.
+                let other = conn
+                    .as_ref()
+                    .is_some_and(|c| c.confirmed && c.peer.ip() != peer.ip());
+                if other || !peers.admits(peer.ip()) {
                     stats.refused += 1;
                     endpoint.note_stranger();
                     drop(stream);
                     continue;
                 }
-                stream.set_nodelay(true)?;
-                stream.set_nonblocking(true)?;
+                // A peer that reset at once makes these fail: its problem.
+                if stream.set_nodelay(true).is_err() || stream.set_nonblocking(true).is_err() {
+                    stats.refused += 1;
+                    continue;
+                }
                 if conn.take().is_some() {
                     stats.disconnects += 1;
                 }
@@ -149,12 +175,23 @@ fn accept(
                 if stats.connections > 1 {
                     endpoint.new_session(late_after_ns);
                 }
-                *conn = Some(Conn { stream, peer });
+                *conn = Some(Conn {
+                    stream,
+                    peer,
+                    confirmed: false,
+                });
             }
             Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(()),
             Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-            // A connection reset before accept is the peer's problem.
-            Err(e) if e.kind() == io::ErrorKind::ConnectionAborted => continue,
+            // Descriptor exhaustion or a reset before accept: try again later.
+            Err(e)
+                if !matches!(
+                    e.raw_os_error(),
+                    Some(libc::EBADF | libc::ENOTSOCK | libc::EINVAL)
+                ) =>
+            {
+                return Ok(());
+            }
             Err(e) => return Err(e),
         }
     }

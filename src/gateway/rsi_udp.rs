@@ -34,10 +34,11 @@ pub fn bind(addr: SocketAddr) -> io::Result<UdpSocket> {
     Ok(s.into())
 }
 
-/// Serves telegrams until `stop` is set.
+/// Serves telegrams until `stop` is set. Only a failure of the socket itself
+/// ends it; anything a peer causes (garbage, unreachable, port 0) is counted.
 pub fn serve(socket: &UdpSocket, r: &mut Responder, stop: &AtomicBool) -> io::Result<()> {
     let mut rx = vec![0u8; RX_BUF];
-    let mut newest = vec![0u8; RX_BUF];
+    let mut best = vec![0u8; RX_BUF];
     let mut out = Vec::with_capacity(64 * 1024);
     let fd = socket.as_raw_fd();
     while !stop.load(Ordering::Relaxed) {
@@ -45,40 +46,56 @@ pub fn serve(socket: &UdpSocket, r: &mut Responder, stop: &AtomicBool) -> io::Re
             continue;
         }
         let t_rx = now_ns();
-        let mut latest: Option<(usize, SocketAddr)> = None;
-        let mut skipped = 0u64;
+        // Drain the queue; keep the valid telegram with the highest IPOC.
+        let mut chosen: Option<(usize, SocketAddr, u64)> = None;
+        let mut valid = 0u64;
         loop {
             match socket.recv_from(&mut rx) {
                 Ok((n, src)) => {
-                    if !r.peers.admits(src.ip()) {
+                    // Before the latch, the first valid sender of this batch
+                    // is the candidate controller; others are strangers.
+                    let other = r.peers.latched().is_none()
+                        && chosen.is_some_and(|(_, c, _)| c.ip() != src.ip());
+                    if src.port() == 0 || other || !r.peers.admits(src.ip()) {
                         r.endpoint.note_stranger();
                         continue;
                     }
-                    if latest.is_some() {
-                        skipped += 1;
+                    let Some(ipoc) = r.endpoint.classify(rx.get(..n).unwrap_or(&[])) else {
+                        continue;
+                    };
+                    valid += 1;
+                    if chosen.is_none_or(|(_, _, best_ipoc)| ipoc >= best_ipoc) {
+                        std::mem::swap(&mut rx, &mut best);
+                        chosen = Some((n, src, ipoc));
                     }
-                    std::mem::swap(&mut rx, &mut newest);
-                    latest = Some((n, src));
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                // ICMP errors from earlier sends surface here; they concern a
-                // peer, not this socket.
-                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => continue,
-                Err(e) => return Err(e),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) if fatal(&e) => return Err(e),
+                // ICMP errors from earlier sends (refused, unreachable) concern
+                // a peer, not this socket; the next poll goes on.
+                Err(_) => break,
             }
         }
-        let Some((n, src)) = latest else { continue };
-        r.endpoint.note_backlog(skipped);
-        let telegram = newest.get(..n).unwrap_or(&[]);
+        let Some((n, src, _)) = chosen else { continue };
+        r.endpoint.note_backlog(valid.saturating_sub(1));
+        let telegram = best.get(..n).unwrap_or(&[]);
         if r.respond(telegram, t_rx, &mut out) {
             match socket.send_to(&out, src) {
                 Ok(_) => r.sent(src.ip()),
-                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {}
-                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {}
-                Err(e) => return Err(e),
+                Err(e) if fatal(&e) => return Err(e),
+                Err(_) => r.endpoint.note_send_error(),
             }
         }
     }
     Ok(())
+}
+
+/// Errors that mean the socket itself is unusable (a bug or a closed fd),
+/// as opposed to a peer's problem.
+fn fatal(e: &io::Error) -> bool {
+    matches!(
+        e.raw_os_error(),
+        Some(libc::EBADF | libc::ENOTSOCK | libc::EFAULT)
+    )
 }

@@ -353,7 +353,9 @@ impl Engine {
         match self.socket.recv_from(&mut self.buf) {
             Ok((len, from)) => {
                 let now = now_ns();
-                if from != self.config.address {
+                // The sensor's IP on any port: some devices and emulators
+                // stream from another socket than the one they receive on.
+                if from.ip() != self.config.address.ip() {
                     self.health.on_foreign();
                 } else {
                     self.on_datagram(len, now);

@@ -176,6 +176,12 @@ impl Gateway {
         self.local
     }
 
+    /// Whether the cycle thread has ended on its own (an I/O failure of the
+    /// RSI socket itself): the caller must stop and report, not sit silently.
+    pub fn finished(&self) -> bool {
+        self.thread.as_ref().is_none_or(|t| t.is_finished())
+    }
+
     /// The stop flag (set it to stop the gateway).
     pub fn stop_flag(&self) -> Arc<AtomicBool> {
         self.stop.clone()

@@ -56,6 +56,13 @@ impl Framer {
         if self.buf.len() + data.len() > 2 * MAX_DOCUMENT {
             self.resync(data.len());
         }
+        // Still too much (a partial document kept by the resync plus a large
+        // read): drop the kept partial too, so the buffer never outgrows the
+        // capacity reserved in `new` (no allocation on the cycle path).
+        if self.buf.len() + data.len().min(2 * MAX_DOCUMENT) > 2 * MAX_DOCUMENT {
+            self.discarded += self.buf.len() as u64;
+            self.buf.clear();
+        }
         // After resync there is room for `data` unless data itself is huge;
         // keep only its tail then (a document never exceeds MAX_DOCUMENT).
         if data.len() > 2 * MAX_DOCUMENT {
@@ -67,24 +74,18 @@ impl Framer {
         }
     }
 
-    /// Copies the newest complete document into `out` (cleared first) and
-    /// consumes every complete document before it. Returns how many older
-    /// complete documents were skipped, or `None` if none is complete yet.
-    pub fn take_latest(&mut self, out: &mut Vec<u8>) -> Option<usize> {
-        let mut pos = 0;
-        let mut latest: Option<(usize, usize)> = None;
-        let mut found = 0usize;
-        while let Some((start, end)) = self.find_document(pos) {
-            found += 1;
-            latest = Some((start, end));
-            pos = end;
-        }
-        let (start, end) = latest?;
+    /// Moves the oldest complete document into `out` (cleared first);
+    /// `false` if no document is complete yet. Callers that must answer only
+    /// the newest valid telegram pop all and choose (a backlog's newest may be
+    /// garbage or stale).
+    pub fn next_document(&mut self, out: &mut Vec<u8>) -> bool {
+        let Some((start, end)) = self.find_document(0) else {
+            return false;
+        };
         out.clear();
         out.extend_from_slice(&self.buf[start..end]);
-        // Bytes between documents (not counting the documents) were garbage.
         self.consume(end);
-        Some(found - 1)
+        true
     }
 
     /// Finds the first complete document at or after `from`: (start, end).
@@ -175,29 +176,32 @@ mod tests {
         let mut out = Vec::new();
         for (i, b) in A.iter().enumerate() {
             f.push(&[*b]);
-            let got = f.take_latest(&mut out);
+            let got = f.next_document(&mut out);
             if i + 1 < A.len() {
-                assert_eq!(got, None, "premature at byte {i}");
+                assert!(!got, "premature at byte {i}");
             } else {
-                assert_eq!(got, Some(0));
+                assert!(got);
                 assert_eq!(out, A);
             }
         }
     }
 
     #[test]
-    fn several_documents_in_one_read_yield_the_newest() {
+    fn several_documents_in_one_read_come_out_in_order() {
         let mut f = Framer::new("Rob");
         let mut out = Vec::new();
         let mut all = A.to_vec();
         all.extend_from_slice(B);
         all.extend_from_slice(&A[..10]);
         f.push(&all);
-        assert_eq!(f.take_latest(&mut out), Some(1));
+        assert!(f.next_document(&mut out));
+        assert_eq!(out, A);
+        assert!(f.next_document(&mut out));
         assert_eq!(out, B.trim_ascii_end());
+        assert!(!f.next_document(&mut out));
         // The partial third stays buffered and completes later.
         f.push(&A[10..]);
-        assert_eq!(f.take_latest(&mut out), Some(0));
+        assert!(f.next_document(&mut out));
         assert_eq!(out, A);
     }
 
@@ -207,7 +211,7 @@ mod tests {
         let mut out = Vec::new();
         f.push(b"junk</Rob>more<Robot>x</Robot>");
         f.push(A);
-        assert_eq!(f.take_latest(&mut out), Some(0));
+        assert!(f.next_document(&mut out));
         assert_eq!(out, A);
         assert!(f.discarded() > 0);
     }
@@ -217,9 +221,9 @@ mod tests {
         let mut f = Framer::new("Rob");
         let mut out = Vec::new();
         f.push(b"<Rob TYPE=\"KUKA\">\n\n<IPOC>1</IPOC>");
-        assert_eq!(f.take_latest(&mut out), None);
+        assert!(!f.next_document(&mut out));
         f.push(b"</Rob>");
-        assert_eq!(f.take_latest(&mut out), Some(0));
+        assert!(f.next_document(&mut out));
     }
 
     #[test]
@@ -228,9 +232,9 @@ mod tests {
         let mut out = Vec::new();
         f.push(b"<Rob>");
         f.push(&vec![b'x'; 3 * MAX_DOCUMENT]);
-        assert_eq!(f.take_latest(&mut out), None);
+        assert!(!f.next_document(&mut out));
         f.push(A);
-        assert_eq!(f.take_latest(&mut out), Some(0));
+        assert!(f.next_document(&mut out));
         assert_eq!(out, A);
         assert!(f.resyncs() >= 1);
     }
@@ -240,6 +244,6 @@ mod tests {
         let mut f = Framer::new("Sen");
         let mut out = Vec::new();
         f.push(b"<Sen Type=\"ImFree\"><IPOC>5</IPOC></Sen>");
-        assert_eq!(f.take_latest(&mut out), Some(0));
+        assert!(f.next_document(&mut out));
     }
 }

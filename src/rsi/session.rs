@@ -3,8 +3,10 @@
 //! The controller owns the clock: every telegram carries an `IPOC` that, on real
 //! hardware, is a millisecond timestamp advancing by the cycle (+12 on a KR C2 at
 //! 12 ms, +4 on a KR C4 at `#IPO_FAST`). Simulators that step by 1 exist too, so
-//! the step is *learned* from the stream (the smallest positive difference seen),
-//! never assumed. With the step known the session classifies every telegram as
+//! the step is *learned* from the stream, never assumed +1: it starts at the
+//! configured cycle in milliseconds (what real controllers do) and changes only
+//! when another difference is seen three times in a row — so one stray
+//! telegram cannot make every later one look like a gap. With the step known the session classifies every telegram as
 //! fresh (possibly after a gap), a duplicate, or stale (older than one already
 //! answered), and it keeps the per-session statistics an integrator needs to see
 //! why a controller stopped RSI.
@@ -83,7 +85,9 @@ pub struct SessionStats {
 #[derive(Debug, Clone)]
 pub struct Session {
     last_ipoc: Option<u64>,
-    step: Option<u64>,
+    step: u64,
+    prior_step: u64,
+    candidate: Option<(u64, u32)>,
     late_after_ns: u64,
     stats: SessionStats,
     rx_ns: u64,
@@ -91,18 +95,22 @@ pub struct Session {
 
 impl Session {
     /// A new session; a reply slower than `late_after_ns` counts as late.
-    pub fn new(late_after_ns: u64) -> Self {
+    /// `prior_step` is the expected IPOC step (the cycle in ms).
+    pub fn new(late_after_ns: u64, prior_step: u64) -> Self {
+        let prior_step = prior_step.max(1);
         Self {
             last_ipoc: None,
-            step: None,
+            step: prior_step,
+            prior_step,
+            candidate: None,
             late_after_ns,
             stats: SessionStats::default(),
             rx_ns: 0,
         }
     }
 
-    /// The learned IPOC step, once two telegrams have been seen.
-    pub fn step(&self) -> Option<u64> {
+    /// The IPOC step in use (the prior until another one is confirmed).
+    pub fn step(&self) -> u64 {
         self.step
     }
 
@@ -135,15 +143,9 @@ impl Session {
                 if self.beyond_restart(delta) {
                     Verdict::Restarted
                 } else {
-                    // Learn the step as the smallest positive difference: a gap
-                    // can only make a difference larger, never smaller.
-                    let step = match self.step {
-                        Some(s) if s <= delta => s,
-                        _ => delta,
-                    };
-                    self.step = Some(step);
+                    self.learn(delta);
                     Verdict::Fresh {
-                        missed: (delta / step).saturating_sub(1),
+                        missed: (delta / self.step).saturating_sub(1),
                     }
                 }
             }
@@ -159,7 +161,8 @@ impl Session {
             }
             Verdict::Restarted => {
                 self.stats.restarts += 1;
-                self.step = None;
+                self.step = self.prior_step;
+                self.candidate = None;
                 self.last_ipoc = Some(ipoc);
             }
             Verdict::Duplicate => self.stats.duplicates += 1,
@@ -199,10 +202,20 @@ impl Session {
         (turnaround, late)
     }
 
+    /// Adopts a new step once the same difference was seen three times in a row.
+    fn learn(&mut self, delta: u64) {
+        let count = match self.candidate {
+            Some((d, n)) if d == delta => n + 1,
+            _ => 1,
+        };
+        self.candidate = Some((delta, count));
+        if count >= 3 {
+            self.step = delta;
+        }
+    }
+
     fn beyond_restart(&self, distance: u64) -> bool {
-        // Before the step is known, assume the KR C2's 12 ms timestamp step.
-        let step = self.step.unwrap_or(12);
-        distance > step.saturating_mul(RESTART_STEPS)
+        distance > self.step.saturating_mul(RESTART_STEPS)
     }
 }
 
@@ -211,41 +224,56 @@ mod tests {
     use super::*;
 
     #[test]
-    fn learns_millisecond_step_and_counts_gaps() {
-        let mut s = Session::new(10_000_000);
+    fn millisecond_step_and_gaps() {
+        let mut s = Session::new(10_000_000, 12);
         assert_eq!(s.on_telegram(1_000, 0), Verdict::First);
         assert_eq!(s.on_telegram(1_012, 1), Verdict::Fresh { missed: 0 });
-        assert_eq!(s.step(), Some(12));
+        assert_eq!(s.step(), 12);
         assert_eq!(s.on_telegram(1_048, 2), Verdict::Fresh { missed: 2 });
         assert_eq!(s.stats().missed, 2);
         assert_eq!(s.stats().gaps, 1);
     }
 
     #[test]
-    fn a_first_gap_is_corrected_when_the_true_step_shows_up() {
-        let mut s = Session::new(10_000_000);
+    fn a_different_step_is_learned_after_three_confirmations() {
+        // Configured for 12 ms, the controller runs at 4 ms (KR C4 #IPO_FAST).
+        let mut s = Session::new(10_000_000, 12);
         s.on_telegram(100, 0);
-        // A lost telegram before the step is known looks like a step of 8...
-        assert_eq!(s.on_telegram(108, 0), Verdict::Fresh { missed: 0 });
-        // ...until the real step of 4 is seen; never assumes +1.
-        assert_eq!(s.on_telegram(112, 0), Verdict::Fresh { missed: 0 });
-        assert_eq!(s.step(), Some(4));
-        assert_eq!(s.on_telegram(116, 0), Verdict::Fresh { missed: 0 });
+        for k in 1..=3u64 {
+            assert_eq!(s.on_telegram(100 + 4 * k, 0), Verdict::Fresh { missed: 0 });
+        }
+        assert_eq!(s.step(), 4);
+        assert_eq!(s.on_telegram(124, 0), Verdict::Fresh { missed: 2 });
     }
 
     #[test]
     fn step_of_one_works_too() {
-        let mut s = Session::new(1);
+        let mut s = Session::new(1, 12);
         for i in 0..100u64 {
             let v = s.on_telegram(i, i);
             assert!(v.advances());
         }
+        assert_eq!(s.step(), 1);
         assert_eq!(s.stats().missed, 0);
     }
 
     #[test]
-    fn duplicates_and_stale_are_not_answered() {
-        let mut s = Session::new(10);
+    fn one_stray_telegram_does_not_change_the_step() {
+        let mut s = Session::new(10, 12);
+        s.on_telegram(1_000, 0);
+        s.on_telegram(1_012, 0);
+        // An extra telegram one ms later (a duplicate sender, a test tool)...
+        assert_eq!(s.on_telegram(1_013, 0), Verdict::Fresh { missed: 0 });
+        // ...and the real ones keep their 12 ms step: no phantom gaps.
+        assert_eq!(s.on_telegram(1_024, 0), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.on_telegram(1_036, 0), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.step(), 12);
+        assert_eq!(s.stats().missed, 0);
+    }
+
+    #[test]
+    fn duplicates_and_stale_do_not_advance() {
+        let mut s = Session::new(10, 12);
         s.on_telegram(24, 0);
         s.on_telegram(36, 0);
         assert_eq!(s.on_telegram(36, 0), Verdict::Duplicate);
@@ -259,18 +287,17 @@ mod tests {
 
     #[test]
     fn large_jump_backwards_is_a_restart() {
-        let mut s = Session::new(10);
+        let mut s = Session::new(10, 12);
         s.on_telegram(5_000_000, 0);
         s.on_telegram(5_000_012, 0);
         assert_eq!(s.on_telegram(12, 0), Verdict::Restarted);
         assert_eq!(s.stats().restarts, 1);
-        assert_eq!(s.step(), None);
         assert_eq!(s.on_telegram(24, 0), Verdict::Fresh { missed: 0 });
     }
 
     #[test]
     fn a_long_silence_is_a_restart_not_a_gap() {
-        let mut s = Session::new(10);
+        let mut s = Session::new(10, 12);
         s.on_telegram(1_000, 0);
         s.on_telegram(1_012, 0);
         // 90 missed cycles: still the same run (a burst of losses).
@@ -287,10 +314,10 @@ mod tests {
 
     #[test]
     fn turnaround_and_late_accounting() {
-        let mut s = Session::new(1_000);
+        let mut s = Session::new(1_000, 12);
         s.on_telegram(1, 10_000);
         assert_eq!(s.on_reply(10_500), (500, false));
-        s.on_telegram(2, 20_000);
+        s.on_telegram(13, 20_000);
         assert_eq!(s.on_reply(21_500), (1_500, true));
         assert_eq!(s.stats().late, 1);
         assert_eq!(s.stats().answered, 2);
