@@ -160,12 +160,15 @@ fn udp_backlog_answers_only_the_newest() {
     let socket = rsi_udp::bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let addr: SocketAddr = socket.local_addr().unwrap();
     let robot = robot_socket("127.0.0.1");
-    // Queue five telegrams before the gateway reads anything (a stall).
+    // Queue five telegrams before the gateway reads anything (a stall),
+    // followed by garbage and by a stale repeat: the newest *valid* one wins.
     for k in 0..5u64 {
         robot
             .send_to(telegram(1_000 + 12 * k).as_bytes(), addr)
             .unwrap();
     }
+    robot.send_to(b"junk", addr).unwrap();
+    robot.send_to(telegram(1_012).as_bytes(), addr).unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let mut r = Responder {
@@ -178,13 +181,37 @@ fn udp_backlog_answers_only_the_newest() {
         rsi_udp::serve(&socket, &mut r, &flag).unwrap();
         r.endpoint.session_stats()
     });
-    assert_eq!(ipoc_of(&recv(&robot)), 1_048, "only the newest is answered");
+    assert_eq!(
+        ipoc_of(&recv(&robot)),
+        1_048,
+        "only the newest valid telegram is answered"
+    );
     robot.send_to(telegram(1_060).as_bytes(), addr).unwrap();
     assert_eq!(ipoc_of(&recv(&robot)), 1_060);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let stats = server.join().unwrap();
-    assert_eq!(stats.backlog_skipped, 4);
+    assert_eq!(
+        stats.backlog_skipped, 5,
+        "four older and one stale valid telegram"
+    );
     assert_eq!(stats.answered, 2);
+}
+
+#[test]
+fn tcp_batch_with_garbage_last_answers_the_valid_one() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
+    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let mut s = TcpStream::connect(gw.local_addr()).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let mut batch = telegram(2_000).into_bytes();
+    batch.extend_from_slice(b"<Rob TYPE=\"KUKA\"><IPOC>zz</IPOC></Rob>");
+    s.write_all(&batch).unwrap();
+    let mut pending = Vec::new();
+    assert_eq!(ipoc_of(&read_reply(&mut s, &mut pending)), 2_000);
+    drop(s);
+    let report = gw.stop().unwrap();
+    assert_eq!(report.session.answered, 1);
+    assert_eq!(report.endpoint.invalid, 1);
 }
 
 fn read_reply(stream: &mut TcpStream, pending: &mut Vec<u8>) -> Vec<u8> {

@@ -162,3 +162,42 @@ fn krc4_udp_lockstep() {
     );
     check(&trace, &mock, &gw);
 }
+
+/// One stray telegram one millisecond after a real one (a second tool on the
+/// cell network replaying IPOC + 1) must not change the time base: the law's
+/// dt stays one cycle, no phantom gaps.
+#[test]
+fn a_stray_ipoc_plus_one_does_not_speed_up_the_law() {
+    use forcegate::cycle::SensorInput;
+    use forcegate::cycle::endpoint::RsiEndpoint;
+    use forcegate::ft::Wrench;
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let cfg = GatewayConfig::load(
+        Path::new("rsi_configs/gateway/damping.toml"),
+        &["sensor.processing.tare.at_start=false".into()],
+    )
+    .unwrap();
+    let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    let free = SensorInput {
+        wrench: Some(Wrench::ZERO),
+        samples: 10,
+        usable: true,
+    };
+    let mut out = Vec::new();
+    let tel = |ipoc: u64| {
+        format!(
+            "<Rob TYPE=\"KUKA\"><RIst X=\"0\" Y=\"0\" Z=\"0\" A=\"0\" B=\"0\" C=\"0\"/><IPOC>{ipoc}</IPOC></Rob>"
+        )
+    };
+    let mut ipocs: Vec<u64> = (0..40).map(|k| 10_000 + 12 * k).collect();
+    ipocs.insert(10, 10_000 + 12 * 9 + 1);
+    let mut z = Vec::new();
+    for ipoc in ipocs {
+        e.handle(tel(ipoc).as_bytes(), &free, 0, &mut out);
+        z.push(e.last().1.absolute[2]);
+    }
+    // Free-space damping approaches at Ẋ_d·d/d_free = 10 mm/s: 0.12 mm per cycle.
+    let steps: Vec<f64> = z.windows(2).map(|w| w[0] - w[1]).collect();
+    assert!(steps.iter().all(|s| (s - 0.12).abs() < 1e-9), "{steps:?}");
+    assert_eq!(e.session_stats().missed, 0);
+}

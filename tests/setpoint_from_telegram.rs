@@ -58,3 +58,44 @@ fn an_undeclared_setpoint_field_is_a_config_error() {
         .to_string();
     assert!(err.contains("Tech.C99"), "{err}");
 }
+
+#[test]
+fn the_robot_program_switches_the_law_off_and_on_with_tech_c12() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let cfg = GatewayConfig::load(
+        Path::new("rsi_configs/gateway/damping.toml"),
+        &[
+            "control.enable_source=\"Tech.C12\"".into(),
+            "sensor.processing.tare.at_start=false".into(),
+        ],
+    )
+    .unwrap();
+    let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    let mut out = Vec::new();
+    let free = SensorInput {
+        wrench: Some(Wrench::ZERO),
+        samples: 10,
+        usable: true,
+    };
+    let tel = |ipoc: u64, on: u8| {
+        format!(
+            "<Rob TYPE=\"KUKA\"><RIst X=\"500.0\" Y=\"0.0\" Z=\"800.0\" A=\"0.0\" B=\"0.0\" C=\"0.0\"/>\
+<Tech C11=\"0\" C12=\"{on}\"/><IPOC>{ipoc}</IPOC></Rob>"
+        )
+    };
+    let mut z = Vec::new();
+    for (k, on) in [1u8, 1, 0, 0, 1].iter().enumerate() {
+        e.handle(
+            tel(1_000 + 12 * k as u64, *on).as_bytes(),
+            &free,
+            0,
+            &mut out,
+        );
+        z.push(e.last().1.absolute[2]);
+    }
+    // Free-space damping moves −Z while on; off holds exactly.
+    assert!(z[1] < z[0]);
+    assert_eq!(z[2], z[1]);
+    assert_eq!(z[3], z[1]);
+    assert!(z[4] < z[3]);
+}

@@ -36,7 +36,7 @@
       <ELEMENT TAG="DEF_Delay" TYPE="LONG" INDX="INTERNAL" HOLDON="1" UNIT="0" />
       <!-- <Tech C11..C110/>: technology parameters of function generator 1, written by KRL.
            forcegate reads  C11 = force setpoint along the contact direction (N),
-                            C12 = force law on (1) / off (0); C13..C110 unused.
+                            C12 = force law on (1) / off (0) when the gateway sets control.enable_source = "Tech.C12" (off holds the correction); C13..C110 unused.
            Which KRL variable feeds them is not confirmed for KR C2 (RSIPI maps Tech.C1m to
            $TECHPAR_C[1,m] on RSI 3); check on the pendant before relying on it. -->
       <ELEMENT TAG="DEF_Tech.C1" TYPE="DOUBLE" INDX="INTERNAL" HOLDON="1" UNIT="0" />

@@ -34,7 +34,7 @@
       <!-- <Tech C11..C110/>: technology parameters of function generator 1, written by KRL
            (RSIPI, citing the RSI 3.3 manual: Tech.C1m = $TECHPAR_C[1,m]; not hardware-verified).
            forcegate reads C11 = force setpoint along the contact direction (N),
-                           C12 = force law on (1) / off (0); C13..C110 unused. -->
+                           C12 = force law on (1) / off (0) when the gateway sets control.enable_source = "Tech.C12" (off holds the correction); C13..C110 unused. -->
       <ELEMENT TAG="DEF_Tech.C1" TYPE="DOUBLE" INDX="INTERNAL" HOLDON="1" />
     </ELEMENTS>
   </SEND>

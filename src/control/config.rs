@@ -59,6 +59,11 @@ pub struct ControlConfig {
     /// override follow the schedule / run-time setpoint.
     #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub per_axis: std::collections::BTreeMap<String, AxisOverride>,
+    /// `control.enable_source`: a telegram field (e.g. `Tech.C12`) the robot program
+    /// writes to switch the law on (≥ 0.5) or off (< 0.5: the correction is held and
+    /// nothing integrates). Unset: the law always runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub enable_source: Option<String>,
     /// `control.setpoint_source`: name of the telegram field the gateway reads the run-time
     /// setpoint from (opaque to the control core, which only sees the number).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -80,6 +85,7 @@ impl Default for ControlConfig {
             schedule: Vec::new(),
             limits: LimitsConfig::default(),
             per_axis: std::collections::BTreeMap::new(),
+            enable_source: None,
             setpoint_source: None,
         }
     }

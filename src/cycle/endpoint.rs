@@ -51,11 +51,13 @@ pub enum EndpointError {
     /// The law or the sensor processing cannot be built.
     #[error(transparent)]
     Cycle(#[from] CycleError),
-    /// `control.setpoint_source` names a field the SEND list does not declare.
-    #[error("{origin}: control.setpoint_source {field:?} is not in the SEND list")]
-    NoSetpoint {
+    /// `control.setpoint_source` / `enable_source` names a field the SEND list does not declare.
+    #[error("{origin}: {key} {field:?} is not in the SEND list")]
+    NoField {
         /// Ethernet config file.
         origin: String,
+        /// The config key.
+        key: &'static str,
         /// The configured field.
         field: String,
     },
@@ -72,6 +74,7 @@ pub struct RsiEndpoint {
     rsol: [Option<usize>; 6],
     delay: Option<usize>,
     setpoint: Option<usize>,
+    enable: Option<usize>,
     corr: [usize; 6],
     mode: CorrectionMode,
     stats: EndpointStats,
@@ -104,19 +107,23 @@ impl RsiEndpoint {
                     axis,
                 })?;
         }
-        let setpoint = match &cfg.control.setpoint_source {
-            None => None,
-            Some(f) => {
+        let field =
+            |key: &'static str, f: &Option<String>| -> Result<Option<usize>, EndpointError> {
+                let Some(f) = f else { return Ok(None) };
                 let (e, a) = match f.split_once('.') {
                     Some((e, a)) => (e, Some(a)),
                     None => (f.as_str(), None),
                 };
-                Some(send.slot(e, a).ok_or_else(|| EndpointError::NoSetpoint {
-                    origin: rsi.origin.clone(),
-                    field: f.clone(),
-                })?)
-            }
-        };
+                send.slot(e, a)
+                    .map(Some)
+                    .ok_or_else(|| EndpointError::NoField {
+                        origin: rsi.origin.clone(),
+                        key,
+                        field: f.clone(),
+                    })
+            };
+        let setpoint = field("control.setpoint_source", &cfg.control.setpoint_source)?;
+        let enable = field("control.enable_source", &cfg.control.enable_source)?;
         let rist = std::array::from_fn(|i| send.slot("RIst", Some(AXES[i])));
         let rsol = std::array::from_fn(|i| send.slot("RSol", Some(AXES[i])));
         let delay = send.slot("Delay", Some("D"));
@@ -137,6 +144,7 @@ impl RsiEndpoint {
             rsol,
             delay,
             setpoint,
+            enable,
             corr,
             mode: cfg.rsi.correction,
             stats: EndpointStats::default(),
@@ -217,6 +225,10 @@ impl RsiEndpoint {
             programmed: read6(&self.rsol),
             delay: self.delay.and_then(|s| telegram.value(s)),
             setpoint: self.setpoint.and_then(|s| telegram.value(s)),
+            enabled: self
+                .enable
+                .and_then(|s| telegram.value(s))
+                .map(|v| v >= 0.5),
             cycle_index: self.cycle_index,
         };
         if telegram.is_ipoc_only() {

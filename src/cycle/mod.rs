@@ -30,6 +30,9 @@ pub struct RobotState {
     pub delay: Option<f64>,
     /// Run-time setpoint from the configured telegram field, if any.
     pub setpoint: Option<f64>,
+    /// Law switch from the configured telegram field (`control.enable_source`):
+    /// `Some(false)` holds the correction; `None` (no field) runs the law.
+    pub enabled: Option<bool>,
     /// Controller cycles since the session's first telegram, counted from the
     /// IPOC (gaps included). Robot time is `cycle_index × cycle`: the
     /// controller's clock, not ours, so lockstep runs are deterministic.
@@ -112,6 +115,10 @@ pub struct Cycle {
     tare_samples: u32,
     processing: crate::ft::processing::ProcessingConfig,
     tared: bool,
+    /// The first reading of a session averages whatever the sensor sent
+    /// since the previous session (or since start-up): not what a tare at
+    /// RSI start means, so it is left out.
+    tare_fresh: bool,
     sent_total: [f64; 6],
     start_pose: Option<[f64; 6]>,
     last_index: Option<u64>,
@@ -148,6 +155,7 @@ impl Cycle {
             },
             processing: processing.clone(),
             tared: false,
+            tare_fresh: false,
             sent_total: [0.0; 6],
             start_pose: None,
             last_index: None,
@@ -163,6 +171,7 @@ impl Cycle {
     /// Forgets the session (controller restarted RSI): time, totals and law
     /// state restart; the tare is kept (the sensor did not move).
     pub fn reset(&mut self) {
+        self.tare_fresh = false;
         self.sent_total = [0.0; 6];
         self.start_pose = None;
         self.last_index = None;
@@ -219,6 +228,11 @@ impl Cycle {
         if self.law == LawKind::None {
             return [0.0; 6];
         }
+        if state.enabled == Some(false) {
+            // The robot program switched the law off: hold, integrate nothing.
+            out.force_usable = false;
+            return self.sent_total;
+        }
         let abc = self
             .processing
             .tool_abc(state.actual.map(|p| [p[3], p[4], p[5]]));
@@ -228,9 +242,10 @@ impl Cycle {
                 self.tared = true;
             } else {
                 if let Some(w) = raw {
-                    for _ in 0..sensor.samples.max(1) {
-                        self.tare.push(w);
+                    if self.tare_fresh {
+                        self.tare.push_mean(w, sensor.samples.max(1));
                     }
+                    self.tare_fresh = true;
                 }
                 if self.tare.count() >= self.tare_samples {
                     if let Some(mean) = self.tare.mean() {
@@ -375,8 +390,10 @@ mod tests {
             actual: Some([0.0; 6]),
             ..RobotState::default()
         };
+        // The session's first reading is left out; two more of 10 samples finish it.
         assert!(c.step(&st(0), &input, 0).taring);
-        let out = c.step(&st(1), &input, 0);
+        assert!(c.step(&st(1), &input, 0).taring);
+        let out = c.step(&st(2), &input, 0);
         assert!(!out.taring);
         // The 7 N offset is tared away: free space reads 0 N.
         assert!(out.force.abs() < 1e-9, "{}", out.force);

@@ -27,6 +27,16 @@ impl TareAccumulator {
         true
     }
 
+    /// Add the mean of `n` raw samples in one step (O(1) whatever `n`).
+    pub fn push_mean(&mut self, mean: Wrench, n: u32) -> bool {
+        if !mean.is_finite() || n == 0 {
+            return false;
+        }
+        self.sum += mean * f64::from(n);
+        self.count = self.count.saturating_add(n);
+        true
+    }
+
     /// Samples accumulated so far.
     pub fn count(&self) -> u32 {
         self.count
