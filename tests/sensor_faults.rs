@@ -171,6 +171,10 @@ fn start_rig() -> Rig {
         // Lockstep runs hundreds of robot-seconds; in free space the shipped
         // 50 mm approach limit would end the motion this test watches.
         "control.limits.max_correction=1e7",
+        // Lockstep robot time runs far faster than the emulator's wall-clock
+        // faults: the hold would exceed the shipped max_hold and stop RSI,
+        // which is tested on its own (tests/safety_stop.rs).
+        "sensor.max_hold=\"1h\"",
     ]
     .map(String::from)
     .to_vec();

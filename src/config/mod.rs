@@ -164,6 +164,11 @@ pub struct SensorSection {
     pub stale_after: Duration,
     /// Send the device's set-bias command (0x0042) before streaming.
     pub hardware_bias: bool,
+    /// How long a force law may hold its correction on unusable force (stale,
+    /// status error, non-finite, or no data for the start-up tare) before the
+    /// gateway stops RSI (RECEIVE `Stop` = 1, reason in `EStr`).
+    #[serde(with = "humantime_serde")]
+    pub max_hold: Duration,
     /// Frames, tool load, tare, filter, deadband.
     pub processing: crate::ft::processing::ProcessingConfig,
 }
@@ -177,6 +182,7 @@ impl Default for SensorSection {
             counts_per_torque: 1_000_000.0,
             stale_after: Duration::from_millis(20),
             hardware_bias: false,
+            max_hold: Duration::from_millis(500),
             processing: crate::ft::processing::ProcessingConfig::default(),
         }
     }

@@ -358,6 +358,9 @@ pub struct LimitsConfig {
     pub max_rotation: f64,
     /// `control.limits.max_rotation_rate`, deg/s.
     pub max_rotation_rate: f64,
+    /// `control.limits.max_force`, N: a pressing force above this stops RSI
+    /// (RECEIVE `Stop` = 1, reason in `EStr`); 0 = off. Enforced by the cycle.
+    pub max_force: f64,
 }
 
 impl Default for LimitsConfig {
@@ -367,6 +370,7 @@ impl Default for LimitsConfig {
             max_rate: 100.0,
             max_rotation: 5.0,
             max_rotation_rate: 10.0,
+            max_force: 0.0,
         }
     }
 }

@@ -12,6 +12,9 @@ use crate::rsi::telegram::{TelegramEncoder, TelegramError, TelegramParser};
 
 const AXES: [&str; 6] = ["X", "Y", "Z", "A", "B", "C"];
 
+/// `EStr` while nothing is wrong.
+const IDLE_MESSAGE: &str = "forcegate";
+
 /// What happened to one telegram.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Handled {
@@ -75,6 +78,9 @@ pub struct RsiEndpoint {
     delay: Option<usize>,
     setpoint: Option<usize>,
     enable: Option<usize>,
+    estr: Option<usize>,
+    stop_slot: Option<usize>,
+    stop_sent: Option<crate::cycle::StopReason>,
     corr: [usize; 6],
     mode: CorrectionMode,
     stats: EndpointStats,
@@ -129,9 +135,11 @@ impl RsiEndpoint {
         let delay = send.slot("Delay", Some("D"));
         let mut encoder =
             TelegramEncoder::new(recv.clone(), "Sen", "Type", &rsi.sentype, cfg.rsi.decimals);
-        if let Some(slot) = recv.slot("EStr", None) {
-            encoder.set_text(slot, "forcegate");
+        let estr = recv.slot("EStr", None);
+        if let Some(slot) = estr {
+            encoder.set_text(slot, IDLE_MESSAGE);
         }
+        let stop_slot = recv.slot("Stop", None);
         Ok(Self {
             parser: TelegramParser::new(send, "Rob"),
             values: vec![0.0; recv.slots()],
@@ -145,6 +153,9 @@ impl RsiEndpoint {
             delay,
             setpoint,
             enable,
+            estr,
+            stop_slot,
+            stop_sent: None,
             corr,
             mode: cfg.rsi.correction,
             stats: EndpointStats::default(),
@@ -237,6 +248,18 @@ impl RsiEndpoint {
         let output = self.cycle.step(&state, sensor, now_ns);
         for (i, &slot) in self.corr.iter().enumerate() {
             self.values[slot] = output.correction[i];
+        }
+        if let Some(slot) = self.stop_slot {
+            self.values[slot] = if output.stop.is_some() { 1.0 } else { 0.0 };
+        }
+        if output.stop != self.stop_sent {
+            // Only when the reason changes: the text is copied into the
+            // encoder's preallocated buffer, never per cycle.
+            if let Some(slot) = self.estr {
+                self.encoder
+                    .set_text(slot, output.stop.map_or(IDLE_MESSAGE, |r| r.message()));
+            }
+            self.stop_sent = output.stop;
         }
         self.encoder.encode(telegram.ipoc_text(), &self.values, out);
         self.last_output = output;

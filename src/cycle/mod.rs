@@ -83,6 +83,29 @@ pub struct CycleOutput {
     pub saturated: bool,
     /// Still collecting the start-up tare: the law has not run yet.
     pub taring: bool,
+    /// The gateway asks the controller to stop RSI (latched for the session).
+    pub stop: Option<StopReason>,
+}
+
+/// Why the cycle asks the controller to stop RSI.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// No usable force for longer than `sensor.max_hold`.
+    SensorStale,
+    /// The pressing force exceeded `control.limits.max_force`.
+    ForceLimit,
+}
+
+impl StopReason {
+    /// The text sent in `EStr`.
+    pub fn message(self) -> &'static str {
+        match self {
+            StopReason::SensorStale => {
+                "forcegate: no usable force for longer than sensor.max_hold - RSI stop"
+            }
+            StopReason::ForceLimit => "forcegate: force above control.limits.max_force - RSI stop",
+        }
+    }
 }
 
 /// Why the cycle cannot be built from a config.
@@ -123,6 +146,10 @@ pub struct Cycle {
     start_pose: Option<[f64; 6]>,
     last_index: Option<u64>,
     law: LawKind,
+    max_hold_s: f64,
+    max_force: f64,
+    unusable_for_s: f64,
+    stop: Option<StopReason>,
 }
 
 impl Cycle {
@@ -160,6 +187,10 @@ impl Cycle {
             start_pose: None,
             last_index: None,
             law: cfg.control.law,
+            max_hold_s: cfg.sensor.max_hold.as_secs_f64(),
+            max_force: cfg.control.limits.max_force,
+            unusable_for_s: 0.0,
+            stop: None,
         })
     }
 
@@ -172,6 +203,8 @@ impl Cycle {
     /// state restart; the tare is kept (the sensor did not move).
     pub fn reset(&mut self) {
         self.tare_fresh = false;
+        self.stop = None;
+        self.unusable_for_s = 0.0;
         self.sent_total = [0.0; 6];
         self.start_pose = None;
         self.last_index = None;
@@ -228,6 +261,10 @@ impl Cycle {
         if self.law == LawKind::None {
             return [0.0; 6];
         }
+        if let Some(reason) = self.stop {
+            out.stop = Some(reason);
+            return self.sent_total;
+        }
         if state.enabled == Some(false) {
             // The robot program switched the law off: hold, integrate nothing.
             out.force_usable = false;
@@ -237,6 +274,9 @@ impl Cycle {
             .processing
             .tool_abc(state.actual.map(|p| [p[3], p[4], p[5]]));
         let raw = if sensor.usable { sensor.wrench } else { None };
+        if raw.is_none() && self.note_unusable(dt, out) {
+            return self.sent_total;
+        }
         if !self.tared {
             if self.tare_samples == 0 {
                 self.tared = true;
@@ -263,6 +303,17 @@ impl Cycle {
             Some(p) => (p.contact_force, p.base.to_array(), true),
             None => (0.0, [0.0; 6], false),
         };
+        if usable {
+            self.unusable_for_s = 0.0;
+            if self.max_force > 0.0 && force > self.max_force {
+                self.stop = Some(StopReason::ForceLimit);
+                out.stop = self.stop;
+                out.force = force;
+                return self.sent_total;
+            }
+        } else if raw.is_some() && self.note_unusable(dt, out) {
+            return self.sent_total;
+        }
         let offset = match (state.actual, self.start_pose) {
             (Some(a), Some(s)) => std::array::from_fn(|i| a[i] - s[i]),
             _ => [0.0; 6],
@@ -283,6 +334,18 @@ impl Cycle {
         out.in_contact = control.in_contact;
         out.saturated = control.saturated;
         control.correction
+    }
+
+    /// Counts time without usable force; `true` once it exceeds `max_hold`
+    /// (the stop is latched and reported in `out`).
+    fn note_unusable(&mut self, dt: f64, out: &mut CycleOutput) -> bool {
+        self.unusable_for_s += dt;
+        if self.unusable_for_s > self.max_hold_s {
+            self.stop = Some(StopReason::SensorStale);
+            out.stop = self.stop;
+            return true;
+        }
+        false
     }
 }
 
@@ -373,6 +436,49 @@ mod tests {
         let held = c.step(&st(10), &stale, 0);
         assert_eq!(held.absolute[2], last);
         assert!(!held.force_usable);
+    }
+
+    #[test]
+    fn a_stale_sensor_stops_rsi_after_max_hold_and_a_force_limit_stops_at_once() {
+        let text = "[control]\nlaw = \"damping\"\n[control.limits]\nmax_force = 100.0\n[sensor]\nmax_hold = \"100ms\"\n[sensor.processing.tare]\nat_start = false\n";
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        let st = |k| RobotState {
+            cycle_index: k,
+            actual: Some([0.0; 6]),
+            ..RobotState::default()
+        };
+        let free = SensorInput {
+            wrench: Some(Wrench::ZERO),
+            samples: 10,
+            usable: true,
+        };
+        let stale = SensorInput {
+            usable: false,
+            ..free
+        };
+        assert_eq!(c.step(&st(0), &free, 0).stop, None);
+        // 100 ms at 12 ms: the 9th unusable cycle is beyond the hold.
+        let mut stopped_at = None;
+        for k in 1..20 {
+            if c.step(&st(k), &stale, 0).stop.is_some() {
+                stopped_at = Some(k);
+                break;
+            }
+        }
+        assert_eq!(stopped_at, Some(9));
+        // Latched even when the sensor comes back.
+        assert_eq!(
+            c.step(&st(21), &free, 0).stop,
+            Some(StopReason::SensorStale)
+        );
+        c.reset();
+        assert_eq!(c.step(&st(0), &free, 0).stop, None);
+        // Pressing above 100 N: stop now. Default mounting: sensor Fz = +F.
+        let hard = SensorInput {
+            wrench: Some(Wrench::from([0.0, 0.0, 150.0, 0.0, 0.0, 0.0])),
+            ..free
+        };
+        assert_eq!(c.step(&st(1), &hard, 0).stop, Some(StopReason::ForceLimit));
     }
 
     #[test]
