@@ -1,52 +1,38 @@
 //! Emulator ↔ ft-probe over 127.0.0.1, with dropped records.
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
 use std::time::Duration;
 
 use forcegate::ft::Wrench;
 use forcegate::ft::rdt::Calibration;
-use forcegate::gateway::ft_emulator::{EmulatorControl, FtEmulator, SharedWrench};
+use forcegate::gateway::ft_emulator::{EmulatorControl, FtEmulator, RunningEmulator, SharedWrench};
 use forcegate::gateway::ft_probe::{ProbeError, ProbeOptions, probe};
 use forcegate::sim::ft_device::{DeviceConfig, DeviceStats, Fault};
 
+/// The emulator under test, serving on its own thread.
 struct Emu {
     addr: SocketAddr,
     wrench: Arc<SharedWrench>,
     control: EmulatorControl,
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<DeviceStats>>,
+    running: RunningEmulator,
 }
 
 impl Emu {
     fn start(config: DeviceConfig) -> Emu {
-        let emu = FtEmulator::bind("127.0.0.1:0".parse().unwrap(), config, 3).unwrap();
-        let stop = Arc::new(AtomicBool::new(false));
-        let s = Arc::clone(&stop);
-        let (addr, wrench, control) = (emu.local_addr(), emu.wrench(), emu.control());
-        let thread = Some(std::thread::spawn(move || emu.run(s).unwrap()));
+        let running = FtEmulator::bind("127.0.0.1:0".parse().unwrap(), config, 3)
+            .unwrap()
+            .spawn()
+            .unwrap();
         Emu {
-            addr,
-            wrench,
-            control,
-            stop,
-            thread,
+            addr: running.local_addr(),
+            wrench: running.wrench().clone(),
+            control: running.control().clone(),
+            running,
         }
     }
 
-    fn stop(mut self) -> DeviceStats {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread.take().unwrap().join().unwrap()
-    }
-}
-
-impl Drop for Emu {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+    fn stop(self) -> DeviceStats {
+        self.running.stop().unwrap()
     }
 }
 

@@ -143,6 +143,24 @@ impl FtEmulator {
         self.control.clone()
     }
 
+    /// Runs on its own thread until the returned handle is stopped or dropped.
+    pub fn spawn(self) -> Result<RunningEmulator, EmulatorError> {
+        let (addr, wrench, control) = (self.addr, self.wrench(), self.control());
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("ft-emulator".into())
+            .spawn(move || self.run(flag))
+            .map_err(|source| EmulatorError::Socket { addr, source })?;
+        Ok(RunningEmulator {
+            addr,
+            wrench,
+            control,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
     /// Serves until `stop` is set; returns what the device did.
     pub fn run(mut self, stop: Arc<AtomicBool>) -> Result<DeviceStats, EmulatorError> {
         let addr = self.addr;
@@ -206,4 +224,52 @@ pub fn serve(
     stop: Arc<AtomicBool>,
 ) -> Result<DeviceStats, EmulatorError> {
     FtEmulator::bind(listen, config, DEFAULT_SEED)?.run(stop)
+}
+
+/// An emulator serving on its own thread (`FtEmulator::spawn`).
+pub struct RunningEmulator {
+    addr: SocketAddr,
+    wrench: Arc<SharedWrench>,
+    control: EmulatorControl,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<Result<DeviceStats, EmulatorError>>>,
+}
+
+impl RunningEmulator {
+    /// Where it listens.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The wrench it measures (set it from a world).
+    pub fn wrench(&self) -> &Arc<SharedWrench> {
+        &self.wrench
+    }
+
+    /// Fault injection.
+    pub fn control(&self) -> &EmulatorControl {
+        &self.control
+    }
+
+    /// Stops the thread and returns what the device did.
+    pub fn stop(mut self) -> Result<DeviceStats, EmulatorError> {
+        self.halt().unwrap_or(Ok(DeviceStats::default()))
+    }
+
+    fn halt(&mut self) -> Option<Result<DeviceStats, EmulatorError>> {
+        self.stop.store(true, Ordering::Relaxed);
+        let t = self.thread.take()?;
+        Some(t.join().unwrap_or_else(|_| {
+            Err(EmulatorError::Socket {
+                addr: self.addr,
+                source: std::io::Error::other("emulator thread panicked"),
+            })
+        }))
+    }
+}
+
+impl Drop for RunningEmulator {
+    fn drop(&mut self) {
+        let _ = self.halt();
+    }
 }

@@ -5,15 +5,14 @@
 
 use std::io;
 use std::net::SocketAddr;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use thiserror::Error;
 
 use crate::analysis::metrics::ExperimentMetrics;
 use crate::ft::rdt::Calibration;
-use crate::gateway::ft_emulator::{EmulatorError, FtEmulator};
+use crate::gateway::ft_emulator::{EmulatorError, FtEmulator, RunningEmulator};
 use crate::gateway::mock_krc::{self as mock_io, MockReport, MockRun};
 use crate::rsi::config::RsiConfig;
 use crate::sim::experiment::{self, Recorded};
@@ -57,13 +56,8 @@ pub struct CellReport {
     pub trace: Recorded,
 }
 
-/// A running RDT emulator driven by the world.
-pub struct Sensor {
-    addr: SocketAddr,
-    stop: Arc<AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
-    wrench: Arc<crate::gateway::ft_emulator::SharedWrench>,
-}
+/// The cell's RDT emulator, driven by the world.
+pub struct Sensor(RunningEmulator);
 
 impl Sensor {
     /// Binds the emulator at `listen` with the scenario's sensor settings.
@@ -79,36 +73,14 @@ impl Sensor {
             noise_torque_nm: s.sensor.noise_torque,
             ..DeviceConfig::default()
         };
-        let emulator = FtEmulator::bind(listen, config, s.sensor.seed)?;
-        let addr = emulator.local_addr();
-        let wrench = emulator.wrench();
-        let stop = Arc::new(AtomicBool::new(false));
-        let flag = stop.clone();
-        let thread = std::thread::Builder::new()
-            .name("ft-emulator".into())
-            .spawn(move || {
-                let _ = emulator.run(flag);
-            })?;
-        Ok(Self {
-            addr,
-            stop,
-            thread: Some(thread),
-            wrench,
-        })
+        Ok(Self(
+            FtEmulator::bind(listen, config, s.sensor.seed)?.spawn()?,
+        ))
     }
 
     /// Where the emulator listens.
     pub fn local_addr(&self) -> SocketAddr {
-        self.addr
-    }
-}
-
-impl Drop for Sensor {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.0.local_addr()
     }
 }
 
@@ -124,9 +96,8 @@ pub fn run(
     let mut mock = MockKrc::new(rsi, s.mock_params())?;
     let mut world = s.world()?;
     // Robot at rest at the start pose: the sensor streams that before RSI starts.
-    sensor
-        .wrench
-        .set(world.update(s.robot.start_pose, s.robot.cycle));
+    let shared = sensor.0.wrench().clone();
+    shared.set(world.update(s.robot.start_pose, s.robot.cycle));
     let run = MockRun {
         gateway,
         protocol: rsi.protocol,
@@ -142,7 +113,6 @@ pub fn run(
         .sqrt()
         .max(f64::MIN_POSITIVE);
     let mut k = 0u64;
-    let shared = sensor.wrench.clone();
     let world_pos = std::cell::Cell::new(0.0);
     let true_force = std::cell::Cell::new(0.0);
     let report: MockReport = mock_io::run_with(

@@ -9,7 +9,7 @@
 //! Loading a file here is config loading, not cycle I/O; everything else is
 //! pure.
 
-use std::net::Ipv4Addr;
+use core::net::Ipv4Addr;
 use std::path::Path;
 
 use quick_xml::Reader;
