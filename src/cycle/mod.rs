@@ -17,6 +17,10 @@ use crate::control::{ControlError, ControlInput, Controller, LawKind};
 use crate::ft::Wrench;
 use crate::ft::processing::{ProcessingError, TareAccumulator, WrenchProcessor};
 
+/// The start-up tare ends after this many cycles of readings even if fewer
+/// than `tare.samples` samples arrived (120 ms at 12 ms).
+const TARE_MAX_CYCLES: u32 = 10;
+
 /// What the gateway knows about the robot after parsing one telegram.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RobotState {
@@ -142,6 +146,7 @@ pub struct Cycle {
     /// since the previous session (or since start-up): not what a tare at
     /// RSI start means, so it is left out.
     tare_fresh: bool,
+    tare_cycles: u32,
     sent_total: [f64; 6],
     start_pose: Option<[f64; 6]>,
     last_index: Option<u64>,
@@ -183,6 +188,7 @@ impl Cycle {
             processing: processing.clone(),
             tared: false,
             tare_fresh: false,
+            tare_cycles: 0,
             sent_total: [0.0; 6],
             start_pose: None,
             last_index: None,
@@ -203,6 +209,7 @@ impl Cycle {
     /// state restart; the tare is kept (the sensor did not move).
     pub fn reset(&mut self) {
         self.tare_fresh = false;
+        self.tare_cycles = 0;
         self.stop = None;
         self.unusable_for_s = 0.0;
         self.sent_total = [0.0; 6];
@@ -284,10 +291,13 @@ impl Cycle {
                 if let Some(w) = raw {
                     if self.tare_fresh {
                         self.tare.push_mean(w, sensor.samples.max(1));
+                        self.tare_cycles += 1;
                     }
                     self.tare_fresh = true;
                 }
-                if self.tare.count() >= self.tare_samples {
+                // Enough samples, or enough cycles of them: a device that never
+                // advances ft_sequence delivers one "new" sample per cycle.
+                if self.tare.count() >= self.tare_samples || self.tare_cycles >= TARE_MAX_CYCLES {
                     if let Some(mean) = self.tare.mean() {
                         self.tared = self.processor.tare(mean, abc).is_ok();
                     }
@@ -479,6 +489,27 @@ mod tests {
             ..free
         };
         assert_eq!(c.step(&st(1), &hard, 0).stop, Some(StopReason::ForceLimit));
+    }
+
+    #[test]
+    fn tare_ends_after_ten_cycles_when_samples_trickle_in() {
+        // One "new" sample per cycle (a device that never advances ft_sequence).
+        let text = "[control]\nlaw = \"damping\"\n[sensor.processing.tare]\nsamples = 100\n";
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        let input = SensorInput {
+            wrench: Some(Wrench::ZERO),
+            samples: 0,
+            usable: true,
+        };
+        let st = |k| RobotState {
+            cycle_index: k,
+            actual: Some([0.0; 6]),
+            ..RobotState::default()
+        };
+        let taring: Vec<bool> = (0..13).map(|k| c.step(&st(k), &input, 0).taring).collect();
+        // First reading left out, then ten cycles of readings.
+        assert_eq!(taring.iter().filter(|t| **t).count(), 10, "{taring:?}");
+        assert!(!taring[12]);
     }
 
     #[test]
