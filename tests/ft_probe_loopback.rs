@@ -1,39 +1,16 @@
 //! Emulator ↔ ft-probe over 127.0.0.1, with dropped records.
-use std::net::SocketAddr;
-use std::sync::Arc;
 use std::time::Duration;
 
 use forcegate::ft::Wrench;
 use forcegate::ft::rdt::Calibration;
-use forcegate::gateway::ft_emulator::{EmulatorControl, FtEmulator, RunningEmulator, SharedWrench};
 use forcegate::gateway::ft_probe::{ProbeError, ProbeOptions, probe};
-use forcegate::sim::ft_device::{DeviceConfig, DeviceStats, Fault};
+use forcegate::sim::ft_device::{DeviceConfig, Fault};
 
-/// The emulator under test, serving on its own thread.
-struct Emu {
-    addr: SocketAddr,
-    wrench: Arc<SharedWrench>,
-    control: EmulatorControl,
-    running: RunningEmulator,
-}
+mod common;
+use common::Emu;
 
-impl Emu {
-    fn start(config: DeviceConfig) -> Emu {
-        let running = FtEmulator::bind("127.0.0.1:0".parse().unwrap(), config, 3)
-            .unwrap()
-            .spawn()
-            .unwrap();
-        Emu {
-            addr: running.local_addr(),
-            wrench: running.wrench().clone(),
-            control: running.control().clone(),
-            running,
-        }
-    }
-
-    fn stop(self) -> DeviceStats {
-        self.running.stop().unwrap()
-    }
+fn start_emu(config: DeviceConfig) -> Emu {
+    Emu::start(config, 3)
 }
 
 #[test]
@@ -43,7 +20,7 @@ fn values_exact_to_count_resolution_and_losses_counted() {
         calibration: cal,
         ..DeviceConfig::default()
     };
-    let emu = Emu::start(config);
+    let emu = start_emu(config);
     let truth = Wrench::from([1.2345, -0.0004, 250.0, 0.12345, -3.0, 0.00026]);
     emu.wrench.set(truth);
     emu.control.inject(Fault::DropFraction(0.25));
@@ -95,7 +72,7 @@ fn values_exact_to_count_resolution_and_losses_counted() {
 
 #[test]
 fn json_shape_and_human_output() {
-    let emu = Emu::start(DeviceConfig::default());
+    let emu = start_emu(DeviceConfig::default());
     emu.wrench.set(Wrench::from([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
     let report = probe(
         emu.addr,
@@ -142,7 +119,7 @@ fn bias_only_when_asked() {
         offset: Wrench::from([2.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
         ..DeviceConfig::default()
     };
-    let emu = Emu::start(config);
+    let emu = start_emu(config);
     let plain = probe(emu.addr, &ProbeOptions::default()).unwrap();
     assert_eq!(plain.samples[0].force[0], 2.0);
     let biased = probe(

@@ -1,39 +1,20 @@
 //! Emulator ↔ SensorClient over 127.0.0.1 with every injected fault. Bounded waits only.
 use std::net::SocketAddr;
-use std::sync::Arc;
 use std::time::Duration;
 
 use forcegate::ft::Wrench;
 use forcegate::ft::rdt::{Calibration, Command};
 use forcegate::gateway::clock::now_ns;
-use forcegate::gateway::ft_emulator::{EmulatorControl, FtEmulator, RunningEmulator, SharedWrench};
 use forcegate::gateway::sensor::{
     SensorClient, SensorConfig, SensorError, SensorHandle, SensorReading,
 };
 use forcegate::sim::ft_device::{DeviceConfig, Fault};
 
-/// The emulator under test, serving on its own thread.
-struct Emu {
-    addr: SocketAddr,
-    wrench: Arc<SharedWrench>,
-    control: EmulatorControl,
-    /// Kept so the emulator serves until the test ends (dropping it stops it).
-    _running: RunningEmulator,
-}
+mod common;
+use common::Emu;
 
-impl Emu {
-    fn start(config: DeviceConfig) -> Emu {
-        let running = FtEmulator::bind("127.0.0.1:0".parse().unwrap(), config, 42)
-            .unwrap()
-            .spawn()
-            .unwrap();
-        Emu {
-            addr: running.local_addr(),
-            wrench: running.wrench().clone(),
-            control: running.control().clone(),
-            _running: running,
-        }
-    }
+fn start_emu(config: DeviceConfig) -> Emu {
+    Emu::start(config, 42)
 }
 
 fn device() -> DeviceConfig {
@@ -88,7 +69,7 @@ fn close(a: &Wrench, b: &Wrench, tol: f64) -> bool {
 
 #[test]
 fn streams_exact_values_mean_and_reader_never_blocks() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     emu.wrench.set(W);
     let (c, mut h) = SensorClient::start(client(emu.addr)).unwrap();
     let r = wait_for(&mut h, "a usable sample", |r| r.usable);
@@ -125,7 +106,7 @@ fn software_tare_and_hardware_bias() {
         offset: Wrench::from([5.0, 0.0, -1.0, 0.0, 0.02, 0.0]),
         ..device()
     };
-    let emu = Emu::start(config);
+    let emu = start_emu(config);
     emu.wrench.set(W);
     let (c, mut h) = SensorClient::start(SensorConfig {
         tare_samples: 20,
@@ -179,7 +160,7 @@ fn tare_timeout_names_the_address() {
 
 #[test]
 fn dropped_records_are_counted_lost() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     let (c, mut h) = SensorClient::start(client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::DropFraction(0.3));
@@ -191,7 +172,7 @@ fn dropped_records_are_counted_lost() {
 
 #[test]
 fn silence_goes_stale_then_recovers() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     let (c, mut h) = SensorClient::start(client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::Silence {
@@ -211,7 +192,7 @@ fn silence_goes_stale_then_recovers() {
 
 #[test]
 fn status_error_is_flagged_and_unusable() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     let (c, mut h) = SensorClient::start(client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::StatusError {
@@ -239,7 +220,7 @@ fn status_error_is_flagged_and_unusable() {
 
 #[test]
 fn freeze_is_an_ft_stall() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     let (c, mut h) = SensorClient::start(client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::Freeze {
@@ -256,7 +237,7 @@ fn freeze_is_an_ft_stall() {
 
 #[test]
 fn device_restart_recovered_by_resend() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     let (c, mut h) = SensorClient::start(client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::Restart);
@@ -272,7 +253,7 @@ fn device_restart_recovered_by_resend() {
 
 #[test]
 fn device_restart_after_hardware_bias_latches_unusable() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     let (c, mut h) = SensorClient::start(SensorConfig {
         hardware_bias: true,
         ..client(emu.addr)
@@ -296,7 +277,7 @@ fn buffered_mode_decodes_every_record() {
         calibration: Calibration::new(1000.0, 1000.0).unwrap(),
         ..device()
     };
-    let emu = Emu::start(config);
+    let emu = start_emu(config);
     emu.wrench.set(W);
     let (c, mut h) = SensorClient::start(SensorConfig {
         stream_command: Command::StartBuffered,
@@ -312,7 +293,7 @@ fn buffered_mode_decodes_every_record() {
 
 #[test]
 fn takeover_by_another_client_is_survived() {
-    let emu = Emu::start(device());
+    let emu = start_emu(device());
     let (c, mut h) = SensorClient::start(client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     // A probe takes the stream over (one client at a time); once it is done the device
