@@ -352,6 +352,23 @@ fn a_forged_forward_ipoc_jump_mid_press_moves_nothing() {
     verdict(found);
 }
 
+#[test]
+fn forged_telegrams_between_two_ipocs_mid_press_move_nothing_and_stop_nothing() {
+    // IPOC last + 1, + 2, + 3 ms from the robot's own address, just before
+    // its next telegram (last + 12): the review's attack. While the session
+    // learned its step from any three equal differences, these taught step 1
+    // and every genuine telegram after them was "ahead of time", never
+    // answered: RSI stopped. Now they are not part of the run.
+    let mut found = Findings::new();
+    let (out, _) = mid_press(
+        "forge-ipoc-units@10s:-11,forge-ipoc-units@10s:-10,forge-ipoc-units@10s:-9",
+        &[],
+        &mut found,
+    );
+    assert_eq!(out.link.forged, 3);
+    verdict(found);
+}
+
 /// Blinds the gateway's sensor in a window of cycles (`max_hold` = 500 ms
 /// in damping.toml) and records like `Record`.
 struct Blind {

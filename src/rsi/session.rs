@@ -5,8 +5,15 @@
 //! 12 ms, +4 on a KR C4 at `#IPO_FAST`). Simulators that step by 1 exist too, so
 //! the step is *learned* from the stream, never assumed +1: it starts at the
 //! configured cycle in milliseconds (what real controllers do) and changes only
-//! when another difference is seen three times in a row — so one stray
-//! telegram cannot make every later one look like a gap.
+//! when another difference is seen three times in a row, each arriving within
+//! about one cycle of our own time (a link that regularly loses two of three
+//! telegrams does not teach a triple step), and only during the first
+//! [`LEARN_FRESH`] fresh telegrams of the session. After that the step is fixed
+//! and an IPOC that is not a whole number of steps past the last one is not
+//! part of the run (a real controller's IPOC advances by exactly the cycle in
+//! milliseconds): three forged telegrams at IPOC + 1, + 2, + 3 can neither
+//! integrate the law nor teach a step of 1 that would make every genuine
+//! telegram after them look ahead of time.
 //!
 //! With the step known, every telegram of the session's peer is classified:
 //! fresh (possibly after a gap), a duplicate, stale (older than one already
@@ -70,6 +77,11 @@ pub const WINDOW_STEPS: u64 = 100;
 /// A forward step of up to this many IPOC steps is taken as it comes (the
 /// next telegram, or one or two lost); larger jumps must fit the elapsed time.
 pub const PLAUSIBLE_WITHOUT_TIME: u64 = 3;
+
+/// Fresh telegrams at the start of a session during which the IPOC step may
+/// still be learned; afterwards it is fixed for the session (a new RSI run
+/// is a new session and learns again).
+pub const LEARN_FRESH: u32 = 16;
 
 /// Session timing in nanoseconds, from the gateway config.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -141,6 +153,8 @@ pub struct Session {
     last_rx_ns: u64,
     step: u64,
     candidate: Option<(u64, u32)>,
+    /// Fresh telegrams so far (saturating at [`LEARN_FRESH`]).
+    fresh_seen: u32,
     stats: SessionStats,
     rx_ns: u64,
 }
@@ -154,6 +168,7 @@ impl Session {
             last_ipoc: None,
             last_rx_ns: 0,
             candidate: None,
+            fresh_seen: 0,
             stats: SessionStats::default(),
             rx_ns: 0,
         }
@@ -162,6 +177,12 @@ impl Session {
     /// The IPOC step in use (the prior until another one is confirmed).
     pub fn step(&self) -> u64 {
         self.step
+    }
+
+    /// Whether the step may still change (the first [`LEARN_FRESH`] fresh
+    /// telegrams of the session).
+    pub fn learning(&self) -> bool {
+        self.fresh_seen < LEARN_FRESH
     }
 
     /// Counters (cumulative).
@@ -198,9 +219,12 @@ impl Session {
         match verdict {
             Verdict::First => self.continue_run(ipoc, now_ns),
             Verdict::Fresh { missed } => {
-                if let Some(last) = self.last_ipoc {
-                    self.learn(ipoc - last);
+                if let Some(last) = self.last_ipoc
+                    && self.learning()
+                {
+                    self.learn(ipoc - last, now_ns.saturating_sub(self.last_rx_ns));
                 }
+                self.fresh_seen = self.fresh_seen.saturating_add(1).min(LEARN_FRESH);
                 if missed > 0 {
                     self.stats.gaps += 1;
                     self.stats.missed += missed;
@@ -235,15 +259,24 @@ impl Session {
             };
         }
         let delta = ipoc - last;
-        if delta > self.step.saturating_mul(PLAUSIBLE_WITHOUT_TIME) {
+        // Between two IPOCs of the run: not the controller's clock.
+        let between_steps = !self.learning() && delta % self.step != 0;
+        let far = delta > self.step.saturating_mul(PLAUSIBLE_WITHOUT_TIME);
+        if silent && (far || between_steps) {
+            // Nothing continued the run for the restart gap: whatever comes
+            // now may be a new run (confirmed by the endpoint). This is also
+            // how a session whose step was taught wrong gets out again.
+            return Verdict::Restart;
+        }
+        if between_steps {
+            return Verdict::Suspect;
+        }
+        if far {
             // The run's clock may not get ahead of ours (beyond jitter).
             let ipoc_ns = (delta / self.step).saturating_mul(self.timing.cycle_ns);
             let elapsed = now_ns.saturating_sub(self.last_rx_ns);
             if ipoc_ns > elapsed.saturating_add(self.timing.ahead_tolerance_ns) {
                 return Verdict::Suspect;
-            }
-            if silent {
-                return Verdict::Restart;
             }
         }
         Verdict::Fresh {
@@ -291,8 +324,18 @@ impl Session {
         self.last_rx_ns = now_ns;
     }
 
-    /// Adopts a new step once the same difference was seen three times in a row.
-    fn learn(&mut self, delta: u64) {
+    /// Adopts a new step once the same difference was seen three times in a
+    /// row, each within about one cycle of our time since the one before (a
+    /// difference that took several cycles to arrive is a gap, not a step).
+    fn learn(&mut self, delta: u64, elapsed_ns: u64) {
+        let one_cycle = self
+            .timing
+            .cycle_ns
+            .saturating_add(self.timing.cycle_ns / 2);
+        if elapsed_ns > one_cycle {
+            self.candidate = None;
+            return;
+        }
         let count = match self.candidate {
             Some((d, n)) if d == delta => n + 1,
             _ => 1,
@@ -364,6 +407,87 @@ mod tests {
         assert_eq!(s.on_telegram(1_036, 0), Verdict::Fresh { missed: 0 });
         assert_eq!(s.step(), 12);
         assert_eq!(s.stats().missed, 0);
+    }
+
+    /// A KR C2 session past its learning phase (12 ms, IPOC step 12).
+    fn settled_krc2() -> (Session, u64, u64) {
+        let mut s = krc2();
+        let (mut ipoc, mut t) = (81_000_000, 0);
+        for _ in 0..=LEARN_FRESH {
+            assert!(s.on_telegram(ipoc, t).advances());
+            ipoc += 12;
+            t += 12 * MS;
+        }
+        assert!(!s.learning());
+        (s, ipoc - 12, t - 12 * MS)
+    }
+
+    #[test]
+    fn forged_telegrams_between_two_ipocs_neither_advance_nor_teach_a_step() {
+        // The review's attack: IPOC last + 1, + 2, + 3 from the controller's
+        // socket, a millisecond apart. Before the step was fixed they taught
+        // step 1, and every genuine +12 after them was "ahead of time".
+        let (mut s, last, t) = settled_krc2();
+        for d in 1..=3u64 {
+            assert_eq!(s.on_telegram(last + d, t + d * MS), Verdict::Suspect);
+        }
+        assert_eq!(s.step(), 12);
+        assert_eq!(s.last_ipoc(), Some(last));
+        for k in 1..=50u64 {
+            assert_eq!(
+                s.on_telegram(last + 12 * k, t + 12 * k * MS),
+                Verdict::Fresh { missed: 0 }
+            );
+        }
+        assert_eq!(s.stats().suspect, 3);
+    }
+
+    #[test]
+    fn a_link_that_loses_two_of_three_telegrams_does_not_teach_a_triple_step() {
+        let mut s = krc2();
+        s.on_telegram(1_000, 0);
+        for k in 1..=10u64 {
+            // Every third telegram arrives: +36 IPOC, 36 ms later.
+            assert_eq!(
+                s.on_telegram(1_000 + 36 * k, 36 * k * MS),
+                Verdict::Fresh { missed: 2 }
+            );
+        }
+        assert_eq!(s.step(), 12);
+        assert_eq!(s.stats().missed, 20);
+    }
+
+    #[test]
+    fn the_step_is_fixed_after_the_learning_phase() {
+        let (mut s, last, t) = settled_krc2();
+        // Three equal differences of 24 arriving a cycle apart are gaps now.
+        for k in 1..=3u64 {
+            assert_eq!(
+                s.on_telegram(last + 24 * k, t + 12 * k * MS),
+                Verdict::Fresh { missed: 1 }
+            );
+        }
+        assert_eq!(s.step(), 12);
+    }
+
+    #[test]
+    fn a_step_taught_wrong_while_learning_ends_in_a_restart_candidate() {
+        // The residual: forged IPOC + 1, + 2, + 3 inside the learning phase
+        // teach step 1; the genuine +12 telegrams then look ahead of time.
+        let mut s = krc2();
+        s.on_telegram(1_000, 0);
+        for d in 1..=3u64 {
+            assert!(s.on_telegram(1_000 + d, d * MS).advances());
+        }
+        assert_eq!(s.step(), 1);
+        let mut verdicts = Vec::new();
+        for k in 1..=120u64 {
+            verdicts.push(s.on_telegram(1_000 + 12 * k, 12 * k * MS));
+        }
+        // Unanswered (suspect) until the restart gap passed, then the
+        // robot's telegrams are a restart candidate the endpoint can confirm.
+        assert!(verdicts[..99].iter().all(|v| *v == Verdict::Suspect));
+        assert!(verdicts[100..].iter().all(|v| *v == Verdict::Restart));
     }
 
     #[test]

@@ -395,11 +395,11 @@ impl Link {
         let ipoc = ipoc_of(current);
         let step = self.ipoc_step as i64;
         for kind in now {
-            let moved = |cycles: i64| -> Option<Vec<u8>> {
-                let ipoc = ipoc?;
-                let target = i128::from(ipoc) + i128::from(cycles) * i128::from(step);
+            let moved_by_units = |units: i128| -> Option<Vec<u8>> {
+                let target = i128::from(ipoc?) + units;
                 with_ipoc(current, u64::try_from(target.max(0)).unwrap_or(u64::MAX))
             };
+            let moved = |cycles: i64| moved_by_units(i128::from(cycles) * i128::from(step));
             let mut push = |source: Source, bytes: Vec<u8>, fault: Applied| {
                 out.push(Datagram {
                     source,
@@ -423,6 +423,12 @@ impl Link {
                 }
                 Kind::ForgeIpoc { cycles } => {
                     if let Some(b) = moved(cycles) {
+                        self.stats.forged += 1;
+                        push(Source::Robot, b, Applied::Forged);
+                    }
+                }
+                Kind::ForgeIpocUnits { units } => {
+                    if let Some(b) = moved_by_units(i128::from(units)) {
                         self.stats.forged += 1;
                         push(Source::Robot, b, Applied::Forged);
                     }

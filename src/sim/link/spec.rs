@@ -17,6 +17,7 @@
 //! | `reply-drop`, `reply-duplicate`, `reply-reorder`, `reply-delay`, `reply-corrupt` | as above | the same to the gateway's replies |
 //! | `replay` | `K` (200) | also delivers the robot's telegram of K cycles ago (spoofed robot address) |
 //! | `forge-ipoc` | `±N` (required) | also delivers a copy of the robot's telegram with IPOC moved by N cycles (spoofed robot address) |
+//! | `forge-ipoc-units` | `±N` (required) | the same, IPOC moved by N IPOC units (milliseconds on a real controller), e.g. less than one step |
 //! | `stranger-port` | `±N` (0) | a copy (IPOC moved by N cycles) from another port of the robot's IP |
 //! | `stranger-ip` | `±N` (0) | the same from another IP |
 //! | `flood` | `N/S` (10/150) | N copies per cycle from another port of the robot's IP, IPOCs spread uniformly over ±S cycles |
@@ -101,6 +102,12 @@ pub enum Kind {
         /// IPOC jump in cycles (negative: backwards).
         cycles: i64,
     },
+    /// Also deliver the current telegram with its IPOC moved by `units`
+    /// (raw IPOC units, not cycles: a forgery between two genuine IPOCs).
+    ForgeIpocUnits {
+        /// IPOC offset in IPOC units (negative: backwards).
+        units: i64,
+    },
     /// A copy from another port of the robot's IP, IPOC moved by `cycles`.
     StrangerPort {
         /// IPOC offset in cycles.
@@ -127,6 +134,7 @@ impl Kind {
             self,
             Kind::Replay { .. }
                 | Kind::ForgeIpoc { .. }
+                | Kind::ForgeIpocUnits { .. }
                 | Kind::StrangerPort { .. }
                 | Kind::StrangerIp { .. }
                 | Kind::Flood { .. }
@@ -180,7 +188,7 @@ impl FaultSpec {
 pub enum SpecError {
     /// Unknown fault kind.
     #[error(
-        "fault spec byte {offset}: unknown fault {name:?} (known: drop duplicate reorder delay corrupt, reply-… of those, replay forge-ipoc stranger-port stranger-ip flood, seed=N)"
+        "fault spec byte {offset}: unknown fault {name:?} (known: drop duplicate reorder delay corrupt, reply-… of those, replay forge-ipoc forge-ipoc-units stranger-port stranger-ip flood, seed=N)"
     )]
     UnknownKind {
         /// Byte offset of the item.
@@ -226,7 +234,7 @@ pub enum SpecError {
     },
 }
 
-const KINDS: [&str; 15] = [
+const KINDS: [&str; 16] = [
     "drop",
     "duplicate",
     "reorder",
@@ -239,6 +247,7 @@ const KINDS: [&str; 15] = [
     "reply-corrupt",
     "replay",
     "forge-ipoc",
+    "forge-ipoc-units",
     "stranger-port",
     "stranger-ip",
     "flood",
@@ -406,6 +415,20 @@ fn parse_fault(item: &str, offset: usize) -> Result<Fault, SpecError> {
                 },
             }
         }
+        "forge-ipoc-units" => {
+            too_many(1, "the IPOC offset in IPOC units, e.g. +1 or -11")?;
+            let Some(n) = arg(0) else {
+                return Err(SpecError::BadArg {
+                    offset: args_offset.min(offset + item.len()),
+                    kind: kind_name,
+                    text: String::new(),
+                    expected: "the IPOC offset in IPOC units, e.g. forge-ipoc-units@4s:-11",
+                });
+            };
+            Kind::ForgeIpocUnits {
+                units: parse_signed(kind_name, n, args_offset)?,
+            }
+        }
         "forge-ipoc" => {
             too_many(1, "the IPOC jump in cycles, e.g. +99 or -500")?;
             let Some(n) = arg(0) else {
@@ -513,6 +536,7 @@ impl fmt::Display for Fault {
             Kind::Corrupt { .. } => "corrupt",
             Kind::Replay { .. } => "replay",
             Kind::ForgeIpoc { .. } => "forge-ipoc",
+            Kind::ForgeIpocUnits { .. } => "forge-ipoc-units",
             Kind::StrangerPort { .. } => "stranger-port",
             Kind::StrangerIp { .. } => "stranger-ip",
             Kind::Flood { .. } => "flood",
@@ -526,6 +550,7 @@ impl fmt::Display for Fault {
             Kind::Drop | Kind::Duplicate | Kind::Reorder => write!(f, ":{p}"),
             Kind::Delay { cycles: n } | Kind::Corrupt { bytes: n } => write!(f, ":{n}/{p}"),
             Kind::Replay { back } => write!(f, ":{back}"),
+            Kind::ForgeIpocUnits { units } => write!(f, ":{units:+}"),
             Kind::ForgeIpoc { cycles }
             | Kind::StrangerPort { cycles }
             | Kind::StrangerIp { cycles } => {
