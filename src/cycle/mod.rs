@@ -61,7 +61,8 @@ pub struct RobotState {
     /// `Some(false)` holds the correction; `None` (no field) runs the law.
     pub enabled: Option<bool>,
     /// Operator's stop reset from the configured field (`control.reset_source`):
-    /// a latched stop is cleared when this is set and its condition is gone.
+    /// a latched stop is cleared when this was set in [`RESET_HOLD_TELEGRAMS`]
+    /// consecutive telegrams and its condition is gone.
     pub reset: Option<bool>,
     /// Controller cycles since the session's first telegram, counted from the
     /// IPOC (gaps included). Robot time is `cycle_index × cycle`: the
@@ -328,9 +329,17 @@ pub struct Cycle {
     /// The stop was latched in an earlier session: it clears as soon as its
     /// condition is gone.
     stop_from_earlier_session: bool,
-    reset_was: bool,
+    /// Consecutive advancing telegrams with the operator's reset set.
+    reset_held: u32,
     learning: Option<Learning>,
 }
+
+/// Consecutive telegrams the operator's reset (`control.reset_source`) must
+/// be set in before it clears a latched stop: one forged datagram carrying
+/// the reset (from the controller's address, at a predicted IPOC) clears
+/// nothing, while a robot program that sets the Tech variable keeps it set
+/// for many cycles anyway.
+pub const RESET_HOLD_TELEGRAMS: u32 = 3;
 
 impl Cycle {
     /// Builds the cycle from the gateway config (law, processing, script).
@@ -383,7 +392,7 @@ impl Cycle {
             last_usable_ns: None,
             stop: None,
             stop_from_earlier_session: false,
-            reset_was: false,
+            reset_held: 0,
             learning,
         })
     }
@@ -411,7 +420,7 @@ impl Cycle {
         self.sent_total = [0.0; 6];
         self.start_pose = None;
         self.last_index = None;
-        self.reset_was = false;
+        self.reset_held = 0;
         self.controller.reset();
         if let Some(l) = &mut self.learning {
             l.estimator.new_session();
@@ -540,8 +549,13 @@ impl Cycle {
             .processing
             .tool_abc(state.actual.map(|p| [p[3], p[4], p[5]]));
         let raw = if sensor.usable { sensor.wrench } else { None };
-        let operator_reset = state.reset == Some(true) && !self.reset_was;
-        self.reset_was = state.reset == Some(true);
+        self.reset_held = if state.reset == Some(true) {
+            self.reset_held.saturating_add(1)
+        } else {
+            0
+        };
+        // Fires once per press, when the hold is reached.
+        let operator_reset = self.reset_held == RESET_HOLD_TELEGRAMS;
         if let Some(reason) = self.stop {
             if self.stop_condition_gone(reason, raw, abc, operator_reset) {
                 self.stop = None;
@@ -657,7 +671,7 @@ impl Cycle {
     }
 
     /// Whether a latched stop may be cleared now: only in a new session (or
-    /// on the operator's reset edge), and only when the sensor reads a usable
+    /// on the operator's reset, held for [`RESET_HOLD_TELEGRAMS`]), and only when the sensor reads a usable
     /// force that is below the limit.
     fn stop_condition_gone(
         &self,
@@ -836,6 +850,46 @@ mod tests {
             ..free
         };
         assert_eq!(c.step(&st(1), &hard, 0).stop, Some(StopReason::ForceLimit));
+    }
+
+    #[test]
+    fn the_operator_reset_clears_a_stop_only_when_held_for_three_telegrams() {
+        let text = "[control]\nlaw = \"damping\"\n[control.limits]\nmax_force = 100.0\n[sensor.processing.tare]\nat_start = false\n";
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        let st = |k, reset| RobotState {
+            cycle_index: k,
+            actual: Some([0.0; 6]),
+            reset: Some(reset),
+            ..RobotState::default()
+        };
+        let at = |fz| SensorInput {
+            wrench: Some(Wrench::from([0.0, 0.0, fz, 0.0, 0.0, 0.0])),
+            samples: 10,
+            usable: true,
+        };
+        assert_eq!(
+            c.step(&st(0, false), &at(150.0), 0).stop,
+            Some(StopReason::ForceLimit)
+        );
+        // Force back below the limit; one telegram with the reset set (a
+        // forged datagram) and then none: still stopped.
+        let stopped = |c: &mut Cycle, k, reset| c.step(&st(k, reset), &at(10.0), 0).stop;
+        assert!(stopped(&mut c, 1, true).is_some());
+        assert!(stopped(&mut c, 2, false).is_some());
+        assert!(stopped(&mut c, 3, true).is_some());
+        assert!(stopped(&mut c, 4, true).is_some());
+        assert!(stopped(&mut c, 5, false).is_some());
+        // Held for three telegrams: cleared.
+        assert!(stopped(&mut c, 6, true).is_some());
+        assert!(stopped(&mut c, 7, true).is_some());
+        assert_eq!(stopped(&mut c, 8, true), None);
+        // Held on, it does not clear the next stop by itself.
+        assert_eq!(
+            c.step(&st(9, true), &at(150.0), 0).stop,
+            Some(StopReason::ForceLimit)
+        );
+        assert!(stopped(&mut c, 10, true).is_some());
+        assert!(stopped(&mut c, 11, true).is_some());
     }
 
     #[test]
