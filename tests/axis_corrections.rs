@@ -10,13 +10,12 @@
 //! steady state is fixed by eq. 8 whatever the delay; late replies are tolerated by
 //! the mock, HOLDON=1 keeps the last absolute correction).
 
-use std::net::SocketAddr;
+mod common;
+
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 
 use forcegate::config::{CorrectionMode, GatewayConfig};
-use forcegate::gateway::server::Gateway;
-use forcegate::harness::sim_cell::{self, Sensor};
+use forcegate::harness::sim_cell;
 use forcegate::kin::{Robot, RobotConfig, RobotModel};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::rsi::telegram::TelegramParser;
@@ -236,20 +235,12 @@ fn a_kr_c4_at_4_ms_works_like_a_kr_c2_at_12_ms() {
 fn served(xml: &str, cycle: &str, law: &str, duration: &str) -> (f64, sim_cell::CellReport) {
     let s = scenario(cycle, duration, law);
     let rsi = RsiConfig::load(Path::new(xml)).unwrap();
-    let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
-    let sensor = Sensor::start(&s, any).expect("RDT emulator");
     let mut cfg: GatewayConfig = s.gateway_config();
-    cfg.rsi.listen = Some(any);
+    cfg.rsi.listen = Some("127.0.0.1:0".parse().unwrap());
     cfg.rsi.realtime.fifo_priority = 0;
     cfg.rsi.realtime.lock_memory = false;
     cfg.rsi.allow = vec!["127.0.0.1".parse().unwrap()];
-    cfg.sensor.address = Some(sensor.local_addr());
-    let gw = Gateway::start(&cfg, &rsi, None).expect("gateway starts");
-    let stop = AtomicBool::new(false);
-    let cell = sim_cell::run(&s, &rsi, gw.local_addr(), &sensor, &stop);
-    let report = gw.stop().expect("gateway report");
-    drop(sensor);
-    let cell = cell.expect("simulated cell runs");
+    let (cell, report) = common::serve_cell(&s, &rsi, cfg);
     assert!(
         cell.invalid_replies.is_empty(),
         "{:?}",

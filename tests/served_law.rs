@@ -22,13 +22,11 @@
 //! (`two_percent_late_replies_leave_the_steady_state_where_the_law_puts_it`);
 //! late-reply counts at a real cycle are measured by `tools/bench-turnaround.sh`.
 
-use std::net::SocketAddr;
+mod common;
+
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
 
 use forcegate::config::GatewayConfig;
-use forcegate::gateway::server::Gateway;
-use forcegate::harness::sim_cell::{self, Sensor};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::experiment;
 use forcegate::sim::scenario::Scenario;
@@ -74,7 +72,7 @@ fn settled_mean(t: &[f64], force: &[f64], window: f64) -> f64 {
 }
 
 fn served_matches_lockstep(case: &Case) {
-    let mut cfg = GatewayConfig::load(Path::new(case.gateway), &loopback_overrides())
+    let cfg = GatewayConfig::load(Path::new(case.gateway), &loopback_overrides())
         .unwrap_or_else(|e| panic!("{}: {e}", case.gateway));
     assert!(cfg.rsi.listen.is_some_and(|a| a.ip().is_loopback()));
     let mut s = Scenario::load(
@@ -102,16 +100,7 @@ fn served_matches_lockstep(case: &Case) {
         .clone()
         .expect("shipped gateway configs name their Ethernet config");
     let rsi = RsiConfig::load(&ethernet).expect("ethernet config");
-    let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
-    // The emulator first: the gateway's sensor client connects to it at start.
-    let sensor = Sensor::start(&s, any).expect("RDT emulator");
-    cfg.sensor.address = Some(sensor.local_addr());
-    let gw = Gateway::start(&cfg, &rsi, None).expect("gateway starts");
-    let stop = AtomicBool::new(false);
-    let cell = sim_cell::run(&s, &rsi, gw.local_addr(), &sensor, &stop);
-    let report = gw.stop().expect("gateway report");
-    drop(sensor);
-    let cell = cell.expect("simulated cell runs");
+    let (cell, report) = common::serve_cell(&s, &rsi, cfg);
 
     let cycles = (s.duration / s.robot.cycle).round() as u64;
     let served = &cell.metrics;

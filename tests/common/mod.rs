@@ -5,6 +5,13 @@ pub mod alloc;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use forcegate::config::GatewayConfig;
+use forcegate::gateway::server::{Gateway, ServeReport};
+use forcegate::harness::sim_cell::{self, CellReport, Sensor};
+use forcegate::rsi::config::RsiConfig;
+use forcegate::sim::scenario::Scenario;
 
 use forcegate::harness::ft_emulator::{EmulatorControl, FtEmulator, RunningEmulator, SharedWrench};
 use forcegate::sim::ft_device::{DeviceConfig, DeviceStats};
@@ -23,6 +30,26 @@ pub const SERVE_ARGS: [&str; 10] = [
     "--set",
     "rsi.realtime.lock_memory=false",
 ];
+
+/// The served cell on loopback: the RDT emulator for `s`, a `Gateway` on `cfg` reading
+/// it, and the simulated cell (mock KR C2 + world) driving the gateway in real time for
+/// the scenario's duration. What the cell and the gateway report.
+pub fn serve_cell(
+    s: &Scenario,
+    rsi: &RsiConfig,
+    mut cfg: GatewayConfig,
+) -> (CellReport, ServeReport) {
+    let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
+    // The emulator first: the gateway's sensor client connects to it at start.
+    let sensor = Sensor::start(s, any).expect("RDT emulator");
+    cfg.sensor.address = Some(sensor.local_addr());
+    let gw = Gateway::start(&cfg, rsi, None).expect("gateway starts");
+    let stop = AtomicBool::new(false);
+    let cell = sim_cell::run(s, rsi, gw.local_addr(), &sensor, &stop);
+    let report = gw.stop().expect("gateway report");
+    drop(sensor);
+    (cell.expect("simulated cell runs"), report)
+}
 
 /// An RDT emulator on 127.0.0.1:0, serving on its own thread until dropped.
 pub struct Emu {
