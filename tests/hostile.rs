@@ -2,6 +2,8 @@
 //! encoder: hand-written KR C2 telegrams in real-world variants, hostile
 //! datagrams, a backlog, a second sender and TCP reconnects.
 
+mod common;
+
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
 use std::path::Path;
@@ -9,7 +11,6 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use forcegate::config::GatewayConfig;
 use forcegate::cycle::endpoint::RsiEndpoint;
 use forcegate::gateway::responder::Responder;
 use forcegate::gateway::rsi_udp;
@@ -18,15 +19,7 @@ use forcegate::gateway::server::Gateway;
 use forcegate::gateway::server::StopSignal;
 use forcegate::rsi::config::RsiConfig;
 
-fn cfg() -> GatewayConfig {
-    GatewayConfig::parse(
-        "[rsi]\n[rsi.realtime]\nfifo_priority = 0\nlock_memory = false\n",
-        "test",
-        Path::new("."),
-        &[],
-    )
-    .unwrap()
-}
+use common::unprivileged_config;
 
 fn telegram(ipoc: u64) -> String {
     format!(
@@ -79,7 +72,12 @@ fn robot_socket(ip: &str) -> UdpSocket {
 #[test]
 fn udp_variants_hostile_datagrams_and_a_stranger() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let gw = Gateway::start(
+        &unprivileged_config(),
+        &rsi,
+        Some("127.0.0.1:0".parse().unwrap()),
+    )
+    .unwrap();
     let addr = gw.local_addr();
     let robot = robot_socket("127.0.0.1");
     let stranger = robot_socket("127.0.0.2");
@@ -135,7 +133,12 @@ fn udp_variants_hostile_datagrams_and_a_stranger() {
 #[test]
 fn ipoc_only_first_telegram_is_answered_and_harmless() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let gw = Gateway::start(
+        &unprivileged_config(),
+        &rsi,
+        Some("127.0.0.1:0".parse().unwrap()),
+    )
+    .unwrap();
     let robot = robot_socket("127.0.0.1");
     robot
         .send_to(
@@ -155,7 +158,7 @@ fn ipoc_only_first_telegram_is_answered_and_harmless() {
 #[test]
 fn udp_backlog_answers_only_the_newest() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let cfg = cfg();
+    let cfg = unprivileged_config();
     let socket = rsi_udp::bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let addr: SocketAddr = socket.local_addr().unwrap();
     let robot = robot_socket("127.0.0.1");
@@ -194,7 +197,12 @@ fn udp_backlog_answers_only_the_newest() {
 #[test]
 fn tcp_batch_with_garbage_last_answers_the_valid_one() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
-    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let gw = Gateway::start(
+        &unprivileged_config(),
+        &rsi,
+        Some("127.0.0.1:0".parse().unwrap()),
+    )
+    .unwrap();
     let mut s = TcpStream::connect(gw.local_addr()).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let mut batch = telegram(2_000).into_bytes();
@@ -224,7 +232,12 @@ fn read_reply(stream: &mut TcpStream, pending: &mut Vec<u8>) -> Vec<u8> {
 #[test]
 fn tcp_split_writes_batches_and_reconnects() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
-    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let gw = Gateway::start(
+        &unprivileged_config(),
+        &rsi,
+        Some("127.0.0.1:0".parse().unwrap()),
+    )
+    .unwrap();
     let addr = gw.local_addr();
     let mut ipoc = 50_000u64;
     for connection in 0..3 {
@@ -268,7 +281,12 @@ fn tcp_split_writes_batches_and_reconnects() {
 #[test]
 fn tcp_reconnect_while_old_connection_is_still_open() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
-    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let gw = Gateway::start(
+        &unprivileged_config(),
+        &rsi,
+        Some("127.0.0.1:0".parse().unwrap()),
+    )
+    .unwrap();
     let addr = gw.local_addr();
     let mut old = TcpStream::connect(addr).unwrap();
     old.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
@@ -289,7 +307,12 @@ fn tcp_reconnect_while_old_connection_is_still_open() {
 #[test]
 fn duplicates_and_stale_telegrams_are_answered_without_running_the_law_twice() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let gw = Gateway::start(&cfg(), &rsi, Some("127.0.0.1:0".parse().unwrap())).unwrap();
+    let gw = Gateway::start(
+        &unprivileged_config(),
+        &rsi,
+        Some("127.0.0.1:0".parse().unwrap()),
+    )
+    .unwrap();
     let robot = robot_socket("127.0.0.1");
     for ipoc in [1_000u64, 1_012, 1_012, 1_024, 1_000, 1_036] {
         robot

@@ -11,13 +11,14 @@
 //! latched IP was admitted): the robot was locked out (0 of 11 answered), and
 //! the squatter kept the TCP connection.
 
+mod common;
+
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use forcegate::config::GatewayConfig;
 use forcegate::gateway::server::Gateway;
 use forcegate::harness::mock_krc::{self as mock_io, MockReport, MockRun};
 use forcegate::rsi::config::RsiConfig;
@@ -28,16 +29,6 @@ use forcegate::sim::mock_krc::{MockKrc, MockParams, MockStats};
 const CONFIRMATION: u64 = 3;
 const CYCLES: u64 = 60;
 
-fn gateway_config() -> GatewayConfig {
-    GatewayConfig::parse(
-        "[rsi]\n[rsi.realtime]\nfifo_priority = 0\nlock_memory = false\n",
-        "test",
-        Path::new("."),
-        &[],
-    )
-    .unwrap()
-}
-
 struct Run {
     mock: MockStats,
     stopped: Option<String>,
@@ -47,7 +38,7 @@ struct Run {
 fn run(ethernet: &str, faults: &str, before: impl FnOnce(SocketAddr) -> Option<TcpStream>) -> Run {
     let rsi = RsiConfig::load(Path::new(ethernet)).unwrap();
     let gw = Gateway::start(
-        &gateway_config(),
+        &common::unprivileged_config(),
         &rsi,
         Some("127.0.0.1:0".parse().unwrap()),
     )

@@ -31,6 +31,18 @@ pub const SERVE_ARGS: [&str; 10] = [
     "rsi.realtime.lock_memory=false",
 ];
 
+/// The default gateway config without real-time privileges (no FIFO priority, no
+/// memory lock), for a `Gateway` in a test process.
+pub fn unprivileged_config() -> GatewayConfig {
+    GatewayConfig::parse(
+        "[rsi]\n[rsi.realtime]\nfifo_priority = 0\nlock_memory = false\n",
+        "test",
+        std::path::Path::new("."),
+        &[],
+    )
+    .unwrap()
+}
+
 /// The served cell on loopback: the RDT emulator for `s`, a `Gateway` on `cfg` reading
 /// it, and the simulated cell (mock KR C2 + world) driving the gateway in real time for
 /// the scenario's duration. What the cell and the gateway report.
