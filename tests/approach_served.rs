@@ -22,9 +22,9 @@ use forcegate::ident::RecordEstimator;
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::scenario::Scenario;
 
-#[test]
-fn served_damping_lands_without_impact_and_identifies_the_robot() {
-    let mut cfg = GatewayConfig::load(
+/// The shipped damping config on an ephemeral loopback port, without real-time privileges.
+fn served_damping() -> GatewayConfig {
+    GatewayConfig::load(
         Path::new("rsi_configs/gateway/damping.toml"),
         &[
             "rsi.listen=\"127.0.0.1:0\"".into(),
@@ -32,7 +32,12 @@ fn served_damping_lands_without_impact_and_identifies_the_robot() {
             "rsi.realtime.lock_memory=false".into(),
         ],
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn served_damping_lands_without_impact_and_identifies_the_robot() {
+    let mut cfg = served_damping();
     assert!(cfg.control.approach.enabled, "shipped with the approach on");
     let mut s = Scenario::load(
         Path::new("rsi_configs/scenarios/approach_fast_paper.toml"),
@@ -121,15 +126,7 @@ fn served_damping_lands_without_impact_and_identifies_the_robot() {
 /// records from its ring, a simulated robot (T_Rob 0.65 s, T_d 60 ms) over loopback.
 #[test]
 fn served_commissioning_move_identifies_the_robot() {
-    let mut cfg = GatewayConfig::load(
-        Path::new("rsi_configs/gateway/damping.toml"),
-        &[
-            "rsi.listen=\"127.0.0.1:0\"".into(),
-            "rsi.realtime.fifo_priority=0".into(),
-            "rsi.realtime.lock_memory=false".into(),
-        ],
-    )
-    .unwrap();
+    let mut cfg = served_damping();
     let n = forcegate::ident::record::direction(&cfg.control);
     cfg.script = forcegate::ident::commissioning::script(&cfg.control.identification, n, 0.012);
     let s = Scenario::load(

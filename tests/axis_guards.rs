@@ -131,6 +131,17 @@ fn the_mock_stops_at_its_software_limit_like_the_controller() {
     assert!(text.contains("Software limit switch +A3"), "{text}");
 }
 
+/// Why serving the `none` law against `rsi` is refused (it must be).
+fn refusal(rsi: &RsiConfig) -> String {
+    let loaded = GatewayConfig::layered(
+        Layers::text("[control]\nlaw = \"none\"\n", "none.toml", Path::new(".")).unwrap(),
+    )
+    .unwrap();
+    validate_serving(loaded, Ethernet::Given(rsi))
+        .expect_err("refused")
+        .to_string()
+}
+
 #[test]
 fn a_receive_list_without_a_correction_element_is_refused_alike() {
     let text = std::fs::read_to_string("rsi_configs/krc2/ros_rsi_ethernet_ak.xml").unwrap();
@@ -142,13 +153,7 @@ fn a_receive_list_without_a_correction_element_is_refused_alike() {
         &text[end..]
     );
     let rsi = RsiConfig::parse(&none, "no_correction.xml").unwrap();
-    let loaded = GatewayConfig::layered(
-        Layers::text("[control]\nlaw = \"none\"\n", "none.toml", Path::new(".")).unwrap(),
-    )
-    .unwrap();
-    let refused = validate_serving(loaded, Ethernet::Given(&rsi))
-        .expect_err("refused")
-        .to_string();
+    let refused = refusal(&rsi);
     assert!(
         refused.contains("rsi.correction_element = auto"),
         "{refused}"
@@ -178,13 +183,7 @@ fn a_receive_list_without_a_correction_element_is_refused_alike() {
             "",
         );
     let rsi = RsiConfig::parse(&no_axes, "no_axes.xml").unwrap();
-    let loaded = GatewayConfig::layered(
-        Layers::text("[control]\nlaw = \"none\"\n", "none.toml", Path::new(".")).unwrap(),
-    )
-    .unwrap();
-    let refused = validate_serving(loaded, Ethernet::Given(&rsi))
-        .expect_err("refused")
-        .to_string();
+    let refused = refusal(&rsi);
     assert!(
         refused.contains("need DEF_ASPos or DEF_AIPos in SEND"),
         "{refused}"

@@ -53,6 +53,21 @@ struct Robot {
 }
 
 impl Robot {
+    /// A default mock on an ephemeral loopback port, talking to `gateway`; replies are
+    /// waited for at most 5 s.
+    fn new(rsi: &RsiConfig, gateway: SocketAddr) -> Robot {
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
+        Robot {
+            mock: MockKrc::new(rsi, MockParams::default()).unwrap(),
+            socket,
+            gateway,
+            tx: Vec::new(),
+        }
+    }
+
     fn cycle(&mut self) {
         if self.mock.tick(&mut self.tx).is_none() {
             panic!(
@@ -108,16 +123,7 @@ fn metrics_move_and_health_follows_the_sensor_during_a_served_law() {
         .recv_timeout(Duration::from_secs(10))
         .expect("the service becomes ready");
     let metrics = metrics.expect("metrics address");
-    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    socket
-        .set_read_timeout(Some(Duration::from_secs(5)))
-        .unwrap();
-    let mut robot = Robot {
-        mock: MockKrc::new(&rsi, MockParams::default()).unwrap(),
-        socket,
-        gateway,
-        tx: Vec::new(),
-    };
+    let mut robot = Robot::new(&rsi, gateway);
 
     for _ in 0..50 {
         robot.cycle();
@@ -288,16 +294,7 @@ fn serve_records_its_session_through_the_service() {
         service::run_recording(&c, &r2, options, RecorderTaps::default(), recording, hooks)
     });
     let gateway = ready_rx.recv_timeout(Duration::from_secs(10)).unwrap();
-    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    socket
-        .set_read_timeout(Some(Duration::from_secs(5)))
-        .unwrap();
-    let mut robot = Robot {
-        mock: MockKrc::new(&rsi, MockParams::default()).unwrap(),
-        socket,
-        gateway,
-        tx: Vec::new(),
-    };
+    let mut robot = Robot::new(&rsi, gateway);
     for _ in 0..40 {
         robot.cycle();
     }
