@@ -19,7 +19,6 @@ fn approach_identification_and_adaptation_do_not_allocate() {
     use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
     use forcegate::rsi::RsiConfig;
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
-    use forcegate::sim::world::World;
     let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
     for (law, surface) in [("damping", 3.0), ("explicit_i", 3.0), ("stiffness", 0.5)] {
         let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
@@ -37,13 +36,7 @@ fn approach_identification_and_adaptation_do_not_allocate() {
             stiffness: 150.0,
             ..Default::default()
         };
-        let mut world = World::new(
-            env,
-            Default::default(),
-            cfg.control.contact_direction,
-            mock.start_pose(),
-        )
-        .unwrap();
+        let mut world = alloc::world(env, &cfg, &mock);
         let mut telegram = Vec::with_capacity(4096);
         let mut reply = Vec::with_capacity(4096);
         let mut counted = 0u64;

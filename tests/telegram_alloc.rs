@@ -96,7 +96,6 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
     use forcegate::config::GatewayConfig;
     use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
-    use forcegate::sim::world::World;
     let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
     for law in [
         "none",
@@ -114,13 +113,7 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
             surface: 1.0,
             ..Default::default()
         };
-        let mut world = World::new(
-            env,
-            Default::default(),
-            cfg.control.contact_direction,
-            mock.start_pose(),
-        )
-        .unwrap();
+        let mut world = alloc::world(env, &cfg, &mock);
         let mut telegram = Vec::with_capacity(4096);
         let mut reply = Vec::with_capacity(4096);
         let mut counted = 0u64;
@@ -155,7 +148,6 @@ fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
     use forcegate::config::{CorrectionMode, GatewayConfig};
     use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
-    use forcegate::sim::world::World;
     let rsi = RsiConfig::parse(
         include_str!("../rsi_configs/krc2/ros_rsi_ethernet_ak.xml"),
         "krc2 ak",
@@ -187,13 +179,7 @@ fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
                 surface: 1.0,
                 ..Default::default()
             };
-            let mut world = World::new(
-                env,
-                Default::default(),
-                cfg.control.contact_direction,
-                mock.start_pose(),
-            )
-            .unwrap();
+            let mut world = alloc::world(env, &cfg, &mock);
             let mut telegram = Vec::with_capacity(4096);
             let mut reply = Vec::with_capacity(4096);
             let mut moved = false;

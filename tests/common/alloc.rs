@@ -14,6 +14,11 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
+use forcegate::config::GatewayConfig;
+use forcegate::sim::environment::EnvironmentParams;
+use forcegate::sim::mock_krc::MockKrc;
+use forcegate::sim::world::World;
+
 /// The allocator: the system's, counting.
 pub struct Counting;
 
@@ -76,4 +81,16 @@ pub fn during(f: impl FnOnce()) -> u64 {
     f();
     set_counting(false);
     allocations()
+}
+
+/// The world the allocation proofs run the endpoint in: `env` ahead of `mock`'s start
+/// pose along the law's contact direction, the default sensor model.
+pub fn world(env: EnvironmentParams, cfg: &GatewayConfig, mock: &MockKrc) -> World {
+    World::new(
+        env,
+        Default::default(),
+        cfg.control.contact_direction,
+        mock.start_pose(),
+    )
+    .unwrap()
 }
