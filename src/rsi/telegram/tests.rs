@@ -518,6 +518,43 @@ mod properties {
     use super::*;
     use proptest::prelude::*;
 
+    /// Applies `edits` (position, byte, kind: 0 overwrites, 1 inserts, 2 removes) to
+    /// `bytes`, the byte chosen among quotes, markup and number characters.
+    fn mutate(bytes: &mut Vec<u8>, edits: Vec<(usize, u8, u8)>) {
+        let pick = b"\"' =/<>&;.-1eE\t";
+        for (pos, byte, kind) in edits {
+            let i = pos % (bytes.len() + 1);
+            let byte = pick[usize::from(byte) % pick.len()];
+            match kind {
+                0 if i < bytes.len() => bytes[i] = byte,
+                1 => bytes.insert(i, byte),
+                _ if i < bytes.len() => {
+                    bytes.remove(i);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// `bytes` with `"` and `'` swapped: every byte offset kept, but a telegram takes
+    /// the general attribute path instead of the one-pass one.
+    fn swap_quotes(bytes: &[u8]) -> Vec<u8> {
+        bytes
+            .iter()
+            .map(|&b| match b {
+                b'"' => b'\'',
+                b'\'' => b'"',
+                b => b,
+            })
+            .collect()
+    }
+
+    /// An error as the agreement properties compare it: its offset, and its text with
+    /// the quotes unified (an error may quote the input, a name with a quote in it).
+    fn unified(e: TelegramError) -> (usize, String) {
+        (e.offset(), e.to_string().replace('\'', "\""))
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
 
@@ -570,21 +607,8 @@ mod properties {
                 _ => fixture!("rob_missing_tech.xml"),
             };
             let mut bytes = base.to_vec();
-            let pick = b"\"' =/<>&;.-1eE\t";
-            for (pos, byte, kind) in edits {
-                let i = pos % (bytes.len() + 1);
-                let byte = pick[usize::from(byte) % pick.len()];
-                match kind {
-                    0 if i < bytes.len() => bytes[i] = byte,
-                    1 => bytes.insert(i, byte),
-                    _ if i < bytes.len() => { bytes.remove(i); }
-                    _ => {}
-                }
-            }
-            let swapped: Vec<u8> = bytes
-                .iter()
-                .map(|&b| match b { b'"' => b'\'', b'\'' => b'"', b => b })
-                .collect();
+            mutate(&mut bytes, edits);
+            let swapped = swap_quotes(&bytes);
             let (mut p, mut q) = (rob(), rob());
             // `p` has read the unmutated telegram first, as a parser in service
             // has read the previous cycle's: the one-pass path's memory of it
@@ -603,11 +627,8 @@ mod properties {
                     )
                 })
             };
-            // An error may quote the input (a name with a quote in it): compare
-            // its text with the quotes unified, and its offset.
-            let error = |e: TelegramError| (e.offset(), e.to_string().replace('\'', "\""));
-            let a = summary(p.parse(&bytes)).map_err(error);
-            let b = summary(q.parse(&swapped)).map_err(error);
+            let a = summary(p.parse(&bytes)).map_err(unified);
+            let b = summary(q.parse(&swapped)).map_err(unified);
             prop_assert_eq!(a, b);
         }
 
@@ -627,21 +648,8 @@ mod properties {
             let mut bytes = Vec::new();
             e.encode(b"123", &[0.5, -1.25, 3.0, 0.0, 1e-3, 2.0, 0.0, 1.0], &mut bytes);
             let original = bytes.clone();
-            let pick = b"\"' =/<>&;.-1eE\t";
-            for (pos, byte, kind) in edits {
-                let i = pos % (bytes.len() + 1);
-                let byte = pick[usize::from(byte) % pick.len()];
-                match kind {
-                    0 if i < bytes.len() => bytes[i] = byte,
-                    1 => bytes.insert(i, byte),
-                    _ if i < bytes.len() => { bytes.remove(i); }
-                    _ => {}
-                }
-            }
-            let swapped: Vec<u8> = bytes
-                .iter()
-                .map(|&b| match b { b'"' => b'\'', b'\'' => b'"', b => b })
-                .collect();
+            mutate(&mut bytes, edits);
+            let swapped = swap_quotes(&bytes);
             let mut p = TelegramParser::new(layout.clone(), "Sen");
             let _ = p.parse(&original);
             let mut q = TelegramParser::new(layout.clone(), "Sen");
@@ -656,11 +664,8 @@ mod properties {
                     (t.ipoc(), values, t.unknown_elements(), t.unknown_attributes(), t.is_ipoc_only())
                 })
             };
-            // An error may quote the input (a name with a quote in it): compare
-            // its text with the quotes unified, and its offset.
-            let error = |e: TelegramError| (e.offset(), e.to_string().replace('\'', "\""));
-            let a = summary(p.parse(&bytes)).map_err(error);
-            let b = summary(q.parse(&swapped)).map_err(error);
+            let a = summary(p.parse(&bytes)).map_err(unified);
+            let b = summary(q.parse(&swapped)).map_err(unified);
             prop_assert_eq!(a, b);
         }
 
