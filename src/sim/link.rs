@@ -201,6 +201,18 @@ pub struct Link {
     stats: LinkStats,
 }
 
+/// What the link does to one datagram in a cycle ([`Link::fate`]).
+struct Fate {
+    /// Copies that arrive (0: dropped).
+    copies: u32,
+    /// Cycles it is held back.
+    delay: u32,
+    /// Held for the next datagram to overtake it.
+    reorder: bool,
+    /// Corruptions applied to its bytes.
+    corrupted: u64,
+}
+
 impl Link {
     /// A link for a controller cycle of `cycle_ns` (its IPOC advances by the
     /// cycle in ms, as on a real controller).
@@ -282,6 +294,31 @@ impl Link {
             .collect()
     }
 
+    /// What the faults that hit this cycle in `direction` do to its datagram `bytes`:
+    /// corruptions are applied to them at once, the rest is returned.
+    fn fate(&mut self, direction: Direction, bytes: &mut [u8]) -> Fate {
+        let mut f = Fate {
+            copies: 1,
+            delay: 0,
+            reorder: false,
+            corrupted: 0,
+        };
+        for kind in self.hits(direction) {
+            match kind {
+                Kind::Drop => f.copies = 0,
+                Kind::Duplicate => f.copies = f.copies.max(1) + 1,
+                Kind::Reorder => f.reorder = true,
+                Kind::Delay { cycles } => f.delay = f.delay.max(cycles),
+                Kind::Corrupt { bytes: n } => {
+                    self.corrupt(bytes, n);
+                    f.corrupted += 1;
+                }
+                _ => {}
+            }
+        }
+        f
+    }
+
     fn corrupt(&mut self, bytes: &mut [u8], n: u32) {
         if bytes.is_empty() {
             return;
@@ -329,22 +366,15 @@ impl Link {
             bytes: bytes.to_vec(),
             fault: None,
         };
-        let mut copies = 1u32;
-        let mut delay = 0u32;
-        let mut reorder = false;
-        for kind in self.hits(Direction::ToGateway) {
-            match kind {
-                Kind::Drop => copies = 0,
-                Kind::Duplicate => copies = copies.max(1) + 1,
-                Kind::Reorder => reorder = true,
-                Kind::Delay { cycles } => delay = delay.max(cycles),
-                Kind::Corrupt { bytes: n } => {
-                    self.corrupt(&mut own.bytes, n);
-                    own.fault = Some(Applied::Corrupted);
-                    self.stats.corrupted += 1;
-                }
-                _ => {}
-            }
+        let Fate {
+            copies,
+            delay,
+            reorder,
+            corrupted,
+        } = self.fate(Direction::ToGateway, &mut own.bytes);
+        if corrupted > 0 {
+            own.fault = Some(Applied::Corrupted);
+            self.stats.corrupted += corrupted;
         }
         let released = self.held.take();
         if copies == 0 {
@@ -467,22 +497,13 @@ impl Link {
         }
         self.stats.replies += 1;
         let mut reply = bytes.to_vec();
-        let mut copies = 1u32;
-        let mut delay = 0u32;
-        let mut reorder = false;
-        for kind in self.hits(Direction::ToRobot) {
-            match kind {
-                Kind::Drop => copies = 0,
-                Kind::Duplicate => copies = copies.max(1) + 1,
-                Kind::Reorder => reorder = true,
-                Kind::Delay { cycles } => delay = delay.max(cycles),
-                Kind::Corrupt { bytes: n } => {
-                    self.corrupt(&mut reply, n);
-                    self.stats.replies_corrupted += 1;
-                }
-                _ => {}
-            }
-        }
+        let Fate {
+            copies,
+            delay,
+            reorder,
+            corrupted,
+        } = self.fate(Direction::ToRobot, &mut reply);
+        self.stats.replies_corrupted += corrupted;
         let released = self.held_reply.take();
         if copies == 0 {
             self.stats.replies_dropped += 1;
