@@ -171,22 +171,10 @@ impl TelegramParser {
                 found: XmlName::new(root.name),
             });
         }
-        let cb = root.content.as_bytes();
-        if let Some(n) = plain {
-            let base = root.lt + 1;
-            for &(k0, k1, v0, v1) in spans.get(..n).unwrap_or_default() {
-                let value = root.content.get(v0..v1).unwrap_or_default();
-                self.root_attribute(cb.get(k0..k1).unwrap_or_default(), base + v0, value)?;
-            }
-        } else {
-            let mut attrs = Attributes::new(root.content, root.name_len);
-            attrs.with_checks(false);
-            for a in attrs {
-                let a = a.map_err(|_| malformed(root.lt, "invalid attribute syntax"))?;
-                let (start, value) = attr_value(s, &a.value, root.lt)?;
-                self.root_attribute(a.key.as_ref(), start, value)?;
-            }
-        }
+        let plain = plain.map(|n| spans.get(..n).unwrap_or_default());
+        each_attribute(s, &root, plain, |key, start, value| {
+            self.root_attribute(key, start, value)
+        })?;
         if root.empty {
             trailing(b, root.end)?;
             return Err(TelegramError::NoIpoc { offset: root.end });
@@ -280,32 +268,9 @@ impl TelegramParser {
         let (shape, first_slot) = (el.shape, el.first_slot);
         self.next_element = index + 1;
         let mut next_slot = first_slot;
-        let cb = tag.content.as_bytes();
-        if let Some(spans) = plain {
-            // Content starts right after `<`.
-            let base = tag.lt + 1;
-            for &(k0, k1, v0, v1) in spans {
-                let key = cb.get(k0..k1).unwrap_or_default();
-                let value = tag.content.get(v0..v1).unwrap_or_default();
-                self.attribute(tag, index, shape, key, base + v0, value, &mut next_slot)?;
-            }
-        } else {
-            let mut attrs = Attributes::new(tag.content, tag.name_len);
-            attrs.with_checks(false);
-            for a in attrs {
-                let a = a.map_err(|_| malformed(tag.lt, "invalid attribute syntax"))?;
-                let (start, value) = attr_value(s, &a.value, tag.lt)?;
-                self.attribute(
-                    tag,
-                    index,
-                    shape,
-                    a.key.as_ref(),
-                    start,
-                    value,
-                    &mut next_slot,
-                )?;
-            }
-        }
+        each_attribute(s, tag, plain, |key, start, value| {
+            self.attribute(tag, index, shape, key, start, value, &mut next_slot)
+        })?;
         match shape {
             ElementShape::Attributes if tag.empty => Ok(tag.end),
             ElementShape::Attributes => skip_subtree(s, tag),
@@ -823,6 +788,36 @@ const PLAIN_ATTRS: usize = 24;
 
 /// Key and value spans (`content` offsets) of one attribute.
 type AttrSpan = (usize, usize, usize, usize);
+
+/// Hands every attribute of `tag` to `f` as (key, offset of the value in `s`, value):
+/// from `plain`, the spans [`scan_tag`] found when every attribute is plain, else
+/// through quick-xml's attribute parser.
+fn each_attribute(
+    s: &str,
+    tag: &Tag<'_>,
+    plain: Option<&[AttrSpan]>,
+    mut f: impl FnMut(&[u8], usize, &str) -> Result<(), TelegramError>,
+) -> Result<(), TelegramError> {
+    if let Some(spans) = plain {
+        let cb = tag.content.as_bytes();
+        // Content starts right after `<`.
+        let base = tag.lt + 1;
+        for &(k0, k1, v0, v1) in spans {
+            let key = cb.get(k0..k1).unwrap_or_default();
+            let value = tag.content.get(v0..v1).unwrap_or_default();
+            f(key, base + v0, value)?;
+        }
+    } else {
+        let mut attrs = Attributes::new(tag.content, tag.name_len);
+        attrs.with_checks(false);
+        for a in attrs {
+            let a = a.map_err(|_| malformed(tag.lt, "invalid attribute syntax"))?;
+            let (start, value) = attr_value(s, &a.value, tag.lt)?;
+            f(a.key.as_ref(), start, value)?;
+        }
+    }
+    Ok(())
+}
 
 /// The attributes in `content[from..]` when every one has the plain form
 /// `whitespace key="value"` (what controllers and forcegate send): the
