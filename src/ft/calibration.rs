@@ -333,12 +333,13 @@ impl Pages {
     }
 }
 
-/// The text of the direct children of the root, in order, with the root's name.
+/// The text of the direct children of the root, in order, if the root is `<expected>`.
 /// Bounded: at most 256 elements of at most 128 bytes of text each.
 fn children(
     page: &'static str,
     xml: &str,
-) -> Result<(String, Vec<(String, String)>), CalibrationError> {
+    expected: &str,
+) -> Result<Vec<(String, String)>, CalibrationError> {
     let bad = |why: String| CalibrationError::BadPage { page, why };
     let mut r = Reader::from_str(xml);
     let mut root = None;
@@ -380,7 +381,11 @@ fn children(
             _ => {}
         }
     }
-    Ok((root.ok_or_else(|| bad("empty".into()))?, out))
+    let root = root.ok_or_else(|| bad("empty".into()))?;
+    if root != expected {
+        return Err(bad(format!("root <{root}>, expected <{expected}>")));
+    }
+    Ok(out)
 }
 
 fn tag<'a>(
@@ -437,13 +442,7 @@ fn scaled(
 /// `scfgtu`, each exactly once, as netft-cpp requires).
 pub fn parse_netftapi2(xml: &str) -> Result<Calibration, CalibrationError> {
     const PAGE: &str = "netftapi2.xml";
-    let (root, tags) = children(PAGE, xml)?;
-    if root != "netft" {
-        return Err(CalibrationError::BadPage {
-            page: PAGE,
-            why: format!("root <{root}>, expected <netft>"),
-        });
-    }
+    let tags = children(PAGE, xml, "netft")?;
     let cpf = counts(PAGE, "cfgcpf", tag(PAGE, &tags, "cfgcpf")?)?;
     let cpt = counts(PAGE, "cfgcpt", tag(PAGE, &tags, "cfgcpt")?)?;
     scaled(
@@ -458,13 +457,7 @@ pub fn parse_netftapi2(xml: &str) -> Result<Calibration, CalibrationError> {
 /// `caltu` when present, else N and N·m).
 pub fn parse_netftcalapi(xml: &str) -> Result<Calibration, CalibrationError> {
     const PAGE: &str = "netftcalapi.xml";
-    let (root, tags) = children(PAGE, xml)?;
-    if root != "netftCalibration" {
-        return Err(CalibrationError::BadPage {
-            page: PAGE,
-            why: format!("root <{root}>, expected <netftCalibration>"),
-        });
-    }
+    let tags = children(PAGE, xml, "netftCalibration")?;
     let cpf = counts(PAGE, "calcpf", tag(PAGE, &tags, "calcpf")?)?;
     let cpt = counts(PAGE, "calcpt", tag(PAGE, &tags, "calcpt")?)?;
     let fu = tag(PAGE, &tags, "calfu").unwrap_or("N");
