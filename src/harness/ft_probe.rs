@@ -126,16 +126,27 @@ const CALIBRATION_TIMEOUT: Duration = Duration::from_secs(1);
 /// Largest HTTP answer read.
 const MAX_PAGE: u64 = 64 * 1024;
 
+/// A connection to `addr` whose connect, reads and writes each give up after
+/// [`CALIBRATION_TIMEOUT`].
+fn connect(addr: SocketAddr) -> std::io::Result<TcpStream> {
+    let s = TcpStream::connect_timeout(&addr, CALIBRATION_TIMEOUT)?;
+    s.set_read_timeout(Some(CALIBRATION_TIMEOUT))?;
+    s.set_write_timeout(Some(CALIBRATION_TIMEOUT))?;
+    Ok(s)
+}
+
+/// The error of an I/O failure talking `what` (`http`, `tcp`) to `addr`.
+fn io_error(
+    what: &'static str,
+    addr: SocketAddr,
+) -> impl Fn(std::io::Error) -> CalibrationReadError + Copy {
+    move |source| CalibrationReadError::Io { what, addr, source }
+}
+
 /// `GET path` over HTTP/1.1 (`Connection: close`), bounded in time and size.
 fn http_get(addr: SocketAddr, path: &str) -> Result<String, CalibrationReadError> {
-    let io = |source| CalibrationReadError::Io {
-        what: "http",
-        addr,
-        source,
-    };
-    let mut s = TcpStream::connect_timeout(&addr, CALIBRATION_TIMEOUT).map_err(io)?;
-    s.set_read_timeout(Some(CALIBRATION_TIMEOUT)).map_err(io)?;
-    s.set_write_timeout(Some(CALIBRATION_TIMEOUT)).map_err(io)?;
+    let io = io_error("http", addr);
+    let mut s = connect(addr).map_err(io)?;
     let request = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
     s.write_all(request.as_bytes()).map_err(io)?;
     let mut raw = Vec::new();
@@ -160,14 +171,8 @@ fn http_get(addr: SocketAddr, path: &str) -> Result<String, CalibrationReadError
 
 /// READCALINFO over TCP.
 fn tcp_cal_info(addr: SocketAddr) -> Result<crate::ft::rdt::Calibration, CalibrationReadError> {
-    let io = |source| CalibrationReadError::Io {
-        what: "tcp",
-        addr,
-        source,
-    };
-    let mut s = TcpStream::connect_timeout(&addr, CALIBRATION_TIMEOUT).map_err(io)?;
-    s.set_read_timeout(Some(CALIBRATION_TIMEOUT)).map_err(io)?;
-    s.set_write_timeout(Some(CALIBRATION_TIMEOUT)).map_err(io)?;
+    let io = io_error("tcp", addr);
+    let mut s = connect(addr).map_err(io)?;
     s.write_all(&TcpCommand::read_cal_info()).map_err(io)?;
     let mut b = [0u8; CAL_INFO_LEN];
     s.read_exact(&mut b).map_err(io)?;
