@@ -47,15 +47,11 @@ fn approach_identification_and_adaptation_do_not_allocate() {
             let input = world.sense(mock.actual_pose(), 0.012);
             max_force = max_force.max(world.true_force());
             let measure = k >= 20;
-            if measure {
-                alloc::set_counting(true);
-            }
-            let handled = endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply);
-            let gain = endpoint.last().1.gain;
-            if measure {
-                alloc::set_counting(false);
-                counted += 1;
-            }
+            let (handled, gain) = alloc::counted(measure, || {
+                let handled = endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply);
+                (handled, endpoint.last().1.gain)
+            });
+            counted += u64::from(measure);
             gains.push(gain);
             assert_eq!(handled, Handled::Reply, "{law}: cycle {k}");
             mock.on_reply(&reply);

@@ -121,14 +121,10 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
             mock.tick(&mut telegram).unwrap();
             let input = world.sense(mock.actual_pose(), 0.012);
             let measure = k >= 500;
-            if measure {
-                alloc::set_counting(true);
-            }
-            let handled = endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply);
-            if measure {
-                alloc::set_counting(false);
-                counted += 1;
-            }
+            let handled = alloc::counted(measure, || {
+                endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply)
+            });
+            counted += u64::from(measure);
             assert_eq!(handled, Handled::Reply, "{law}: cycle {k}");
             mock.on_reply(&reply);
         }
@@ -186,14 +182,9 @@ fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
             for k in 0..1500u64 {
                 mock.tick(&mut telegram).unwrap();
                 let input = world.sense(mock.actual_pose(), 0.012);
-                let measure = k >= 500;
-                if measure {
-                    alloc::set_counting(true);
-                }
-                let handled = endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply);
-                if measure {
-                    alloc::set_counting(false);
-                }
+                let handled = alloc::counted(k >= 500, || {
+                    endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply)
+                });
                 assert_eq!(handled, Handled::Reply, "{law} {mode:?}: cycle {k}");
                 mock.on_reply(&reply);
                 moved |= mock.correction().iter().any(|v| *v != 0.0);

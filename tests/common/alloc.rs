@@ -74,6 +74,18 @@ pub fn take_allocations() -> u64 {
     ALLOCATIONS.with(|a| a.replace(0))
 }
 
+/// `f()`, its allocations on this thread counted if `on` (added to the count).
+pub fn counted<T>(on: bool, f: impl FnOnce() -> T) -> T {
+    if on {
+        set_counting(true);
+    }
+    let out = f();
+    if on {
+        set_counting(false);
+    }
+    out
+}
+
 /// Allocations this thread made while running `f` (the count starts from zero).
 pub fn during(f: impl FnOnce()) -> u64 {
     ALLOCATIONS.with(|a| a.set(0));
