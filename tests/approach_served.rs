@@ -35,6 +35,28 @@ fn served_damping() -> GatewayConfig {
     .unwrap()
 }
 
+/// A `Gateway` for `cfg` whose cycle records go to the returned ring (8192 records,
+/// the ones it has no room for counted in `dropped`).
+fn start_with_cycle_records(
+    cfg: &GatewayConfig,
+    rsi: &RsiConfig,
+    dropped: Arc<AtomicU64>,
+) -> (Gateway, rtrb::Consumer<CycleRecord>) {
+    let (producer, consumer) = rtrb::RingBuffer::<CycleRecord>::new(8192);
+    let gw = Gateway::start_with(
+        cfg,
+        rsi,
+        None,
+        Arc::new(AtomicBool::new(false)),
+        Attachments {
+            cycle_records: Some((producer, dropped)),
+            ..Attachments::default()
+        },
+    )
+    .unwrap();
+    (gw, consumer)
+}
+
 #[test]
 fn served_damping_lands_without_impact_and_identifies_the_robot() {
     let mut cfg = served_damping();
@@ -55,19 +77,8 @@ fn served_damping_lands_without_impact_and_identifies_the_robot() {
     let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let sensor = Sensor::start(&s, any).unwrap();
     cfg.sensor.address = Some(sensor.local_addr());
-    let (producer, mut consumer) = rtrb::RingBuffer::<CycleRecord>::new(8192);
     let dropped = Arc::new(AtomicU64::new(0));
-    let gw = Gateway::start_with(
-        &cfg,
-        &rsi,
-        None,
-        Arc::new(AtomicBool::new(false)),
-        Attachments {
-            cycle_records: Some((producer, dropped.clone())),
-            ..Attachments::default()
-        },
-    )
-    .unwrap();
+    let (gw, mut consumer) = start_with_cycle_records(&cfg, &rsi, dropped.clone());
     let done = Arc::new(AtomicBool::new(false));
     let identifier = {
         let (done, control) = (done.clone(), cfg.control.clone());
@@ -143,18 +154,7 @@ fn served_commissioning_move_identifies_the_robot() {
     let rsi = RsiConfig::load(cfg.rsi.ethernet_config.as_ref().unwrap()).unwrap();
     let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let sensor = Sensor::start(&s, any).unwrap();
-    let (producer, mut consumer) = rtrb::RingBuffer::<CycleRecord>::new(8192);
-    let gw = Gateway::start_with(
-        &cfg,
-        &rsi,
-        None,
-        Arc::new(AtomicBool::new(false)),
-        Attachments {
-            cycle_records: Some((producer, Arc::new(AtomicU64::new(0)))),
-            ..Attachments::default()
-        },
-    )
-    .unwrap();
+    let (gw, mut consumer) = start_with_cycle_records(&cfg, &rsi, Arc::new(AtomicU64::new(0)));
     let stop = AtomicBool::new(false);
     let cell = sim_cell::run(&s, &rsi, gw.local_addr(), &sensor, &stop).unwrap();
     gw.stop().unwrap();
