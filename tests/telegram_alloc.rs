@@ -11,6 +11,15 @@ use common::alloc;
 #[global_allocator]
 static GLOBAL: alloc::Counting = alloc::Counting;
 
+/// The shipped laws (`rsi_configs/gateway/{law}.toml`).
+const LAWS: [&str; 6] = [
+    "none",
+    "stiffness",
+    "damping",
+    "impedance",
+    "explicit_p",
+    "explicit_i",
+];
 const KRC2: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
 const ROB: [&[u8]; 6] = [
     include_bytes!("../src/rsi/fixtures/rob_krc2_full.xml"),
@@ -97,14 +106,7 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
     use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
     let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
-    for law in [
-        "none",
-        "stiffness",
-        "damping",
-        "impedance",
-        "explicit_p",
-        "explicit_i",
-    ] {
+    for law in LAWS {
         let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
         let cfg = GatewayConfig::load(&path, &[]).unwrap();
         let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
@@ -150,14 +152,7 @@ fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
     )
     .unwrap();
     for mode in [CorrectionMode::Absolute, CorrectionMode::Relative] {
-        for law in [
-            "none",
-            "stiffness",
-            "damping",
-            "impedance",
-            "explicit_p",
-            "explicit_i",
-        ] {
+        for law in LAWS {
             let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
             let mut cfg = GatewayConfig::load(&path, &[]).unwrap();
             cfg.rsi.correction = mode;
