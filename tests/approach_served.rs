@@ -22,9 +22,9 @@ use forcegate::ident::RecordEstimator;
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::scenario::Scenario;
 
-#[test]
-fn served_damping_lands_without_impact_and_identifies_the_robot() {
-    let mut cfg = GatewayConfig::load(
+/// The shipped damping config on an ephemeral loopback port, without real-time privileges.
+fn served_damping() -> GatewayConfig {
+    GatewayConfig::load(
         Path::new("rsi_configs/gateway/damping.toml"),
         &[
             "rsi.listen=\"127.0.0.1:0\"".into(),
@@ -32,7 +32,34 @@ fn served_damping_lands_without_impact_and_identifies_the_robot() {
             "rsi.realtime.lock_memory=false".into(),
         ],
     )
+    .unwrap()
+}
+
+/// A `Gateway` for `cfg` whose cycle records go to the returned ring (8192 records,
+/// the ones it has no room for counted in `dropped`).
+fn start_with_cycle_records(
+    cfg: &GatewayConfig,
+    rsi: &RsiConfig,
+    dropped: Arc<AtomicU64>,
+) -> (Gateway, rtrb::Consumer<CycleRecord>) {
+    let (producer, consumer) = rtrb::RingBuffer::<CycleRecord>::new(8192);
+    let gw = Gateway::start_with(
+        cfg,
+        rsi,
+        None,
+        Arc::new(AtomicBool::new(false)),
+        Attachments {
+            cycle_records: Some((producer, dropped)),
+            ..Attachments::default()
+        },
+    )
     .unwrap();
+    (gw, consumer)
+}
+
+#[test]
+fn served_damping_lands_without_impact_and_identifies_the_robot() {
+    let mut cfg = served_damping();
     assert!(cfg.control.approach.enabled, "shipped with the approach on");
     let mut s = Scenario::load(
         Path::new("rsi_configs/scenarios/approach_fast_paper.toml"),
@@ -50,19 +77,8 @@ fn served_damping_lands_without_impact_and_identifies_the_robot() {
     let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let sensor = Sensor::start(&s, any).unwrap();
     cfg.sensor.address = Some(sensor.local_addr());
-    let (producer, mut consumer) = rtrb::RingBuffer::<CycleRecord>::new(8192);
     let dropped = Arc::new(AtomicU64::new(0));
-    let gw = Gateway::start_with(
-        &cfg,
-        &rsi,
-        None,
-        Arc::new(AtomicBool::new(false)),
-        Attachments {
-            cycle_records: Some((producer, dropped.clone())),
-            ..Attachments::default()
-        },
-    )
-    .unwrap();
+    let (gw, mut consumer) = start_with_cycle_records(&cfg, &rsi, dropped.clone());
     let done = Arc::new(AtomicBool::new(false));
     let identifier = {
         let (done, control) = (done.clone(), cfg.control.clone());
@@ -121,15 +137,7 @@ fn served_damping_lands_without_impact_and_identifies_the_robot() {
 /// records from its ring, a simulated robot (T_Rob 0.65 s, T_d 60 ms) over loopback.
 #[test]
 fn served_commissioning_move_identifies_the_robot() {
-    let mut cfg = GatewayConfig::load(
-        Path::new("rsi_configs/gateway/damping.toml"),
-        &[
-            "rsi.listen=\"127.0.0.1:0\"".into(),
-            "rsi.realtime.fifo_priority=0".into(),
-            "rsi.realtime.lock_memory=false".into(),
-        ],
-    )
-    .unwrap();
+    let mut cfg = served_damping();
     let n = forcegate::ident::record::direction(&cfg.control);
     cfg.script = forcegate::ident::commissioning::script(&cfg.control.identification, n, 0.012);
     let s = Scenario::load(
@@ -146,18 +154,7 @@ fn served_commissioning_move_identifies_the_robot() {
     let rsi = RsiConfig::load(cfg.rsi.ethernet_config.as_ref().unwrap()).unwrap();
     let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
     let sensor = Sensor::start(&s, any).unwrap();
-    let (producer, mut consumer) = rtrb::RingBuffer::<CycleRecord>::new(8192);
-    let gw = Gateway::start_with(
-        &cfg,
-        &rsi,
-        None,
-        Arc::new(AtomicBool::new(false)),
-        Attachments {
-            cycle_records: Some((producer, Arc::new(AtomicU64::new(0)))),
-            ..Attachments::default()
-        },
-    )
-    .unwrap();
+    let (gw, mut consumer) = start_with_cycle_records(&cfg, &rsi, Arc::new(AtomicU64::new(0)));
     let stop = AtomicBool::new(false);
     let cell = sim_cell::run(&s, &rsi, gw.local_addr(), &sensor, &stop).unwrap();
     gw.stop().unwrap();

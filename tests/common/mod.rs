@@ -1,15 +1,71 @@
-//! Helpers shared by the loopback test crates.
+//! Helpers shared by the test crates; each crate uses a part of them.
+#![allow(dead_code)]
+
+pub mod alloc;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use forcegate::config::GatewayConfig;
+use forcegate::gateway::server::{Gateway, ServeReport};
+use forcegate::harness::sim_cell::{self, CellReport, Sensor};
+use forcegate::rsi::config::RsiConfig;
+use forcegate::sim::scenario::Scenario;
 
 use forcegate::harness::ft_emulator::{EmulatorControl, FtEmulator, RunningEmulator, SharedWrench};
 use forcegate::sim::ft_device::{DeviceConfig, DeviceStats};
 
+/// `forcegate serve`'s arguments for a test process: the shipped `none` law on an
+/// ephemeral loopback port, no recording, no real-time privileges.
+pub const SERVE_ARGS: [&str; 10] = [
+    "serve",
+    "--config",
+    "rsi_configs/gateway/none.toml",
+    "--listen",
+    "127.0.0.1:0",
+    "--no-record",
+    "--set",
+    "rsi.realtime.fifo_priority=0",
+    "--set",
+    "rsi.realtime.lock_memory=false",
+];
+
+/// The default gateway config without real-time privileges (no FIFO priority, no
+/// memory lock), for a `Gateway` in a test process.
+pub fn unprivileged_config() -> GatewayConfig {
+    GatewayConfig::parse(
+        "[rsi]\n[rsi.realtime]\nfifo_priority = 0\nlock_memory = false\n",
+        "test",
+        std::path::Path::new("."),
+        &[],
+    )
+    .unwrap()
+}
+
+/// The served cell on loopback: the RDT emulator for `s`, a `Gateway` on `cfg` reading
+/// it, and the simulated cell (mock KR C2 + world) driving the gateway in real time for
+/// the scenario's duration. What the cell and the gateway report.
+pub fn serve_cell(
+    s: &Scenario,
+    rsi: &RsiConfig,
+    mut cfg: GatewayConfig,
+) -> (CellReport, ServeReport) {
+    let any: SocketAddr = "127.0.0.1:0".parse().unwrap();
+    // The emulator first: the gateway's sensor client connects to it at start.
+    let sensor = Sensor::start(s, any).expect("RDT emulator");
+    cfg.sensor.address = Some(sensor.local_addr());
+    let gw = Gateway::start(&cfg, rsi, None).expect("gateway starts");
+    let stop = AtomicBool::new(false);
+    let cell = sim_cell::run(s, rsi, gw.local_addr(), &sensor, &stop);
+    let report = gw.stop().expect("gateway report");
+    drop(sensor);
+    (cell.expect("simulated cell runs"), report)
+}
+
 /// An RDT emulator on 127.0.0.1:0, serving on its own thread until dropped.
 pub struct Emu {
     pub addr: SocketAddr,
-    #[allow(dead_code)] // not every test crate sets the wrench
     pub wrench: Arc<SharedWrench>,
     pub control: EmulatorControl,
     running: RunningEmulator,
@@ -31,7 +87,6 @@ impl Emu {
     }
 
     /// Stops the emulator and returns what the device did.
-    #[allow(dead_code)] // not every test crate asks
     pub fn stop(self) -> DeviceStats {
         self.running.stop().unwrap()
     }
@@ -39,7 +94,6 @@ impl Emu {
 
 /// A tokio runtime with one worker thread for a sensor client under test (the client's
 /// task runs there while the test thread plays the RSI cycle).
-#[allow(dead_code)] // not every test crate runs a sensor client
 pub fn runtime() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -50,13 +104,11 @@ pub fn runtime() -> tokio::runtime::Runtime {
 
 /// A scripted RDT "sensor" on 127.0.0.1:0: a plain socket the test drives record by
 /// record, for sequences the emulator would never produce (forged jumps, exact orders).
-#[allow(dead_code)]
 pub struct FakeSensor {
     pub socket: std::net::UdpSocket,
     pub addr: SocketAddr,
 }
 
-#[allow(dead_code)]
 impl FakeSensor {
     /// Binds an ephemeral port; receives wait at most 5 s.
     pub fn bind() -> FakeSensor {
