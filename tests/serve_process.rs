@@ -94,6 +94,106 @@ fn sigterm_during_a_session_stops_cleanly_with_the_report() {
     let _ = std::fs::remove_file(&path);
 }
 
+#[test]
+fn a_control_plane_warning_is_recorded_in_gateway_log() {
+    // A watchdog period below 200 ms makes the systemd task warn once at
+    // start-up, before any session: the warning waits for the session's
+    // file and lands in its /gateway/log with the module it came from.
+    let (notify, path) = notify_socket("ctl-log");
+    let dir = path.parent().unwrap().join("recordings");
+    let mut args: Vec<&str> = common::SERVE_ARGS
+        .iter()
+        .copied()
+        .filter(|a| *a != "--no-record")
+        .collect();
+    args.extend(["--record", dir.to_str().unwrap()]);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_forcegate"))
+        .args(&args)
+        .env("NOTIFY_SOCKET", &path)
+        .env("WATCHDOG_USEC", "50000")
+        .env_remove("WATCHDOG_PID")
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("forcegate runs");
+    let mut seen = Vec::new();
+    wait_for(&notify, "READY=1", &mut seen);
+    let stderr = child.stderr.take().unwrap();
+    let mut lines = BufReader::new(stderr).lines();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let addr: SocketAddr = loop {
+        assert!(Instant::now() < deadline, "no start-up line");
+        let line = lines.next().expect("stderr open").unwrap();
+        if let Some(rest) = line.split("serving RSI (Udp) on ").nth(1) {
+            break rest.split_whitespace().next().unwrap().parse().unwrap();
+        }
+    };
+    let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
+    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    socket
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let (mut tx, mut buf) = (Vec::new(), [0u8; 4096]);
+    for _ in 0..10 {
+        mock.tick(&mut tx).unwrap();
+        socket.send_to(&tx, addr).unwrap();
+        let (n, _) = socket.recv_from(&mut buf).expect("a reply");
+        mock.on_reply(&buf[..n]);
+    }
+    let pid = i32::try_from(child.id()).unwrap();
+    assert_eq!(send_sigterm(pid), 0);
+    let out = child.wait_with_output().expect("exits");
+    let log = drain.join().unwrap();
+    assert!(out.status.success(), "exit {:?}: {log:?}", out.status);
+    assert!(
+        log.iter()
+            .any(|l| l.contains("WatchdogSec is below 200 ms")),
+        "{log:?}"
+    );
+    let file = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("a recording");
+    let mut logs = GatewayLogs(Vec::new());
+    forcegate::record::reader::read_file(&file, &mut logs).unwrap();
+    let warning = logs
+        .0
+        .iter()
+        .find(|l| {
+            l["message"]
+                .as_str()
+                .unwrap_or("")
+                .contains("WatchdogSec is below 200 ms")
+        })
+        .unwrap_or_else(|| panic!("not in /gateway/log: {:?}", logs.0));
+    assert_eq!(warning["level"], 3, "{warning}");
+    assert_eq!(warning["name"], "forcegate.gateway.systemd", "{warning}");
+    assert!(
+        warning["file"].as_str().unwrap().ends_with("systemd.rs"),
+        "{warning}"
+    );
+    let _ = std::fs::remove_dir_all(path.parent().unwrap());
+}
+
+/// The `/gateway/log` messages of a recording.
+struct GatewayLogs(Vec<serde_json::Value>);
+
+impl forcegate::record::reader::Visitor for GatewayLogs {
+    fn message(
+        &mut self,
+        msg: &forcegate::record::reader::Message<'_>,
+    ) -> Result<(), serde_json::Error> {
+        if msg.topic.topic == "/gateway/log" {
+            self.0.push(serde_json::from_slice(msg.data)?);
+        }
+        Ok(())
+    }
+}
+
 /// SIGTERM through the `kill` command (no `unsafe` in tests).
 fn send_sigterm(pid: i32) -> i32 {
     Command::new("kill")

@@ -314,12 +314,13 @@ pub struct Log {
     pub level: u8,
     /// The text.
     pub message: String,
-    /// `forcegate.<event kind>`.
+    /// `forcegate.<event kind>`, `forcegate.recorder` or, for a control-plane
+    /// warning, `forcegate.<module>`.
     pub name: String,
-    /// Unused (empty).
+    /// Source file of a control-plane warning (empty otherwise).
     #[serde(default)]
     pub file: String,
-    /// Unused (0).
+    /// Its source line (0 otherwise).
     #[serde(default)]
     pub line: u32,
 }
@@ -593,6 +594,20 @@ pub fn event_log(e: &GatewayEvent, stamp_ns: u64) -> Log {
         name: format!("forcegate.{}", e.kind.name()),
         file: String::new(),
         line: 0,
+    }
+}
+
+/// `/gateway/log` of a control-plane warning or error (`forcegate.<module>`,
+/// e.g. `forcegate.gateway.sensor`), with its source location.
+pub fn control_log(l: &crate::gateway::logging::ControlLog) -> Log {
+    let module = l.target.strip_prefix("forcegate::").unwrap_or(&l.target);
+    Log {
+        timestamp: Time::from_ns(l.unix_ns),
+        level: l.level,
+        message: l.message.clone(),
+        name: format!("forcegate.{}", module.replace("::", ".")),
+        file: l.file.clone(),
+        line: l.line,
     }
 }
 

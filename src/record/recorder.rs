@@ -8,7 +8,8 @@
 //! let (recorder, taps) = Recorder::start(cfg, metadata)?;
 //! Attachments { cycle_records: Some(taps.cycle_records),
 //!               sensor_records: Some(taps.sensor_records), .. }
-//! EventLogger::forward_to(taps.events)         // /gateway/log
+//! EventLogger::forward_to(taps.events)         // /gateway/log (cycle events)
+//! (gateway::logging's tap, subscribed here)    // /gateway/log (control-plane warnings)
 //! … recorder.stats() for /metrics …
 //! recorder.stop()?                             // after the gateway stopped: summary written
 //! ```
@@ -25,6 +26,7 @@ use crate::cycle::event::GatewayEvent;
 use crate::cycle::record::{CycleRecord, RecordSink};
 use crate::ft::SampleRecord;
 use crate::gateway::events::{EventSink, EventSource, event_ring};
+use crate::gateway::logging::ControlLogSubscription;
 use crate::platform::clock::{now_ns, unix_ns};
 
 /// Cycle records the ring holds: 16 s at 4 ms.
@@ -111,12 +113,16 @@ impl Recorder {
             samples,
             events,
         };
+        // Subscribed here, so warnings from the start-up on are kept.
+        let control_logs = ControlLogSubscription::new();
         let thread = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || {
                 loop {
                     let stopping = flag.load(Ordering::Acquire);
                     drain(&mut feeds, &mut sessions);
+                    let lost = control_logs.drain(|l| sessions.on_control_log(l));
+                    sessions.note_control_logs_dropped(lost);
                     sessions.tick(now_ns());
                     if stopping {
                         break;

@@ -20,6 +20,7 @@ use crate::control::ControlConfig;
 use crate::cycle::event::GatewayEvent;
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
+use crate::gateway::logging::ControlLog;
 
 /// Index of each topic in [`TOPICS`].
 const STATE: usize = 0;
@@ -182,6 +183,11 @@ pub struct RecorderStats {
     pub samples_decimated: u64,
     /// Events recorded.
     pub events: u64,
+    /// Control-plane warnings and errors recorded (`/gateway/log`).
+    pub control_logs: u64,
+    /// Control-plane warnings and errors lost (the tap's queue was full or
+    /// they came before the first session's file and did not fit).
+    pub control_logs_dropped: u64,
     /// Records the rings had no room for.
     pub dropped: Dropped,
     /// Records received after recording failed (not written).
@@ -252,6 +258,7 @@ pub(crate) struct Sessions {
     last_flush_ns: Option<u64>,
     pending_samples: VecDeque<SampleRecord>,
     pending_events: VecDeque<GatewayEvent>,
+    pending_logs: VecDeque<ControlLog>,
     latest_sample: Option<SampleRecord>,
     first_error: Option<RecordError>,
     noted: Dropped,
@@ -278,6 +285,7 @@ impl Sessions {
             last_flush_ns: None,
             pending_samples: VecDeque::with_capacity(PENDING_SAMPLES),
             pending_events: VecDeque::with_capacity(PENDING_EVENTS),
+            pending_logs: VecDeque::new(),
             latest_sample: None,
             first_error: None,
             noted: Dropped::default(),
@@ -386,6 +394,31 @@ impl Sessions {
             return;
         }
         self.write_event(e);
+    }
+
+    /// A control-plane warning or error (from the logging tap); kept until
+    /// the first session's file opens.
+    pub fn on_control_log(&mut self, l: ControlLog) {
+        if self.failed() {
+            self.shared.update(|st| st.discarded += 1);
+            return;
+        }
+        if self.file.is_none() {
+            if self.pending_logs.len() >= PENDING_EVENTS {
+                self.pending_logs.pop_front();
+                self.shared.update(|st| st.control_logs_dropped += 1);
+            }
+            self.pending_logs.push_back(l);
+            return;
+        }
+        self.write_control_log(&l);
+    }
+
+    /// Counts control-plane log lines the tap could not keep.
+    pub fn note_control_logs_dropped(&mut self, dropped: u64) {
+        if dropped > 0 {
+            self.shared.update(|st| st.control_logs_dropped += dropped);
+        }
     }
 
     /// Housekeeping at monotonic `now_ns`: flush the open chunk when due,
@@ -542,6 +575,10 @@ impl Sessions {
         for e in &events {
             self.write_event(e);
         }
+        let logs: Vec<ControlLog> = self.pending_logs.drain(..).collect();
+        for l in &logs {
+            self.write_control_log(l);
+        }
         let samples: Vec<SampleRecord> = self.pending_samples.drain(..).collect();
         let mut before = 0;
         for s in &samples {
@@ -640,6 +677,15 @@ impl Sessions {
         self.write_json(LOG, log, log, &msg);
         if !self.failed() {
             self.shared.update(|st| st.events += 1);
+        }
+    }
+
+    fn write_control_log(&mut self, l: &ControlLog) {
+        let msg = message::control_log(l);
+        let log = l.unix_ns;
+        self.write_json(LOG, log, log, &msg);
+        if !self.failed() {
+            self.shared.update(|st| st.control_logs += 1);
         }
     }
 
