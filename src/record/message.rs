@@ -16,7 +16,6 @@ use crate::cycle::event::{EventLevel, GatewayEvent};
 use crate::cycle::record::{CycleRecord, ReplyKind};
 use crate::ft::SampleRecord;
 use crate::ft::client::RecordFate;
-use crate::ft::pose::Pose;
 
 /// `{sec, nsec}` as Foxglove's `time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -52,11 +51,30 @@ pub struct Header {
     pub frame_id: String,
 }
 
-/// `[X, Y, Z, A, B, C]` as a pose, if every value is finite.
-fn pose(v: [f64; 6]) -> Option<Pose> {
-    let [x, y, z, a, b, c] = v;
-    let p = Pose::new([x, y, z], [a, b, c]);
-    p.is_finite().then_some(p)
+/// A Cartesian pose X Y Z (mm) A B C (deg), KUKA's order.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub struct Pose {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub a: f64,
+    pub b: f64,
+    pub c: f64,
+}
+
+impl Pose {
+    fn from(v: [f64; 6]) -> Option<Self> {
+        let [x, y, z, a, b, c] = v;
+        v.iter()
+            .all(|c| c.is_finite())
+            .then_some(Self { x, y, z, a, b, c })
+    }
+
+    /// As `[X, Y, Z, A, B, C]`.
+    pub fn to_array(self) -> [f64; 6] {
+        [self.x, self.y, self.z, self.a, self.b, self.c]
+    }
 }
 
 /// Axis angles A1..A6, deg.
@@ -492,8 +510,8 @@ impl MessageBuilder {
             ipoc: s.ipoc,
             cycle_index: s.cycle_index,
             t: fin(o.t),
-            actual: s.actual.and_then(pose),
-            programmed: s.programmed.and_then(pose),
+            actual: s.actual.and_then(Pose::from),
+            programmed: s.programmed.and_then(Pose::from),
             axes_actual: s.axes_actual.and_then(Axes::from),
             axes_programmed: s.axes_programmed.and_then(Axes::from),
             delay: s.delay.and_then(fin),
@@ -511,8 +529,8 @@ impl MessageBuilder {
             }
             .to_string(),
             reply: reply.clone(),
-            correction: pose(o.correction),
-            absolute: pose(o.absolute),
+            correction: Pose::from(o.correction),
+            absolute: Pose::from(o.absolute),
             stop: o.stop.is_some(),
             estr: o.stop.map_or("forcegate", |x| x.message()).to_string(),
             stop_reason: stop_reason.clone(),
