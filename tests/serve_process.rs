@@ -4,11 +4,12 @@
 
 mod common;
 
+use std::ffi::OsStr;
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
 use std::os::unix::net::UnixDatagram;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use forcegate::rsi::config::RsiConfig;
@@ -41,54 +42,87 @@ fn wait_for(sock: &UnixDatagram, want: &str, seen: &mut Vec<String>) {
     }
 }
 
+/// A `serve` process under the fake systemd at `notify`, READY, its stderr
+/// drained on a thread.
+struct Served {
+    child: Child,
+    addr: SocketAddr,
+    drain: std::thread::JoinHandle<Vec<String>>,
+}
+
+impl Served {
+    fn start(args: &[&str], notify: &UnixDatagram, envs: &[(&str, &OsStr)]) -> Self {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_forcegate"));
+        cmd.args(args)
+            .env("RUST_LOG", "info")
+            .env_remove("WATCHDOG_PID");
+        for (k, v) in envs {
+            cmd.env(k, v);
+        }
+        let mut child = cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("forcegate runs");
+        wait_for(notify, "READY=1", &mut Vec::new());
+        // The bound address from the start-up line.
+        let stderr = child.stderr.take().unwrap();
+        let mut lines = BufReader::new(stderr).lines();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let addr: SocketAddr = loop {
+            assert!(Instant::now() < deadline, "no start-up line");
+            let line = lines.next().expect("stderr open").unwrap();
+            if let Some(rest) = line.split("serving RSI (Udp) on ").nth(1) {
+                break rest.split_whitespace().next().unwrap().parse().unwrap();
+            }
+        };
+        // Keep draining stderr so the child never blocks on a full pipe.
+        let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+        Self { child, addr, drain }
+    }
+
+    /// `n` telegrams of a mock KR C2, each answered.
+    fn exchange(&self, n: usize) {
+        let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+        let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
+        let (mut tx, mut buf) = (Vec::new(), [0u8; 4096]);
+        for _ in 0..n {
+            mock.tick(&mut tx).unwrap();
+            socket.send_to(&tx, self.addr).unwrap();
+            let (n, _) = socket.recv_from(&mut buf).expect("a reply");
+            mock.on_reply(&buf[..n]);
+        }
+    }
+
+    /// SIGTERM; the process must exit 0. Its stdout and stderr lines.
+    fn terminate(self, notify: &UnixDatagram) -> (Vec<u8>, Vec<String>) {
+        let pid = i32::try_from(self.child.id()).unwrap();
+        assert_eq!(send_sigterm(pid), 0);
+        wait_for(notify, "STOPPING=1", &mut Vec::new());
+        let out = self.child.wait_with_output().expect("exits");
+        let log = self.drain.join().unwrap();
+        assert!(out.status.success(), "exit {:?}: {log:?}", out.status);
+        (out.stdout, log)
+    }
+}
+
 #[test]
 fn sigterm_during_a_session_stops_cleanly_with_the_report() {
     let (notify, path) = notify_socket("sigterm");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_forcegate"))
-        .args(common::SERVE_ARGS)
-        .env("NOTIFY_SOCKET", &path)
-        .env("RUST_LOG", "info")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("forcegate runs");
-    let mut seen = Vec::new();
-    wait_for(&notify, "READY=1", &mut seen);
-    // The bound address from the start-up line.
-    let stderr = child.stderr.take().unwrap();
-    let mut lines = BufReader::new(stderr).lines();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let addr: SocketAddr = loop {
-        assert!(Instant::now() < deadline, "no start-up line");
-        let line = lines.next().expect("stderr open").unwrap();
-        if let Some(rest) = line.split("serving RSI (Udp) on ").nth(1) {
-            break rest.split_whitespace().next().unwrap().parse().unwrap();
-        }
-    };
-    // Keep draining stderr so the child never blocks on a full pipe.
-    let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
-    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    socket
-        .set_read_timeout(Some(Duration::from_secs(5)))
-        .unwrap();
-    let (mut tx, mut buf) = (Vec::new(), [0u8; 4096]);
-    for _ in 0..30 {
-        mock.tick(&mut tx).unwrap();
-        socket.send_to(&tx, addr).unwrap();
-        let (n, _) = socket.recv_from(&mut buf).expect("a reply");
-        mock.on_reply(&buf[..n]);
-    }
+    let served = Served::start(
+        &common::SERVE_ARGS,
+        &notify,
+        &[("NOTIFY_SOCKET", path.as_os_str())],
+    );
+    served.exchange(30);
     // SIGTERM during the session.
-    let pid = i32::try_from(child.id()).unwrap();
-    assert_eq!(send_sigterm(pid), 0);
-    wait_for(&notify, "STOPPING=1", &mut seen);
-    let out = child.wait_with_output().expect("exits");
-    let log = drain.join().unwrap();
-    assert!(out.status.success(), "exit {:?}: {log:?}", out.status);
+    let (stdout, _) = served.terminate(&notify);
     let report: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("the session report as JSON");
+        serde_json::from_slice(&stdout).expect("the session report as JSON");
     assert_eq!(report["session"]["answered"], 30, "{report}");
     assert_eq!(report["controller"], "127.0.0.1");
     let _ = std::fs::remove_file(&path);
@@ -107,47 +141,16 @@ fn a_control_plane_warning_is_recorded_in_gateway_log() {
         .filter(|a| *a != "--no-record")
         .collect();
     args.extend(["--record", dir.to_str().unwrap()]);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_forcegate"))
-        .args(&args)
-        .env("NOTIFY_SOCKET", &path)
-        .env("WATCHDOG_USEC", "50000")
-        .env_remove("WATCHDOG_PID")
-        .env("RUST_LOG", "info")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("forcegate runs");
-    let mut seen = Vec::new();
-    wait_for(&notify, "READY=1", &mut seen);
-    let stderr = child.stderr.take().unwrap();
-    let mut lines = BufReader::new(stderr).lines();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let addr: SocketAddr = loop {
-        assert!(Instant::now() < deadline, "no start-up line");
-        let line = lines.next().expect("stderr open").unwrap();
-        if let Some(rest) = line.split("serving RSI (Udp) on ").nth(1) {
-            break rest.split_whitespace().next().unwrap().parse().unwrap();
-        }
-    };
-    let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
-    let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-    socket
-        .set_read_timeout(Some(Duration::from_secs(5)))
-        .unwrap();
-    let (mut tx, mut buf) = (Vec::new(), [0u8; 4096]);
-    for _ in 0..10 {
-        mock.tick(&mut tx).unwrap();
-        socket.send_to(&tx, addr).unwrap();
-        let (n, _) = socket.recv_from(&mut buf).expect("a reply");
-        mock.on_reply(&buf[..n]);
-    }
-    let pid = i32::try_from(child.id()).unwrap();
-    assert_eq!(send_sigterm(pid), 0);
-    let out = child.wait_with_output().expect("exits");
-    let log = drain.join().unwrap();
-    assert!(out.status.success(), "exit {:?}: {log:?}", out.status);
+    let served = Served::start(
+        &args,
+        &notify,
+        &[
+            ("NOTIFY_SOCKET", path.as_os_str()),
+            ("WATCHDOG_USEC", OsStr::new("50000")),
+        ],
+    );
+    served.exchange(10);
+    let (_, log) = served.terminate(&notify);
     assert!(
         log.iter()
             .any(|l| l.contains("WatchdogSec is below 200 ms")),
