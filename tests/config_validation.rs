@@ -155,6 +155,12 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            // Beyond what the analysis models: not served as if it were stable.
+            sets: &["cell.dead_time=\"3100ms\""],
+            expect: "--set: cell.dead_time = 3s 100ms: the pre-flight cannot analyse the law on [cell]: …",
+            ..C
+        },
+        Case {
             sets: &["control.damping.d=-3"],
             expect: "--set: control.damping.d = -3: must be > 0",
             ..C

@@ -610,9 +610,31 @@ fn serve_preflight(cx: &Context<'_>, f: &mut Findings) {
     if !(cx.serving && force_law(c)) {
         return;
     }
-    let Ok(p) = crate::analysis::report::analyze(&c.control, &c.cell) else {
-        // An analysis that cannot run is reported by the value checks above.
-        return;
+    let p = match crate::analysis::report::analyze(&c.control, &c.cell) {
+        Ok(p) => p,
+        Err(e) => {
+            // A law whose stability cannot be shown is not served as if it
+            // had been (a dead time of 3100 ms on a 12 ms cycle is beyond
+            // what the analysis models): the same rule as an unstable one.
+            let why = format!(
+                "the pre-flight cannot analyse the law on [cell]: {}",
+                crate::error_chain(&e)
+            );
+            if c.preflight.allow_unstable {
+                f.push(Finding::warn(
+                    "cell.dead_time",
+                    None,
+                    format!("{why} (served anyway: --allow-unstable)"),
+                ));
+            } else {
+                f.push(Finding::refuse(
+                    "cell.dead_time",
+                    None,
+                    format!("{why} (--allow-unstable serves it anyway)"),
+                ));
+            }
+            return;
+        }
     };
     if p.stable_discrete {
         return;
