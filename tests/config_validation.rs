@@ -161,6 +161,22 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            // check-config said ok where serve refused (review finding).
+            sets: &["control.reset_source=\"Tech.C99\""],
+            expect: "--set: control.reset_source = Tech.C99: not in the SEND list of …",
+            ..C
+        },
+        Case {
+            sets: &["record.dir=\"/etc/passwd\""],
+            expect: "--set: record.dir = /etc/passwd: cannot be written: /etc/passwd is not a directory",
+            ..C
+        },
+        Case {
+            sets: &["record.dir=\"\""],
+            expect: "--set: record.dir = : is empty (a directory, or --no-record)",
+            ..C
+        },
+        Case {
             sets: &["control.damping.d=-3"],
             expect: "--set: control.damping.d = -3: must be > 0",
             ..C

@@ -56,6 +56,8 @@ pub const CHECKS: &[Check] = &[
     robot_section,
     serve_controller,
     serve_correction,
+    serve_fields,
+    serve_record_dir,
     serve_sensor,
     serve_allow,
     serve_preflight,
@@ -540,6 +542,88 @@ fn serve_correction(cx: &Context<'_>, f: &mut Findings) {
             }
         }
         Ok(_) => {}
+    }
+}
+
+/// The telegram fields the law reads its setpoint, switch and reset from
+/// must be in the controller's SEND list, exactly as the endpoint looks them up.
+fn serve_fields(cx: &Context<'_>, f: &mut Findings) {
+    let Some(rsi) = cx.rsi else {
+        return;
+    };
+    let send = rsi.send_layout();
+    let c = &cx.config.control;
+    for (key, source) in [
+        ("control.setpoint_source", &c.setpoint_source),
+        ("control.enable_source", &c.enable_source),
+        ("control.reset_source", &c.reset_source),
+    ] {
+        let Some(field) = source else { continue };
+        let (element, attr) = match field.split_once('.') {
+            Some((e, a)) => (e, Some(a)),
+            None => (field.as_str(), None),
+        };
+        if send.slot(element, attr).is_none() {
+            f.push(Finding::refuse(
+                key,
+                Some(field.clone()),
+                format!(
+                    "not in the SEND list of {} (a field such as Tech.C11 that the controller sends)",
+                    rsi.origin
+                ),
+            ));
+        }
+    }
+}
+
+/// The recording directory `serve` would write into: it must be (or become,
+/// under an existing writable directory) a writable directory. Checked
+/// without creating anything; `serve` creates it before READY.
+fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
+    if !cx.serving {
+        return;
+    }
+    let Some(dir) = &cx.config.record.dir else {
+        return;
+    };
+    let value = Some(dir.display().to_string());
+    if dir.as_os_str().is_empty() {
+        f.push(Finding::refuse(
+            "record.dir",
+            value,
+            "is empty (a directory, or --no-record)",
+        ));
+        return;
+    }
+    let mut existing = dir.as_path();
+    while !existing.exists() {
+        match existing.parent() {
+            Some(p) if !p.as_os_str().is_empty() => existing = p,
+            _ => {
+                existing = Path::new(".");
+                break;
+            }
+        }
+    }
+    let why = if !existing.is_dir() {
+        Some(format!("{} is not a directory", existing.display()))
+    } else {
+        // What the OS says, not the mode bits (root writes into 0555).
+        let probe = existing.join(format!(".forcegate-check-{}", std::process::id()));
+        match std::fs::write(&probe, b"forcegate") {
+            Ok(()) => {
+                let _ = std::fs::remove_file(&probe);
+                None
+            }
+            Err(e) => Some(format!("{}: {e}", existing.display())),
+        }
+    };
+    if let Some(why) = why {
+        f.push(Finding::refuse(
+            "record.dir",
+            value,
+            format!("cannot be written: {why}"),
+        ));
     }
 }
 
