@@ -64,10 +64,15 @@ impl Run {
     }
 
     /// SIGINT, then the exit code and stdout.
-    fn interrupt(mut self) -> (Option<i32>, String, Vec<String>) {
+    fn interrupt(self) -> (Option<i32>, String, Vec<String>) {
+        self.signal("-INT")
+    }
+
+    /// `kill SIGNAL`, then the exit code and stdout.
+    fn signal(mut self, signal: &str) -> (Option<i32>, String, Vec<String>) {
         let pid = self.child.id().to_string();
         let status = Command::new("kill")
-            .args(["-INT", &pid])
+            .args([signal, &pid])
             .status()
             .expect("kill runs");
         assert!(status.success());
@@ -168,6 +173,15 @@ fn serve_stops_on_sigint_with_its_report() {
     let mut r = Run::start(&common::SERVE_ARGS);
     r.wait_for("serving RSI");
     assert_clean("serve", r.interrupt(), "\"session\"");
+}
+
+#[test]
+fn serve_stops_on_sighup_with_its_report() {
+    // A closed terminal or ssh session: the default action would kill serve
+    // on the spot, without a Stop, a report or STOPPING=1 (review finding).
+    let mut r = Run::start(&common::SERVE_ARGS);
+    r.wait_for("serving RSI");
+    assert_clean("serve", r.signal("-HUP"), "\"session\"");
 }
 
 #[test]

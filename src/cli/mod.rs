@@ -24,10 +24,14 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result};
 
-/// A stop flag set by SIGINT and SIGTERM.
+/// A stop flag set by SIGINT, SIGTERM and SIGHUP (a closed terminal stops cleanly too).
 pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
         signal_hook::flag::register(sig, stop.clone()).context("installing signal handler")?;
     }
     Ok(stop)

@@ -98,8 +98,13 @@ pub struct RsiSection {
     /// and that a takeover or an RSI restart needs before it is acted on (1..=10).
     pub confirmations: u32,
     /// A confirmed controller that has been silent this many cycles may be
-    /// replaced by another source (after confirmation) (1..=100).
+    /// replaced by another source (after confirmation) (1..=100000; default
+    /// 100, the restart gap).
     pub peer_timeout_cycles: u32,
+    /// Whether the controller's IPOC clock is checked against ours (a burst
+    /// of forged "next" telegrams cannot run the law ahead). Off only for a
+    /// mock controller that runs faster than real time (`mock-krc --lockstep`).
+    pub clock_check: bool,
     /// Silence, in cycles, after which an IPOC jump of the controller's own
     /// address may be an RSI restart (10..=100000; default 100).
     pub restart_gap_cycles: u32,
@@ -132,7 +137,8 @@ impl Default for RsiSection {
             allow: Vec::new(),
             latch_first: false,
             confirmations: 3,
-            peer_timeout_cycles: 3,
+            peer_timeout_cycles: 100,
+            clock_check: true,
             restart_gap_cycles: 100,
             correction: CorrectionMode::Absolute,
             decimals: 4,

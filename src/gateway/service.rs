@@ -290,10 +290,13 @@ async fn serve_control_plane(
     Ok(metrics_addr)
 }
 
-/// The SIGTERM and SIGINT streams (none when signals are off).
+/// The SIGTERM, SIGINT and SIGHUP streams (none when signals are off).
+/// SIGHUP (the terminal or ssh session closed) stops like SIGTERM: with the
+/// Stop sent, the report and `STOPPING=1`, never the default instant death.
 struct Signals {
     term: Option<tokio::signal::unix::Signal>,
     int: Option<tokio::signal::unix::Signal>,
+    hup: Option<tokio::signal::unix::Signal>,
 }
 
 impl Signals {
@@ -303,11 +306,13 @@ impl Signals {
             return Ok(Self {
                 term: None,
                 int: None,
+                hup: None,
             });
         }
         Ok(Self {
             term: Some(signal(SignalKind::terminate()).map_err(ServiceError::Signals)?),
             int: Some(signal(SignalKind::interrupt()).map_err(ServiceError::Signals)?),
+            hup: Some(signal(SignalKind::hangup()).map_err(ServiceError::Signals)?),
         })
     }
 }
@@ -320,7 +325,7 @@ async fn wait_for_stop(
     signals: &mut Signals,
     mut every_second: impl FnMut(),
 ) -> Result<bool, ServiceError> {
-    let Signals { term, int } = signals;
+    let Signals { term, int, hup } = signals;
     // The cycle thread and the flag are checked at a human pace: this is a
     // control-plane poll, not a cycle clock.
     let mut check = tokio::time::interval(Duration::from_millis(50));
@@ -333,6 +338,10 @@ async fn wait_for_stop(
             }
             Some(()) = recv(int) => {
                 tracing::info!("SIGINT: stopping");
+                return Ok(false);
+            }
+            Some(()) = recv(hup) => {
+                tracing::info!("SIGHUP: stopping");
                 return Ok(false);
             }
             _ = check.tick() => {
