@@ -47,6 +47,8 @@ fn wait_for(sock: &UnixDatagram, want: &str, seen: &mut Vec<String>) {
 struct Served {
     child: Child,
     addr: SocketAddr,
+    /// Lines read while waiting for the start-up line.
+    early: Vec<String>,
     drain: std::thread::JoinHandle<Vec<String>>,
 }
 
@@ -69,16 +71,23 @@ impl Served {
         let stderr = child.stderr.take().unwrap();
         let mut lines = BufReader::new(stderr).lines();
         let deadline = Instant::now() + Duration::from_secs(10);
+        let mut early = Vec::new();
         let addr: SocketAddr = loop {
             assert!(Instant::now() < deadline, "no start-up line");
             let line = lines.next().expect("stderr open").unwrap();
             if let Some(rest) = line.split("serving RSI (Udp) on ").nth(1) {
                 break rest.split_whitespace().next().unwrap().parse().unwrap();
             }
+            early.push(line);
         };
         // Keep draining stderr so the child never blocks on a full pipe.
         let drain = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
-        Self { child, addr, drain }
+        Self {
+            child,
+            addr,
+            early,
+            drain,
+        }
     }
 
     /// `n` telegrams of a mock KR C2, each answered.
@@ -104,7 +113,8 @@ impl Served {
         assert_eq!(send_sigterm(pid), 0);
         wait_for(notify, "STOPPING=1", &mut Vec::new());
         let out = self.child.wait_with_output().expect("exits");
-        let log = self.drain.join().unwrap();
+        let mut log = self.early;
+        log.extend(self.drain.join().unwrap());
         assert!(out.status.success(), "exit {:?}: {log:?}", out.status);
         (out.stdout, log)
     }
