@@ -32,7 +32,11 @@ const FREE: SensorInput = SensorInput {
 };
 
 fn damping(robot: &RobotConfig, sets: &[&str]) -> GatewayConfig {
-    let mut all: Vec<String> = vec!["sensor.processing.tare.at_start=false".into()];
+    // Lockstep without a clock (now = 0): no IPOC clock check.
+    let mut all: Vec<String> = vec![
+        "sensor.processing.tare.at_start=false".into(),
+        "rsi.clock_check=false".into(),
+    ];
     all.extend(sets.iter().map(|s| s.to_string()));
     let mut cfg = GatewayConfig::load(Path::new("rsi_configs/gateway/damping.toml"), &all).unwrap();
     cfg.robot = robot.clone();
@@ -219,7 +223,8 @@ fn the_cartesian_reply_guard_still_bounds_each_ak_step() {
     // (100 mm/s · 3 cycles · 12 ms); the AK replies map exactly that.
     let rsi = ak_with_stop();
     let cfg = GatewayConfig::parse(
-        "[[script]]\nat = \"0s\"\ncorrection = [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]\n",
+        // Lockstep without a clock (now = 0): no IPOC clock check.
+        "[rsi]\nclock_check = false\n[[script]]\nat = \"0s\"\ncorrection = [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]\n",
         "script.toml",
         Path::new("."),
         &[],

@@ -140,8 +140,8 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
-            sets: &["rsi.peer_timeout_cycles=1000"],
-            expect: "--set: rsi.peer_timeout_cycles = 1000: must be 1..=100",
+            sets: &["rsi.peer_timeout_cycles=0"],
+            expect: "--set: rsi.peer_timeout_cycles = 0: must be 1..=100000",
             ..C
         },
         Case {
@@ -586,7 +586,7 @@ fn exact_texts_of_representative_errors() {
     assert_eq!(
         chain(err),
         format!(
-            "{}:3: rsi.decimal: unknown field `decimal`, expected one of `ethernet_config`, `listen`, `allow`, `latch_first`, `confirmations`, `peer_timeout_cycles`, `restart_gap_cycles`, `correction`, `decimals`, `cycle`, `late_after`, `correction_element`, `require_stop`, `realtime`",
+            "{}:3: rsi.decimal: unknown field `decimal`, expected one of `ethernet_config`, `listen`, `allow`, `latch_first`, `confirmations`, `peer_timeout_cycles`, `clock_check`, `restart_gap_cycles`, `correction`, `decimals`, `cycle`, `late_after`, `correction_element`, `require_stop`, `realtime`",
             typo.display()
         )
     );

@@ -230,6 +230,48 @@ fn read_reply(stream: &mut TcpStream, pending: &mut Vec<u8>) -> Vec<u8> {
 }
 
 #[test]
+fn tcp_a_connection_that_sends_only_garbage_is_closed() {
+    // Review finding: 36 MB of `x` kept a connection open for good (and at
+    // full speed starved the controller's). After 64 KiB without a valid
+    // telegram the gateway closes it.
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
+    let gw = Gateway::start(
+        &unprivileged_config(),
+        &rsi,
+        Some("127.0.0.1:0".parse().unwrap()),
+    )
+    .unwrap();
+    let mut s = TcpStream::connect(gw.local_addr()).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let junk = vec![b'x'; 8 * 1024];
+    let mut closed = false;
+    for _ in 0..64 {
+        if s.write_all(&junk).is_err() {
+            closed = true;
+            break;
+        }
+    }
+    if !closed {
+        // The close shows as EOF (or a reset) on the read side.
+        let mut buf = [0u8; 64];
+        closed = matches!(s.read(&mut buf), Ok(0) | Err(_));
+    }
+    assert!(
+        closed,
+        "the connection is still open after 512 KiB of garbage"
+    );
+    // A telegram on a new connection is still answered.
+    let mut t = TcpStream::connect(gw.local_addr()).unwrap();
+    t.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    t.write_all(telegram(3_000).as_bytes()).unwrap();
+    let mut pending = Vec::new();
+    assert_eq!(ipoc_of(&read_reply(&mut t, &mut pending)), 3_000);
+    drop(t);
+    let report = gw.stop().unwrap();
+    assert!(report.tcp.map(|t| t.refused) >= Some(1), "{:?}", report.tcp);
+}
+
+#[test]
 fn tcp_split_writes_batches_and_reconnects() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
     let gw = Gateway::start(

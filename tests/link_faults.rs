@@ -369,6 +369,39 @@ fn forged_telegrams_between_two_ipocs_mid_press_move_nothing_and_stop_nothing() 
     verdict(found);
 }
 
+#[test]
+fn a_burst_of_forged_next_ipocs_mid_press_moves_nothing() {
+    // Review finding: 40 forged telegrams at IPOC + 12·j from the robot's own
+    // address, back to back before its next telegram, ran the law 40 cycles
+    // ahead (a 4.8 mm jump in the next applied correction; 60 at + 36 each:
+    // 21.6 mm). The session's clock now allows at most 3 cycles of lead.
+    let faults: Vec<String> = (1..=40).map(|j| format!("forge-ipoc@10s:+{j}")).collect();
+    let mut found = Findings::new();
+    let (out, _) = mid_press(&faults.join(","), &[], &mut found);
+    assert_eq!(out.link.forged, 40);
+    verdict(found);
+}
+
+#[test]
+fn a_takeover_during_a_hiccup_of_the_running_robot_moves_nothing() {
+    // Review finding: the robot silent for 6 cycles (72 ms) while another
+    // port of its IP sends 3 consistent telegrams: the newcomer became the
+    // session, and the robot's resumed run was answered from zero (a
+    // 16.9 mm jump) and then restarted. A confirmed peer is now alive for
+    // the restart gap (100 cycles), longer than a live run can be silent.
+    let faults = "drop@10s..10.072s,stranger-port@10.036s..10.072s:+0";
+    let mut found = Findings::new();
+    let c = damping("14s", faults, &[]);
+    let (out, rec) = run(&c);
+    // The six dropped telegrams are the link's; no other goes unanswered,
+    // and the newcomer is never answered.
+    robot_answered(&out, &rec, 6, 0, faults, &mut found);
+    steps_bounded(&c, &rec, faults, &mut found);
+    force_in_band(&c, &out, SETTLED_S, faults, &mut found);
+    assert!(out.link.stranger >= 3, "{:?}", out.link);
+    verdict(found);
+}
+
 /// Blinds the gateway's sensor in a window of cycles (`max_hold` = 500 ms
 /// in damping.toml) and records like `Record`.
 struct Blind {

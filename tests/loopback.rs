@@ -22,6 +22,8 @@ fn gateway_config(mode: &str) -> GatewayConfig {
         r#"
 [rsi]
 correction = "{mode}"
+# The mock runs in lockstep, faster than real time: no IPOC clock check.
+clock_check = false
 [rsi.realtime]
 fifo_priority = 0
 lock_memory = false
@@ -174,7 +176,11 @@ fn a_stray_ipoc_plus_one_does_not_speed_up_the_law() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
     let cfg = GatewayConfig::load(
         Path::new("rsi_configs/gateway/damping.toml"),
-        &["sensor.processing.tare.at_start=false".into()],
+        // Lockstep without a clock (now = 0): no IPOC clock check.
+        &[
+            "sensor.processing.tare.at_start=false".into(),
+            "rsi.clock_check=false".into(),
+        ],
     )
     .unwrap();
     let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();

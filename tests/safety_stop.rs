@@ -13,7 +13,11 @@ use forcegate::sim::mock_krc::{MockKrc, MockParams, ReplyOutcome, StopReason};
 
 fn run(sets: &[&str], sensor: impl Fn(u64) -> SensorInput) -> (MockKrc, Vec<String>) {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let mut all: Vec<String> = vec!["sensor.processing.tare.at_start=false".into()];
+    // Lockstep without a clock (now = 0): no IPOC clock check.
+    let mut all: Vec<String> = vec![
+        "sensor.processing.tare.at_start=false".into(),
+        "rsi.clock_check=false".into(),
+    ];
     all.extend(sets.iter().map(|s| s.to_string()));
     let cfg = GatewayConfig::load(Path::new("rsi_configs/gateway/damping.toml"), &all).unwrap();
     let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();

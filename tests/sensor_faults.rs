@@ -175,6 +175,8 @@ fn start_rig() -> Rig {
         // faults: the hold would exceed the shipped max_hold and stop RSI,
         // which is tested on its own (tests/safety_stop.rs).
         "sensor.max_hold=\"1h\"",
+        // The mock runs faster than real time: no IPOC clock check.
+        "rsi.clock_check=false",
     ]
     .map(String::from)
     .to_vec();

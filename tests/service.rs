@@ -92,8 +92,10 @@ fn metrics_move_and_health_follows_the_sensor_during_a_served_law() {
         &[
             "rsi.realtime.fifo_priority=0".into(),
             "rsi.realtime.lock_memory=false".into(),
+            "rsi.clock_check=false".into(),
             "rsi.allow=[\"127.0.0.1\"]".into(),
             // The robot here runs faster than real time (lockstep over sockets):
+            // no IPOC clock check, and
             // its robot-time hold must not turn the outage into a latched stop.
             "sensor.max_hold=\"1h\"".into(),
         ],
@@ -264,6 +266,8 @@ fn serve_records_its_session_through_the_service() {
         &[
             "rsi.realtime.fifo_priority=0".into(),
             "rsi.realtime.lock_memory=false".into(),
+            // Lockstep over sockets, faster than real time.
+            "rsi.clock_check=false".into(),
             format!("record.dir={:?}", dir.display().to_string()),
         ],
     )

@@ -25,6 +25,8 @@ fn explicit_i_takes_its_force_setpoint_from_tech_c11() {
         &[
             "control.setpoint_source=\"Tech.C11\"".into(),
             "sensor.processing.tare.at_start=false".into(),
+            // Telegrams without a clock (now = 0): no IPOC clock check.
+            "rsi.clock_check=false".into(),
         ],
     )
     .unwrap();
@@ -67,6 +69,8 @@ fn the_robot_program_switches_the_law_off_and_on_with_tech_c12() {
         &[
             "control.enable_source=\"Tech.C12\"".into(),
             "sensor.processing.tare.at_start=false".into(),
+            // Telegrams without a clock (now = 0): no IPOC clock check.
+            "rsi.clock_check=false".into(),
         ],
     )
     .unwrap();

@@ -34,4 +34,9 @@ echo "load: $(cut -d' ' -f1-3 /proc/loadavg) (2 vCPUs: re-run when this is well 
 if [[ $# -eq 0 ]]; then
     set -- --fifo both --cycles 5000
 fi
+# Back to back outruns a real controller's IPOC clock: the current build
+# would take it for a forged burst (the pre-async loop has no such key).
+if [[ -z "$old" ]]; then
+    set -- --gateway-set rsi.clock_check=false "$@"
+fi
 exec target/release/forcegate-bench "${gateways[@]}" "$@"

@@ -27,7 +27,9 @@ pub struct MockKrcArgs {
     /// How the gateway's corrections are applied (must match the gateway).
     #[arg(long, value_enum, default_value_t = CorrectionMode::Absolute)]
     pub correction: CorrectionMode,
-    /// Send the next telegram as soon as the reply arrives.
+    /// Send the next telegram as soon as the reply arrives (faster than real
+    /// time: serve the gateway with `--set rsi.clock_check=false`, or it
+    /// takes the telegrams for a forged burst).
     #[arg(long)]
     pub lockstep: bool,
     /// Interpolation cycle.

@@ -319,7 +319,7 @@ fn rsi_section(cx: &Context<'_>, f: &mut Findings) {
     );
     f.duration_within("rsi.late_after", r.late_after, MS, SECOND);
     f.within("rsi.confirmations", r.confirmations, 1, 10);
-    f.within("rsi.peer_timeout_cycles", r.peer_timeout_cycles, 1, 100);
+    f.within("rsi.peer_timeout_cycles", r.peer_timeout_cycles, 1, 100_000);
     f.within("rsi.restart_gap_cycles", r.restart_gap_cycles, 10, 100_000);
     f.within(
         "rsi.realtime.fifo_priority",

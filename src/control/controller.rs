@@ -177,6 +177,27 @@ pub struct Controller {
     dt: f64,
     schedule: Schedule,
     channels: [Channel; 6],
+    /// Largest magnitude a run-time setpoint from the telegram may have, in
+    /// the law's unit (see [`setpoint_bound`]).
+    setpoint_bound: f64,
+    /// The last run-time setpoint inside the bound.
+    last_external: Option<f64>,
+}
+
+/// The largest magnitude a run-time setpoint (`control.setpoint_source`)
+/// may have, from the limits the law already works within: a velocity
+/// Ẋ_d (damping) up to `max_rate`, a position X_d (stiffness, impedance) up
+/// to `max_correction`, a force F_d (explicit P / I) up to `max_force` when
+/// that is on. A telegram value beyond it (a corrupted Tech field, 1e308) is
+/// ignored: the last setpoint inside the bound stays in effect.
+pub fn setpoint_bound(cfg: &ControlConfig) -> f64 {
+    let l = &cfg.limits;
+    match cfg.law {
+        LawKind::Damping => l.max_rate,
+        LawKind::Stiffness | LawKind::Impedance => l.max_correction,
+        LawKind::ExplicitP | LawKind::ExplicitI if l.max_force > 0.0 => l.max_force,
+        _ => f64::MAX,
+    }
 }
 
 fn build_law(cfg: &ControlConfig, dt: f64) -> AxisLaw {
@@ -302,6 +323,8 @@ impl Controller {
             dt,
             schedule: Schedule::new(cfg.schedule.clone(), cfg.default_setpoint()),
             channels,
+            setpoint_bound: setpoint_bound(cfg),
+            last_external: None,
         })
     }
 
@@ -318,8 +341,14 @@ impl Controller {
             self.dt
         };
         let setpoint = match input.external_setpoint {
-            Some(v) if v.is_finite() => v,
-            _ => self.schedule.value_at(input.t),
+            Some(v) if v.is_finite() && v.abs() <= self.setpoint_bound => {
+                self.last_external = Some(v);
+                v
+            }
+            Some(_) => self
+                .last_external
+                .unwrap_or_else(|| self.schedule.value_at(input.t)),
+            None => self.schedule.value_at(input.t),
         };
         let mut saturated = false;
         let mut in_contact = false;
@@ -403,6 +432,7 @@ impl Controller {
             }
             ch.last = 0.0;
         }
+        self.last_external = None;
     }
 
     /// The robot model the approach's landing predicts with (the `[cell]` prior, or

@@ -11,8 +11,11 @@
 //!    from zero, so nothing can move before the robot is talking).
 //! 3. A session is *confirmed* once its peer has sent `confirmations`
 //!    telegrams. While it is confirmed and alive (a telegram that continued
-//!    the run within `peer_timeout`, and for TCP its connection open), every
-//!    other source is a stranger.
+//!    the run within `peer_timeout`, by default the restart gap of 100
+//!    cycles, and for TCP its connection open), every other source — also
+//!    another connection from the peer's IP — is a stranger: a takeover only
+//!    ever meets a controller that has stopped RSI, never a running one
+//!    after a hiccup.
 //! 4. Otherwise another source is a *takeover candidate*: its telegrams are
 //!    answered with a zero correction (the baseline of a new RSI run; the reply
 //!    goes to that source only) and, after `confirmations` consecutive
@@ -50,8 +53,10 @@ pub struct AdmissionConfig {
     /// The expected IPOC step (cycle in ms), for candidate sequences.
     pub prior_step: u64,
     /// A new source with the peer's IP is a takeover candidate even while
-    /// the peer is alive (TCP: the controller reconnects, its old connection
-    /// may never see a FIN; a connection cannot be spoofed like a datagram).
+    /// the peer is alive (TCP: the controller reconnects and its new
+    /// connection's first telegram may come before the old one's EOF). Its
+    /// telegrams get the provisional zero reply on its own connection; it is
+    /// confirmed only once the old connection is closed or silent.
     pub reconnect_same_ip: bool,
 }
 
@@ -169,7 +174,12 @@ impl Admission {
         if let Some(s) = self.candidates.get_mut(slot) {
             *s = Some(next);
         }
-        self.progress(next.count)
+        match self.progress(next.count) {
+            // A running controller is never replaced (a reconnect waits for
+            // the old connection's end).
+            Progress::Confirmed if self.peer_alive(now_ns) => Progress::Pending(next.count),
+            p => p,
+        }
     }
 
     /// A new session with `peer` begins at `now_ns` (its first telegram counts).

@@ -370,12 +370,14 @@ impl RsiEndpoint {
             u64::try_from(cfg.rsi.late_after.as_nanos()).unwrap_or(u64::MAX),
         );
         timing.restart_gap_ns = cycle_ns.saturating_mul(u64::from(cfg.rsi.restart_gap_cycles));
+        timing.clock_check = cfg.rsi.clock_check;
+        let reconnect_same_ip = rsi.protocol == crate::rsi::config::Protocol::Tcp;
         let admission = Admission::new(AdmissionConfig {
             allow: cfg.rsi.allow.clone(),
             peer_timeout_ns: cycle_ns.saturating_mul(u64::from(cfg.rsi.peer_timeout_cycles)),
             confirmations: cfg.rsi.confirmations,
             prior_step: timing.prior_step(),
-            reconnect_same_ip: rsi.protocol == crate::rsi::config::Protocol::Tcp,
+            reconnect_same_ip,
         });
         let max_len = max_telegram_len(&send);
         Ok(Self {

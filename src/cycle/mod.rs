@@ -518,7 +518,7 @@ impl Cycle {
                     out.force = p.contact_force;
                     out.force_usable = true;
                     self.last_usable_ns = Some(now_ns);
-                    if self.max_force > 0.0 && p.contact_force > self.max_force {
+                    if self.over_force_limit(&p) {
                         self.stop = Some(StopReason::ForceLimit);
                     }
                 }
@@ -599,6 +599,7 @@ impl Cycle {
             }
         }
         let processed = raw.and_then(|w| self.processor.process(w, abc, dt).ok());
+        let over_limit = processed.as_ref().is_some_and(|p| self.over_force_limit(p));
         let (force, reaction, usable) = match processed {
             Some(p) => (p.contact_force, p.base.to_array(), true),
             None => (0.0, [0.0; 6], false),
@@ -606,7 +607,7 @@ impl Cycle {
         if usable {
             self.unusable_for_s = 0.0;
             self.last_usable_ns = Some(now_ns);
-            if self.max_force > 0.0 && force > self.max_force {
+            if over_limit {
                 self.stop = Some(StopReason::ForceLimit);
                 out.stop = self.stop;
                 out.force = force;
@@ -688,17 +689,23 @@ impl Cycle {
             // before any reply that would pass the limit.
             return true;
         }
-        let Some(force) = raw
-            .and_then(|w| self.processor.peek(w, abc, self.cycle_s).ok())
-            .map(|p| p.contact_force)
-        else {
+        let Some(p) = raw.and_then(|w| self.processor.peek(w, abc, self.cycle_s).ok()) else {
             return false;
         };
         match reason {
             StopReason::SensorStale => true,
-            StopReason::ForceLimit => self.max_force <= 0.0 || force <= self.max_force,
+            StopReason::ForceLimit => !self.over_force_limit(&p),
             _ => true,
         }
+    }
+
+    /// `control.limits.max_force` against the magnitude of the processed
+    /// reaction force, not only its pressing component along n: a lateral
+    /// load or a pull (a sign error in the mounting, a tool caught) is as
+    /// much over the limit as a press.
+    fn over_force_limit(&self, p: &crate::ft::processing::Processed) -> bool {
+        let [fx, fy, fz, ..] = p.base.to_array();
+        self.max_force > 0.0 && (fx * fx + fy * fy + fz * fz).sqrt() > self.max_force
     }
 
     /// Counts time without usable force; `true` once it exceeds `max_hold`
@@ -890,6 +897,66 @@ mod tests {
         );
         assert!(stopped(&mut c, 10, true).is_some());
         assert!(stopped(&mut c, 11, true).is_some());
+    }
+
+    #[test]
+    fn the_force_limit_catches_lateral_loads_and_pulls_not_only_presses() {
+        // Review finding: Fx = 2147 N or Fz = -2147 N never tripped max_force.
+        let text = "[control]\nlaw = \"damping\"\n[control.limits]\nmax_force = 100.0\n[sensor.processing.tare]\nat_start = false\n";
+        let st = |k| RobotState {
+            cycle_index: k,
+            actual: Some([0.0; 6]),
+            ..RobotState::default()
+        };
+        for (what, w) in [
+            ("lateral", [150.0, 0.0, 0.0]),
+            ("pull", [0.0, 0.0, -150.0]),
+            ("press", [0.0, 0.0, 150.0]),
+            ("oblique", [60.0, 60.0, 60.0]),
+        ] {
+            let mut c = Cycle::new(&cfg(text)).unwrap();
+            let input = SensorInput {
+                wrench: Some(Wrench::from([w[0], w[1], w[2], 0.0, 0.0, 0.0])),
+                samples: 10,
+                usable: true,
+            };
+            assert_eq!(
+                c.step(&st(0), &input, 0).stop,
+                Some(StopReason::ForceLimit),
+                "{what}"
+            );
+        }
+        // 99 N in any direction is below the limit.
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        let input = SensorInput {
+            wrench: Some(Wrench::from([70.0, 0.0, 70.0, 0.0, 0.0, 0.0])),
+            samples: 10,
+            usable: true,
+        };
+        assert_eq!(c.step(&st(0), &input, 0).stop, None);
+    }
+
+    #[test]
+    fn a_run_time_setpoint_beyond_the_law_s_limits_is_ignored() {
+        // Review finding: Tech.C11 = 1e308 (mm/s) was taken as Ẋ_d.
+        let text = "[control]\nlaw = \"damping\"\n[control.limits]\nmax_rate = 50.0\n[sensor.processing.tare]\nat_start = false\n";
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        let st = |k, v| RobotState {
+            cycle_index: k,
+            actual: Some([0.0; 6]),
+            setpoint: Some(v),
+            ..RobotState::default()
+        };
+        let free = SensorInput {
+            wrench: Some(Wrench::ZERO),
+            samples: 10,
+            usable: true,
+        };
+        assert_eq!(c.step(&st(0, 20.0), &free, 0).setpoint, 20.0);
+        for bad in [1e308, -1e20, 50.5] {
+            assert_eq!(c.step(&st(1, bad), &free, 0).setpoint, 20.0, "{bad}");
+        }
+        assert_eq!(c.step(&st(2, -50.0), &free, 0).setpoint, -50.0);
     }
 
     #[test]

@@ -7,8 +7,11 @@
 //! decision (the same admission rules as UDP, a connection being the peer): a
 //! connection that has not produced a confirmed session does not block the
 //! controller's; a connection whose telegrams the endpoint calls strangers is
-//! closed; at most [`MAX_CONNECTIONS`] are open, the oldest one that is not
-//! the session's making room for a new one.
+//! closed, and so is one that sends [`GARBAGE_LIMIT`] bytes without a valid
+//! telegram (bytes outside documents, or documents that are not telegrams:
+//! a stream of junk would otherwise keep the cycle thread busy for nothing);
+//! at most [`MAX_CONNECTIONS`] are open, the oldest one that is not the
+//! session's making room for a new one.
 
 use std::cell::RefCell;
 use std::io;
@@ -28,6 +31,10 @@ use crate::rsi::framing::Framer;
 
 /// Connections kept open at once (the controller's and a few candidates).
 pub const MAX_CONNECTIONS: usize = 4;
+
+/// Bytes a connection may send without one valid telegram before it is
+/// closed (a KR C2 telegram is under 2 KiB: this is dozens of them).
+pub const GARBAGE_LIMIT: u64 = 64 * 1024;
 
 /// How long a reply may wait for room in the socket before the connection is dropped.
 const WRITE_TIMEOUT: Duration = Duration::from_millis(20);
@@ -143,6 +150,9 @@ async fn connection(
     let mut doc = Vec::with_capacity(64 * 1024);
     let mut out = Vec::with_capacity(64 * 1024);
     let mut open = true;
+    // Bytes that were not a valid telegram since the last one that was.
+    let mut garbage: u64 = 0;
+    let mut discarded = 0u64;
     while open {
         tokio::select! {
             biased;
@@ -169,9 +179,15 @@ async fn connection(
             let mut rr = r.borrow_mut();
             let mut stranger = false;
             while framer.next_document(&mut doc) {
-                stranger |= rr.offer(t_rx, peer, &doc) == Offered::Stranger;
+                match rr.offer(t_rx, peer, &doc) {
+                    Offered::Stranger => stranger = true,
+                    Offered::Invalid => garbage += doc.len() as u64,
+                    Offered::Ignored | Offered::Answerable => garbage = 0,
+                }
             }
-            if stranger {
+            garbage += framer.discarded() - discarded;
+            discarded = framer.discarded();
+            if stranger || garbage > GARBAGE_LIMIT {
                 stats.borrow_mut().refused += 1;
                 open = false;
             }

@@ -25,6 +25,21 @@
 //! confirms before acting on it. Nothing here can reset the session: that is
 //! the endpoint's decision, after confirmation.
 //!
+//! Every fresh IPOC must also fit the session's clock as a whole: counted in
+//! cycles since the session's first telegram, the run may lead our elapsed
+//! time by at most the jitter tolerance (3 cycles) more than it usually does
+//! (the *usual lead*, which follows the accepted telegrams by at most 0.1 %
+//! of a cycle per telegram, so clock drift is followed and forgeries are
+//! not). A burst of forged "next" telegrams (IPOC + 12, + 24, … sent within
+//! a millisecond) therefore runs the law ahead by at most 3 cycles, not by
+//! the length of the burst; delayed telegrams and our own stalls only make
+//! the lead smaller. If the reference itself was late (the session's first
+//! telegram read from a backlog), the stream that follows leads it for good:
+//! [`PACED_TO_ADOPT`] consecutive telegrams, each the next IPOC and each at
+//! least half a cycle after the one before, make their lead the usual one.
+//! A burst cannot do that; a paced forger could, and then runs the law at
+//! the robot's own rate — the "spoof and predict" case of the threat model.
+//!
 //! Time comes in as `now_ns` (monotonic nanoseconds); nothing here reads a clock.
 
 /// How a telegram relates to the ones before it.
@@ -78,6 +93,10 @@ pub const WINDOW_STEPS: u64 = 100;
 /// next telegram, or one or two lost); larger jumps must fit the elapsed time.
 pub const PLAUSIBLE_WITHOUT_TIME: u64 = 3;
 
+/// Consecutive paced telegrams ahead of the usual lead that make it the new
+/// usual lead (see the module docs).
+pub const PACED_TO_ADOPT: u32 = 3;
+
 /// Fresh telegrams at the start of a session during which the IPOC step may
 /// still be learned; afterwards it is fixed for the session (a new RSI run
 /// is a new session and learns again).
@@ -95,6 +114,8 @@ pub struct SessionTiming {
     pub restart_gap_ns: u64,
     /// How far an IPOC may run ahead of our own elapsed time (network jitter).
     pub ahead_tolerance_ns: u64,
+    /// Whether fresh IPOCs must fit the session's clock (`rsi.clock_check`).
+    pub clock_check: bool,
 }
 
 impl SessionTiming {
@@ -106,6 +127,7 @@ impl SessionTiming {
             late_after_ns,
             restart_gap_ns: cycle_ns.saturating_mul(WINDOW_STEPS),
             ahead_tolerance_ns: cycle_ns.saturating_mul(3),
+            clock_check: true,
         }
     }
 
@@ -155,6 +177,14 @@ pub struct Session {
     candidate: Option<(u64, u32)>,
     /// Fresh telegrams so far (saturating at [`LEARN_FRESH`]).
     fresh_seen: u32,
+    /// The session's clock reference: the first telegram (or the one at
+    /// which the step was learned), IPOC and receive time.
+    anchor: Option<(u64, u64)>,
+    /// The usual lead of the run's clock over ours since the anchor, ns.
+    usual_lead_ns: i128,
+    /// Consecutive paced telegrams ahead of the usual lead: the last one's
+    /// IPOC and receive time, and how many.
+    ahead_run: Option<(u64, u64, u32)>,
     stats: SessionStats,
     rx_ns: u64,
 }
@@ -169,6 +199,9 @@ impl Session {
             last_rx_ns: 0,
             candidate: None,
             fresh_seen: 0,
+            anchor: None,
+            usual_lead_ns: 0,
+            ahead_run: None,
             stats: SessionStats::default(),
             rx_ns: 0,
         }
@@ -217,13 +250,32 @@ impl Session {
         self.stats.telegrams += 1;
         let verdict = self.classify(ipoc, now_ns);
         match verdict {
-            Verdict::First => self.continue_run(ipoc, now_ns),
+            Verdict::First => {
+                self.anchor = Some((ipoc, now_ns));
+                self.usual_lead_ns = 0;
+                self.continue_run(ipoc, now_ns);
+            }
             Verdict::Fresh { missed } => {
+                let step = self.step;
                 if let Some(last) = self.last_ipoc
                     && self.learning()
                 {
                     self.learn(ipoc - last, now_ns.saturating_sub(self.last_rx_ns));
                 }
+                if self.step != step {
+                    // Leads counted in the old step mean nothing now.
+                    self.anchor = Some((ipoc, now_ns));
+                    self.usual_lead_ns = 0;
+                } else if self.ahead_of_usual(ipoc, now_ns) {
+                    // A paced run ahead of the usual lead: adopted.
+                    self.usual_lead_ns = self.lead_ns(ipoc, now_ns);
+                } else {
+                    let lead = self.lead_ns(ipoc, now_ns);
+                    let follow = i128::from((self.timing.cycle_ns / 1000).max(1));
+                    self.usual_lead_ns =
+                        lead.clamp(self.usual_lead_ns - follow, self.usual_lead_ns + follow);
+                }
+                self.ahead_run = None;
                 self.fresh_seen = self.fresh_seen.saturating_add(1).min(LEARN_FRESH);
                 if missed > 0 {
                     self.stats.gaps += 1;
@@ -233,7 +285,13 @@ impl Session {
             }
             Verdict::Duplicate => self.stats.duplicates += 1,
             Verdict::Stale => self.stats.stale += 1,
-            Verdict::Suspect | Verdict::Restart => self.stats.suspect += 1,
+            Verdict::Suspect | Verdict::Restart => {
+                self.stats.suspect += 1;
+                if verdict == Verdict::Suspect && self.ahead_of_usual(ipoc, now_ns) {
+                    let n = self.paced_ahead_run(ipoc, now_ns);
+                    self.ahead_run = Some((ipoc, now_ns, n + 1));
+                }
+            }
         }
         if verdict.answered() {
             self.rx_ns = now_ns;
@@ -271,6 +329,12 @@ impl Session {
         if between_steps {
             return Verdict::Suspect;
         }
+        if self.ahead_of_usual(ipoc, now_ns)
+            && self.paced_ahead_run(ipoc, now_ns) + 1 < PACED_TO_ADOPT
+        {
+            // Ahead of the session's clock: a burst of forged "next" IPOCs.
+            return Verdict::Suspect;
+        }
         if far {
             // The run's clock may not get ahead of ours (beyond jitter).
             let ipoc_ns = (delta / self.step).saturating_mul(self.timing.cycle_ns);
@@ -281,6 +345,38 @@ impl Session {
         }
         Verdict::Fresh {
             missed: (delta / self.step).saturating_sub(1),
+        }
+    }
+
+    /// How far `ipoc`, counted in cycles since the anchor, leads the time
+    /// that passed on our side since then (negative: it lags), ns.
+    fn lead_ns(&self, ipoc: u64, now_ns: u64) -> i128 {
+        let Some((ipoc0, t0)) = self.anchor else {
+            return 0;
+        };
+        let cycles = (i128::from(ipoc) - i128::from(ipoc0)) / i128::from(self.step.max(1));
+        cycles * i128::from(self.timing.cycle_ns) - (i128::from(now_ns) - i128::from(t0))
+    }
+
+    /// Whether `ipoc` at `now_ns` leads our clock by more than the usual
+    /// lead plus the jitter tolerance.
+    fn ahead_of_usual(&self, ipoc: u64, now_ns: u64) -> bool {
+        self.timing.clock_check
+            && self.lead_ns(ipoc, now_ns)
+                > self.usual_lead_ns + i128::from(self.timing.ahead_tolerance_ns)
+    }
+
+    /// How many paced telegrams ahead of the usual lead `ipoc` at `now_ns`
+    /// would continue (0: it starts a new run of them).
+    fn paced_ahead_run(&self, ipoc: u64, now_ns: u64) -> u32 {
+        match self.ahead_run {
+            Some((last, at, n))
+                if ipoc.checked_sub(last) == Some(self.step)
+                    && now_ns.saturating_sub(at) >= self.timing.cycle_ns / 2 =>
+            {
+                n
+            }
+            _ => 0,
         }
     }
 
@@ -388,7 +484,7 @@ mod tests {
     fn step_of_one_works_too() {
         let mut s = Session::new(SessionTiming::for_cycle(12 * MS, 1));
         for i in 0..100u64 {
-            let v = s.on_telegram(i, i);
+            let v = s.on_telegram(i, i * 12 * MS);
             assert!(v.advances());
         }
         assert_eq!(s.step(), 1);
@@ -399,12 +495,12 @@ mod tests {
     fn one_stray_telegram_does_not_change_the_step() {
         let mut s = krc2();
         s.on_telegram(1_000, 0);
-        s.on_telegram(1_012, 0);
+        s.on_telegram(1_012, 12 * MS);
         // An extra telegram one ms later (a duplicate sender, a test tool)...
-        assert_eq!(s.on_telegram(1_013, 0), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.on_telegram(1_013, 13 * MS), Verdict::Fresh { missed: 0 });
         // ...and the real ones keep their 12 ms step: no phantom gaps.
-        assert_eq!(s.on_telegram(1_024, 0), Verdict::Fresh { missed: 0 });
-        assert_eq!(s.on_telegram(1_036, 0), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.on_telegram(1_024, 24 * MS), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.on_telegram(1_036, 36 * MS), Verdict::Fresh { missed: 0 });
         assert_eq!(s.step(), 12);
         assert_eq!(s.stats().missed, 0);
     }
@@ -488,6 +584,74 @@ mod tests {
         // robot's telegrams are a restart candidate the endpoint can confirm.
         assert!(verdicts[..99].iter().all(|v| *v == Verdict::Suspect));
         assert!(verdicts[100..].iter().all(|v| *v == Verdict::Restart));
+    }
+
+    #[test]
+    fn a_burst_of_forged_next_ipocs_runs_the_session_at_most_three_cycles_ahead() {
+        // The review's chain: IPOC + 12, + 24, … from the controller's socket,
+        // all within a millisecond after a genuine telegram.
+        let (mut s, last, t) = settled_krc2();
+        let accepted = (1..=40u64)
+            .filter(|&j| s.on_telegram(last + 12 * j, t + j * 25_000).advances())
+            .count();
+        assert_eq!(accepted, 3);
+        // The genuine telegrams: the three forged IPOCs were "answered" already
+        // (duplicates, not integrated again), then the run goes on.
+        assert_eq!(s.on_telegram(last + 12, t + 12 * MS), Verdict::Stale);
+        assert_eq!(s.on_telegram(last + 36, t + 36 * MS), Verdict::Duplicate);
+        assert_eq!(
+            s.on_telegram(last + 48, t + 48 * MS),
+            Verdict::Fresh { missed: 0 }
+        );
+    }
+
+    #[test]
+    fn delays_and_stalls_on_our_side_do_not_make_the_genuine_stream_suspect() {
+        let (mut s, mut ipoc, mut t) = settled_krc2();
+        // A 62 ms stall of the gateway: five telegrams read at once, then on time.
+        for k in 1..=5u64 {
+            assert!(s.on_telegram(ipoc + 12 * k, t + 62 * MS + k).advances());
+        }
+        ipoc += 60;
+        t += 60 * MS;
+        for k in 1..=2_000u64 {
+            // Network jitter of up to 2 ms either way, now and then 30 ms late.
+            let jitter = if k % 97 == 0 {
+                30 * MS
+            } else {
+                (k % 5) * MS / 2
+            };
+            let v = s.on_telegram(ipoc + 12 * k, t + 12 * k * MS + jitter);
+            assert!(v.advances(), "telegram {k}: {v:?}");
+        }
+        // A controller clock 100 ppm fast for 4 minutes (20,000 cycles).
+        let (mut s, ipoc, t) = settled_krc2();
+        for k in 1..=20_000u64 {
+            let rx = t + 12 * k * MS - 12 * k * MS / 10_000;
+            assert!(s.on_telegram(ipoc + 12 * k, rx).advances(), "telegram {k}");
+        }
+    }
+
+    #[test]
+    fn a_session_that_starts_from_a_backlog_takes_the_stream_s_lead_when_it_is_paced() {
+        // Five telegrams were queued when the gateway read the first: all at
+        // t = 0. The first is the anchor, the fifth leads it by 4 cycles.
+        let mut s = krc2();
+        let verdicts: Vec<Verdict> = (0..5u64)
+            .map(|k| s.on_telegram(1_000 + 12 * k, 0))
+            .collect();
+        assert!(verdicts[..4].iter().all(|v| v.advances()), "{verdicts:?}");
+        assert_eq!(verdicts[4], Verdict::Suspect);
+        // The controller goes on at its pace, 4 cycles ahead of the anchor:
+        // the third paced telegram in a row makes that lead the usual one.
+        assert_eq!(s.on_telegram(1_060, 12 * MS), Verdict::Suspect);
+        assert_eq!(s.on_telegram(1_072, 24 * MS), Verdict::Fresh { missed: 2 });
+        for k in 1..=100u64 {
+            assert_eq!(
+                s.on_telegram(1_072 + 12 * k, (24 + 12 * k) * MS),
+                Verdict::Fresh { missed: 0 }
+            );
+        }
     }
 
     #[test]

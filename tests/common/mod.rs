@@ -17,8 +17,9 @@ use forcegate::harness::ft_emulator::{EmulatorControl, FtEmulator, RunningEmulat
 use forcegate::sim::ft_device::{DeviceConfig, DeviceStats};
 
 /// `forcegate serve`'s arguments for a test process: the shipped `none` law on an
-/// ephemeral loopback port, no recording, no real-time privileges.
-pub const SERVE_ARGS: [&str; 10] = [
+/// ephemeral loopback port, no recording, no real-time privileges, and no IPOC
+/// clock check (the tests' mock controllers send as fast as replies come).
+pub const SERVE_ARGS: [&str; 12] = [
     "serve",
     "--config",
     "rsi_configs/gateway/none.toml",
@@ -29,13 +30,15 @@ pub const SERVE_ARGS: [&str; 10] = [
     "rsi.realtime.fifo_priority=0",
     "--set",
     "rsi.realtime.lock_memory=false",
+    "--set",
+    "rsi.clock_check=false",
 ];
 
 /// The default gateway config without real-time privileges (no FIFO priority, no
 /// memory lock), for a `Gateway` in a test process.
 pub fn unprivileged_config() -> GatewayConfig {
     GatewayConfig::parse(
-        "[rsi]\n[rsi.realtime]\nfifo_priority = 0\nlock_memory = false\n",
+        "[rsi]\nclock_check = false\n[rsi.realtime]\nfifo_priority = 0\nlock_memory = false\n",
         "test",
         std::path::Path::new("."),
         &[],

@@ -267,15 +267,20 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
 fn a_batch_answers_the_newest_fresh_telegram_of_the_peer() {
     let mut e = damping("");
     let mut out = Vec::new();
-    for k in 0..5u64 {
+    // Queued while the gateway was busy: read at once, 48 ms after the first.
+    assert_eq!(e.offer(0, robot(), &telegram(1_000)), Offered::Answerable);
+    for k in 1..5u64 {
         assert_eq!(
-            e.offer(0, robot(), &telegram(1_000 + 12 * k)),
+            e.offer(48 * MS, robot(), &telegram(1_000 + 12 * k)),
             Offered::Answerable
         );
     }
-    assert_eq!(e.offer(0, robot(), b"junk"), Offered::Invalid);
-    assert_eq!(e.offer(0, robot(), &telegram(1_012)), Offered::Answerable);
-    let a = e.answer(0, &force(0.0), &mut out).unwrap();
+    assert_eq!(e.offer(48 * MS, robot(), b"junk"), Offered::Invalid);
+    assert_eq!(
+        e.offer(48 * MS, robot(), &telegram(1_012)),
+        Offered::Answerable
+    );
+    let a = e.answer(48 * MS, &force(0.0), &mut out).unwrap();
     assert_eq!(a.to, robot());
     assert!(a.new_session);
     assert!(String::from_utf8_lossy(&out).contains("<IPOC>1048</IPOC>"));

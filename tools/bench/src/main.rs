@@ -57,6 +57,9 @@ OPTIONS:
     --record NAME         run the gateway NAME with recording on (`--record DIR`, a temp
                           directory) instead of --no-record (repeatable; e.g. the same
                           binary twice, --gateway off=P --gateway rec=P --record rec)
+    --gateway-set K=V     pass `--set K=V` to every gateway (repeatable). Back to back
+                          (b2b) outruns the controller clock a real RSI run has: give
+                          builds that check it `--gateway-set rsi.clock_check=false`
     --keep                keep the temporary configs and gateway logs
     -h, --help            this text
 ";
@@ -77,6 +80,7 @@ struct Options {
     json: Option<String>,
     keep: bool,
     record: Vec<String>,
+    gateway_set: Vec<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,6 +140,7 @@ fn parse_args(args: &[String]) -> Result<Options, String> {
         json: None,
         keep: false,
         record: Vec::new(),
+        gateway_set: Vec::new(),
     };
     let mut fifo_mode = "off".to_string();
     let mut fifo_priority = 80u32;
@@ -195,6 +200,7 @@ fn parse_args(args: &[String]) -> Result<Options, String> {
             "--json" => o.json = Some(value(a)?),
             "--keep" => o.keep = true,
             "--record" => o.record.push(value(a)?),
+            "--gateway-set" => o.gateway_set.push(value(a)?),
             other => return Err(format!("unknown argument {other:?}")),
         }
     }
@@ -558,6 +564,9 @@ fn spawn_gateway(
         cmd.arg("--record").arg(dir);
     } else {
         cmd.arg("--no-record");
+    }
+    for kv in &opts.gateway_set {
+        cmd.arg("--set").arg(kv);
     }
     cmd.stdin(Stdio::null())
         .stdout(Stdio::piped())
