@@ -11,6 +11,12 @@
 //! - absolute mode: AK = target axes − start axes;
 //! - relative mode: AK = the increment since the previous reply.
 //!
+//! Before the first non-zero correction, the start pose must agree with the pose
+//! the controller reports for the same axes (`RSol` for `ASPos`, `RIst` for
+//! `AIPos`) within `robot.model_tolerance`: a model, tool or base that does not
+//! match the arm would send every correction the wrong way (the review measured
+//! 351 N against a 50 N target with a KR 6 model on a KR 16).
+//!
 //! A target beyond a software limit, too close to a singularity or out of reach is
 //! never sent: the mapping holds (absolute: the last AK again; relative: zeros) and
 //! latches a [`StopReason`] that the endpoint sends as `Stop` = 1 with the reason in
@@ -26,6 +32,8 @@ use crate::kin::{Axes, Robot, Violation, iso_from_pose};
 struct Start {
     axes: Axes,
     pose: [f64; 6],
+    /// Distance (mm) between `pose` and the controller's pose for the axes.
+    model_error: Option<f64>,
 }
 
 /// What one telegram's mapping decided.
@@ -123,9 +131,25 @@ impl AxisMapper {
         let previous = self.guard.last();
         let moving = cartesian.iter().chain(previous.iter()).any(|v| *v != 0.0);
         if self.start.is_none() {
-            let axes = state.axes_programmed.or(state.axes_actual);
+            // The axes and the controller's TCP pose for the same instant.
+            let (axes, reported) = match state.axes_programmed {
+                Some(a) => (Some(a), state.programmed.or(state.actual)),
+                None => (state.axes_actual, state.actual.or(state.programmed)),
+            };
             match axes.map(|a| (a, self.robot.fk(&a))) {
-                Some((axes, Ok(pose))) => self.start = Some(Start { axes, pose }),
+                Some((axes, Ok(pose))) => {
+                    let model_error = reported.map(|r| {
+                        ((pose[0] - r[0]).powi(2)
+                            + (pose[1] - r[1]).powi(2)
+                            + (pose[2] - r[2]).powi(2))
+                        .sqrt()
+                    });
+                    self.start = Some(Start {
+                        axes,
+                        pose,
+                        model_error,
+                    });
+                }
                 // Zero needs no kinematics: `none`, or a law still taring.
                 _ if !moving => return self.held(),
                 _ => return self.latch(StopReason::Kinematics),
@@ -136,6 +160,12 @@ impl AxisMapper {
         };
         if !moving {
             return self.held();
+        }
+        if start
+            .model_error
+            .is_some_and(|e| !(e <= self.robot.model_tolerance()))
+        {
+            return self.latch(StopReason::ModelMismatch);
         }
         let target: [f64; 6] = std::array::from_fn(|i| start.pose[i] + cartesian[i]);
         let seed: Axes = std::array::from_fn(|i| start.axes[i] + previous[i]);
@@ -192,6 +222,35 @@ mod tests {
             ..RobotState::default()
         };
         (axes, state)
+    }
+
+    #[test]
+    fn a_model_that_does_not_match_the_arm_stops_before_the_first_move() {
+        let down = [0.0, 0.0, -0.1, 0.0, 0.0, 0.0];
+        // The controller's pose for these axes agrees with the model (3 mm:
+        // a tool calibrated to a few mm is fine).
+        let mut m = mapper(CorrectionMode::Absolute);
+        let (_, mut state) = start(&m);
+        state.programmed = Some([500.0, 0.0, 803.0, 0.0, 0.0, 180.0]);
+        assert_eq!(m.advance(&state, &down).stop, None);
+        // The controller reports a TCP 120 mm away (another arm, another tool).
+        let mut m = mapper(CorrectionMode::Absolute);
+        let (_, mut state) = start(&m);
+        state.programmed = Some([500.0, 0.0, 680.0, 0.0, 0.0, 180.0]);
+        // Zero needs nothing; the first non-zero correction is never sent.
+        assert_eq!(m.advance(&state, &[0.0; 6]).stop, None);
+        let step = m.advance(&state, &down);
+        assert_eq!(step.stop, Some(StopReason::ModelMismatch));
+        assert_eq!(step.sent, [0.0; 6]);
+        // Without RSol, RIst is compared (and without either, nothing is).
+        let mut m = mapper(CorrectionMode::Absolute);
+        let (_, mut state) = start(&m);
+        state.axes_programmed = None;
+        state.actual = Some([560.0, 0.0, 800.0, 0.0, 0.0, 180.0]);
+        assert_eq!(
+            m.advance(&state, &down).stop,
+            Some(StopReason::ModelMismatch)
+        );
     }
 
     #[test]

@@ -147,6 +147,9 @@ pub enum StopReason {
     Singularity(crate::kin::Singularity),
     /// The inverse kinematics of the correction failed (out of reach, no joint data).
     Kinematics,
+    /// The `[robot]` model does not match the arm: the forward kinematics of
+    /// the start axes is not the TCP pose the controller reports.
+    ModelMismatch,
 }
 
 /// `EStr` texts of [`StopReason::JointLimit`], per axis, `[below, above]`.
@@ -186,6 +189,7 @@ impl StopReason {
             StopReason::JointLimit { .. } => "joint_limit",
             StopReason::Singularity(_) => "singularity",
             StopReason::Kinematics => "kinematics",
+            StopReason::ModelMismatch => "model_mismatch",
         }
     }
 
@@ -215,6 +219,9 @@ impl StopReason {
             StopReason::Kinematics => {
                 "forcegate: no axis angles for the correction (out of reach or no AIPos/ASPos) - RSI stop"
             }
+            StopReason::ModelMismatch => {
+                "forcegate: [robot] does not match the arm (FK of the axes is not the controller's TCP pose; check robot.model, robot.tool, $BASE) - RSI stop"
+            }
         }
     }
 
@@ -223,7 +230,10 @@ impl StopReason {
     pub fn is_kinematic(self) -> bool {
         matches!(
             self,
-            StopReason::JointLimit { .. } | StopReason::Singularity(_) | StopReason::Kinematics
+            StopReason::JointLimit { .. }
+                | StopReason::Singularity(_)
+                | StopReason::Kinematics
+                | StopReason::ModelMismatch
         )
     }
 }

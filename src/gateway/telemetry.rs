@@ -192,7 +192,7 @@ pub fn stop_reason_label(reason: StopReason) -> &'static str {
 }
 
 /// One stop reason of each label, for exporting one series per label.
-pub const STOP_REASONS: [StopReason; 5] = [
+pub const STOP_REASONS: [StopReason; 6] = [
     StopReason::SensorStale,
     StopReason::ForceLimit,
     StopReason::JointLimit {
@@ -201,9 +201,11 @@ pub const STOP_REASONS: [StopReason; 5] = [
     },
     StopReason::Singularity(crate::kin::Singularity::Wrist),
     StopReason::Kinematics,
+    StopReason::ModelMismatch,
 ];
 
-/// Codes 3..=14: joint limits (axis · 2 + above); 15..=17 singularities; 18 kinematics.
+/// Codes 3..=14: joint limits (axis · 2 + above); 15..=17 singularities; 18 kinematics;
+/// 19 model mismatch.
 fn stop_code(reason: Option<StopReason>) -> u8 {
     use crate::kin::Singularity;
     match reason {
@@ -215,6 +217,7 @@ fn stop_code(reason: Option<StopReason>) -> u8 {
         Some(StopReason::Singularity(Singularity::Elbow)) => 16,
         Some(StopReason::Singularity(Singularity::Shoulder)) => 17,
         Some(StopReason::Kinematics) => 18,
+        Some(StopReason::ModelMismatch) => 19,
     }
 }
 
@@ -231,6 +234,7 @@ fn stop_from_code(code: u8) -> Option<StopReason> {
         16 => Some(StopReason::Singularity(Singularity::Elbow)),
         17 => Some(StopReason::Singularity(Singularity::Shoulder)),
         18 => Some(StopReason::Kinematics),
+        19 => Some(StopReason::ModelMismatch),
         _ => None,
     }
 }

@@ -5,6 +5,7 @@
 //! model = "kr16_2"                 # or kr6_r700_sixx, kr6_r900_2, kr210_r3100_2, custom
 //! tool = [0, 0, 250, 0, 0, 0]      # $TOOL: TCP in the flange frame, mm / deg
 //! max_joint_rate = [30, 30, 30, 30, 30, 30]   # deg/s: bound of every AK reply step
+//! model_tolerance = 5.0          # mm: FK(start axes) vs the controller's pose
 //! [robot.singularity]
 //! wrist = 2.0        # deg: |A5| (the wrist's bend) below this holds and stops
 //! elbow = 2.0        # deg: the arm this close to stretched (or folded) holds and stops
@@ -59,6 +60,11 @@ pub struct RobotConfig {
     /// second, deg/s; every AK reply moves each axis by at most this times
     /// `DT_CAP_CYCLES` cycles.
     pub max_joint_rate: [f64; 6],
+    /// How far (mm) the TCP the model computes from the start axes may be from
+    /// the pose the controller reports (`RSol` / `RIst`) before the mapping
+    /// refuses to move: a wrong `model`, `tool` or a `$BASE` other than the
+    /// robot's root frame would send every axis correction the wrong way.
+    pub model_tolerance: f64,
     /// Singularity proximity that holds the correction and stops RSI.
     pub singularity: SingularityConfig,
 }
@@ -71,6 +77,7 @@ impl Default for RobotConfig {
             joint_limits: None,
             tool: [0.0; 6],
             max_joint_rate: [30.0; 6],
+            model_tolerance: 5.0,
             singularity: SingularityConfig::default(),
         }
     }

@@ -122,6 +122,7 @@ pub struct Robot {
     limits: [[f64; 2]; 6],
     tool: Isometry3<f64>,
     max_joint_rate: [f64; 6],
+    model_tolerance: f64,
     singularity: SingularityConfig,
 }
 
@@ -221,6 +222,13 @@ impl Robot {
                 ));
             }
         }
+        if !(cfg.model_tolerance.is_finite() && cfg.model_tolerance > 0.0) {
+            return Err(invalid(
+                "robot.model_tolerance",
+                cfg.model_tolerance,
+                "must be > 0 (mm)",
+            ));
+        }
         let s = &cfg.singularity;
         for (key, v, hi) in [
             ("robot.singularity.wrist", s.wrist, 90.0),
@@ -254,6 +262,7 @@ impl Robot {
             limits,
             tool: iso_from_pose(&cfg.tool),
             max_joint_rate: cfg.max_joint_rate,
+            model_tolerance: cfg.model_tolerance,
             singularity: cfg.singularity,
         })
     }
@@ -279,6 +288,11 @@ impl Robot {
     /// Software limits `[min, max]` per axis, deg.
     pub fn joint_limits(&self) -> &[[f64; 2]; 6] {
         &self.limits
+    }
+
+    /// `robot.model_tolerance`, mm.
+    pub fn model_tolerance(&self) -> f64 {
+        self.model_tolerance
     }
 
     /// `robot.max_joint_rate`, deg/s per axis.
