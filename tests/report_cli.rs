@@ -284,6 +284,84 @@ fn a_file_cut_short_is_recovered_up_to_its_last_complete_chunk() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Cut near the end — in the closing magic, the footer, the summary, at the
+/// data section's end — a file is never "complete": it is reported as cut,
+/// with where and how much was recovered (all of it when the data section is
+/// whole). A damaged closing magic is an error.
+#[test]
+fn a_file_cut_in_its_summary_or_footer_is_not_complete() {
+    let dir = temp_dir("cut-end");
+    let good = std::fs::read(recording(&dir)).unwrap();
+    let len = good.len();
+    let recs = records(&good);
+    let at = |op: u8| recs.iter().rfind(|r| r.1 == op).unwrap().0;
+    let (data_end, footer) = (at(0x0F), at(0x02));
+    assert_eq!(footer + 9 + 20 + 8, len, "footer, then the closing magic");
+    let summary = data_end + 9 + 4;
+    assert!(summary < footer, "a summary section");
+    let full = forcegate(&["report", dir.join("run.mcap").to_str().unwrap(), "--json"]);
+    let full: serde_json::Value = serde_json::from_slice(&full.stdout).unwrap();
+    let all = full["health"]["files"][0]["messages"].as_u64().unwrap();
+    assert_eq!(full["health"]["files"][0]["complete"], true);
+    // (cut length, where the cut is reported, data section whole, phrase)
+    let closing = "the closing magic at byte";
+    let record = "is incomplete";
+    let between = "where the next record would start";
+    let cases = [
+        (len - 1, footer + 29, true, closing),
+        (len - 7, footer + 29, true, closing),
+        (len - 8, footer + 29, true, closing),
+        (len - 9, footer, true, record),
+        (footer + 5, footer, true, record),
+        (footer, footer, true, between),
+        ((summary + footer) / 2, 0, true, record),
+        (summary, summary, true, between),
+        (data_end + 9, data_end, false, record),
+        (data_end, data_end, false, between),
+    ];
+    for (n, where_, whole, phrase) in cases {
+        let cut = dir.join(format!("cut{n}.mcap"));
+        std::fs::write(&cut, &good[..n]).unwrap();
+        let out = forcegate(&["report", cut.to_str().unwrap(), "--json"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "cut at {n}: {err}");
+        assert!(err.contains(phrase), "cut at {n}: {err}");
+        assert!(err.contains(&format!("of {n} bytes")), "cut at {n}: {err}");
+        let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let f = &rep["health"]["files"][0];
+        assert_eq!(f["complete"], false, "cut at {n}: {f}");
+        assert_eq!(f["data_complete"], whole, "cut at {n}: {f}");
+        if where_ != 0 {
+            assert_eq!(f["incomplete_at"], where_ as u64, "cut at {n}: {f}");
+            assert!(err.contains(&format!("byte {where_}")), "cut at {n}: {err}");
+        }
+        if whole {
+            assert!(err.contains("summary or footer"), "cut at {n}: {err}");
+        } else {
+            assert!(err.contains("no summary"), "cut at {n}: {err}");
+        }
+        // Nothing before the data section's end is lost.
+        assert_eq!(f["messages"].as_u64().unwrap(), all, "cut at {n}");
+        let text = forcegate(&["report", cut.to_str().unwrap()]);
+        let text = String::from_utf8_lossy(&text.stdout);
+        assert!(
+            text.contains("truncated") && !text.contains("complete)"),
+            "cut at {n}: {text}"
+        );
+    }
+    let mut b = good.clone();
+    b[len - 1] ^= 0xff;
+    let bad = dir.join("bad-magic.mcap");
+    std::fs::write(&bad, &b).unwrap();
+    refused(&bad, &[&format!("byte {}", len - 8), "closing magic"]);
+    let mut b = good.clone();
+    b.extend_from_slice(b"tail");
+    let tail = dir.join("tail.mcap");
+    std::fs::write(&tail, &b).unwrap();
+    refused(&tail, &["closing magic", "12 bytes"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A recording process killed with SIGKILL mid-run (`forcegate demo
 /// --record`, the gateway with the recorder thread as `serve` runs it).
 #[test]

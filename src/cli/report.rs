@@ -209,11 +209,7 @@ fn print_run(run: &RunReport) {
                 f.path.display(),
                 f.bytes,
                 f.messages,
-                if f.complete {
-                    "complete"
-                } else {
-                    "recovered: no summary"
-                }
+                f.state()
             ),
         );
     }

@@ -7,7 +7,10 @@
 //! read; chunks are decompressed and their CRC checked before any of their
 //! messages is handed on, so a damaged chunk never contributes half its
 //! content. A record that runs past the end of the file is where a crash cut
-//! it: reading stops there and [`FileInfo`] says how much was recovered.
+//! it: reading stops there and [`FileInfo`] says how much was recovered. A
+//! file is complete only with its footer and the closing magic after it; a
+//! cut inside the summary or the footer (after the data section's end) is
+//! reported like any other cut, with every message recovered.
 //! Everything else that is wrong is a [`ReadError`] naming the file and the
 //! byte offset of the record. Nothing here panics on any input: bodies are
 //! sliced with checked ranges and only the schema, channel, message, header
@@ -158,6 +161,18 @@ pub enum ReadError {
         /// The channel id.
         channel: u16,
     },
+    /// The footer is followed by something other than the closing magic.
+    #[error(
+        "{path}: byte {offset}: after the footer: expected the closing magic (8 bytes), found {found}: the file is damaged"
+    )]
+    ClosingMagic {
+        /// The file.
+        path: PathBuf,
+        /// Where the closing magic should be.
+        offset: u64,
+        /// What is there (byte count and the first bytes in hex).
+        found: String,
+    },
     /// A message that does not decode as its topic's JSON.
     #[error("{path}: byte {offset}: {topic} message does not match its schema")]
     Message {
@@ -192,6 +207,18 @@ pub trait Visitor {
     fn message(&mut self, msg: &Message<'_>) -> Result<(), serde_json::Error>;
 }
 
+/// What the end of a file that was not closed cleanly cuts off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Cut {
+    /// A record: its opcode, length or body runs past the end of the file.
+    Record,
+    /// The file ends after a whole record, where the next one would start.
+    BetweenRecords,
+    /// The footer is whole, the closing magic after it is not.
+    ClosingMagic,
+}
+
 /// What reading a file found.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct FileInfo {
@@ -199,12 +226,19 @@ pub struct FileInfo {
     pub path: PathBuf,
     /// Its size.
     pub len: u64,
-    /// The footer was read: the file was closed cleanly.
+    /// The footer and the closing magic were read: the file was closed cleanly.
     pub complete: bool,
+    /// The data section's end (its DataEnd record) was read: every message
+    /// the writer wrote is there, even if the summary or footer after it is cut.
+    pub data_complete: bool,
     /// Bytes up to the end of the last complete record read.
     pub recovered_bytes: u64,
-    /// Offset of the first record cut off by the end of the file (a crash).
+    /// When the file is not complete: where it is cut — the offset of the
+    /// first record (or of the closing magic) it cuts off, or its length
+    /// when it ends between records.
     pub incomplete_at: Option<u64>,
+    /// When the file is not complete: what the cut falls in.
+    pub cut: Option<Cut>,
     /// Chunks read.
     pub chunks: u64,
     /// Messages read, per topic.
@@ -320,25 +354,22 @@ impl<V: Visitor> Walker<'_, V> {
         };
         let mut offset = 8u64;
         let mut first = true;
-        let mut data_end = false;
         self.info.recovered_bytes = offset;
         loop {
-            if offset == len {
-                if first {
-                    return Err(no_header(offset));
-                }
-                break;
-            }
             let left = len - offset;
             if left < 9 {
                 if first {
                     return Err(no_header(offset));
                 }
-                if data_end {
-                    // After the summary's footer only the closing magic follows.
-                    break;
-                }
-                self.info.incomplete_at = Some(offset);
+                // A cut between records (left == 0) or inside the next
+                // record's opcode and length; after the data section this is
+                // inside the summary or the footer.
+                let cut = if left == 0 {
+                    Cut::BetweenRecords
+                } else {
+                    Cut::Record
+                };
+                self.cut_at(offset, cut);
                 break;
             }
             let mut opl = [0u8; 9];
@@ -349,7 +380,7 @@ impl<V: Visitor> Walker<'_, V> {
                 if first {
                     return Err(no_header(offset));
                 }
-                self.info.incomplete_at = Some(offset);
+                self.cut_at(offset, Cut::Record);
                 break;
             }
             if first && opcode != op::HEADER {
@@ -363,7 +394,7 @@ impl<V: Visitor> Walker<'_, V> {
             let wanted = matches!(
                 opcode,
                 op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::CHUNK | op::METADATA
-            ) && !data_end;
+            ) && !self.info.data_complete;
             if wanted {
                 let size = usize::try_from(body_len).map_err(|_| ReadError::Chunk {
                     path: path.clone(),
@@ -377,21 +408,54 @@ impl<V: Visitor> Walker<'_, V> {
                 let skip = i64::try_from(body_len).unwrap_or(i64::MAX);
                 r.seek_relative(skip).map_err(self.io(offset))?;
             }
-            match opcode {
-                op::DATA_END => data_end = true,
-                op::FOOTER => {
-                    // Only the closing magic follows.
-                    self.info.complete = true;
-                    self.info.recovered_bytes = len;
-                    return Ok(());
-                }
-                _ => {}
-            }
             first = false;
             offset = next;
             self.info.recovered_bytes = offset;
+            match opcode {
+                op::DATA_END => self.info.data_complete = true,
+                op::FOOTER => return self.closing_magic(r, offset, len),
+                _ => {}
+            }
         }
         Ok(())
+    }
+
+    /// The end of the file cuts off what starts at `offset`.
+    fn cut_at(&mut self, offset: u64, cut: Cut) {
+        self.info.incomplete_at = Some(offset);
+        self.info.cut = Some(cut);
+    }
+
+    /// After the footer (ending at `offset`) only the closing magic may follow.
+    fn closing_magic(
+        &mut self,
+        r: &mut BufReader<File>,
+        offset: u64,
+        len: u64,
+    ) -> Result<(), ReadError> {
+        let left = len - offset;
+        let mut rest = [0u8; 16];
+        let n = usize::try_from(left.min(16)).unwrap_or(16);
+        let rest = rest.get_mut(..n).unwrap_or_default();
+        r.read_exact(rest).map_err(self.io(offset))?;
+        if left == 8 && *rest == MAGIC {
+            self.info.complete = true;
+            self.info.recovered_bytes = len;
+            return Ok(());
+        }
+        if left < 8 && MAGIC.starts_with(rest) {
+            self.cut_at(offset, Cut::ClosingMagic);
+            return Ok(());
+        }
+        Err(ReadError::ClosingMagic {
+            path: self.path.clone(),
+            offset,
+            found: format!(
+                "{left} bytes{}{}",
+                if left > 0 { " " } else { "" },
+                hex(rest) + if left > 16 { " …" } else { "" }
+            ),
+        })
     }
 
     fn parse<'a>(

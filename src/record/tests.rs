@@ -435,7 +435,8 @@ impl super::reader::Visitor for Count {
 }
 
 /// A recording is hostile input: any flipped byte or cut anywhere gives a
-/// result or an error, never a panic; a cut never yields more messages.
+/// result or an error, never a panic; a cut never yields more messages and
+/// is never read as a complete file.
 #[test]
 fn damaged_recordings_never_panic_the_reader() {
     use proptest::prelude::*;
@@ -474,11 +475,22 @@ fn damaged_recordings_never_panic_the_reader() {
                     prop_assert!(n.0 <= all.0);
                     if let Ok(info) = r {
                         prop_assert!(info.recovered_bytes <= cut as u64);
+                        // Only the whole file, closing magic included, is complete.
+                        prop_assert!(!info.complete, "cut at {cut} of {len}");
+                        prop_assert_eq!(info.incomplete_at.is_some(), !info.complete);
                     }
                 }
                 Ok(())
             },
         )
         .unwrap();
+    // Every cut in the summary, footer and closing magic (rare above).
+    for cut in len - 64..len {
+        std::fs::write(&damaged, &good[..cut]).unwrap();
+        let info = super::reader::read_file(&damaged, &mut Count(0)).unwrap();
+        assert!(!info.complete, "cut at {cut} of {len}");
+        assert!(info.data_complete, "cut at {cut} of {len}: after the data");
+        assert_eq!(info.messages.values().sum::<u64>(), all.0, "cut at {cut}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
