@@ -10,6 +10,10 @@ match the messages read; the metadata records forcegate writes are there.
 With `--expect FILE` (a JSON object `{topic: count}`, e.g. written by
 `tests/recording.rs` from the gateway's session report) the counts must match.
 
+A file that cannot be read (empty, not MCAP, cut short, damaged) is one line
+naming the file and the problem; the other files are still checked, and the
+exit status is 1 if any file failed.
+
 Usage: tools/check-recording.py RECORDING.mcap... [--expect expected.json]
 Needs: pip install mcap jsonschema
 """
@@ -34,14 +38,54 @@ TOPICS = {
     "/gateway/log": "foxglove.Log",
 }
 METADATA = ("forcegate", "config")
+MAGIC = b"\x89MCAP0\r\n"
 
 
 def stamp_ns(t):
     return t["sec"] * 1_000_000_000 + t["nsec"]
 
 
+def framing(path):
+    """What is wrong with the file's size or magic, before the reader sees it (or None)."""
+    with open(path, "rb") as f:
+        head = f.read(8)
+        f.seek(0, 2)
+        size = f.tell()
+        tail = b""
+        if size >= 16:
+            f.seek(size - 8)
+            tail = f.read(8)
+    if size == 0:
+        return "empty file (0 bytes), not an MCAP recording"
+    if head != MAGIC[: len(head)]:
+        return f"not an MCAP file (it starts with {head.hex(' ')})"
+    if size < 8 or tail != MAGIC:
+        return (
+            f"does not end with the MCAP magic ({size} bytes): cut short (the writer did not "
+            "finish, or a partial copy) or damaged; `forcegate report` recovers what a cut leaves"
+        )
+    return None
+
+
 def check(path, expect):
+    """(problems, summary line) for one file; never raises for a bad file."""
+    try:
+        why = framing(path)
+    except OSError as e:
+        return [f"cannot read: {e.strerror or e}"], ""
+    if why is not None:
+        return [why], ""
     problems = []
+    try:
+        return check_content(path, expect, problems)
+    except Exception as e:  # noqa: BLE001 — any reader failure is this file's problem
+        text = str(e).splitlines()[0] if str(e) else ""
+        detail = f"{type(e).__name__}: {text}" if text else type(e).__name__
+        problems.append(f"cannot be read by the mcap reader ({detail}): the file is damaged")
+        return problems, ""
+
+
+def check_content(path, expect, problems):
     counts = collections.Counter()
     validators = {}
     with open(path, "rb") as f:
@@ -113,11 +157,11 @@ def main():
         if problems:
             failed = True
             for p in problems[:20]:
-                print(f"{path}: {p}", file=sys.stderr)
+                print(f"{path}: {p}", file=sys.stderr, flush=True)
             if len(problems) > 20:
-                print(f"{path}: … and {len(problems) - 20} more", file=sys.stderr)
+                print(f"{path}: … and {len(problems) - 20} more", file=sys.stderr, flush=True)
         else:
-            print(f"{path}: ok ({line})")
+            print(f"{path}: ok ({line})", flush=True)
     sys.exit(1 if failed else 0)
 
 
