@@ -252,27 +252,48 @@ fn cases() -> Vec<Case> {
         // Unknown keys, wrong types, bad durations, --set typos.
         Case {
             sets: &["rsi.cycl=4ms"],
-            expect: "--set: rsi.cycl: unknown field `cycl`, expected one of …",
+            expect: "--set rsi.cycl=4ms: rsi.cycl: unknown field `cycl`, expected one of …",
+            ..C
+        },
+        // A typo in a table the override created is the override's, not the file's.
+        Case {
+            sets: &["nope.key=1"],
+            expect: "--set nope.key=1: nope: unknown field `nope`, expected one of …",
+            ..C
+        },
+        Case {
+            sets: &["control.dampng.d=5"],
+            expect: "--set control.dampng.d=5: control.dampng: unknown field `dampng`, expected one of …",
+            ..C
+        },
+        Case {
+            sets: &["robot.tool.0=5"],
+            expect: "--set robot.tool.0=5: `0` indexes an array, which --set cannot do: set the whole array, e.g. --set 'robot.tool=[…]'",
+            ..C
+        },
+        Case {
+            sets: &["control.schedule[0].at=1s"],
+            expect: "--set control.schedule[0].at=1s: `schedule[0]` indexes an array, which --set cannot do: set the whole array, e.g. --set 'control.schedule=[…]'",
             ..C
         },
         Case {
             sets: &["rsi.cycle=4"],
-            expect: "--set: rsi.cycle: invalid duration 4: a bare number is not a duration; write it with its unit, e.g. \"4s\" or \"500ms\"",
+            expect: "--set rsi.cycle=4: rsi.cycle: invalid duration 4: a bare number is not a duration; write it with its unit, e.g. \"4s\" or \"500ms\"",
             ..C
         },
         Case {
             sets: &["rsi.cycle=fast"],
-            expect: "--set: rsi.cycle: invalid duration \"fast\": …",
+            expect: "--set rsi.cycle=fast: rsi.cycle: invalid duration \"fast\": …",
             ..C
         },
         Case {
             sets: &["control.law=dampng"],
-            expect: "--set: control.law: unknown variant `dampng`, expected one of …",
+            expect: "--set control.law=dampng: control.law: unknown variant `dampng`, expected one of …",
             ..C
         },
         Case {
             sets: &["rsi.decimals=six"],
-            expect: "--set: rsi.decimals: invalid type: string \"six\", expected u8",
+            expect: "--set rsi.decimals=six: rsi.decimals: invalid type: string \"six\", expected u8",
             ..C
         },
         Case {
@@ -282,7 +303,7 @@ fn cases() -> Vec<Case> {
         },
         Case {
             sets: &["control.law.x=1"],
-            expect: "--set control.law.x: `control.law` is not a table",
+            expect: "--set control.law.x=1: `control.law` is not a table",
             ..C
         },
         // The file: unknown key, syntax, type, range — with its line.
@@ -575,7 +596,7 @@ fn exact_texts_of_representative_errors() {
     }
     .serving(&e.gw)
     .expect_err("set typo");
-    assert!(chain(err).starts_with("--set: rsi.cycl: unknown field `cycl`"));
+    assert!(chain(err).starts_with("--set rsi.cycl=4ms: rsi.cycl: unknown field `cycl`"));
     // XML error with its line.
     let bad = e.dir.join("bad.xml");
     std::fs::write(&bad, xml_text().replace("</CONFIG>", "</CONFG>")).expect("xml");
@@ -765,4 +786,32 @@ fn scenario_errors_name_their_line_and_key() {
         chain(err),
         "--set: robot.cycle = 12ms 500us: must be whole milliseconds ≥ 1ms (the IPOC counts milliseconds)"
     );
+}
+
+/// A scenario `--set` or `--sweep` that writes an unknown table is blamed on
+/// that argument as given, not on the scenario file's defaults.
+#[test]
+fn scenario_override_typos_name_the_argument() {
+    use forcegate::sim::scenario::Scenario;
+    let demo = repo("rsi_configs/scenarios/demo.toml");
+    let err = Scenario::load(&demo, &["nope.key=1".into()]).expect_err("unknown");
+    let text = chain(err);
+    assert!(
+        text.starts_with("--set nope.key=1: nope: unknown field `nope`"),
+        "{text}"
+    );
+    let err = Scenario::load_swept(&demo, &[], Some(("nope.key=1..2:2", "nope.key=1")))
+        .expect_err("unknown");
+    let text = chain(err);
+    assert!(
+        text.starts_with("--sweep nope.key=1..2:2: nope: unknown field `nope`"),
+        "{text}"
+    );
+    let err = Scenario::load_swept(
+        &demo,
+        &[],
+        Some(("control.damping.d=-3..-1:3", "control.damping.d=-3")),
+    )
+    .expect_err("range");
+    assert_eq!(chain(err), "--sweep: control.damping.d = -3: must be > 0");
 }

@@ -22,6 +22,8 @@ use super::flags::{ReportArgs, SetArgs};
 /// A parsed `--sweep KEY=A..B:N`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sweep {
+    /// The argument as given (what errors name).
+    pub spec: String,
     /// Dotted key.
     pub key: String,
     /// The values, A to B inclusive, N of them (seconds for a duration key).
@@ -79,6 +81,7 @@ pub fn parse_sweep(arg: &str) -> Result<Sweep> {
         .map(|i| a + (b - a) * i as f64 / (n - 1) as f64)
         .collect();
     Ok(Sweep {
+        spec: arg.to_string(),
         key: key.trim().to_string(),
         values,
         duration: unit,
@@ -218,9 +221,7 @@ fn run_sweep(
     let mut name = String::new();
     for &v in &sweep.values {
         bar.set_message(format!("{}={v}", sweep.key));
-        let mut all = sets.to_vec();
-        all.push(sweep.set(v));
-        let s = Scenario::load(scenario, &all)?;
+        let s = Scenario::load_swept(scenario, sets, Some((&sweep.spec, &sweep.set(v))))?;
         let outcome = experiment::run(&s)?;
         rows.push((v, outcome.metrics));
         if plot.is_some() {

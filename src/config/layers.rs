@@ -35,8 +35,10 @@ pub enum Source {
         /// 1-based line.
         line: Option<usize>,
     },
-    /// A `--set KEY=VALUE` argument.
+    /// A `--set KEY=VALUE` argument (or a value of `--sweep KEY=A..B:N`).
     Set {
+        /// The option: `--set` or `--sweep`.
+        flag: &'static str,
         /// The argument as given.
         arg: String,
     },
@@ -50,6 +52,18 @@ pub enum Source {
         /// 1-based line, where one applies.
         line: Option<usize>,
     },
+}
+
+impl Source {
+    /// The source with the argument as given, where it has one (`--set
+    /// nope.key=1`); otherwise as displayed. What a deserialisation error shows:
+    /// its key alone may not be the one the argument wrote.
+    pub fn with_arg(&self) -> String {
+        match self {
+            Source::Set { flag, arg } => format!("{flag} {arg}"),
+            s => s.to_string(),
+        }
+    }
 }
 
 impl fmt::Display for Source {
@@ -68,7 +82,7 @@ impl fmt::Display for Source {
                 path,
                 line: Some(l),
             } => write!(f, "{path}:{l}"),
-            Source::Set { .. } => f.write_str("--set"),
+            Source::Set { flag, .. } => f.write_str(flag),
             Source::Flag(name) => f.write_str(name),
         }
     }
@@ -81,7 +95,7 @@ pub struct Provenance {
     keys: BTreeMap<String, Source>,
     origin: String,
     base: PathBuf,
-    sets: Vec<String>,
+    sets: Vec<(&'static str, String)>,
     flags: Vec<(&'static str, String)>,
 }
 
@@ -132,8 +146,8 @@ impl Provenance {
         &self.base
     }
 
-    /// The `--set` arguments, in order.
-    pub fn sets(&self) -> &[String] {
+    /// The `--set` (and `--sweep`) arguments, in order, each with its option.
+    pub fn sets(&self) -> &[(&'static str, String)] {
         &self.sets
     }
 
@@ -313,12 +327,31 @@ impl Layers {
     /// Applies `--set KEY=VALUE` arguments in order.
     pub fn set(mut self, sets: &[String]) -> Result<Self, ConfigError> {
         for arg in sets {
-            let (key, value) = overrides::parse(arg)?;
-            overrides::apply(&mut self.doc, &key, value.clone())?;
-            self.provenance
-                .record_value(&key, &value, &Source::Set { arg: arg.clone() });
-            self.provenance.sets.push(arg.clone());
+            self = self.set_as("--set", arg, arg)?;
         }
+        Ok(self)
+    }
+
+    /// Applies the `KEY=VALUE` override `arg` on behalf of `flag`, which names
+    /// it `label` in errors (`--sweep` writes one value of `KEY=A..B:N`). The
+    /// tables it creates are its own: an unknown key is blamed on it.
+    pub fn set_as(
+        mut self,
+        flag: &'static str,
+        label: &str,
+        arg: &str,
+    ) -> Result<Self, ConfigError> {
+        let (key, value) = overrides::parse(flag, arg)?;
+        let created = overrides::apply(flag, arg, &mut self.doc, &key, value.clone())?;
+        let source = Source::Set {
+            flag,
+            arg: label.to_string(),
+        };
+        for table in created {
+            self.provenance.keys.insert(table, source.clone());
+        }
+        self.provenance.record_value(&key, &value, &source);
+        self.provenance.sets.push((flag, label.to_string()));
         Ok(self)
     }
 
@@ -329,7 +362,9 @@ impl Layers {
         key: &str,
         value: Value,
     ) -> Result<Self, ConfigError> {
-        overrides::apply(&mut self.doc, key, value.clone())?;
+        for table in overrides::apply(flag, key, &mut self.doc, key, value.clone())? {
+            self.provenance.keys.insert(table, Source::Flag(flag));
+        }
         self.provenance
             .record_value(key, &value, &Source::Flag(flag));
         self.provenance.flags.push((flag, key.to_string()));
@@ -451,7 +486,28 @@ mod tests {
             .load::<Doc>()
             .unwrap_err()
             .to_string();
-        assert!(e.starts_with("--set: a.w: unknown field `w`"), "{e}");
+        assert!(e.starts_with("--set a.w=4: a.w: unknown field `w`"), "{e}");
+        // … also when the typo is a table the override created.
+        for (arg, key) in [("nope.key=1", "nope"), ("a.deep.er=1", "a.deep")] {
+            let e = Layers::text("[a]\nx = 1\n", "f.toml", Path::new("."))
+                .unwrap()
+                .set(&[arg.into()])
+                .unwrap()
+                .load::<Doc>()
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with(&format!("--set {arg}: {key}: ")), "{e}");
+        }
+        let e = Layers::defaults("f.toml", Path::new("."))
+            .set_as("--sweep", "nope.x=1..2:2", "nope.x=1")
+            .unwrap()
+            .load::<Doc>()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("--sweep nope.x=1..2:2: nope: unknown field"),
+            "{e}"
+        );
         let e = Layers::text("[a]\nx = 300\n", "f.toml", Path::new("."))
             .unwrap()
             .load::<Doc>()

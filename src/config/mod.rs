@@ -51,7 +51,7 @@ pub enum ConfigError {
     #[error(transparent)]
     Override(#[from] overrides::OverrideError),
     /// A key the schema does not know, a wrong type or an unparsable value.
-    #[error("{at}: {key}: {message}")]
+    #[error("{}: {key}: {message}", at.with_arg())]
     Value {
         /// The layer that wrote the key.
         at: Source,

@@ -62,8 +62,8 @@ pub fn layers(p: &Provenance) -> String {
         p.origin(),
         p.file_keys()
     );
-    for s in p.sets() {
-        let _ = write!(out, " < --set {s}");
+    for (flag, s) in p.sets() {
+        let _ = write!(out, " < {flag} {s}");
     }
     for (flag, key) in p.flags() {
         let _ = write!(out, " < {flag} ({key})");

@@ -180,7 +180,21 @@ impl Scenario {
 
     /// Loads a scenario file and applies `--set` overrides.
     pub fn load(path: &Path, sets: &[String]) -> Result<Self, ScenarioError> {
-        let mut s = Self::from_layers(Layers::file(path)?.set(sets)?)?;
+        Self::load_swept(path, sets, None)
+    }
+
+    /// [`load`](Self::load), then one value of a `--sweep`: `(spec, arg)` — the
+    /// `KEY=A..B:N` as given (what errors name) and the `KEY=VALUE` it writes.
+    pub fn load_swept(
+        path: &Path,
+        sets: &[String],
+        sweep: Option<(&str, &str)>,
+    ) -> Result<Self, ScenarioError> {
+        let mut layers = Layers::file(path)?.set(sets)?;
+        if let Some((spec, arg)) = sweep {
+            layers = layers.set_as("--sweep", spec, arg)?;
+        }
+        let mut s = Self::from_layers(layers)?;
         if s.name.is_empty() {
             s.name = path
                 .file_stem()
