@@ -729,7 +729,10 @@ impl<'t> Parser<'t> {
                     }
                 }
                 Event::Decl(d) => {
-                    if before != bom {
+                    // quick-xml skips a leading BOM inside the first event, so a
+                    // declaration right after it starts at 0 (XML 1.0 allows the
+                    // BOM; expat accepts it).
+                    if before != 0 && before != bom {
                         self.warn(before, StrictIssue::DeclarationNotAtStart);
                     }
                     if d.version().is_err() {

@@ -521,3 +521,24 @@ fn input_a_strict_parser_rejects_is_accepted_with_a_warning() {
     }
     assert_eq!(c.warnings.len(), expect.len(), "{shown:#?}");
 }
+
+/// XML 1.0 (§2.8, §4.3.3) allows a UTF-8 byte order mark before the
+/// declaration, and expat accepts it: no warning. A declaration after
+/// anything else (even after the BOM) still gets one.
+#[test]
+fn a_utf8_bom_before_the_declaration_is_accepted_without_a_warning() {
+    for (name, text) in [("krc4", KRC4), ("krc2 udp", KRC2_UDP)] {
+        let plain = RsiConfig::parse(text, name).unwrap();
+        let bom = RsiConfig::parse(&format!("\u{FEFF}{text}"), name).unwrap();
+        assert!(bom.warnings.is_empty(), "{name}: {:?}", bom.warnings);
+        assert_eq!(bom.ip, plain.ip);
+        assert_eq!(bom.port, plain.port);
+        assert_eq!(bom.sentype, plain.sentype);
+        let late = RsiConfig::parse(&format!("\u{FEFF}\n{text}"), name).unwrap();
+        let shown: Vec<String> = late.warnings.iter().map(|w| w.to_string()).collect();
+        assert!(
+            shown.len() == 1 && shown[0].contains("not at the very start"),
+            "{name}: {shown:?}"
+        );
+    }
+}
