@@ -120,6 +120,9 @@ fn report_matches_the_experiment_and_writes_plots() {
     assert!((a - b).abs() <= 1e-9, "{a} vs {b}");
     assert_eq!(rep["health"]["telegrams"], 167);
     assert_eq!(rep["health"]["source"], "experiment");
+    // The pre-flight verdict serve would publish for the scenario's law on its cell.
+    let info = forcegate::record::reader::read_file(&path, &mut Nothing).unwrap();
+    assert_eq!(info.metadata["preflight"]["verdict"], "stable");
     assert!(plots.join("fig12_damping_free_space.svg").exists());
     let svg = std::fs::read_to_string(plots.join("fig12_damping_free_space.svg")).unwrap();
     assert!(
@@ -416,6 +419,9 @@ fn sigkill_mid_run_loses_at_most_the_last_flush() {
     for t in ["/rsi/correction", "/control/state", "/gateway/timing"] {
         assert_eq!(count(t), count("/rsi/state"), "{t}");
     }
+    // The demo records the pre-flight verdict as serve does (written at the file's start).
+    assert_eq!(info.metadata["forcegate"]["source"], "demo");
+    assert_eq!(info.metadata["preflight"]["verdict"], "stable");
     let last = h.end_unix_ns.unwrap();
     let lag = killed_at.saturating_sub(last);
     eprintln!(

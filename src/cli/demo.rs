@@ -85,7 +85,14 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     let (recorder, attach) = match &a.record {
         Some(path) => {
             let rc = RecorderConfig::to_file(path.clone(), cfg);
-            let (recorder, taps) = Recorder::start(rc, Metadata::new("demo", cfg, ETHERNET))?;
+            // Validated on serve's path: an unstable law was refused above.
+            let verdict = if super::preflight_stable(cfg) {
+                "stable"
+            } else {
+                "unstable"
+            };
+            let meta = Metadata::new("demo", cfg, ETHERNET).with_preflight(verdict);
+            let (recorder, taps) = Recorder::start(rc, meta)?;
             let attach = Attachments {
                 cycle_records: Some(taps.cycle_records),
                 sensor_records: Some(taps.sensor_records),

@@ -146,7 +146,14 @@ fn run_recording(s: &Scenario, path: &Path) -> Result<Outcome> {
         ethernet_xml: experiment::ETHERNET_CONFIG.into(),
         scenario: Some(s.name.clone()),
         ..Metadata::new("experiment", &GatewayConfig::default(), "")
-    };
+    }
+    // The analysis serve runs on the config that serves the scenario's law (its
+    // `cell`, the gateway's prior); an experiment runs an unstable law anyway.
+    .with_preflight(if super::preflight_stable(&s.gateway_config()) {
+        "stable"
+    } else {
+        "unstable (experiment runs it anyway)"
+    });
     let mut recorder = LockstepRecorder::create(cfg, meta, unix_ns())?;
     let outcome = experiment::run_recorded(s, Some(&mut recorder))?;
     let stats = recorder.finish()?;

@@ -33,6 +33,16 @@ pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
+/// Whether the pre-flight analysis (`forcegate analyze`; the validation path
+/// refuses to serve an unstable law) finds `cfg`'s force law stable on its
+/// `[cell]`. No force law (or a script) is stable.
+pub fn preflight_stable(cfg: &forcegate::config::GatewayConfig) -> bool {
+    let force_law = cfg.control.law != forcegate::control::LawKind::None && cfg.script.is_empty();
+    !force_law
+        || forcegate::analysis::report::analyze(&cfg.control, &cfg.cell)
+            .is_ok_and(|p| p.stable_discrete)
+}
+
 /// How an error is shown: one line (or one block), the chain once, each cause once.
 pub fn error_line(e: &anyhow::Error) -> String {
     format!("forcegate: error: {e:#}")

@@ -9,10 +9,8 @@ use std::time::Duration;
 
 use anyhow::Result;
 
-use forcegate::analysis::report;
 use forcegate::config::CorrectionMode;
 use forcegate::config::GatewayConfig;
-use forcegate::control::LawKind;
 use forcegate::gateway::service::{self, RecorderTaps, Recording, ServiceHooks, ServiceOptions};
 use forcegate::record::{Metadata, RecorderConfig};
 
@@ -42,11 +40,9 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     }
     let cfg = &serving.config;
     let rsi = &serving.rsi;
-    let force_law = cfg.control.law != LawKind::None && cfg.script.is_empty();
     // The verdict itself was checked on the validation path (an unstable law
     // is refused there unless --allow-unstable); here it is published.
-    let preflight_stable =
-        !force_law || report::analyze(&cfg.control, &cfg.cell).is_ok_and(|p| p.stable_discrete);
+    let preflight_stable = super::preflight_stable(cfg);
     let law = service::law_name(cfg.control.law);
     let protocol = rsi.protocol;
     let sentype = rsi.sentype.clone();
