@@ -123,6 +123,23 @@ fn report_matches_the_experiment_and_writes_plots() {
     // The pre-flight verdict serve would publish for the scenario's law on its cell.
     let info = forcegate::record::reader::read_file(&path, &mut Nothing).unwrap();
     assert_eq!(info.metadata["preflight"]["verdict"], "stable");
+    // Two runs: {"runs": [one such document per run]}.
+    std::fs::create_dir_all(dir.join("b")).unwrap();
+    let other = recording(&dir.join("b"));
+    let out = forcegate(&[
+        "report",
+        path.to_str().unwrap(),
+        other.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success());
+    let both: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let runs = both["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2, "{both}");
+    for run in runs {
+        assert_eq!(run["law"], rep["law"]);
+        assert_eq!(run["health"]["telegrams"], 167);
+    }
     assert!(plots.join("fig12_damping_free_space.svg").exists());
     let svg = std::fs::read_to_string(plots.join("fig12_damping_free_space.svg")).unwrap();
     assert!(

@@ -19,7 +19,8 @@ pub struct ReportCmdArgs {
     /// Recordings (`forcegate-*.mcap`, or any `--record` file).
     #[arg(required = true, value_name = "RECORDING.mcap")]
     pub files: Vec<PathBuf>,
-    /// `--json` (the `experiment --json` metrics plus `health`), `--plot DIR`.
+    /// `--json` (one run: the `experiment --json` metrics plus `health`; several
+    /// runs: `{"runs": [...]}` of those), `--plot DIR`.
     #[command(flatten)]
     pub out: ReportArgs,
 }
