@@ -10,6 +10,7 @@ pub mod analysis;
 pub mod config;
 pub mod control;
 pub mod cycle;
+pub mod display;
 pub mod duration;
 pub mod ft;
 pub mod gateway;

@@ -234,6 +234,27 @@ fn cases() -> Vec<Case> {
             expect: "--set: cell.stiffness = 0: must be > 0",
             ..C
         },
+        // Huge values in exponent notation, durations with their unit, an empty path named.
+        Case {
+            sets: &["cell.stiffness=-1e308"],
+            expect: "--set: cell.stiffness = -1e308: must be > 0",
+            ..C
+        },
+        Case {
+            sets: &["cell.stiffness=1e308"],
+            expect: "{F}:11: control.law = damping: the pre-flight finds the law unstable on [cell] (c_E = 1e308 N/mm, T_Rob = 500ms, T_d = 36ms): …",
+            ..C
+        },
+        Case {
+            sets: &["control.identification.duration=\"1ms\""],
+            expect: "--set: control.identification.duration = 1ms: must be 0.5 s ..= 10 min",
+            ..C
+        },
+        Case {
+            edit: Some((2, "ethernet_config = \"\"")),
+            expect: "{F}:2: rsi.ethernet_config = \"\": is empty: set it to the controller's Ethernet config (KUKA XML), or leave it out and pass --rsi-config",
+            ..C
+        },
         Case {
             sets: &["control.gain_switching.force_on=1"],
             expect: "--set: control.gain_switching.force_on = 1: must be > control.gain_switching.force_off",

@@ -94,8 +94,13 @@ impl Sweep {
         if self.duration {
             // Whole nanoseconds, written with a unit as every duration is.
             format!("{}={}ns", self.key, (v * 1e9).round() as u64)
+        } else if v.fract() == 0.0 && v.abs() < 1e15 {
+            // An integer as TOML writes it (integer keys accept it; float keys too).
+            format!("{}={}", self.key, v as i64)
         } else {
-            format!("{}={v}", self.key)
+            // A TOML float, never a 300-digit decimal: `{:?}` is the shortest
+            // round-trip form with a `.` or an exponent (`1e300`, `0.5`).
+            format!("{}={v:?}", self.key)
         }
     }
 }
@@ -227,7 +232,7 @@ fn run_sweep(
     let mut traces = Vec::new();
     let mut name = String::new();
     for &v in &sweep.values {
-        bar.set_message(format!("{}={v}", sweep.key));
+        bar.set_message(format!("{}={}", sweep.key, forcegate::display::number(v)));
         let s = Scenario::load_swept(scenario, sets, Some((&sweep.spec, &sweep.set(v))))?;
         let outcome = experiment::run(&s)?;
         rows.push((v, outcome.metrics));
@@ -285,8 +290,8 @@ fn run_sweep(
     for (v, m) in &rows {
         let last = m.segments.last();
         println!(
-            "  {:>12.4} {:>7} {:>10} {:>10.2} {:>12.3} {:>10} {:>10.3}",
-            v,
+            "  {:>12} {:>7} {:>10} {:>10.2} {:>12.3} {:>10} {:>10.3}",
+            forcegate::display::fixed(*v, 4),
             if m.stable { "yes" } else { "NO" },
             m.time_to_contact_s
                 .map_or("never".into(), |t| format!("{t:.3}")),
@@ -302,6 +307,9 @@ fn run_sweep(
 
 /// `5`, `2.5`, `0.333333` rather than `5.0` or `0.3333333333333333`.
 fn trim_number(v: f64) -> String {
+    if v.is_finite() && (v.abs() >= 1e9 || (v != 0.0 && v.abs() < 1e-6)) {
+        return forcegate::display::number(v);
+    }
     let s = format!("{v:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s.is_empty() || s == "-" {
@@ -325,6 +333,19 @@ mod tests {
         assert!(parse_sweep("=1..2:3").is_err());
         let d = parse_sweep("robot.dead_time=0ms..60ms:3").unwrap();
         assert_eq!(d.set(d.values[1]), "robot.dead_time=30000000ns");
+        // Huge and tiny values stay TOML floats (not a 300-digit "string").
+        let h = parse_sweep("cell.stiffness=1e-300..1e300:2").unwrap();
+        assert_eq!(h.set(h.values[0]), "cell.stiffness=1e-300");
+        assert_eq!(h.set(h.values[1]), "cell.stiffness=1e300");
+        assert_eq!(h.set(2.5), "cell.stiffness=2.5");
+        assert_eq!(h.set(4.0), "cell.stiffness=4");
+        for v in [1e-300, 1e300, 2.5, 4.0, -1e20] {
+            let (_, value) = forcegate::config::overrides::parse("--sweep", &h.set(v)).unwrap();
+            assert_eq!(
+                value.as_float().or(value.as_integer().map(|i| i as f64)),
+                Some(v)
+            );
+        }
         assert!(parse_sweep("robot.dead_time=0ms..0.06:3").is_err());
     }
 }

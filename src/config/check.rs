@@ -81,6 +81,18 @@ impl Finding {
     }
 }
 
+/// `s`, or — when it is a float's full decimal expansion (more than 21
+/// characters, not an integer type's) — the number in exponent notation.
+fn readable(s: String) -> String {
+    if s.len() > 21
+        && s.parse::<i128>().is_err()
+        && let Ok(x) = s.parse::<f64>()
+    {
+        return crate::display::number(x);
+    }
+    s
+}
+
 /// The findings of one validation run, in check order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Findings {
@@ -93,21 +105,28 @@ impl Findings {
         self.items.push(f);
     }
 
-    /// Refuses `key = value` with `rule` unless `ok`.
+    /// Refuses `key = value` with `rule` unless `ok`. A number too long to
+    /// read (`1e308` as 309 digits) is shown in exponent notation.
     pub fn require(&mut self, key: &str, value: impl fmt::Display, ok: bool, rule: &str) {
         if !ok {
-            self.push(Finding::refuse(key, Some(value.to_string()), rule));
+            self.push(Finding::refuse(
+                key,
+                Some(readable(value.to_string())),
+                rule,
+            ));
         }
     }
 
-    /// `value` must be finite and > 0.
+    /// `value` must be finite and > 0 (a duration key's value is shown with its unit).
     pub fn positive(&mut self, key: &str, value: f64) {
-        self.require(key, value, value.is_finite() && value > 0.0, "must be > 0");
+        let shown = crate::display::value(key, value);
+        self.require(key, shown, value.is_finite() && value > 0.0, "must be > 0");
     }
 
-    /// `value` must be finite and ≥ 0.
+    /// `value` must be finite and ≥ 0 (a duration key's value is shown with its unit).
     pub fn non_negative(&mut self, key: &str, value: f64) {
-        self.require(key, value, value.is_finite() && value >= 0.0, "must be ≥ 0");
+        let shown = crate::display::value(key, value);
+        self.require(key, shown, value.is_finite() && value >= 0.0, "must be ≥ 0");
     }
 
     /// `value` must lie in `lo..=hi`.

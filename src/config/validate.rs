@@ -285,7 +285,7 @@ fn lookup<'a>(t: &'a toml::Table, part: &str) -> Option<&'a toml::Value> {
 pub fn display_value(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
-        toml::Value::Float(x) => x.to_string(),
+        toml::Value::Float(x) => crate::display::number(*x),
         other => other.to_string(),
     }
 }
@@ -307,6 +307,17 @@ const SECOND: Duration = Duration::from_secs(1);
 
 fn rsi_section(cx: &Context<'_>, f: &mut Findings) {
     let r = &cx.config.rsi;
+    if r.ethernet_config
+        .as_ref()
+        .is_some_and(|p| p.as_os_str().is_empty())
+    {
+        f.require(
+            "rsi.ethernet_config",
+            "\"\"",
+            false,
+            "is empty: set it to the controller's Ethernet config (KUKA XML), or leave it out and pass --rsi-config",
+        );
+    }
     f.within("rsi.decimals", r.decimals, 0, 9);
     f.duration_within("rsi.cycle", r.cycle, MS, SECOND);
     f.require(
@@ -395,17 +406,10 @@ fn processing_section(cx: &Context<'_>, f: &mut Findings) {
 /// to where the user wrote them).
 pub fn control_finding(e: &ControlError) -> Finding {
     // Durations are shown as written (`"0s"`), not as the seconds the law keeps.
-    let shown = |duration: bool, v: f64| {
-        if duration {
-            crate::duration::format_seconds(v)
-        } else {
-            v.to_string()
-        }
-    };
+    let shown = crate::display::value;
     match e {
         ControlError::Invalid { key, value, why } => {
-            let duration = key.ends_with(".blend") || key.contains(".filter_f");
-            Finding::refuse(*key, Some(shown(duration, *value)), *why)
+            Finding::refuse(*key, Some(shown(key, *value)), *why)
         }
         ControlError::Schedule {
             index,
@@ -414,7 +418,7 @@ pub fn control_finding(e: &ControlError) -> Finding {
             why,
         } => Finding::refuse(
             format!("control.schedule[{index}].{field}"),
-            Some(shown(*field == "at", *value)),
+            Some(shown(field, *value)),
             *why,
         ),
         ControlError::PerAxis { axis, error } => {
@@ -438,11 +442,7 @@ fn cell_section(cx: &Context<'_>, f: &mut Findings) {
     match crate::analysis::loops::check_cell(&cx.config.cell) {
         Ok(()) => {}
         Err(AnalysisError::Invalid { name, value, why }) => {
-            let shown = if name == "cell.stiffness" {
-                value.to_string()
-            } else {
-                crate::duration::format_seconds(value)
-            };
+            let shown = crate::display::value(name, value);
             f.push(Finding::refuse(name, Some(shown), why));
         }
         Err(e) => f.push(Finding::refuse("cell", None, e.to_string())),
@@ -619,11 +619,11 @@ fn serve_preflight(cx: &Context<'_>, f: &mut Findings) {
     }
     let cell = &p.cell;
     let mut why = format!(
-        "the pre-flight finds the law unstable on [cell] (c_E = {} N/mm, T_Rob = {}, T_d = {}): largest pole |z| = {:.4}",
-        cell.c_e,
+        "the pre-flight finds the law unstable on [cell] (c_E = {} N/mm, T_Rob = {}, T_d = {}): largest pole |z| = {}",
+        crate::display::number(cell.c_e),
         crate::duration::format_seconds(cell.t_rob),
         crate::duration::format_seconds(cell.t_d),
-        p.spectral_radius
+        crate::display::fixed(p.spectral_radius, 4)
     );
     let critical = p.critical.iter().find(|k| k.value.is_some());
     if let Some(k) = critical {
@@ -681,7 +681,8 @@ fn serve_strict_xml(cx: &Context<'_>, f: &mut Findings) {
 /// Resolves the file-relative paths of a loaded gateway config.
 pub(super) fn resolve_paths(loaded: &mut Loaded<GatewayConfig>) {
     let mut e: Option<PathBuf> = loaded.value.rsi.ethernet_config.take();
-    if let Some(p) = e.as_mut() {
+    // An empty value stays empty (refused by its check), not the file's directory.
+    if let Some(p) = e.as_mut().filter(|p| !p.as_os_str().is_empty()) {
         loaded.resolve("rsi.ethernet_config", p);
     }
     loaded.value.rsi.ethernet_config = e;

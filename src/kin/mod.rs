@@ -43,6 +43,11 @@ pub const IK_POSITION_TOLERANCE: f64 = 1e-9;
 /// Orientation tolerance of the inverse kinematics, rad.
 pub const IK_ROTATION_TOLERANCE: f64 = 1e-12;
 
+/// A pose coordinate in an error: 3 decimals, exponent notation when huge.
+fn fixed(x: f64) -> String {
+    crate::display::fixed(x, 3)
+}
+
 /// Why a robot model cannot be built, or a kinematic computation failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum KinError {
@@ -60,7 +65,7 @@ pub enum KinError {
     #[error("axis angles or pose not finite")]
     NonFinite,
     /// No configuration of the arm reaches the pose.
-    #[error("pose X {:.3} Y {:.3} Z {:.3} A {:.3} B {:.3} C {:.3} is out of reach", .0[0], .0[1], .0[2], .0[3], .0[4], .0[5])]
+    #[error("pose X {} Y {} Z {} A {} B {} C {} is out of reach", fixed(.0[0]), fixed(.0[1]), fixed(.0[2]), fixed(.0[3]), fixed(.0[4]), fixed(.0[5]))]
     Unreachable([f64; 6]),
     /// The Jacobian is singular where the refinement stands.
     #[error("the Jacobian is singular")]

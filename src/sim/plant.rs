@@ -24,7 +24,7 @@ pub const MAX_DELAY_CYCLES: usize = 250;
 #[derive(Debug, Error, PartialEq)]
 pub enum PlantError {
     /// A parameter was not finite or out of range.
-    #[error("robot model: {name} = {value} is invalid ({why})")]
+    #[error("robot model: {name} = {} is invalid ({why})", crate::display::value(name, *value))]
     Invalid {
         /// Parameter name as in the scenario / config file.
         name: &'static str,
