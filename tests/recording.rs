@@ -122,14 +122,17 @@ fn a_served_run_reads_back_as_its_own_session_report() {
         reply_timeout: Duration::from_secs(1),
     };
     let mut k = 0;
+    let mut contact_ipoc = None;
     let wrench = emu.wrench.clone();
-    mock_io::run(&mut mock, &run, &AtomicBool::new(false), |_| {
+    mock_io::run(&mut mock, &run, &AtomicBool::new(false), |x| {
         k += 1;
         if k == 120 {
-            // Contact after the start-up tare: 30 N pressing.
+            // Contact after the start-up tare: 30 N pressing, from the next
+            // telegram on (the robot side's time of contact).
             let mut w = Wrench::ZERO;
             w.force.z = 30.0;
             wrench.set(w);
+            contact_ipoc = Some(x.ipoc + 12);
         }
     })
     .unwrap();
@@ -226,6 +229,27 @@ fn a_served_run_reads_back_as_its_own_session_report() {
     let m = run.metrics.as_ref().expect("metrics of the force trace");
     assert_eq!(m.law, "damping");
     assert!(m.peak_force_n >= last.force);
+    // Time to contact: the cycle of the telegram the 30 N came with, although
+    // the gateway's reading (the mean since the previous cycle) shows it one
+    // cycle later. (A sample that slips in just before that telegram arrives
+    // was measured during the cycle before: that one is accepted too.)
+    let mut cycles = IpocTimes::default();
+    record::reader::read_file(file, &mut cycles).unwrap();
+    let rows_ipoc = cycles.0;
+    let t_of = |ipoc: u64| {
+        rows_ipoc
+            .iter()
+            .find(|(i, _)| *i == ipoc)
+            .map(|(_, t)| *t)
+            .unwrap_or_else(|| panic!("no cycle with IPOC {ipoc}"))
+    };
+    let at = contact_ipoc.expect("contact applied");
+    let (exact, boundary) = (t_of(at), t_of(at - 12));
+    let tc = m.time_to_contact_s.expect("contact seen");
+    assert!(
+        tc == exact || tc == boundary,
+        "time to contact {tc} s, the 30 N came with the telegram at {exact} s"
+    );
 
     // The metadata the issue lists.
     let info = record::reader::read_file(file, &mut NoVisit).unwrap();
@@ -263,6 +287,22 @@ fn a_served_run_reads_back_as_its_own_session_report() {
 }
 
 struct NoVisit;
+
+/// (IPOC, t) of every `/control/state` message.
+#[derive(Default)]
+struct IpocTimes(Vec<(u64, f64)>);
+
+impl record::reader::Visitor for IpocTimes {
+    fn message(&mut self, m: &record::reader::Message<'_>) -> Result<(), serde_json::Error> {
+        if m.topic.topic == "/control/state" {
+            let v: serde_json::Value = serde_json::from_slice(m.data)?;
+            if let (Some(i), Some(t)) = (v["ipoc"].as_u64(), v["t"].as_f64()) {
+                self.0.push((i, t));
+            }
+        }
+        Ok(())
+    }
+}
 
 impl record::reader::Visitor for NoVisit {
     fn message(&mut self, _: &record::reader::Message<'_>) -> Result<(), serde_json::Error> {

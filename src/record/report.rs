@@ -235,8 +235,79 @@ pub struct Report {
     pub warnings: Vec<String>,
 }
 
+/// How long before (and after) the first cycle above the contact threshold
+/// sensor samples are kept: more than the recorder's reordering between its
+/// rings (a flush, 500 ms).
+const CONTACT_KEEP_NS: u64 = 2_000_000_000;
+
+/// The arrival times of the sensor samples around the first cycle whose force
+/// is above the contact threshold — when that cycle's force was measured —
+/// kept in bounded memory (no contact: the last 2 s).
+#[derive(Debug, Default)]
+struct ContactSamples {
+    /// `log_time` of the earliest cycle above the threshold seen so far.
+    first_contact: Option<u64>,
+    /// Newest cycle `log_time` seen.
+    newest_row: u64,
+    /// Sample `log_time`s, unordered.
+    samples: Vec<u64>,
+    prune_at: usize,
+}
+
+impl ContactSamples {
+    fn row(&mut self, log_time: u64, force: Option<f64>) {
+        self.newest_row = self.newest_row.max(log_time);
+        if force.is_some_and(|f| f > MetricsConfig::default().contact_threshold_n) {
+            self.first_contact = Some(self.first_contact.map_or(log_time, |c| c.min(log_time)));
+        }
+    }
+
+    fn sample(&mut self, log_time: u64) {
+        if self
+            .first_contact
+            .is_some_and(|c| log_time > c.saturating_add(CONTACT_KEEP_NS))
+        {
+            return;
+        }
+        self.samples.push(log_time);
+        if self.samples.len() >= self.prune_at.max(4096) {
+            self.prune();
+        }
+    }
+
+    fn prune(&mut self) {
+        let around = self.first_contact.unwrap_or(self.newest_row);
+        let lo = around.saturating_sub(CONTACT_KEEP_NS);
+        let hi = self
+            .first_contact
+            .map_or(u64::MAX, |c| c.saturating_add(CONTACT_KEEP_NS));
+        self.samples.retain(|&s| s >= lo && s <= hi);
+        self.prune_at = self.samples.len() * 2;
+    }
+
+    fn merge(&mut self, b: ContactSamples) {
+        self.first_contact = match (self.first_contact, b.first_contact) {
+            (Some(x), Some(y)) => Some(x.min(y)),
+            (x, y) => x.or(y),
+        };
+        self.newest_row = self.newest_row.max(b.newest_row);
+        self.samples.extend(b.samples);
+        self.prune();
+    }
+
+    /// The earliest sample that arrived in `(after, upto]`.
+    fn first_in(&self, after: u64, upto: u64) -> Option<u64> {
+        self.samples
+            .iter()
+            .copied()
+            .filter(|&s| s > after && s <= upto)
+            .min()
+    }
+}
+
 #[derive(Debug, Default)]
 struct Acc {
+    contact: ContactSamples,
     source: String,
     name: String,
     law: String,
@@ -309,6 +380,7 @@ impl Visitor for FileVisitor {
                 if a.law.is_empty() {
                     a.law = m.law.clone();
                 }
+                a.contact.row(t, m.force);
                 let row = ControlRow {
                     log_time: t,
                     t: nan(m.t),
@@ -349,6 +421,7 @@ impl Visitor for FileVisitor {
                 let a = self.acc(session);
                 a.saw(t);
                 a.samples += 1;
+                a.contact.sample(t);
                 a.not_usable += u64::from(!m.usable);
                 if let Some(prev) = a.prev_rdt
                     && m.rdt_sequence > prev.wrapping_add(1)
@@ -462,6 +535,7 @@ pub fn read(paths: &[PathBuf]) -> Result<Report, ReadError> {
 }
 
 fn merge(a: &mut Acc, b: Acc) {
+    a.contact.merge(b.contact);
     a.states.extend(b.states);
     a.rows.extend(b.rows);
     for (k, v) in b.replies {
@@ -552,9 +626,16 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
     };
     let mut warnings = a.warnings;
     warnings.dedup();
-    let metrics = metrics_of(&a.name, &a.law, &rows).map_err(|e| {
-        warnings.push(format!("no metrics: {e}"));
-    });
+    let metrics = metrics_of(&a.name, &a.law, &rows)
+        .map(|mut m| {
+            m.time_to_contact_s = m
+                .time_to_contact_s
+                .map(|t| measured_contact(&rows, &a.contact).unwrap_or(t));
+            m
+        })
+        .map_err(|e| {
+            warnings.push(format!("no metrics: {e}"));
+        });
     let reply = |k: &str| a.replies.get(k).copied().unwrap_or(0);
     let health = Health {
         source: a.source,
@@ -597,6 +678,28 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
         name: a.name,
         config_toml: a.config_toml,
         rows,
+    }
+}
+
+/// When the first force above the contact threshold was measured: the robot
+/// time of the cycle in progress when the earliest sensor sample of that
+/// cycle's reading arrived. The gateway's force at a cycle is the mean of the
+/// samples since the previous one, so a live sensor's contact shows one cycle
+/// after the cycle during which it was measured; a sample taken at the cycle's
+/// own instant (lockstep, the robot side of `sim`) keeps the cycle's time.
+/// `None` without samples in that window (`metrics_of`'s time stays).
+fn measured_contact(rows: &[ControlRow], samples: &ContactSamples) -> Option<f64> {
+    let threshold = MetricsConfig::default().contact_threshold_n;
+    let j = rows
+        .iter()
+        .position(|r| r.force.is_finite() && r.force > threshold)?;
+    let row = rows.get(j)?;
+    let prev = j.checked_sub(1).and_then(|i| rows.get(i));
+    let after = prev.map_or(0, |p| p.log_time);
+    let first = samples.first_in(after, row.log_time)?;
+    match prev {
+        Some(p) if first < row.log_time => Some(p.t),
+        _ => Some(row.t),
     }
 }
 
@@ -663,5 +766,68 @@ impl RunReport {
                 ..crate::control::ControlConfig::default()
             }
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    /// Cycles every 12 ms from 1 s (log_time), force 0 before cycle `contact`
+    /// and 6 N from it on.
+    fn rows(contact: usize) -> Vec<ControlRow> {
+        (0..10)
+            .map(|k| ControlRow {
+                log_time: 1_000 * MS + k as u64 * 12 * MS,
+                t: k as f64 * 0.012,
+                force: if k >= contact { 6.0 } else { 0.0 },
+                ..ControlRow::default()
+            })
+            .collect()
+    }
+
+    fn samples(times: impl IntoIterator<Item = u64>) -> ContactSamples {
+        let mut s = ContactSamples::default();
+        for t in times {
+            s.sample(t);
+        }
+        s
+    }
+
+    #[test]
+    fn contact_is_timed_by_when_its_samples_were_measured() {
+        let r = rows(5);
+        // Live: 1 kHz samples between the cycles; cycle 5's reading was
+        // measured during cycle 4.
+        let live = samples((0..130).map(|i| 1_000 * MS + i * MS + MS / 2));
+        assert_eq!(measured_contact(&r, &live), Some(r[4].t));
+        // Lockstep: one sample at each cycle's own instant.
+        let lockstep = samples(r.iter().map(|x| x.log_time));
+        assert_eq!(measured_contact(&r, &lockstep), Some(r[5].t));
+        // No samples recorded: the cycle's time stands.
+        assert_eq!(measured_contact(&r, &ContactSamples::default()), None);
+        // Contact in the first cycle, no sample before it: its own time stands.
+        assert_eq!(measured_contact(&rows(0), &live), None);
+    }
+
+    #[test]
+    fn samples_are_kept_around_the_first_contact_only() {
+        let mut s = ContactSamples::default();
+        for k in 0..20_000u64 {
+            let t = k * MS;
+            s.row(t, Some(if k >= 15_000 { 5.0 } else { 0.0 }));
+            s.sample(t + MS / 2);
+        }
+        s.prune();
+        let (lo, hi) = (s.samples.iter().min(), s.samples.iter().max());
+        assert!(s.samples.len() <= 4_001, "{}", s.samples.len());
+        assert!(lo.is_some_and(|&t| t >= 13_000 * MS), "{lo:?}");
+        assert!(hi.is_some_and(|&t| t <= 17_000 * MS), "{hi:?}");
+        assert_eq!(
+            s.first_in(14_999 * MS, 15_000 * MS),
+            Some(14_999 * MS + MS / 2)
+        );
     }
 }
