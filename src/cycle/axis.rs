@@ -163,7 +163,7 @@ impl AxisMapper {
         }
         if start
             .model_error
-            .is_some_and(|e| !(e <= self.robot.model_tolerance()))
+            .is_some_and(|e| e.is_nan() || e > self.robot.model_tolerance())
         {
             return self.latch(StopReason::ModelMismatch);
         }
