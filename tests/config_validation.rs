@@ -167,6 +167,22 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            sets: &[
+                "control.setpoint_source=\"Tech.C11\"",
+                "control.reset_source=\"Tech.C11\"",
+            ],
+            expect: "--set: control.reset_source = Tech.C11: is also control.setpoint_source: each needs its own field",
+            ..C
+        },
+        Case {
+            sets: &[
+                "sensor.address=\"127.0.0.1:49152\"",
+                "rsi.listen=\"127.0.0.1:49152\"",
+            ],
+            expect: "--set: sensor.address = 127.0.0.1:49152: is the gateway's own RSI address …",
+            ..C
+        },
+        Case {
             sets: &["record.dir=\"/etc/passwd\""],
             expect: "--set: record.dir = /etc/passwd: cannot be written: /etc/passwd is not a directory",
             ..C

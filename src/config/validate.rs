@@ -553,6 +553,25 @@ fn serve_fields(cx: &Context<'_>, f: &mut Findings) {
     };
     let send = rsi.send_layout();
     let c = &cx.config.control;
+    let sources = [
+        ("control.setpoint_source", &c.setpoint_source),
+        ("control.enable_source", &c.enable_source),
+        ("control.reset_source", &c.reset_source),
+    ];
+    for (i, (key, source)) in sources.iter().enumerate() {
+        let Some(field) = source else { continue };
+        if let Some((other, _)) = sources
+            .iter()
+            .take(i)
+            .find(|(_, s)| s.as_deref() == Some(field.as_str()))
+        {
+            f.push(Finding::refuse(
+                *key,
+                Some(field.clone()),
+                format!("is also {other}: each needs its own field"),
+            ));
+        }
+    }
     for (key, source) in [
         ("control.setpoint_source", &c.setpoint_source),
         ("control.enable_source", &c.enable_source),
@@ -667,6 +686,22 @@ fn serve_sensor(cx: &Context<'_>, f: &mut Findings) {
             "control.law",
             Some(law_name(c.control.law)),
             "needs a force sensor: set sensor.address or pass --sensor",
+        ));
+    }
+    // The sensor is a device of its own: its address cannot be ours.
+    let listen = c.rsi.listen.or_else(|| {
+        cx.rsi
+            .map(|r| SocketAddr::new(std::net::IpAddr::V4(r.ip), r.port))
+            .filter(|a| a.port() != 0)
+    });
+    if let (true, Some(sensor), Some(listen)) = (cx.serving, c.sensor.address, listen)
+        && sensor.port() == listen.port()
+        && (sensor.ip() == listen.ip() || listen.ip().is_unspecified())
+    {
+        f.push(Finding::refuse(
+            "sensor.address",
+            Some(sensor.to_string()),
+            format!("is the gateway's own RSI address ({listen}): the sensor's RDT address (port 49152 on the sensor)"),
         ));
     }
 }
