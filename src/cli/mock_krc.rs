@@ -11,7 +11,7 @@ use forcegate::config::CorrectionMode;
 use forcegate::harness::mock_krc::{self as mock_io, MockRun};
 use forcegate::kin::{RobotConfig, RobotModel};
 use forcegate::rsi::config::RsiConfig;
-use forcegate::sim::mock_krc::{MockKrc, MockParams};
+use forcegate::sim::mock_krc::{MockError, MockKrc, MockParams};
 
 use super::flags::{LogArgs, duration};
 
@@ -66,14 +66,12 @@ pub struct MockKrcArgs {
     /// The arm: its kinematics give AIPos/ASPos and apply axis corrections (AK).
     #[arg(long, value_enum, default_value_t = RobotArg::Kr16_2)]
     pub robot: RobotArg,
-    /// Start pose X,Y,Z,A,B,C (mm, deg) of the TCP.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        default_value = "500,0,800,0,0,180"
-    )]
-    pub start_pose: Vec<f64>,
+    /// Start pose X,Y,Z,A,B,C (mm, deg) of the TCP. Default per --robot, each inside
+    /// the arm's software limits, tool pointing down: kr16_2 and kr6_r900_2
+    /// 500,0,800,0,0,180; kr6_r700_sixx 550,0,450,0,0,180; kr210_r3100_2
+    /// 2000,0,1100,0,0,180.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub start_pose: Option<Vec<f64>>,
     /// Deterministic link faults between the mock and the gateway, e.g.
     /// `seed=1,drop@2s..3s:0.1,replay@4s,forge-ipoc@5s:+99,stranger-port@6s` (docs/rsi-protocol.md).
     #[arg(long, value_name = "SPEC", default_value = "")]
@@ -129,10 +127,9 @@ fn six(v: &[f64], flag: &str, non_negative: bool) -> Result<[f64; 6]> {
         })
 }
 
-/// Runs the mock until `--cycles`, a stop by the robot's rules, or SIGINT/SIGTERM.
-pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
-    a.log.init()?;
-    let rsi = RsiConfig::load(&a.rsi_config)?;
+/// The mock's parameters from the flags (before the XML is read).
+fn params(a: &MockKrcArgs) -> Result<MockParams> {
+    let model = RobotModel::from(a.robot);
     let mut params = MockParams {
         cycle_ms: u64::try_from(a.cycle.as_millis())
             .context("--cycle is too long")?
@@ -150,15 +147,46 @@ pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
     params.plant.quantum = a.quantum;
     params.limits = six(&a.limits, "--limits (X,Y,Z,A,B,C)", true)?;
     params.axis_limits = six(&a.axis_limits, "--axis-limits (A1..A6)", true)?;
-    params.start_pose = six(&a.start_pose, "--start-pose (X,Y,Z,A,B,C)", false)?;
+    params.start_pose = match &a.start_pose {
+        Some(p) => six(p, "--start-pose (X,Y,Z,A,B,C)", false)?,
+        None => model
+            .default_start_pose()
+            .context("--robot has no default start pose: give --start-pose")?,
+    };
     params.robot = RobotConfig {
-        model: a.robot.into(),
+        model,
         ..RobotConfig::default()
     };
+    Ok(params)
+}
+
+/// The mock controller, an unusable start pose named with the preset's reachable one.
+fn mock(rsi: &RsiConfig, a: &MockKrcArgs, params: MockParams) -> Result<MockKrc> {
+    let model = params.robot.model;
+    let pose = params.start_pose;
+    MockKrc::new(rsi, params).map_err(|e| {
+        let start = matches!(
+            e,
+            MockError::StartBeyondLimit { .. } | MockError::Kinematics { .. }
+        );
+        match (start, model.default_start_pose()) {
+            (true, Some(home)) if a.start_pose.is_some() => anyhow::Error::new(e).context(format!(
+                "--start-pose {pose:?} is not usable for --robot {model}; {home:?} (its default) is"
+            )),
+            _ => e.into(),
+        }
+    })
+}
+
+/// Runs the mock until `--cycles`, a stop by the robot's rules, or SIGINT/SIGTERM.
+pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
+    a.log.init()?;
+    let rsi = RsiConfig::load(&a.rsi_config)?;
+    let params = params(&a)?;
     let gateway = a
         .gateway
         .unwrap_or_else(|| SocketAddr::new(rsi.ip.into(), rsi.port));
-    let mut mock = MockKrc::new(&rsi, params)?;
+    let mut mock = mock(&rsi, &a, params)?;
     let stop = super::stop_on_signals()?;
     let run = MockRun {
         gateway,
@@ -205,4 +233,57 @@ pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: MockKrcArgs,
+    }
+
+    fn args(extra: &[&str]) -> MockKrcArgs {
+        let xml = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/rsi_configs/krc2/ros_rsi_ethernet_ak.xml"
+        );
+        let mut argv = vec!["mock-krc", "--rsi-config", xml];
+        argv.extend_from_slice(extra);
+        Cli::try_parse_from(argv).unwrap().args
+    }
+
+    #[test]
+    fn every_robot_starts_at_its_default_pose() {
+        for robot in ["kr16_2", "kr6_r700_sixx", "kr6_r900_2", "kr210_r3100_2"] {
+            for xml in ["ros_rsi_ethernet_ak.xml", "ethernet_udp.xml"] {
+                let a = args(&["--robot", robot]);
+                let rsi = RsiConfig::load(&a.rsi_config.with_file_name(xml)).unwrap();
+                let p = params(&a).unwrap();
+                if let Err(e) = mock(&rsi, &a, p) {
+                    panic!("{robot} with {xml}: {e:#}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_unreachable_start_pose_names_the_reachable_default() {
+        let a = args(&[
+            "--robot",
+            "kr6_r700_sixx",
+            "--start-pose",
+            "500,0,800,0,0,180",
+        ]);
+        let rsi = RsiConfig::load(&a.rsi_config).unwrap();
+        let e = format!("{:#}", mock(&rsi, &a, params(&a).unwrap()).err().unwrap());
+        assert!(
+            e.contains("[550.0, 0.0, 450.0, 0.0, 0.0, 180.0] (its default)"),
+            "{e}"
+        );
+        assert!(e.contains("A5 beyond its software limit"), "{e}");
+    }
 }

@@ -107,6 +107,20 @@ impl RobotModel {
         }
     }
 
+    /// A start pose X Y Z A B C (mm, deg) of the flange (no tool) the preset reaches
+    /// well inside its software limits and away from its singularities, tool pointing
+    /// down: the mock controller's default when no start pose is given (`None` for
+    /// `Custom`). The KR 16-2's is the paper's cell (X 500, Z 800).
+    pub fn default_start_pose(self) -> Option<[f64; 6]> {
+        let down = |x, z| Some([x, 0.0, z, 0.0, 0.0, 180.0]);
+        match self {
+            RobotModel::Kr16_2 | RobotModel::Kr6R900_2 => down(500.0, 800.0),
+            RobotModel::Kr6R700Sixx => down(550.0, 450.0),
+            RobotModel::Kr210R3100_2 => down(2000.0, 1100.0),
+            RobotModel::Custom => None,
+        }
+    }
+
     /// The preset's software limits `[min, max]` per axis A1..A6, deg (`None` for `Custom`).
     pub fn joint_limits(self) -> Option<[[f64; 2]; 6]> {
         match self {

@@ -439,3 +439,21 @@ fn invalid_robot_sections_name_the_key() {
         Err(KinError::Unreachable(_))
     ));
 }
+
+#[test]
+fn every_preset_reaches_its_default_start_pose_clear_of_limits_and_singularities() {
+    for model in RobotModel::PRESETS {
+        let r = robot(model);
+        let pose = model.default_start_pose().unwrap();
+        let axes = r.ik(&pose, &[0.0, -90.0, 90.0, 0.0, 45.0, 0.0]).unwrap();
+        for (i, (a, [lo, hi])) in axes.iter().zip(r.joint_limits()).enumerate() {
+            assert!(a - lo > 5.0 && hi - a > 5.0, "{model} A{}: {a}", i + 1);
+        }
+        let m = r.singularity_measures(&axes);
+        assert!(
+            m.wrist_deg > 30.0 && m.elbow_deg > 10.0 && m.shoulder_mm > 300.0,
+            "{model}: {m:?}"
+        );
+    }
+    assert_eq!(RobotModel::Custom.default_start_pose(), None);
+}
