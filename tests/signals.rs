@@ -64,10 +64,15 @@ impl Run {
     }
 
     /// SIGINT, then the exit code and stdout.
-    fn interrupt(mut self) -> (Option<i32>, String, Vec<String>) {
+    fn interrupt(self) -> (Option<i32>, String, Vec<String>) {
+        self.signal("-INT")
+    }
+
+    /// `kill SIGNAL` (`-INT`, `-TERM`), then the exit code and stdout.
+    fn signal(mut self, signal: &str) -> (Option<i32>, String, Vec<String>) {
         let pid = self.child.id().to_string();
         let status = Command::new("kill")
-            .args(["-INT", &pid])
+            .args([signal, &pid])
             .status()
             .expect("kill runs");
         assert!(status.success());
@@ -82,7 +87,7 @@ impl Run {
         });
         let (code, stdout, _) = match rx.recv_timeout(Duration::from_secs(60)) {
             Ok(r) => r,
-            Err(_) => panic!("did not exit within 60 s of SIGINT; saw {:#?}", self.seen),
+            Err(_) => panic!("did not exit within 60 s of {signal}; saw {:#?}", self.seen),
         };
         self.seen.extend(self.stderr.try_iter());
         (code, stdout, self.seen)
@@ -168,6 +173,42 @@ fn serve_stops_on_sigint_with_its_report() {
     let mut r = Run::start(&common::SERVE_ARGS);
     r.wait_for("serving RSI");
     assert_clean("serve", r.interrupt(), "\"session\"");
+}
+
+#[test]
+fn serve_stops_on_sigterm_while_waiting_for_a_silent_sensor() {
+    // The sensor address is a socket that never answers: start-up waits for it.
+    let sensor = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let sensor = sensor.local_addr().unwrap().to_string();
+    let mut r = Run::start(&[
+        "serve",
+        "--config",
+        "rsi_configs/gateway/damping.toml",
+        "--listen",
+        "127.0.0.1:0",
+        "--allow",
+        "127.0.0.1",
+        "--sensor",
+        &sensor,
+        "--no-record",
+        "--set",
+        "rsi.realtime.fifo_priority=0",
+        "--set",
+        "rsi.realtime.lock_memory=false",
+    ]);
+    r.wait_for("for the sensor at");
+    let (code, stdout, stderr) = r.signal("-TERM");
+    assert!(
+        stderr
+            .iter()
+            .any(|l| l.contains("SIGTERM: stopping before start")),
+        "{stderr:#?}"
+    );
+    assert!(
+        !stderr.iter().any(|l| l.contains("serving RSI")),
+        "{stderr:#?}"
+    );
+    assert_clean("serve", (code, stdout, stderr), "\"session\"");
 }
 
 #[test]

@@ -11,7 +11,8 @@
 //! the systemd notifier (`STATUS=` at 1 Hz, `WATCHDOG=1` only while the cycle
 //! thread's heartbeat advances). SIGINT or SIGTERM — or the cycle thread
 //! ending on its own — stops everything: `STOPPING=1`, the cycle thread joins,
-//! the session report is returned.
+//! the session report is returned. A signal while start-up still waits for the
+//! sensor stops at once too (never ready, no `READY=1`), with the report.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -247,10 +248,36 @@ async fn serve_control_plane(
     // signal that arrives before `wait_for_stop` listens is kept, not fatal).
     let mut signals = Signals::install(hooks.signals)?;
     if let Some(sensor) = gateway.sensor() {
-        sensor
-            .streaming(options.sensor_wait)
-            .await
-            .map_err(ServiceError::Sensor)?;
+        tracing::info!(
+            "waiting up to {:?} for the sensor at {} to stream (SIGINT/SIGTERM stops)",
+            options.sensor_wait,
+            sensor.address()
+        );
+        // A signal (or the stop flag) during the wait stops at once: never ready.
+        let wait = sensor.streaming(options.sensor_wait);
+        tokio::pin!(wait);
+        let mut check = tokio::time::interval(Duration::from_millis(50));
+        let stopped = loop {
+            tokio::select! {
+                r = &mut wait => {
+                    r.map_err(ServiceError::Sensor)?;
+                    break None;
+                }
+                Some(()) = recv(&mut signals.term) => break Some("SIGTERM"),
+                Some(()) = recv(&mut signals.int) => break Some("SIGINT"),
+                _ = check.tick() => {
+                    if hooks.stop.load(Ordering::Relaxed) {
+                        break Some("stop requested");
+                    }
+                }
+            }
+        };
+        if let Some(why) = stopped {
+            tracing::info!(
+                "{why}: stopping before start (still waiting for the sensor to stream; never ready)"
+            );
+            return Ok(None);
+        }
     }
     let http: Option<HttpServer> = match options.metrics {
         Some(addr) => Some(serve_http(addr, telemetry.clone(), HttpConfig::default()).await?),
