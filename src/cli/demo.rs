@@ -34,7 +34,8 @@ pub struct DemoArgs {
     /// Robot time to run.
     #[arg(long, default_value = "8s", value_parser = duration)]
     pub duration: Duration,
-    /// Record the run as MCAP into FILE (the same recorder as `serve`).
+    /// Record the run as MCAP into FILE (the same recorder as `serve`); checked
+    /// before the run: a FILE that cannot be created is an error at once.
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
     #[command(flatten)]

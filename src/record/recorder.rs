@@ -51,15 +51,40 @@ pub fn check_dir(dir: &Path) -> Result<(), RecordError> {
     std::fs::remove_file(&probe).map_err(bad)
 }
 
-fn check_target(target: &Target) -> Result<(), RecordError> {
+/// Checks that `target` can be written: a directory as [`check_dir`]; a file by
+/// opening it for writing (its directory created if missing; a file it creates is
+/// removed again, an existing one is left as it is), so a directory, a missing or
+/// read-only location is an error naming the file before anything runs.
+pub fn check_target(target: &Target) -> Result<(), RecordError> {
     match target {
         Target::Dir(dir) => check_dir(dir),
         Target::File(path) => {
+            let bad = |source| RecordError::Create {
+                path: path.clone(),
+                source,
+            };
+            if path.is_dir() {
+                return Err(bad(std::io::Error::new(
+                    std::io::ErrorKind::IsADirectory,
+                    "it is a directory, not a file name (e.g. DIR/run.mcap)",
+                )));
+            }
             let parent = path
                 .parent()
                 .filter(|p| !p.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
-            check_dir(parent)
+            std::fs::create_dir_all(parent).map_err(bad)?;
+            let existed = path.exists();
+            std::fs::OpenOptions::new()
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(path)
+                .map_err(bad)?;
+            if !existed {
+                std::fs::remove_file(path).map_err(bad)?;
+            }
+            Ok(())
         }
     }
 }

@@ -482,3 +482,32 @@ fn damaged_recordings_never_panic_the_reader() {
         .unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_file_target_that_cannot_be_created_is_refused_naming_the_file() {
+    let dir = temp_dir("file-target");
+    let check = |p: &Path| super::check_target(&Target::File(p.to_path_buf()));
+    // A directory given as the file.
+    let e = check(&dir).unwrap_err();
+    assert!(
+        matches!(&e, super::RecordError::Create { path, .. } if *path == dir),
+        "{e}"
+    );
+    assert!(format!("{:#}", anyhow::Error::new(e)).contains("is a directory"));
+    // Below a regular file: the file is named, with the OS's reason.
+    let plain = dir.join("plain");
+    std::fs::write(&plain, b"x").unwrap();
+    let inside = plain.join("run.mcap");
+    let e = check(&inside).unwrap_err();
+    assert!(
+        matches!(&e, super::RecordError::Create { path, .. } if *path == inside),
+        "{e}"
+    );
+    // A writable name passes and leaves nothing behind; an existing file is kept.
+    let fine = dir.join("new/run.mcap");
+    check(&fine).unwrap();
+    assert!(!fine.exists());
+    check(&plain).unwrap();
+    assert_eq!(std::fs::read(&plain).unwrap(), b"x");
+    let _ = std::fs::remove_dir_all(&dir);
+}
