@@ -135,6 +135,30 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"0.0.0.0\"]"],
+            expect: "--set: rsi.allow = 0.0.0.0: must be the controller's unicast IP: the unspecified address is no sender's (an allow list of it matches nothing; leave rsi.allow empty and use --latch-first to accept the first sender)",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"127.0.0.1\", \"::\"]"],
+            expect: "--set: rsi.allow = ::: must be the controller's unicast IP: the unspecified address is no sender's …",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"224.0.0.1\"]"],
+            expect: "--set: rsi.allow = 224.0.0.1: must be the controller's unicast IP: a multicast address is no sender's",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"255.255.255.255\"]"],
+            expect: "--set: rsi.allow = 255.255.255.255: must be the controller's unicast IP: the broadcast address is no sender's",
+            ..C
+        },
+        Case {
             sets: &["rsi.confirmations=0"],
             expect: "--set: rsi.confirmations = 0: must be 1..=10",
             ..C
@@ -538,6 +562,10 @@ fn provenance_names_file_lines_sets_and_flags() {
         .find(|l| l.trim_start().starts_with("control.damping.d "))
         .expect("listed");
     assert!(d.contains("= 8") && d.trim_end().ends_with("--set"), "{d}");
+    assert!(
+        listing.contains("serve would listen on 127.0.0.1:0 (an ephemeral port) over UDP"),
+        "{listing}"
+    );
     assert!(
         !listing.contains("GatewayConfig {"),
         "no Debug dump: {listing}"

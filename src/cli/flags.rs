@@ -36,7 +36,8 @@ pub struct ReportArgs {
 /// the mapping is [`ServeInputs`]'s. A new serve flag goes here and there.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ServeFlags {
-    /// Address to listen on (writes rsi.listen; default: IP_NUMBER:PORT of the Ethernet config).
+    /// Address to listen on (writes rsi.listen; default: IP_NUMBER:PORT of the Ethernet config);
+    /// port 0 binds an ephemeral port, named in the start-up line.
     #[arg(long)]
     pub listen: Option<SocketAddr>,
     /// Controller-side Ethernet config (KUKA XML); writes rsi.ethernet_config.
@@ -51,7 +52,8 @@ pub struct ServeFlags {
     /// Do not record (removes record.dir).
     #[arg(long)]
     pub no_record: bool,
-    /// The controller's IP, allowed to talk RSI (repeatable); writes rsi.allow.
+    /// The controller's IP, allowed to talk RSI (repeatable); writes rsi.allow. A unicast
+    /// address: 0.0.0.0, ::, multicast and broadcast are refused.
     #[arg(long = "allow", value_name = "IP")]
     pub allow: Vec<std::net::IpAddr>,
     /// Serve a force law with no rsi.allow: the first valid sender is the controller.

@@ -158,17 +158,24 @@ pub fn plan(s: &Serving) -> String {
     let c: &GatewayConfig = &s.config;
     let rsi = &s.rsi;
     let mut out = String::new();
-    let listen = c
-        .rsi
-        .listen
-        .map_or_else(|| format!("{}:{}", rsi.ip, rsi.port), |a| a.to_string());
+    let listen = c.rsi.listen.map_or_else(
+        || format!("{}:{}", rsi.ip, rsi.port),
+        |a| {
+            if a.port() == 0 {
+                // The start-up line (`serving RSI … on ADDR`) names the bound port.
+                format!("{a} (an ephemeral port)")
+            } else {
+                a.to_string()
+            }
+        },
+    );
     let protocol = match rsi.protocol {
         Protocol::Udp => "UDP",
         Protocol::Tcp => "TCP",
     };
     let _ = writeln!(
         out,
-        "serve would listen on {listen} ({protocol}) and answer <Sen Type=\"{}\">",
+        "serve would listen on {listen} over {protocol} and answer <Sen Type=\"{}\">",
         rsi.sentype
     );
     match telegrams(rsi, &c.rsi.correction_element, c.rsi.correction) {

@@ -297,6 +297,27 @@ fn law_name(law: LawKind) -> String {
         .unwrap_or_else(|| format!("{law:?}"))
 }
 
+/// Why `ip` cannot be a controller's address in `rsi.allow` (no telegram comes
+/// from it, and as a wildcard it would read as "everyone").
+fn allow_entry_problem(ip: std::net::IpAddr) -> Option<&'static str> {
+    use std::net::IpAddr;
+    let ip = match ip {
+        IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(ip, IpAddr::V4),
+        v4 => v4,
+    };
+    if ip.is_unspecified() {
+        Some(
+            "the unspecified address is no sender's (an allow list of it matches nothing; leave rsi.allow empty and use --latch-first to accept the first sender)",
+        )
+    } else if ip.is_multicast() {
+        Some("a multicast address is no sender's")
+    } else if matches!(ip, IpAddr::V4(v4) if v4.is_broadcast()) {
+        Some("the broadcast address is no sender's")
+    } else {
+        None
+    }
+}
+
 /// A force law runs (not `none`, not replaced by a `[[script]]`).
 fn force_law(c: &GatewayConfig) -> bool {
     c.control.law != LawKind::None && c.script.is_empty()
@@ -315,6 +336,17 @@ fn rsi_section(cx: &Context<'_>, f: &mut Findings) {
         r.cycle.subsec_nanos() % 1_000_000 == 0,
         "must be whole milliseconds (the IPOC counts milliseconds)",
     );
+    for ip in &r.allow {
+        let why = allow_entry_problem(*ip);
+        if let Some(why) = why {
+            f.require(
+                "rsi.allow",
+                ip,
+                false,
+                &format!("must be the controller's unicast IP: {why}"),
+            );
+        }
+    }
     f.duration_within("rsi.late_after", r.late_after, MS, SECOND);
     f.within("rsi.confirmations", r.confirmations, 1, 10);
     f.within("rsi.peer_timeout_cycles", r.peer_timeout_cycles, 1, 100);
