@@ -157,3 +157,18 @@ impl LogArgs {
 pub fn duration(s: &str) -> Result<std::time::Duration, String> {
     forcegate::duration::parse(s)
 }
+
+/// A fraction flag: a number in 0..=1 (`0.2` = 20 %).
+pub fn fraction(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number (a fraction 0..1, e.g. 0.2)"))?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "{s} is not within 0..=1 (a fraction, e.g. 0.2 for 20 %)"
+        ))
+    }
+}

@@ -43,7 +43,7 @@ pub struct FtEmulatorArgs {
     #[arg(long, default_value_t = 10)]
     pub records_per_packet: u32,
     /// Drop this fraction (0..1) of records.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = super::flags::fraction)]
     pub drop: f64,
     #[command(flatten)]
     pub device: CalibrationArgs,
@@ -296,7 +296,31 @@ mod tests {
             matches!(parse_fault("drop@0s:0.25").unwrap().1, Fault::DropFraction(f) if f == 0.25)
         );
         assert!(parse_fault("drop@0s:2").is_err());
+        assert!(parse_fault("drop@0s:nan").is_err());
         assert!(parse_fault("boom@1s").is_err());
         assert!(parse_fault("silence").is_err());
+    }
+
+    #[test]
+    fn drop_is_a_fraction() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: FtEmulatorArgs,
+        }
+        let parse = |v: &str| {
+            Cli::try_parse_from(["ft-emulator".to_string(), format!("--drop={v}")])
+                .map(|c| c.args.drop)
+        };
+        assert_eq!(parse("0.25").unwrap(), 0.25);
+        assert_eq!(parse("1").unwrap(), 1.0);
+        for bad in ["2", "-0.1", "NaN", "inf", "x"] {
+            let e = parse(bad)
+                .err()
+                .unwrap_or_else(|| panic!("--drop {bad} accepted"))
+                .to_string();
+            assert!(e.contains("--drop"), "{e}");
+        }
     }
 }
