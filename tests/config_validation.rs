@@ -793,4 +793,17 @@ fn scenario_errors_name_their_line_and_key() {
         chain(err),
         "--set: robot.cycle = 12ms 500us: must be whole milliseconds ≥ 1ms (the IPOC counts milliseconds)"
     );
+    for (set, want) in [
+        (
+            "robot.max_late_percent=500.0",
+            "--set: robot.max_late_percent = 500: must be 0..=100 (a share of robot.late_window)",
+        ),
+        (
+            "robot.late_window=0",
+            "--set: robot.late_window = 0: must be 1..=100000",
+        ),
+    ] {
+        let err = forcegate::sim::scenario::Scenario::load(&p, &[set.into()]).expect_err(set);
+        assert_eq!(chain(err), want);
+    }
 }

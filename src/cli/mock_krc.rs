@@ -5,13 +5,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 
 use forcegate::config::CorrectionMode;
 use forcegate::harness::mock_krc::{self as mock_io, MockRun};
 use forcegate::kin::{RobotConfig, RobotModel};
 use forcegate::rsi::config::RsiConfig;
-use forcegate::sim::mock_krc::{MockError, MockKrc, MockParams};
+use forcegate::sim::mock_krc::{MAX_LATE_WINDOW, MockError, MockKrc, MockParams};
 
 use super::flags::{LogArgs, duration};
 
@@ -30,7 +30,7 @@ pub struct MockKrcArgs {
     /// Send the next telegram as soon as the reply arrives.
     #[arg(long)]
     pub lockstep: bool,
-    /// Interpolation cycle.
+    /// Interpolation cycle: whole milliseconds, 1ms..=1s (the IPOC counts milliseconds).
     #[arg(long, default_value = "12ms", value_parser = duration)]
     pub cycle: Duration,
     /// Stop after this many telegrams.
@@ -42,13 +42,15 @@ pub struct MockKrcArgs {
     /// Robot dead time T_d.
     #[arg(long, default_value = "36ms", value_parser = duration)]
     pub dead_time: Duration,
-    /// eERXmaxLatePackages: consecutive late replies before RSI stops.
+    /// eERXmaxLatePackages: more consecutive late replies than this stop RSI (0: the
+    /// first late reply does).
     #[arg(long, default_value_t = 10)]
     pub max_late_consecutive: u32,
-    /// eERXmaxLateInPercent over the window.
+    /// eERXmaxLateInPercent, 0..=100: a larger share of late replies over the window
+    /// stops RSI (100: never).
     #[arg(long, default_value_t = 20.0)]
     pub max_late_percent: f64,
-    /// eERXmaxFieldOfView: window for the percentage, telegrams.
+    /// eERXmaxFieldOfView: window for the percentage, 1..=100000 telegrams.
     #[arg(long, default_value_t = 100)]
     pub window: u32,
     /// Send the RSI 2.2 IPOC-only first telegram.
@@ -130,10 +132,29 @@ fn six(v: &[f64], flag: &str, non_negative: bool) -> Result<[f64; 6]> {
 /// The mock's parameters from the flags (before the XML is read).
 fn params(a: &MockKrcArgs) -> Result<MockParams> {
     let model = RobotModel::from(a.robot);
+    let cycle = forcegate::duration::format(a.cycle);
+    if a.cycle.subsec_nanos() % 1_000_000 != 0
+        || a.cycle < Duration::from_millis(1)
+        || a.cycle > Duration::from_secs(1)
+    {
+        bail!(
+            "--cycle {cycle}: must be whole milliseconds, 1ms..=1s (the IPOC counts milliseconds; a KR C2 runs 12ms, a KR C4 4ms)"
+        );
+    }
+    if !(a.max_late_percent.is_finite() && (0.0..=100.0).contains(&a.max_late_percent)) {
+        bail!(
+            "--max-late-percent {}: must be 0..=100 (a share of the --window)",
+            a.max_late_percent
+        );
+    }
+    if !(1..=MAX_LATE_WINDOW).contains(&a.window) {
+        bail!(
+            "--window {}: must be 1..={MAX_LATE_WINDOW} telegrams",
+            a.window
+        );
+    }
     let mut params = MockParams {
-        cycle_ms: u64::try_from(a.cycle.as_millis())
-            .context("--cycle is too long")?
-            .max(1),
+        cycle_ms: u64::try_from(a.cycle.as_millis()).context("--cycle is too long")?,
         correction: a.correction,
         max_late_consecutive: a.max_late_consecutive,
         max_late_percent: a.max_late_percent,
@@ -181,8 +202,8 @@ fn mock(rsi: &RsiConfig, a: &MockKrcArgs, params: MockParams) -> Result<MockKrc>
 /// Runs the mock until `--cycles`, a stop by the robot's rules, or SIGINT/SIGTERM.
 pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
     a.log.init()?;
-    let rsi = RsiConfig::load(&a.rsi_config)?;
     let params = params(&a)?;
+    let rsi = RsiConfig::load(&a.rsi_config)?;
     let gateway = a
         .gateway
         .unwrap_or_else(|| SocketAddr::new(rsi.ip.into(), rsi.port));
@@ -267,6 +288,63 @@ mod tests {
                     panic!("{robot} with {xml}: {e:#}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn out_of_range_flags_are_refused_naming_the_flag() {
+        for (flag, value, want) in [
+            (
+                "--cycle",
+                "12.5ms",
+                "--cycle 12ms 500us: must be whole milliseconds",
+            ),
+            (
+                "--cycle",
+                "0ms",
+                "--cycle 0s: must be whole milliseconds, 1ms..=1s",
+            ),
+            (
+                "--cycle",
+                "2s",
+                "--cycle 2s: must be whole milliseconds, 1ms..=1s",
+            ),
+            ("--window", "0", "--window 0: must be 1..=100000 telegrams"),
+            ("--window", "100001", "--window 100001: must be 1..=100000"),
+            (
+                "--max-late-percent",
+                "500",
+                "--max-late-percent 500: must be 0..=100",
+            ),
+            (
+                "--max-late-percent",
+                "-1",
+                "--max-late-percent -1: must be 0..=100",
+            ),
+            (
+                "--max-late-percent",
+                "NaN",
+                "--max-late-percent NaN: must be 0..=100",
+            ),
+        ] {
+            let a = args(&[&format!("{flag}={value}")]);
+            let e = format!(
+                "{:#}",
+                params(&a)
+                    .err()
+                    .unwrap_or_else(|| panic!("{flag} {value} accepted"))
+            );
+            assert!(e.contains(want), "{flag} {value}: {e}");
+        }
+        for ok in [
+            "--cycle=4ms",
+            "--window=1",
+            "--max-late-percent=0",
+            "--max-late-percent=100",
+            "--max-late-consecutive=0",
+        ] {
+            let p = params(&args(&[ok])).unwrap_or_else(|e| panic!("{ok}: {e:#}"));
+            assert!(p.cycle_ms == 4 || p.cycle_ms == 12, "{ok}");
         }
     }
 

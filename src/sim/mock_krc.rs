@@ -170,6 +170,9 @@ impl StopReason {
     }
 }
 
+/// The longest `eERXmaxFieldOfView` window the mock keeps, telegrams.
+pub const MAX_LATE_WINDOW: u32 = 100_000;
+
 /// Mock parameters (the CLI and scenarios fill these).
 #[derive(Debug, Clone)]
 pub struct MockParams {
@@ -190,11 +193,14 @@ pub struct MockParams {
     pub limits: [f64; 6],
     /// Axis correction limits ± A1..A6, deg (AXISCORR-style: saturate, report).
     pub axis_limits: [f64; 6],
-    /// `eERXmaxLatePackages`: consecutive late replies tolerated.
+    /// `eERXmaxLatePackages`: consecutive late replies tolerated (0: the first
+    /// late reply stops RSI).
     pub max_late_consecutive: u32,
-    /// `eERXmaxLateInPercent`.
+    /// `eERXmaxLateInPercent`, 0..=100: more late replies than this share of the
+    /// window stop RSI (0: any late reply in the window; 100: never).
     pub max_late_percent: f64,
-    /// `eERXmaxFieldOfView`: window for the percentage, telegrams.
+    /// `eERXmaxFieldOfView`: window for the percentage, 1..=[`MAX_LATE_WINDOW`]
+    /// telegrams.
     pub window: u32,
     /// First IPOC (a millisecond timestamp on the real controller).
     pub ipoc_start: u64,

@@ -281,6 +281,18 @@ impl Scenario {
             "must be whole milliseconds ≥ 1ms (the IPOC counts milliseconds)",
         );
         f.non_negative("robot.quantum", r.quantum);
+        f.require(
+            "robot.max_late_percent",
+            r.max_late_percent,
+            r.max_late_percent.is_finite() && (0.0..=100.0).contains(&r.max_late_percent),
+            "must be 0..=100 (a share of robot.late_window)",
+        );
+        f.within(
+            "robot.late_window",
+            r.late_window,
+            1,
+            crate::sim::mock_krc::MAX_LATE_WINDOW,
+        );
         f.non_negative("sensor.noise_force", self.sensor.noise_force);
         f.non_negative("sensor.noise_torque", self.sensor.noise_torque);
         f.require(
