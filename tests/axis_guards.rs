@@ -10,6 +10,7 @@ use std::path::Path;
 use forcegate::config::{Ethernet, GatewayConfig, Layers, validate_serving};
 use forcegate::cycle::SensorInput;
 use forcegate::cycle::endpoint::RsiEndpoint;
+use forcegate::cycle::event::EventKind;
 use forcegate::ft::Wrench;
 use forcegate::kin::{Robot, RobotConfig};
 use forcegate::rsi::config::RsiConfig;
@@ -80,6 +81,55 @@ fn a_correction_towards_a_software_limit_is_held_and_stops_rsi_with_the_reason()
     assert!(
         mock.axes_commanded()[2] > start[2] + 0.2,
         "it did move first"
+    );
+}
+
+#[test]
+fn without_a_stop_element_the_stop_is_logged_as_a_hold_and_the_sensor_is_not_blamed() {
+    // The shipped AK config has no Stop element: the gateway can only hold.
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ros_rsi_ethernet_ak.xml")).unwrap();
+    let mock_params = MockParams::default();
+    let start = MockKrc::new(&rsi, mock_params.clone())
+        .unwrap()
+        .start_axes();
+    let mut limits = *Robot::new(&RobotConfig::default()).unwrap().joint_limits();
+    limits[2][1] = start[2] + 0.3;
+    let robot = RobotConfig {
+        joint_limits: Some(limits),
+        ..RobotConfig::default()
+    };
+    let mut e = RsiEndpoint::new(&rsi, &damping(&robot, &[])).unwrap();
+    let mut mock = MockKrc::new(&rsi, mock_params).unwrap();
+    let (mut tel, mut out) = (Vec::new(), Vec::new());
+    let mut events = Vec::new();
+    for _ in 0..400u64 {
+        if mock.tick(&mut tel).is_none() {
+            break;
+        }
+        e.handle(&tel, &FREE, 0, &mut out);
+        assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
+        while let Some(ev) = e.poll_event() {
+            events.push(ev.kind);
+        }
+    }
+    assert_eq!(mock.stop_reason(), None, "nothing can stop RSI");
+    let stops: Vec<String> = events
+        .iter()
+        .filter(|k| matches!(k, EventKind::SafetyStop { .. }))
+        .map(|k| k.to_string())
+        .collect();
+    assert_eq!(stops.len(), 1, "{events:?}");
+    assert!(
+        stops[0].contains("upper limit of A3 (+A3): holding the correction (the RSI config has no Stop element, RSI is not stopped)"),
+        "{}",
+        stops[0]
+    );
+    assert!(!stops[0].contains("- RSI stop"), "{}", stops[0]);
+    assert!(
+        !events
+            .iter()
+            .any(|k| matches!(k, EventKind::SensorUnusable { .. })),
+        "the sensor read a usable force throughout: {events:?}"
     );
 }
 

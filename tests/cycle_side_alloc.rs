@@ -39,6 +39,7 @@ fn publishing_cycle_state_never_allocates() {
         EventKind::SafetyStop {
             ipoc: 9,
             reason: StopReason::SensorStale,
+            rsi_stop: true,
         },
         EventKind::StopCleared { ipoc: 10 },
         EventKind::LawEnabled {

@@ -722,7 +722,15 @@ impl RsiEndpoint {
         }
         if let Some(reason) = out.stop {
             if self.last_output.stop != Some(reason) {
-                self.event(now_ns, EventKind::SafetyStop { ipoc, reason });
+                let rsi_stop = self.stop_slot.is_some();
+                self.event(
+                    now_ns,
+                    EventKind::SafetyStop {
+                        ipoc,
+                        reason,
+                        rsi_stop,
+                    },
+                );
             }
         }
         if out.enabled != self.enabled_was {
@@ -735,8 +743,14 @@ impl RsiEndpoint {
                 },
             );
         }
-        // Force usability only matters while the law is meant to run.
-        if self.cycle.law() != crate::control::LawKind::None && out.enabled && !out.taring {
+        // Force usability only matters while the law is meant to run: not while
+        // taring, switched off, or held by a latched safety stop (the law does not
+        // read the force then; the sensor may be fine).
+        if self.cycle.law() != crate::control::LawKind::None
+            && out.enabled
+            && !out.taring
+            && out.stop.is_none()
+        {
             let usable = out.force_usable;
             match self.usable_was {
                 Some(true) if !usable => {

@@ -113,6 +113,9 @@ pub enum EventKind {
         ipoc: u64,
         /// Why.
         reason: StopReason,
+        /// The RECEIVE list has a `Stop` element, set to 1: RSI stops. Without one
+        /// the gateway can only hold its correction.
+        rsi_stop: bool,
     },
     /// A latched stop was cleared (confirmed new session, condition gone).
     StopCleared {
@@ -247,8 +250,24 @@ impl fmt::Display for EventKind {
                 "usable force again at IPOC {ipoc} after {:.0} ms",
                 outage_ns as f64 * 1e-6
             ),
-            EventKind::SafetyStop { ipoc, reason } => {
-                write!(f, "safety stop at IPOC {ipoc}: {}", reason.message())
+            EventKind::SafetyStop {
+                ipoc,
+                reason,
+                rsi_stop,
+            } => {
+                if rsi_stop {
+                    write!(
+                        f,
+                        "safety stop at IPOC {ipoc}: {} (Stop = 1 sent)",
+                        reason.message()
+                    )
+                } else {
+                    write!(
+                        f,
+                        "safety stop at IPOC {ipoc}: {}: holding the correction (the RSI config has no Stop element, RSI is not stopped)",
+                        reason.cause()
+                    )
+                }
             }
             EventKind::StopCleared { ipoc } => write!(f, "safety stop cleared at IPOC {ipoc}"),
             EventKind::LawEnabled { ipoc, enabled } => {

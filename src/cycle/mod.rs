@@ -218,6 +218,13 @@ impl StopReason {
         }
     }
 
+    /// What went wrong, without the `- RSI stop` the `EStr` text ends with (for logs
+    /// of a controller whose RECEIVE list has no `Stop` element: RSI goes on).
+    pub fn cause(self) -> &'static str {
+        let m = self.message();
+        m.strip_suffix(" - RSI stop").unwrap_or(m)
+    }
+
     /// A stop of the axis-correction mapping (limits, singularities, kinematics),
     /// which clears in a new session (the mapping restarts from the new start pose).
     pub fn is_kinematic(self) -> bool {

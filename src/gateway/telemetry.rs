@@ -590,6 +590,7 @@ mod tests {
         t.observe_event(&ev(EventKind::SafetyStop {
             ipoc: 9,
             reason: StopReason::SensorStale,
+            rsi_stop: true,
         }));
         t.observe_event(&ev(EventKind::LawEnabled {
             ipoc: 9,
@@ -612,6 +613,7 @@ mod tests {
         t.observe_event(&ev(EventKind::SafetyStop {
             ipoc: 120,
             reason: StopReason::ForceLimit,
+            rsi_stop: true,
         }));
         assert_eq!(t.snapshot().latched_stop(), Some(StopReason::ForceLimit));
         t.observe_event(&ev(EventKind::StopCleared { ipoc: 130 }));

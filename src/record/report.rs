@@ -80,7 +80,8 @@ pub struct SensorHealth {
     pub missing: u64,
     /// Samples the client did not accept or could not use.
     pub not_usable: u64,
-    /// Cycles whose force was not usable (stale, flagged or missing), tare excluded.
+    /// Cycles whose force was not usable (stale, flagged or missing), tare and
+    /// latched safety stops (the law holds, the force is not read) excluded.
     pub cycles_without_force: u64,
     /// Episodes of unusable force (`sensor_unusable` events).
     pub outages: u64,
@@ -485,7 +486,7 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
             });
         }
         was.clone_from(stop);
-        if *force_law && !*usable && !*taring {
+        if *force_law && !*usable && !*taring && stop.is_none() {
             cycles_without_force += 1;
         }
     }

@@ -214,6 +214,7 @@ fn every_message_matches_its_schema() {
         kind: EventKind::SafetyStop {
             ipoc: 5,
             reason: StopReason::SensorStale,
+            rsi_stop: true,
         },
     };
     let l = serde_json::to_value(message::event_log(&ev, START)).unwrap();
