@@ -206,7 +206,7 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
         if c.identified.stiffness {
             std(c.stiffness_std, 1.0, "N/mm")
         } else {
-            "not identified (the move is in free space): [cell] value kept; serve identifies it in contact".into()
+            STIFFNESS_NOT_ESTIMATED.into()
         }
     );
     println!();
@@ -215,6 +215,27 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
     println!("time_constant = {:?}", r.cell.time_constant);
     println!("dead_time = {:?}", r.cell.dead_time);
     println!("cycle = {:?}", r.cell.cycle);
+}
+
+/// The c_E line when it was not identified: the commissioning move is a script, which
+/// the cycle serves without reading the force, wherever the tool is.
+const STIFFNESS_NOT_ESTIMATED: &str = "not estimated: identify fits T_Rob and T_d only (the commissioning move does not read the force); [cell] value kept; serve identifies c_E in contact";
+
+/// A warning when the commissioning move goes towards the surface (n, the pressing
+/// direction): steps with a positive amplitude, or a chirp (it swings both ways).
+fn towards_surface(i: &forcegate::control::IdentificationConfig) -> Option<String> {
+    let a = i.amplitude;
+    match i.shape {
+        forcegate::control::MoveShape::Steps if a > 0.0 => Some(format!(
+            "control.identification.amplitude = {a} mm moves {a} mm along n = control.contact_direction, towards the surface (the pressing direction): the commissioning move is meant for free space; a negative amplitude (default -2) moves away"
+        )),
+        forcegate::control::MoveShape::Chirp => Some(format!(
+            "control.identification.shape = chirp swings ±{} mm along n = control.contact_direction, so {} mm towards the surface whatever the amplitude's sign: keep that clearance",
+            a.abs(),
+            a.abs()
+        )),
+        _ => None,
+    }
 }
 
 /// Runs the command; exit 1 when T_Rob / T_d could not be identified.
@@ -227,6 +248,9 @@ pub fn run(args: &Args<'_>, stop: Arc<AtomicBool>) -> Result<ExitCode> {
             i.amplitude,
             cfg.control.limits.max_correction
         );
+    }
+    if let Some(w) = towards_surface(i) {
+        eprintln!("identify: warning: {w}");
     }
     let (estimate, records, how) = match args.lockstep {
         Some(path) => {
@@ -324,4 +348,42 @@ fn served(
         eprintln!("identify: warning: {lost} cycle records dropped (the fit skips the gaps)");
     }
     Ok((est.estimate(), est.records()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use forcegate::control::{IdentificationConfig, MoveShape};
+
+    #[test]
+    fn a_move_towards_the_surface_is_warned_about() {
+        let steps = |amplitude| IdentificationConfig {
+            amplitude,
+            ..IdentificationConfig::default()
+        };
+        assert_eq!(towards_surface(&IdentificationConfig::default()), None);
+        assert_eq!(towards_surface(&steps(-5.0)), None);
+        let w = towards_surface(&steps(2.0)).unwrap();
+        assert!(
+            w.contains("= 2 mm moves 2 mm along n") && w.contains("towards the surface"),
+            "{w}"
+        );
+        let chirp = IdentificationConfig {
+            shape: MoveShape::Chirp,
+            ..steps(-3.0)
+        };
+        let w = towards_surface(&chirp).unwrap();
+        assert!(
+            w.contains("±3 mm") && w.contains("whatever the amplitude's sign"),
+            "{w}"
+        );
+    }
+
+    #[test]
+    fn the_stiffness_line_does_not_claim_free_space() {
+        assert!(!STIFFNESS_NOT_ESTIMATED.contains("free space"));
+        assert!(
+            STIFFNESS_NOT_ESTIMATED.starts_with("not estimated: identify fits T_Rob and T_d only")
+        );
+    }
 }
