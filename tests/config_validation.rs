@@ -135,6 +135,30 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"0.0.0.0\"]"],
+            expect: "--set: rsi.allow = 0.0.0.0: must be the controller's unicast IP: the unspecified address is no sender's (an allow list of it matches nothing; leave rsi.allow empty and use --latch-first to accept the first sender)",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"127.0.0.1\", \"::\"]"],
+            expect: "--set: rsi.allow = ::: must be the controller's unicast IP: the unspecified address is no sender's …",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"224.0.0.1\"]"],
+            expect: "--set: rsi.allow = 224.0.0.1: must be the controller's unicast IP: a multicast address is no sender's",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            sets: &["rsi.allow=[\"255.255.255.255\"]"],
+            expect: "--set: rsi.allow = 255.255.255.255: must be the controller's unicast IP: the broadcast address is no sender's",
+            ..C
+        },
+        Case {
             sets: &["rsi.confirmations=0"],
             expect: "--set: rsi.confirmations = 0: must be 1..=10",
             ..C
@@ -619,6 +643,10 @@ fn provenance_names_file_lines_sets_and_flags() {
         .expect("listed");
     assert!(d.contains("= 8") && d.trim_end().ends_with("--set"), "{d}");
     assert!(
+        listing.contains("serve would listen on 127.0.0.1:0 (an ephemeral port) over UDP"),
+        "{listing}"
+    );
+    assert!(
         !listing.contains("GatewayConfig {"),
         "no Debug dump: {listing}"
     );
@@ -845,6 +873,19 @@ fn scenario_errors_name_their_line_and_key() {
         chain(err),
         "--set: robot.cycle = 12ms 500us: must be whole milliseconds ≥ 1ms (the IPOC counts milliseconds)"
     );
+    for (set, want) in [
+        (
+            "robot.max_late_percent=500.0",
+            "--set: robot.max_late_percent = 500: must be 0..=100 (a share of robot.late_window)",
+        ),
+        (
+            "robot.late_window=0",
+            "--set: robot.late_window = 0: must be 1..=100000",
+        ),
+    ] {
+        let err = forcegate::sim::scenario::Scenario::load(&p, &[set.into()]).expect_err(set);
+        assert_eq!(chain(err), want);
+    }
 }
 
 /// A scenario `--set` or `--sweep` that writes an unknown table is blamed on
