@@ -41,7 +41,7 @@ cycle = \"12ms\"
 decimals = 4
 
 [sensor]
-address = \"127.0.0.1:49152\"
+address = \"192.168.1.1:49152\"
 counts_per_force = 1000000.0
 
 [control]
