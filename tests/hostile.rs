@@ -69,15 +69,21 @@ fn robot_socket(ip: &str) -> UdpSocket {
     s
 }
 
-#[test]
-fn udp_variants_hostile_datagrams_and_a_stranger() {
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let gw = Gateway::start(
+/// The gateway on `ethernet` (a shipped controller config) on an ephemeral
+/// loopback port, unprivileged.
+fn gateway(ethernet: &str) -> Gateway {
+    let rsi = RsiConfig::load(Path::new(ethernet)).unwrap();
+    Gateway::start(
         &unprivileged_config(),
         &rsi,
         Some("127.0.0.1:0".parse().unwrap()),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn udp_variants_hostile_datagrams_and_a_stranger() {
+    let gw = gateway("rsi_configs/krc2/ethernet_udp.xml");
     let addr = gw.local_addr();
     let robot = robot_socket("127.0.0.1");
     let stranger = robot_socket("127.0.0.2");
@@ -132,13 +138,7 @@ fn udp_variants_hostile_datagrams_and_a_stranger() {
 
 #[test]
 fn ipoc_only_first_telegram_is_answered_and_harmless() {
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let gw = Gateway::start(
-        &unprivileged_config(),
-        &rsi,
-        Some("127.0.0.1:0".parse().unwrap()),
-    )
-    .unwrap();
+    let gw = gateway("rsi_configs/krc2/ethernet_udp.xml");
     let robot = robot_socket("127.0.0.1");
     robot
         .send_to(
@@ -196,13 +196,7 @@ fn udp_backlog_answers_only_the_newest() {
 
 #[test]
 fn tcp_batch_with_garbage_last_answers_the_valid_one() {
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
-    let gw = Gateway::start(
-        &unprivileged_config(),
-        &rsi,
-        Some("127.0.0.1:0".parse().unwrap()),
-    )
-    .unwrap();
+    let gw = gateway("rsi_configs/krc2/ethernet_tcp.xml");
     let mut s = TcpStream::connect(gw.local_addr()).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let mut batch = telegram(2_000).into_bytes();
@@ -234,13 +228,7 @@ fn tcp_a_connection_that_sends_only_garbage_is_closed() {
     // Review finding: 36 MB of `x` kept a connection open for good (and at
     // full speed starved the controller's). After 64 KiB without a valid
     // telegram the gateway closes it.
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
-    let gw = Gateway::start(
-        &unprivileged_config(),
-        &rsi,
-        Some("127.0.0.1:0".parse().unwrap()),
-    )
-    .unwrap();
+    let gw = gateway("rsi_configs/krc2/ethernet_tcp.xml");
     let mut s = TcpStream::connect(gw.local_addr()).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let junk = vec![b'x'; 8 * 1024];
@@ -272,14 +260,46 @@ fn tcp_a_connection_that_sends_only_garbage_is_closed() {
 }
 
 #[test]
+fn tcp_valid_telegrams_between_junk_do_not_reset_the_junk_budget() {
+    // Final review: 60 KiB of junk, one valid telegram, again and again kept
+    // a connection open (169 MB). The budget is the connection's lifetime.
+    let gw = gateway("rsi_configs/krc2/ethernet_tcp.xml");
+    let mut s = TcpStream::connect(gw.local_addr()).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let junk = vec![b'x'; 40 * 1024];
+    let mut answered = 0;
+    let mut pending = Vec::new();
+    let mut buf = [0u8; 4096];
+    for k in 0..16u64 {
+        let mut chunk = junk.clone();
+        chunk.extend_from_slice(telegram(5_000 + 12 * k).as_bytes());
+        if s.write_all(&chunk).is_err() {
+            break;
+        }
+        // One chunk at a time: its reply, or the end of the connection.
+        let replied = loop {
+            if pending.windows(6).any(|w| w == b"</Sen>") {
+                pending.clear();
+                break true;
+            }
+            match s.read(&mut buf) {
+                Ok(0) | Err(_) => break false,
+                Ok(n) => pending.extend_from_slice(&buf[..n]),
+            }
+        };
+        if !replied {
+            break;
+        }
+        answered += 1;
+    }
+    assert!(answered < 16, "never closed: {answered} chunks answered");
+    let report = gw.stop().unwrap();
+    assert!(report.tcp.map(|t| t.refused) >= Some(1), "{:?}", report.tcp);
+}
+
+#[test]
 fn tcp_split_writes_batches_and_reconnects() {
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
-    let gw = Gateway::start(
-        &unprivileged_config(),
-        &rsi,
-        Some("127.0.0.1:0".parse().unwrap()),
-    )
-    .unwrap();
+    let gw = gateway("rsi_configs/krc2/ethernet_tcp.xml");
     let addr = gw.local_addr();
     let mut ipoc = 50_000u64;
     for connection in 0..3 {
@@ -322,13 +342,7 @@ fn tcp_split_writes_batches_and_reconnects() {
 
 #[test]
 fn tcp_reconnect_while_old_connection_is_still_open() {
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_tcp.xml")).unwrap();
-    let gw = Gateway::start(
-        &unprivileged_config(),
-        &rsi,
-        Some("127.0.0.1:0".parse().unwrap()),
-    )
-    .unwrap();
+    let gw = gateway("rsi_configs/krc2/ethernet_tcp.xml");
     let addr = gw.local_addr();
     let mut old = TcpStream::connect(addr).unwrap();
     old.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
@@ -348,13 +362,7 @@ fn tcp_reconnect_while_old_connection_is_still_open() {
 
 #[test]
 fn duplicates_and_stale_telegrams_are_answered_without_running_the_law_twice() {
-    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    let gw = Gateway::start(
-        &unprivileged_config(),
-        &rsi,
-        Some("127.0.0.1:0".parse().unwrap()),
-    )
-    .unwrap();
+    let gw = gateway("rsi_configs/krc2/ethernet_udp.xml");
     let robot = robot_socket("127.0.0.1");
     for ipoc in [1_000u64, 1_012, 1_012, 1_024, 1_000, 1_036] {
         robot

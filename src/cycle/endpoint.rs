@@ -514,6 +514,7 @@ impl RsiEndpoint {
                         peer: from,
                         ipoc,
                         last_ipoc,
+                        ahead_of_clock: self.session.suspect_ahead_of_clock(),
                     },
                 );
                 None

@@ -65,6 +65,8 @@ pub enum EventKind {
         ipoc: u64,
         /// The session's last IPOC.
         last_ipoc: u64,
+        /// It was suspect because it leads the session's clock (`rsi.clock_check`).
+        ahead_of_clock: bool,
     },
     /// Telegrams the controller sent never arrived (an IPOC gap).
     Gap {
@@ -219,6 +221,16 @@ impl fmt::Display for EventKind {
                 peer,
                 ipoc,
                 last_ipoc,
+                ahead_of_clock: true,
+            } => write!(
+                f,
+                "IPOC {ipoc} from {peer} runs ahead of the session's clock at {last_ipoc} (a forged burst; a mock controller faster than real time needs rsi.clock_check = false): ignored"
+            ),
+            EventKind::Suspect {
+                peer,
+                ipoc,
+                last_ipoc,
+                ahead_of_clock: false,
             } => write!(
                 f,
                 "IPOC {ipoc} from {peer} does not belong to the run at {last_ipoc} (forged or replayed): ignored"

@@ -348,14 +348,19 @@ pub struct Cycle {
     stop_from_earlier_session: bool,
     /// Consecutive advancing telegrams with the operator's reset set.
     reset_held: u32,
+    /// Gateway time of the first of them, ns.
+    reset_since_ns: u64,
+    /// This press has cleared (or tried to clear) a stop already.
+    reset_used: bool,
     learning: Option<Learning>,
 }
 
 /// Consecutive telegrams the operator's reset (`control.reset_source`) must
-/// be set in before it clears a latched stop: one forged datagram carrying
-/// the reset (from the controller's address, at a predicted IPOC) clears
-/// nothing, while a robot program that sets the Tech variable keeps it set
-/// for many cycles anyway.
+/// be set in before it clears a latched stop, spanning at least
+/// `RESET_HOLD_TELEGRAMS − 1` cycles of the gateway's own time: one forged
+/// datagram, or a burst of three sent within a millisecond, clears nothing,
+/// while a robot program that sets the Tech variable keeps it set for many
+/// cycles anyway.
 pub const RESET_HOLD_TELEGRAMS: u32 = 3;
 
 impl Cycle {
@@ -410,6 +415,8 @@ impl Cycle {
             stop: None,
             stop_from_earlier_session: false,
             reset_held: 0,
+            reset_since_ns: 0,
+            reset_used: false,
             learning,
         })
     }
@@ -438,6 +445,7 @@ impl Cycle {
         self.start_pose = None;
         self.last_index = None;
         self.reset_held = 0;
+        self.reset_used = false;
         self.controller.reset();
         if let Some(l) = &mut self.learning {
             l.estimator.new_session();
@@ -566,13 +574,23 @@ impl Cycle {
             .processing
             .tool_abc(state.actual.map(|p| [p[3], p[4], p[5]]));
         let raw = if sensor.usable { sensor.wrench } else { None };
-        self.reset_held = if state.reset == Some(true) {
-            self.reset_held.saturating_add(1)
+        if state.reset == Some(true) {
+            if self.reset_held == 0 {
+                self.reset_since_ns = now_ns;
+            }
+            self.reset_held = self.reset_held.saturating_add(1);
         } else {
-            0
-        };
-        // Fires once per press, when the hold is reached.
-        let operator_reset = self.reset_held == RESET_HOLD_TELEGRAMS;
+            self.reset_held = 0;
+            self.reset_used = false;
+        }
+        // Fires once per press, when held for the telegrams and the time.
+        let held_ns = now_ns.saturating_sub(self.reset_since_ns) as f64;
+        let span_ns = f64::from(RESET_HOLD_TELEGRAMS - 1) * self.cycle_s * 1e9;
+        let operator_reset =
+            !self.reset_used && self.reset_held >= RESET_HOLD_TELEGRAMS && held_ns >= span_ns * 0.9;
+        if operator_reset {
+            self.reset_used = true;
+        }
         if let Some(reason) = self.stop {
             if self.stop_condition_gone(reason, raw, abc, operator_reset) {
                 self.stop = None;
@@ -880,6 +898,7 @@ mod tests {
     fn the_operator_reset_clears_a_stop_only_when_held_for_three_telegrams() {
         let text = "[control]\nlaw = \"damping\"\n[control.limits]\nmax_force = 100.0\n[sensor.processing.tare]\nat_start = false\n";
         let mut c = Cycle::new(&cfg(text)).unwrap();
+        const CYCLE: u64 = 12_000_000; // ns
         let st = |k, reset| RobotState {
             cycle_index: k,
             actual: Some([0.0; 6]),
@@ -897,19 +916,30 @@ mod tests {
         );
         // Force back below the limit; one telegram with the reset set (a
         // forged datagram) and then none: still stopped.
-        let stopped = |c: &mut Cycle, k, reset| c.step(&st(k, reset), &at(10.0), 0).stop;
+        let stopped =
+            |c: &mut Cycle, k: u64, reset| c.step(&st(k, reset), &at(10.0), k * CYCLE).stop;
         assert!(stopped(&mut c, 1, true).is_some());
         assert!(stopped(&mut c, 2, false).is_some());
         assert!(stopped(&mut c, 3, true).is_some());
         assert!(stopped(&mut c, 4, true).is_some());
         assert!(stopped(&mut c, 5, false).is_some());
-        // Held for three telegrams: cleared.
+        // Three telegrams with the reset within a millisecond (a forged
+        // burst): not held long enough.
+        for k in 0..3u64 {
+            assert!(
+                c.step(&st(5, true), &at(10.0), 5 * CYCLE + k * 300_000)
+                    .stop
+                    .is_some()
+            );
+        }
+        assert!(stopped(&mut c, 5, false).is_some());
+        // Held for three telegrams, two cycles: cleared.
         assert!(stopped(&mut c, 6, true).is_some());
         assert!(stopped(&mut c, 7, true).is_some());
         assert_eq!(stopped(&mut c, 8, true), None);
         // Held on, it does not clear the next stop by itself.
         assert_eq!(
-            c.step(&st(9, true), &at(150.0), 0).stop,
+            c.step(&st(9, true), &at(150.0), 9 * CYCLE).stop,
             Some(StopReason::ForceLimit)
         );
         assert!(stopped(&mut c, 10, true).is_some());

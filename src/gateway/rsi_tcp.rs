@@ -7,9 +7,10 @@
 //! decision (the same admission rules as UDP, a connection being the peer): a
 //! connection that has not produced a confirmed session does not block the
 //! controller's; a connection whose telegrams the endpoint calls strangers is
-//! closed, and so is one that sends [`GARBAGE_LIMIT`] bytes without a valid
-//! telegram (bytes outside documents, or documents that are not telegrams:
-//! a stream of junk would otherwise keep the cycle thread busy for nothing);
+//! closed, and so is one that has sent [`GARBAGE_LIMIT`] bytes that were not
+//! a valid telegram over its lifetime (bytes outside documents, documents
+//! that are not telegrams: a controller's TCP stream has none, and junk
+//! would otherwise keep the cycle thread busy for nothing);
 //! at most [`MAX_CONNECTIONS`] are open, the oldest one that is not the
 //! session's making room for a new one.
 
@@ -32,8 +33,9 @@ use crate::rsi::framing::Framer;
 /// Connections kept open at once (the controller's and a few candidates).
 pub const MAX_CONNECTIONS: usize = 4;
 
-/// Bytes a connection may send without one valid telegram before it is
-/// closed (a KR C2 telegram is under 2 KiB: this is dozens of them).
+/// Bytes that are not a valid telegram a connection may send over its
+/// lifetime before it is closed (a KR C2 telegram is under 2 KiB: this is
+/// dozens of them; valid telegrams in between do not reset it).
 pub const GARBAGE_LIMIT: u64 = 64 * 1024;
 
 /// How long a reply may wait for room in the socket before the connection is dropped.
@@ -150,7 +152,7 @@ async fn connection(
     let mut doc = Vec::with_capacity(64 * 1024);
     let mut out = Vec::with_capacity(64 * 1024);
     let mut open = true;
-    // Bytes that were not a valid telegram since the last one that was.
+    // Bytes that were not a valid telegram, over the connection's lifetime.
     let mut garbage: u64 = 0;
     let mut discarded = 0u64;
     while open {
@@ -182,7 +184,7 @@ async fn connection(
                 match rr.offer(t_rx, peer, &doc) {
                     Offered::Stranger => stranger = true,
                     Offered::Invalid => garbage += doc.len() as u64,
-                    Offered::Ignored | Offered::Answerable => garbage = 0,
+                    Offered::Ignored | Offered::Answerable => {}
                 }
             }
             garbage += framer.discarded() - discarded;

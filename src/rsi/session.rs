@@ -36,9 +36,11 @@
 //! the lead smaller. If the reference itself was late (the session's first
 //! telegram read from a backlog), the stream that follows leads it for good:
 //! [`PACED_TO_ADOPT`] consecutive telegrams, each the next IPOC and each at
-//! least half a cycle after the one before, make their lead the usual one.
-//! A burst cannot do that; a paced forger could, and then runs the law at
-//! the robot's own rate — the "spoof and predict" case of the threat model.
+//! least 0.9 cycles after the one before, make their lead the usual one —
+//! only while the session is new (its first [`LEARN_FRESH`] fresh
+//! telegrams), when a late anchor shows. A burst cannot do that; later, a
+//! paced forger cannot either: the law never runs more than 3 cycles ahead
+//! of the session's clock.
 //!
 //! Time comes in as `now_ns` (monotonic nanoseconds); nothing here reads a clock.
 
@@ -185,6 +187,8 @@ pub struct Session {
     /// Consecutive paced telegrams ahead of the usual lead: the last one's
     /// IPOC and receive time, and how many.
     ahead_run: Option<(u64, u64, u32)>,
+    /// The last suspect telegram led the session's clock.
+    suspect_ahead: bool,
     stats: SessionStats,
     rx_ns: u64,
 }
@@ -202,6 +206,7 @@ impl Session {
             anchor: None,
             usual_lead_ns: 0,
             ahead_run: None,
+            suspect_ahead: false,
             stats: SessionStats::default(),
             rx_ns: 0,
         }
@@ -287,7 +292,9 @@ impl Session {
             Verdict::Stale => self.stats.stale += 1,
             Verdict::Suspect | Verdict::Restart => {
                 self.stats.suspect += 1;
-                if verdict == Verdict::Suspect && self.ahead_of_usual(ipoc, now_ns) {
+                self.suspect_ahead =
+                    verdict == Verdict::Suspect && self.ahead_of_usual(ipoc, now_ns);
+                if self.suspect_ahead {
                     let n = self.paced_ahead_run(ipoc, now_ns);
                     self.ahead_run = Some((ipoc, now_ns, n + 1));
                 }
@@ -330,7 +337,7 @@ impl Session {
             return Verdict::Suspect;
         }
         if self.ahead_of_usual(ipoc, now_ns)
-            && self.paced_ahead_run(ipoc, now_ns) + 1 < PACED_TO_ADOPT
+            && !(self.learning() && self.paced_ahead_run(ipoc, now_ns) + 1 >= PACED_TO_ADOPT)
         {
             // Ahead of the session's clock: a burst of forged "next" IPOCs.
             return Verdict::Suspect;
@@ -358,6 +365,12 @@ impl Session {
         cycles * i128::from(self.timing.cycle_ns) - (i128::from(now_ns) - i128::from(t0))
     }
 
+    /// Whether the last suspect telegram was suspect for leading the
+    /// session's clock (rather than for its IPOC alone).
+    pub fn suspect_ahead_of_clock(&self) -> bool {
+        self.suspect_ahead
+    }
+
     /// Whether `ipoc` at `now_ns` leads our clock by more than the usual
     /// lead plus the jitter tolerance.
     fn ahead_of_usual(&self, ipoc: u64, now_ns: u64) -> bool {
@@ -372,7 +385,7 @@ impl Session {
         match self.ahead_run {
             Some((last, at, n))
                 if ipoc.checked_sub(last) == Some(self.step)
-                    && now_ns.saturating_sub(at) >= self.timing.cycle_ns / 2 =>
+                    && now_ns.saturating_sub(at) >= self.timing.cycle_ns / 10 * 9 =>
             {
                 n
             }
@@ -651,6 +664,39 @@ mod tests {
                 s.on_telegram(1_072 + 12 * k, (24 + 12 * k) * MS),
                 Verdict::Fresh { missed: 0 }
             );
+        }
+    }
+
+    #[test]
+    fn a_paced_forger_stays_within_three_cycles_of_the_clock() {
+        // Review finding: a forged "next" IPOC every 6 ms beside the genuine
+        // 12 ms stream had its lead adopted again and again (2.4 mm applied
+        // in one genuine reply against a 1.8 mm bound). Every 11 ms it would
+        // have crept ahead for good; only a new session adopts a lead.
+        for spacing_ms in [6u64, 11] {
+            let (mut s, last, t) = settled_krc2();
+            let (mut top, mut forged, mut robot) = (last, last, last);
+            let mut next_robot_ms = 12;
+            for k in 1..=1_000u64 {
+                let now_ms = k * spacing_ms;
+                // The robot's telegrams due by now, then the forger's.
+                while next_robot_ms <= now_ms {
+                    robot += 12;
+                    if s.on_telegram(robot, t + next_robot_ms * MS).advances() {
+                        top = top.max(robot);
+                    }
+                    next_robot_ms += 12;
+                }
+                forged += 12;
+                if s.on_telegram(forged, t + now_ms * MS).advances() {
+                    top = top.max(forged);
+                }
+                let clock = last + 12 * (now_ms / 12);
+                assert!(
+                    top <= clock + 36,
+                    "{spacing_ms} ms forger, at {now_ms} ms: {top} vs clock {clock}"
+                );
+            }
         }
     }
 
