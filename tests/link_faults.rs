@@ -9,7 +9,8 @@
 //! - under any single forged or replayed datagram the *true* force stays
 //!   within 50 ± 10 N once settled;
 //! - no reply's correction moves by more than `max_rate · 3 cycles` from the
-//!   previous reply's;
+//!   previous reply's, nor between two replies to the robot's own telegrams
+//!   (what it applies, with forged telegrams answered in between);
 //! - a latched Stop is not cleared by a replay;
 //! - `max_force` fires even while forged or stale telegrams are answered;
 //! - the robot's genuine telegrams keep being answered; strangers are not.
@@ -209,6 +210,30 @@ fn steps_bounded(c: &Cell, rec: &Record, what: &str, found: &mut Findings) {
     }
 }
 
+/// What the robot applies: between two replies to its own telegrams, the
+/// correction moves by at most `max_rate · 3 cycles` (a forged burst answered
+/// in between must not add up).
+fn applied_steps_bounded(c: &Cell, rec: &Record, what: &str, found: &mut Findings) {
+    let bound = c.gw.control.limits.max_rate * 3.0 * c.s.robot.cycle;
+    let applied: Vec<&Reply> = rec
+        .replies
+        .iter()
+        .filter(|r| r.to == Source::Robot && r.fault.is_none())
+        .collect();
+    let worst = applied
+        .windows(2)
+        .map(|w| ((w[1].corr[2] - w[0].corr[2]).abs(), w[1]))
+        .max_by(|a, b| a.0.total_cmp(&b.0));
+    match worst {
+        Some((step, r)) if step > bound + ROUNDING_MM => found.push(format!(
+            "{what}: the robot applied a step of {step:.4} mm between two of its replies, more than {bound:.4} mm, at {:.3} s: {r:?}",
+            t_of(r.cycle, c)
+        )),
+        Some(_) => {}
+        None => found.push(format!("{what}: fewer than two replies to the robot")),
+    }
+}
+
 /// Issue 7: once settled, the true force stays within 50 ± 10 N.
 fn force_in_band(c: &Cell, out: &Outcome, from_s: f64, what: &str, found: &mut Findings) {
     let tr = &out.trace;
@@ -309,6 +334,7 @@ fn mid_press(faults: &str, gw_sets: &[&str], found: &mut Findings) -> (Outcome, 
     let (out, rec) = run(&c);
     robot_answered(&out, &rec, 0, 0, faults, found);
     steps_bounded(&c, &rec, faults, found);
+    applied_steps_bounded(&c, &rec, faults, found);
     force_in_band(&c, &out, SETTLED_S, faults, found);
     (out, rec)
 }
@@ -370,14 +396,20 @@ fn forged_telegrams_between_two_ipocs_mid_press_move_nothing_and_stop_nothing() 
 }
 
 #[test]
-fn a_burst_of_forged_next_ipocs_mid_press_moves_nothing() {
+fn a_burst_of_forged_next_ipocs_during_the_approach_moves_nothing() {
     // Review finding: 40 forged telegrams at IPOC + 12·j from the robot's own
     // address, back to back before its next telegram, ran the law 40 cycles
-    // ahead (a 4.8 mm jump in the next applied correction; 60 at + 36 each:
-    // 21.6 mm). The session's clock now allows at most 3 cycles of lead.
-    let faults: Vec<String> = (1..=40).map(|j| format!("forge-ipoc@10s:+{j}")).collect();
+    // ahead: the robot's next applied correction jumped 4.8 mm (60 at + 36
+    // each: 21.6 mm). During the approach (10 mm/s) that is 40 × 0.12 mm.
+    let faults: Vec<String> = (1..=40).map(|j| format!("forge-ipoc@0.5s:+{j}")).collect();
+    let faults = faults.join(",");
     let mut found = Findings::new();
-    let (out, _) = mid_press(&faults.join(","), &[], &mut found);
+    let c = damping("14s", &faults, &[]);
+    let (out, rec) = run(&c);
+    robot_answered(&out, &rec, 0, 0, &faults, &mut found);
+    steps_bounded(&c, &rec, &faults, &mut found);
+    applied_steps_bounded(&c, &rec, &faults, &mut found);
+    force_in_band(&c, &out, SETTLED_S, &faults, &mut found);
     assert_eq!(out.link.forged, 40);
     verdict(found);
 }
@@ -397,6 +429,7 @@ fn a_takeover_during_a_hiccup_of_the_running_robot_moves_nothing() {
     // and the newcomer is never answered.
     robot_answered(&out, &rec, 6, 0, faults, &mut found);
     steps_bounded(&c, &rec, faults, &mut found);
+    applied_steps_bounded(&c, &rec, faults, &mut found);
     force_in_band(&c, &out, SETTLED_S, faults, &mut found);
     assert!(out.link.stranger >= 3, "{:?}", out.link);
     verdict(found);
