@@ -44,23 +44,29 @@ fn damping(robot: &RobotConfig, sets: &[&str]) -> GatewayConfig {
     cfg
 }
 
-#[test]
-fn a_correction_towards_a_software_limit_is_held_and_stops_rsi_with_the_reason() {
-    let rsi = ak_with_stop();
-    let mock_params = MockParams::default();
-    let start = MockKrc::new(&rsi, mock_params.clone())
+/// The damping law's endpoint for `rsi` whose model lets A3 open by 0.3° only
+/// (the damping law moves down, which opens A3 on the mock's start pose; the
+/// mock's own limits are the preset's), the mock, its start axes and the
+/// model's limits.
+fn a3_nearly_at_its_limit(rsi: &RsiConfig) -> (RsiEndpoint, MockKrc, [f64; 6], [[f64; 2]; 6]) {
+    let start = MockKrc::new(rsi, MockParams::default())
         .unwrap()
         .start_axes();
-    // The gateway's model: A3 may open by 0.3° only (the damping law moves down,
-    // which opens A3 on this pose); the mock's own limits are the preset's.
     let mut limits = *Robot::new(&RobotConfig::default()).unwrap().joint_limits();
     limits[2][1] = start[2] + 0.3;
     let robot = RobotConfig {
         joint_limits: Some(limits),
         ..RobotConfig::default()
     };
-    let mut e = RsiEndpoint::new(&rsi, &damping(&robot, &[])).unwrap();
-    let mut mock = MockKrc::new(&rsi, mock_params).unwrap();
+    let e = RsiEndpoint::new(rsi, &damping(&robot, &[])).unwrap();
+    let mock = MockKrc::new(rsi, MockParams::default()).unwrap();
+    (e, mock, start, limits)
+}
+
+#[test]
+fn a_correction_towards_a_software_limit_is_held_and_stops_rsi_with_the_reason() {
+    let rsi = ak_with_stop();
+    let (mut e, mut mock, start, limits) = a3_nearly_at_its_limit(&rsi);
     let (mut tel, mut out) = (Vec::new(), Vec::new());
     let mut replies = Vec::new();
     for _ in 0..1000u64 {
@@ -92,18 +98,7 @@ fn a_correction_towards_a_software_limit_is_held_and_stops_rsi_with_the_reason()
 fn without_a_stop_element_the_stop_is_logged_as_a_hold_and_the_sensor_is_not_blamed() {
     // The shipped AK config has no Stop element: the gateway can only hold.
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ros_rsi_ethernet_ak.xml")).unwrap();
-    let mock_params = MockParams::default();
-    let start = MockKrc::new(&rsi, mock_params.clone())
-        .unwrap()
-        .start_axes();
-    let mut limits = *Robot::new(&RobotConfig::default()).unwrap().joint_limits();
-    limits[2][1] = start[2] + 0.3;
-    let robot = RobotConfig {
-        joint_limits: Some(limits),
-        ..RobotConfig::default()
-    };
-    let mut e = RsiEndpoint::new(&rsi, &damping(&robot, &[])).unwrap();
-    let mut mock = MockKrc::new(&rsi, mock_params).unwrap();
+    let (mut e, mut mock, ..) = a3_nearly_at_its_limit(&rsi);
     let (mut tel, mut out) = (Vec::new(), Vec::new());
     let mut events = Vec::new();
     for _ in 0..400u64 {

@@ -610,11 +610,7 @@ fn serve_fields(cx: &Context<'_>, f: &mut Findings) {
         ("control.reset_source", &c.reset_source),
     ] {
         let Some(field) = source else { continue };
-        let (element, attr) = match field.split_once('.') {
-            Some((e, a)) => (e, Some(a)),
-            None => (field.as_str(), None),
-        };
-        if send.slot(element, attr).is_none() {
+        if send.slot_named(field).is_none() {
             f.push(Finding::refuse(
                 key,
                 Some(field.clone()),
@@ -659,15 +655,9 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
     let why = if !existing.is_dir() {
         Some(format!("{} is not a directory", existing.display()))
     } else {
-        // What the OS says, not the mode bits (root writes into 0555).
-        let probe = existing.join(format!(".forcegate-check-{}", std::process::id()));
-        match std::fs::write(&probe, b"forcegate") {
-            Ok(()) => {
-                let _ = std::fs::remove_file(&probe);
-                None
-            }
-            Err(e) => Some(format!("{}: {e}", existing.display())),
-        }
+        crate::record::probe_writable(existing)
+            .err()
+            .map(|e| format!("{}: {e}", existing.display()))
     };
     if let Some(why) = why {
         f.push(Finding::refuse(

@@ -316,11 +316,7 @@ impl RsiEndpoint {
         let field =
             |key: &'static str, f: &Option<String>| -> Result<Option<usize>, EndpointError> {
                 let Some(f) = f else { return Ok(None) };
-                let (e, a) = match f.split_once('.') {
-                    Some((e, a)) => (e, Some(a)),
-                    None => (f.as_str(), None),
-                };
-                send.slot(e, a)
+                send.slot_named(f)
                     .map(Some)
                     .ok_or_else(|| EndpointError::NoField {
                         origin: rsi.origin.clone(),

@@ -36,7 +36,9 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
-pub use recorder::{LockstepRecorder, Recorder, RecorderTaps, check_dir, check_target};
+pub use recorder::{
+    LockstepRecorder, Recorder, RecorderTaps, check_dir, check_target, probe_writable,
+};
 pub use session::{Metadata, RecorderConfig, RecorderStats, Target};
 
 /// The longest a message waits in an open chunk before it is flushed to the file.

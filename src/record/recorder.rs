@@ -46,9 +46,16 @@ pub fn check_dir(dir: &Path) -> Result<(), RecordError> {
         source,
     };
     std::fs::create_dir_all(dir).map_err(bad)?;
+    probe_writable(dir).map_err(bad)
+}
+
+/// Whether files can be created in the existing directory `dir`: what the OS
+/// says (a probe file written and removed), not the mode bits — root writes
+/// into a 0555 directory, nobody into a read-only mount.
+pub fn probe_writable(dir: &Path) -> std::io::Result<()> {
     let probe = dir.join(format!(".forcegate-write-test-{}", std::process::id()));
-    std::fs::write(&probe, b"forcegate").map_err(bad)?;
-    std::fs::remove_file(&probe).map_err(bad)
+    std::fs::write(&probe, b"forcegate")?;
+    std::fs::remove_file(&probe)
 }
 
 /// Checks that `target` can be written: a directory as [`check_dir`]; a file by

@@ -84,6 +84,15 @@ impl Layout {
         }
     }
 
+    /// Slot of a field named as in the gateway config: `Tech.C11` (element and
+    /// attribute) or `Delay` (a text element).
+    pub fn slot_named(&self, field: &str) -> Option<usize> {
+        match field.split_once('.') {
+            Some((element, attr)) => self.slot(element, Some(attr)),
+            None => self.slot(field, None),
+        }
+    }
+
     /// Number of value slots.
     pub fn slots(&self) -> usize {
         self.fields.len()
