@@ -156,6 +156,37 @@ fn handle_datagram(b: Bencher, law: &str) {
     });
 }
 
+/// `handle_datagram` plus what `serve` adds after every reply for a restart
+/// (issue 16): the snapshot and the in-place write of the state record.
+/// Compare with `handle_datagram` of the same law in the same run.
+#[divan::bench(args = ["damping"])]
+fn handle_datagram_with_state_record(b: Bencher, law: &str) {
+    use forcegate::cycle::restart::{RECORD_LEN, RecordWriter};
+    let cfg = gateway_config(law);
+    let mut endpoint = RsiEndpoint::new(&rsi(), &cfg).expect("endpoint");
+    let sensor = pressing();
+    let from: SocketAddr = SIMULATED_CONTROLLER;
+    let mut stream = Stream::new();
+    let mut out = Vec::with_capacity(4096);
+    let mut state = vec![0u8; RECORD_LEN];
+    let mut writer = RecordWriter::default();
+    let mut now = 0u64;
+    for _ in 0..201 {
+        now += CYCLE_NS;
+        endpoint.handle_datagram(now, from, stream.next(), &sensor, &mut out);
+    }
+    assert!(endpoint.snapshot(1, now).is_some(), "a session to record");
+    b.bench_local(|| {
+        now += CYCLE_NS;
+        let bytes = stream.next();
+        let h = endpoint.handle_datagram(now, from, black_box(bytes), &sensor, &mut out);
+        if let Some(snap) = endpoint.snapshot(1, now) {
+            writer.write(&mut state, &snap);
+        }
+        black_box(h)
+    });
+}
+
 #[divan::bench(args = ["none", "damping"])]
 fn cycle_step(b: Bencher, law: &str) {
     let cfg = gateway_config(law);

@@ -130,9 +130,15 @@ fn the_recorder_hand_off_never_allocates() {
     let (mut full, _keep) = rtrb::RingBuffer::<CycleRecord>::new(4);
     let mut full_dropped = 0u64;
     let mut reply = Vec::with_capacity(4096);
+    // The restart-state record, rewritten after every reply (issue 16).
+    let mut state = vec![0u8; forcegate::cycle::restart::RECORD_LEN];
+    let mut writer = forcegate::cycle::restart::RecordWriter::default();
     let mut step = |i: usize, counted: &mut u64| {
         let now = i as u64 * 12_000_000;
         endpoint.handle(&telegrams[i], &SensorInput::NONE, now, &mut reply);
+        if let Some(snap) = endpoint.snapshot(1, now) {
+            writer.write(&mut state, &snap);
+        }
         endpoint.replied(now + 30_000);
         if let Some(record) = endpoint.take_record() {
             *counted += 1;

@@ -127,6 +127,13 @@ pub struct RsiSection {
     pub require_stop: bool,
     /// Best-effort real-time settings for the RSI thread.
     pub realtime: RealtimeSection,
+    /// The restart-state record (a file on a tmpfs, memory-mapped): a
+    /// restarted gateway resumes a running session from it, or answers
+    /// nothing of it (fail-stop). Unset: `$RUNTIME_DIRECTORY/forcegate-<proto>-<port>.state`
+    /// under systemd, else `/dev/shm/forcegate-<proto>-<port>.state`, for a
+    /// fixed listen port (an ephemeral port cannot be restarted onto); `""`:
+    /// no file — every start on a fixed port is then fail-stop.
+    pub state_file: Option<PathBuf>,
 }
 
 impl Default for RsiSection {
@@ -147,6 +154,7 @@ impl Default for RsiSection {
             correction_element: "auto".into(),
             require_stop: false,
             realtime: RealtimeSection::default(),
+            state_file: None,
         }
     }
 }

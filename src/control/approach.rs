@@ -440,6 +440,16 @@ impl Approach {
         }
     }
 
+    /// Continues a session a restarted gateway resumed: every past command was
+    /// `u` (the correction in force), and the phase is contact or armed.
+    pub fn resume(&mut self, u: f64, in_contact: bool) {
+        self.reset();
+        self.history = [u; HISTORY];
+        if in_contact {
+            self.enter(Phase::Contact);
+        }
+    }
+
     /// Back to free space with an empty history (a new session).
     pub fn reset(&mut self) {
         self.history = [0.0; HISTORY];

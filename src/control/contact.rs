@@ -38,6 +38,11 @@ impl ContactDetector {
         self.in_contact
     }
 
+    /// The state a resumed session was in (a restarted gateway, `cycle::restart`).
+    pub fn set(&mut self, in_contact: bool) {
+        self.in_contact = in_contact;
+    }
+
     /// Back to "free space".
     pub fn reset(&mut self) {
         self.in_contact = false;

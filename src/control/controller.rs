@@ -167,6 +167,9 @@ struct Channel {
     d_nominal: f64,
     limit: AxisLimit,
     last: f64,
+    /// A resumed session (`Controller::resume`): the next step holds `last`
+    /// and re-bases the law on its real input, bumplessly.
+    resumed: bool,
 }
 
 /// Force controller for all selected axes.
@@ -315,6 +318,7 @@ impl Controller {
                     }
                 },
                 last: 0.0,
+                resumed: false,
             }
         });
         Ok(Self {
@@ -431,8 +435,44 @@ impl Controller {
                 a.reset();
             }
             ch.last = 0.0;
+            ch.resumed = false;
         }
         self.last_external = None;
+    }
+
+    /// Continues a session that a previous gateway process ran (a restart
+    /// during a running RSI session, `cycle::restart`): `correction` is the
+    /// absolute correction in force (what the robot applies). The next step
+    /// sends it again and re-bases each law on that step's real force and
+    /// position (the bumpless transfer the approach's landing uses); from
+    /// then on the law runs as before.
+    pub fn resume(
+        &mut self,
+        correction: &[f64; 6],
+        in_contact: bool,
+        gain: f64,
+        setpoint: Option<f64>,
+    ) {
+        self.reset();
+        self.last_external = setpoint.filter(|v| v.is_finite() && v.abs() <= self.setpoint_bound);
+        if gain > 0.0 && self.contact_gain().is_some_and(|g| g != gain) {
+            self.set_contact_gain(gain, 0.0);
+        }
+        let along = match self.space {
+            TaskSpace::Contact(n) => {
+                Some(correction[0] * n[0] + correction[1] * n[1] + correction[2] * n[2])
+            }
+            TaskSpace::Axes(_) => None,
+        };
+        for (k, ch) in self.channels.iter_mut().enumerate() {
+            let v = along.unwrap_or(correction[k]);
+            ch.last = v;
+            ch.resumed = true;
+            ch.contact.set(in_contact);
+            if let Some(a) = &mut ch.approach {
+                a.resume(v, in_contact);
+            }
+        }
     }
 
     /// The robot model the approach's landing predicts with (the `[cell]` prior, or
@@ -472,6 +512,11 @@ impl Controller {
         for ch in &mut self.channels {
             ch.law.set_contact_gain(gain, force);
         }
+    }
+
+    /// The last run-time setpoint from the telegram inside its bound.
+    pub fn external_setpoint(&self) -> Option<f64> {
+        self.last_external
     }
 
     /// The approach phase of the first force-controlled axis (`None`: approach off).
@@ -538,6 +583,13 @@ fn run(
         in_contact,
         dt,
     };
+    if std::mem::take(&mut ch.resumed) {
+        ch.law.rebase(ch.last, &input);
+        if let Some(a) = &mut ch.approach {
+            a.sent(ch.last);
+        }
+        return (ch.last, false);
+    }
     let raw = ch.law.step(&input);
     let target = ch.law.target(setpoint, ch.d_nominal);
     let law_step = ch.limit.max_rate * dt;

@@ -192,6 +192,31 @@ impl Admission {
         self.restart = None;
     }
 
+    /// The session a previous gateway process confirmed with `peer`, last
+    /// heard at `last_ns` (a resume from the state record): confirmed and
+    /// alive, so no other source can take over a running controller.
+    pub fn resume(&mut self, peer: SocketAddr, last_ns: u64) {
+        self.start_session(last_ns, peer);
+        self.peer_telegrams = u64::from(self.config.confirmations);
+    }
+
+    /// Back to no session (fail-stop after a resume that did not continue).
+    pub fn forget(&mut self) {
+        self.peer = None;
+        self.peer_telegrams = 0;
+        self.peer_last_ns = 0;
+        self.peer_closed = false;
+        self.candidates = [None; CANDIDATES];
+        self.restart = None;
+    }
+
+    /// The resumed session's controller reconnected (TCP: a new connection
+    /// from the peer's IP): the session is now that connection's.
+    pub fn rebind(&mut self, peer: SocketAddr) {
+        self.peer = Some(peer);
+        self.peer_closed = false;
+    }
+
     /// A TCP connection from `from` ended: if it was the peer's, the peer is gone.
     pub fn closed(&mut self, from: SocketAddr) {
         if self.peer.is_some_and(|p| same_addr(p, from)) {

@@ -22,6 +22,7 @@ use crate::cycle::axis::AxisMapper;
 use crate::cycle::event::{EventKind, GatewayEvent};
 use crate::cycle::guard::ReplyGuard;
 use crate::cycle::record::{CycleRecord, ReplyKind};
+use crate::cycle::restart::{FailStopReason, Snapshot, Startup};
 use crate::cycle::{Cycle, CycleError, CycleOutput, RobotState, SensorInput, StopReason};
 use crate::kin::Robot;
 use crate::rsi::config::RsiConfig;
@@ -114,6 +115,28 @@ pub struct EndpointStats {
     pub send_errors: u64,
     /// Events dropped because the control plane did not poll in time.
     pub events_dropped: u64,
+    /// Telegrams left unanswered in fail-stop (a session this process did
+    /// not see begin and could not resume).
+    pub fail_stop: u64,
+    /// Sessions continued from a predecessor's state record.
+    pub resumed: u64,
+}
+
+/// Where the endpoint stands with respect to sessions it did not see begin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Lifecycle {
+    /// Every session was seen from its first telegram (or resumed).
+    Normal,
+    /// Resumed from a state record: the recorded controller's next telegram
+    /// must continue the run, anything else is fail-stop.
+    Resuming { peer: SocketAddr, tcp: bool },
+    /// Fail-stop: nothing is answered until no allowed source has sent for
+    /// the restart gap.
+    Blind {
+        reason: FailStopReason,
+        last_heard_ns: u64,
+        announced: bool,
+    },
 }
 
 /// Why an endpoint cannot be built.
@@ -286,6 +309,35 @@ pub struct RsiEndpoint {
     enabled_was: bool,
     law: crate::control::LawKind,
     record: Option<CycleRecord>,
+    lifecycle: Lifecycle,
+    /// Identifies the config in state records (a foreign record never resumes).
+    config_hash: u64,
+    tcp: bool,
+    /// The last reply was one a successor may continue from.
+    snapshot_ready: bool,
+}
+
+/// A hash of what a resumed session must share with the one recorded: the
+/// effective config (less the listen address and the state file's path,
+/// which name the same socket in other words), the controller XML's layout
+/// and forcegate's version.
+fn config_hash(rsi: &RsiConfig, cfg: &GatewayConfig) -> u64 {
+    let mut same = cfg.clone();
+    same.rsi.listen = None;
+    same.rsi.state_file = None;
+    let json = serde_json::to_vec(&same).unwrap_or_default();
+    let layout = format!(
+        "{} {:?} {} {:?} {:?}",
+        env!("CARGO_PKG_VERSION"),
+        rsi.protocol,
+        rsi.sentype,
+        rsi.send,
+        rsi.receive
+    );
+    let a = crc32fast::hash(&json);
+    let mut h = crc32fast::Hasher::new_with_initial(a);
+    h.update(layout.as_bytes());
+    (u64::from(a) << 32) | u64::from(h.finalize())
 }
 
 /// The largest datagram a controller with this SEND layout can plausibly
@@ -408,7 +460,129 @@ impl RsiEndpoint {
             enabled_was: true,
             law: cfg.control.law,
             record: None,
+            lifecycle: Lifecycle::Normal,
+            config_hash: config_hash(rsi, cfg),
+            tcp: reconnect_same_ip,
+            snapshot_ready: false,
         })
+    }
+
+    /// How this process starts, decided from its predecessor's state record
+    /// (`cycle::restart::judge`); call once, before the first offer. Without
+    /// a call the endpoint starts normally (lockstep runs, tests).
+    pub fn start(&mut self, now_ns: u64, startup: Startup) {
+        match startup {
+            Startup::Normal => self.lifecycle = Lifecycle::Normal,
+            Startup::FailStop(reason) => self.fail_stop(now_ns, reason),
+            Startup::Resume(s) if s.config_hash != self.config_hash => {
+                self.fail_stop(now_ns, FailStopReason::OtherConfig);
+            }
+            Startup::Resume(s) => self.resume(&s),
+        }
+    }
+
+    /// The hash state records carry for this config.
+    pub fn config_hash(&self) -> u64 {
+        self.config_hash
+    }
+
+    fn resume(&mut self, s: &Snapshot) {
+        if self.axis.is_some() || !self.cycle.resumable() {
+            // Never recorded by such a config; a record claiming so is not trusted.
+            self.fail_stop(s.last_rx_ns, FailStopReason::OtherConfig);
+            return;
+        }
+        self.admission.resume(s.peer, s.last_rx_ns);
+        self.session = Session::resumed(self.timing, s.last_ipoc, s.step, s.last_rx_ns);
+        self.cycle.resume(s);
+        self.guard.resume(s.correction);
+        self.cycle_index = s.cycle_index;
+        self.epoch = self.epoch.wrapping_add(1);
+        self.last_output = CycleOutput {
+            correction: s.correction,
+            absolute: s.correction,
+            stop: s.stop,
+            in_contact: s.in_contact,
+            gain: s.gain,
+            ..CycleOutput::default()
+        };
+        self.lifecycle = Lifecycle::Resuming {
+            peer: s.peer,
+            tcp: s.tcp,
+        };
+    }
+
+    /// Answers nothing until the controller has been silent for the restart gap.
+    fn fail_stop(&mut self, now_ns: u64, reason: FailStopReason) {
+        if self.admission.peer().is_some() {
+            let carried = self.session.stats();
+            self.session = Session::new(self.timing);
+            self.session.carry(carried);
+            self.admission.forget();
+            self.cycle.new_session();
+            self.guard.new_session();
+        }
+        self.lifecycle = Lifecycle::Blind {
+            reason,
+            last_heard_ns: now_ns,
+            announced: false,
+        };
+    }
+
+    /// What a successor process needs to continue this session from the last
+    /// reply, for the state record; `None` when there is nothing to continue
+    /// (no session, a provisional reply, fail-stop, axis corrections or a
+    /// scripted correction). Plain values: no allocation.
+    pub fn snapshot(&self, boot_id: u64, written_ns: u64) -> Option<Snapshot> {
+        if !self.snapshot_ready || self.lifecycle != Lifecycle::Normal || self.axis.is_some() {
+            return None;
+        }
+        Some(Snapshot {
+            config_hash: self.config_hash,
+            boot_id,
+            written_ns,
+            last_rx_ns: self.session.last_rx_ns(),
+            peer: self.admission.peer()?,
+            tcp: self.tcp,
+            last_ipoc: self.session.last_ipoc()?,
+            step: self.session.step(),
+            cycle_index: self.cycle_index,
+            correction: self.guard.last(),
+            start_pose: self.cycle.start_pose(),
+            bias: self.cycle.bias(),
+            stop: self.cycle.stop(),
+            in_contact: self.last_output.in_contact,
+            gain: self.last_output.gain,
+            setpoint: self.cycle.external_setpoint(),
+        })
+    }
+
+    /// Fail-stop's gate on an allowed datagram: `true` while it must not be
+    /// answered (or even parsed).
+    fn blind(&mut self, now_ns: u64) -> bool {
+        let Lifecycle::Blind {
+            reason,
+            last_heard_ns,
+            announced,
+        } = self.lifecycle
+        else {
+            return false;
+        };
+        if now_ns.saturating_sub(last_heard_ns) >= self.timing.restart_gap_ns {
+            self.lifecycle = Lifecycle::Normal;
+            self.event(now_ns, EventKind::FailStopEnded);
+            return false;
+        }
+        if !announced {
+            self.event(now_ns, EventKind::FailStop { reason });
+        }
+        self.lifecycle = Lifecycle::Blind {
+            reason,
+            last_heard_ns: now_ns,
+            announced: true,
+        };
+        self.stats.fail_stop += 1;
+        true
     }
 
     /// Offers one received datagram (UDP) or framed document (TCP) from
@@ -416,11 +590,26 @@ impl RsiEndpoint {
     /// happen here, once; the session's bookkeeping follows every valid
     /// telegram; the best candidate of the batch is kept for [`answer`](Self::answer).
     pub fn offer(&mut self, now_ns: u64, from: SocketAddr, bytes: &[u8]) -> Offered {
+        if let Lifecycle::Resuming { peer, tcp: true } = self.lifecycle
+            && from != peer
+            && crate::cycle::admission::same_ip(from.ip(), peer.ip())
+        {
+            // The controller reconnected to the restarted gateway: its new
+            // connection carries the recorded session.
+            self.admission.rebind(from);
+            self.lifecycle = Lifecycle::Resuming {
+                peer: from,
+                tcp: true,
+            };
+        }
         let source = self.admission.source(now_ns, from);
         if source == Source::Stranger {
             self.stats.strangers += 1;
             self.event(now_ns, EventKind::Stranger { from });
             return Offered::Stranger;
+        }
+        if self.blind(now_ns) {
+            return Offered::Ignored;
         }
         if bytes.len() > self.max_len {
             self.stats.invalid += 1;
@@ -481,7 +670,29 @@ impl RsiEndpoint {
     /// A valid telegram of the session's peer: how it is to be answered, if at all.
     fn peer_telegram(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Option<Reply> {
         let last_ipoc = self.session.last_ipoc().unwrap_or(0);
-        match self.session.on_telegram(ipoc, now_ns) {
+        let verdict = self.session.on_telegram(ipoc, now_ns);
+        if let Lifecycle::Resuming { .. } = self.lifecycle {
+            match verdict {
+                Verdict::Fresh { missed } => {
+                    self.lifecycle = Lifecycle::Normal;
+                    self.stats.resumed += 1;
+                    self.event(
+                        now_ns,
+                        EventKind::Resumed {
+                            peer: from,
+                            ipoc,
+                            missed,
+                        },
+                    );
+                }
+                _ => {
+                    self.fail_stop(now_ns, FailStopReason::NotContinued);
+                    let _ = self.blind(now_ns);
+                    return None;
+                }
+            }
+        }
+        match verdict {
             Verdict::First => {
                 self.admission.peer_continued(now_ns);
                 self.cycle_index = 0;
@@ -563,6 +774,7 @@ impl RsiEndpoint {
             }
         }
         self.admission.start_session(now_ns, peer);
+        self.lifecycle = Lifecycle::Normal;
         // Counts the telegram and makes it the run's first IPOC.
         let _ = self.session.on_telegram(ipoc, now_ns);
         self.cycle_index = 0;
@@ -684,6 +896,7 @@ impl RsiEndpoint {
         }
         self.encoder
             .encode(chosen.ipoc.as_bytes(), &self.values, out);
+        self.snapshot_ready = chosen.reply != Reply::Provisional;
         if chosen.reply != Reply::Provisional {
             self.note_transitions(now_ns, &state, &output);
             self.last_output = output;

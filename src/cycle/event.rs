@@ -155,6 +155,25 @@ pub enum EventKind {
         /// IPOC of the reply.
         ipoc: u64,
     },
+    /// A restarted gateway continued a running session from the state record
+    /// (bumpless: its first reply is the correction the robot applies).
+    Resumed {
+        /// The controller.
+        peer: SocketAddr,
+        /// IPOC of the first telegram answered.
+        ipoc: u64,
+        /// Controller cycles the gateway did not answer while it was down.
+        missed: u64,
+    },
+    /// Fail-stop: a session may be running that this process did not see
+    /// begin and cannot resume; no telegram is answered until the controller
+    /// has been silent for the restart gap (its late limit stops RSI).
+    FailStop {
+        /// Why it cannot resume.
+        reason: crate::cycle::restart::FailStopReason,
+    },
+    /// Fail-stop ended: the controller was silent for the restart gap.
+    FailStopEnded,
 }
 
 impl EventKind {
@@ -164,8 +183,9 @@ impl EventKind {
             EventKind::SessionStarted { .. }
             | EventKind::SensorRecovered { .. }
             | EventKind::StopCleared { .. }
-            | EventKind::LawEnabled { .. } => EventLevel::Info,
-            EventKind::SafetyStop { .. } => EventLevel::Error,
+            | EventKind::LawEnabled { .. }
+            | EventKind::FailStopEnded => EventLevel::Info,
+            EventKind::SafetyStop { .. } | EventKind::FailStop { .. } => EventLevel::Error,
             _ => EventLevel::Warn,
         }
     }
@@ -190,6 +210,9 @@ impl EventKind {
             EventKind::Invalid { .. } => "invalid",
             EventKind::Oversize { .. } => "oversize",
             EventKind::StepLimited { .. } => "step_limited",
+            EventKind::Resumed { .. } => "resumed",
+            EventKind::FailStop { .. } => "fail_stop",
+            EventKind::FailStopEnded => "fail_stop_ended",
         }
     }
 }
@@ -302,6 +325,37 @@ impl fmt::Display for EventKind {
                     "reply to IPOC {ipoc}: correction step clipped to the bounded step"
                 )
             }
+            EventKind::Resumed { peer, ipoc, missed } => write!(
+                f,
+                "resumed the running RSI session of {peer} at IPOC {ipoc} from the state record ({missed} cycle(s) unanswered): holding the correction in force, then the law goes on"
+            ),
+            EventKind::FailStop { reason } => {
+                let why = match reason {
+                    crate::cycle::restart::FailStopReason::Corrupt => {
+                        "the state file holds no consistent record"
+                    }
+                    crate::cycle::restart::FailStopReason::OtherConfig => {
+                        "its state record is of another config or forcegate version"
+                    }
+                    crate::cycle::restart::FailStopReason::Stale => {
+                        "its state record is older than the restart gap"
+                    }
+                    crate::cycle::restart::FailStopReason::NotContinued => {
+                        "the controller's telegram did not continue the recorded session"
+                    }
+                    crate::cycle::restart::FailStopReason::NoStateFile => {
+                        "there is no state file (rsi.state_file) to resume from"
+                    }
+                };
+                write!(
+                    f,
+                    "fail-stop: an RSI session may be running that this process did not see begin ({why}): answering nothing until the controller is silent for the restart gap (its late limit stops RSI)"
+                )
+            }
+            EventKind::FailStopEnded => write!(
+                f,
+                "fail-stop ended: the controller was silent for the restart gap; the next session is answered"
+            ),
         }
     }
 }

@@ -49,6 +49,12 @@ impl ReplyGuard {
         self.last = [0.0; 6];
     }
 
+    /// A resumed session (`cycle::restart`): the correction in force is the
+    /// one every next reply is bounded against.
+    pub fn resume(&mut self, correction: [f64; 6]) {
+        self.last = correction;
+    }
+
     /// The last absolute correction that passed the guard.
     pub fn last(&self) -> [f64; 6] {
         self.last

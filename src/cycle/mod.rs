@@ -22,6 +22,7 @@ pub mod endpoint;
 pub mod event;
 pub mod guard;
 pub mod record;
+pub mod restart;
 
 use thiserror::Error;
 
@@ -457,6 +458,43 @@ impl Cycle {
         self.new_session();
         self.stop = None;
         self.stop_from_earlier_session = false;
+    }
+
+    /// Whether a successor process could continue this session from a
+    /// restart record: the law runs (no script), with Cartesian corrections.
+    pub fn resumable(&self) -> bool {
+        matches!(self.source, Source::Law)
+    }
+
+    /// The sensor bias taken at RSI start, once tared.
+    pub fn bias(&self) -> Option<[f64; 6]> {
+        (self.tared && self.tare_samples > 0).then(|| self.processor.bias().to_array())
+    }
+
+    /// Continues the session a previous process recorded in `s` (same
+    /// config): the correction in force, start pose, bias, latched stop,
+    /// robot time and the law's state re-based bumplessly on the next step.
+    /// The latch stays latched: only an operator reset or a confirmed new
+    /// session clears it.
+    pub fn resume(&mut self, s: &restart::Snapshot) {
+        self.new_session();
+        self.stop = s.stop;
+        self.stop_from_earlier_session = false;
+        self.sent_total = s.correction;
+        self.start_pose = s.start_pose;
+        self.last_index = Some(s.cycle_index);
+        if let Some([fx, fy, fz, tx, ty, tz]) = s.bias {
+            let bias = Wrench::from_arrays([fx, fy, fz], [tx, ty, tz]);
+            self.tared = self.processor.set_bias(bias).is_ok();
+        }
+        self.tare_fresh = true;
+        self.controller
+            .resume(&s.correction, s.in_contact, s.gain, s.setpoint);
+    }
+
+    /// The last run-time setpoint from the telegram in effect.
+    pub fn external_setpoint(&self) -> Option<f64> {
+        self.controller.external_setpoint()
     }
 
     /// Pose at the first telegram of the session, if RIst is sent.

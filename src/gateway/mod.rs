@@ -14,6 +14,7 @@ pub mod logging;
 pub mod metrics;
 pub mod realtime;
 pub mod responder;
+pub mod restart_state;
 pub mod rsi_tcp;
 pub mod rsi_udp;
 pub mod sensor;

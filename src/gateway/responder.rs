@@ -34,8 +34,20 @@ pub struct Responder {
     pub records: Option<rtrb::Producer<CycleRecord>>,
     /// Records the recorder's ring had no room for.
     pub records_dropped: Arc<AtomicU64>,
+    /// The restart-state record, rewritten in place after every reply.
+    pub state: Option<StateRecord>,
     /// Cycles whose sensor reading was not usable (for telemetry).
     sensor_unusable: u64,
+}
+
+/// The memory-mapped restart-state record and its writer.
+pub struct StateRecord {
+    /// The mapped file.
+    pub file: crate::platform::state_file::StateFile,
+    /// Alternates the record's slots.
+    pub writer: crate::cycle::restart::RecordWriter,
+    /// This boot (written into every record).
+    pub boot_id: u64,
 }
 
 impl Responder {
@@ -50,6 +62,7 @@ impl Responder {
             heartbeat: Arc::new(AtomicU64::new(0)),
             records: None,
             records_dropped: Arc::new(AtomicU64::new(0)),
+            state: None,
             sensor_unusable: 0,
         }
     }
@@ -65,6 +78,15 @@ impl Responder {
         let answer = self.endpoint.answer(t_rx, &input, out);
         if answer.is_some_and(|a| a.new_session) {
             self.sensor.request_restart();
+        }
+        // Before the reply leaves: a process killed between here and the send
+        // leaves a record one step ahead of what the robot applies, which the
+        // successor's first reply (a hold) and the reply guard both absorb.
+        if answer.is_some()
+            && let Some(rec) = self.state.as_mut()
+            && let Some(snap) = self.endpoint.snapshot(rec.boot_id, t_rx)
+        {
+            rec.writer.write(rec.file.bytes_mut(), &snap);
         }
         if answer.is_some() {
             if !input.usable {

@@ -287,7 +287,10 @@ impl Gateway {
                 (sink, Some(source))
             }
         };
+        let mut endpoint = endpoint;
+        let state = crate::gateway::restart_state::start(cfg, rsi.protocol, addr, &mut endpoint);
         let mut responder = Responder::new(endpoint, sensor);
+        responder.state = state;
         responder.events = Some(sink);
         responder.telemetry = attach.telemetry;
         if let Some((ring, dropped)) = attach.cycle_records {

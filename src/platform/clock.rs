@@ -1,15 +1,11 @@
 //! The one monotonic clock of the process. Sans-IO code receives its readings
 //! as `now_ns` arguments; only the gateway's I/O layer calls this.
 
-use std::sync::OnceLock;
-use std::time::Instant;
-
-static ORIGIN: OnceLock<Instant> = OnceLock::new();
-
-/// Monotonic nanoseconds since the first call in this process.
+/// Monotonic nanoseconds (`CLOCK_MONOTONIC`): the same time base in every
+/// process of this boot, so a restarted gateway can tell how long ago its
+/// predecessor last answered (the state record, `platform::state_file`).
 pub fn now_ns() -> u64 {
-    let origin = *ORIGIN.get_or_init(Instant::now);
-    origin.elapsed().as_nanos() as u64
+    super::sys::monotonic_ns()
 }
 
 /// Wall-clock Unix-epoch nanoseconds (for recordings' `log_time` only).

@@ -6,4 +6,5 @@
 
 pub mod clock;
 pub mod handover;
+pub mod state_file;
 pub mod sys;

@@ -131,3 +131,87 @@ pub fn register_readable(
     }
     .map_err(io::Error::from)
 }
+
+/// `CLOCK_MONOTONIC` in ns: one time base for every process on this boot
+/// (a restarted gateway compares its readings with its predecessor's state
+/// record). Read through the vDSO: no system call.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec on the stack for the duration of the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    if rc != 0 {
+        return 0;
+    }
+    (ts.tv_sec as u64)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(ts.tv_nsec as u64)
+}
+
+/// A file mapped read-write and shared (`MAP_SHARED`): stores into it reach
+/// the page cache at once, so they outlive the process — a SIGKILL, a panic
+/// or the watchdog's SIGABRT loses nothing already written. On a tmpfs it
+/// never touches a disk.
+pub struct SharedMap {
+    ptr: *mut u8,
+    len: usize,
+    _file: std::fs::File,
+}
+
+// SAFETY: the mapping is owned by this value alone (no aliasing `&mut`), and
+// moving it between threads moves that ownership.
+unsafe impl Send for SharedMap {}
+
+impl SharedMap {
+    /// Maps the first `len` bytes of `file` (which must be at least that long).
+    pub fn new(file: std::fs::File, len: usize) -> io::Result<Self> {
+        use std::os::fd::AsRawFd;
+        if len == 0 {
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, "empty mapping"));
+        }
+        // SAFETY: a fresh mapping of a valid descriptor; the kernel chooses the
+        // address; the result is checked for MAP_FAILED before use.
+        let ptr = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                file.as_raw_fd(),
+                0,
+            )
+        };
+        if ptr == libc::MAP_FAILED {
+            return Err(io::Error::last_os_error());
+        }
+        Ok(Self {
+            ptr: ptr.cast(),
+            len,
+            _file: file,
+        })
+    }
+
+    /// The mapped bytes.
+    pub fn bytes(&self) -> &[u8] {
+        // SAFETY: `ptr` points to `len` mapped, readable bytes for the life of self.
+        unsafe { std::slice::from_raw_parts(self.ptr, self.len) }
+    }
+
+    /// The mapped bytes, writable.
+    pub fn bytes_mut(&mut self) -> &mut [u8] {
+        // SAFETY: `ptr` points to `len` mapped, writable bytes for the life of
+        // self, and `&mut self` guarantees no other reference into them.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr, self.len) }
+    }
+}
+
+impl Drop for SharedMap {
+    fn drop(&mut self) {
+        // SAFETY: unmaps exactly the region mapped in `new`, once.
+        unsafe {
+            libc::munmap(self.ptr.cast(), self.len);
+        }
+    }
+}

@@ -212,6 +212,22 @@ impl Session {
         }
     }
 
+    /// The session a previous gateway process ran, as its state record left
+    /// it (`cycle::restart`): the run's last IPOC, its learnt step and when it
+    /// was last continued (monotonic ns, shared by all processes). The step
+    /// is not learnt again, and the clock check is anchored on that telegram:
+    /// the next one must continue the run by the time that passed.
+    pub fn resumed(timing: SessionTiming, last_ipoc: u64, step: u64, last_rx_ns: u64) -> Self {
+        Self {
+            step: step.max(1),
+            last_ipoc: Some(last_ipoc),
+            last_rx_ns,
+            fresh_seen: LEARN_FRESH,
+            anchor: Some((last_ipoc, last_rx_ns)),
+            ..Self::new(timing)
+        }
+    }
+
     /// The IPOC step in use (the prior until another one is confirmed).
     pub fn step(&self) -> u64 {
         self.step

@@ -17,10 +17,14 @@ use crate::analysis::metrics::{self, ExperimentMetrics, MetricsConfig, SegmentSp
 use crate::config::GatewayConfig;
 use crate::cycle::endpoint::{EndpointError, Handled, RsiEndpoint};
 use crate::cycle::record::{CycleRecord, RecordSink, lockstep_sample};
+use crate::cycle::restart::{self, FailStopReason, RECORD_LEN, RecordWriter, Startup};
 use crate::rsi::config::{ConfigError, RsiConfig};
 use crate::sim::link::{Addresses, Applied, Datagram, Link, LinkStats, Source};
 use crate::sim::mock_krc::{MockError, MockKrc, MockParams, MockStats, ReplyOutcome};
 use crate::sim::scenario::Scenario;
+
+/// The boot identity lockstep state records carry (one simulated boot).
+const LOCKSTEP_BOOT: u64 = 1;
 
 /// The KR C2 UDP Ethernet config the experiments speak (telegram layout).
 pub const ETHERNET_CONFIG: &str = include_str!("../../rsi_configs/krc2/ethernet_udp.xml");
@@ -215,9 +219,33 @@ fn run_on_recorded(
     let mut arriving: Vec<Datagram> = Vec::new();
     let mut back: Vec<Vec<u8>> = Vec::new();
     let mut rec = Recorded::default();
+    // `gateway-crash` faults: the process dies and a new one starts, with
+    // the dead one's state record (kept here as the tmpfs would keep it).
+    let crashes = s.link.faults.gateway_crashes(cycle_ns);
+    let mut state = vec![0u8; if crashes.is_empty() { 0 } else { RECORD_LEN }];
+    let mut writer = RecordWriter::default();
+    let gap_ns = cycle_ns.saturating_mul(u64::from(gw.rsi.restart_gap_cycles));
+    let mut down = false;
     for k in 0..cycles {
         if mock.tick(&mut telegram).is_none() {
             break;
+        }
+        for &(from, until, resume) in &crashes {
+            if k == from {
+                down = true;
+            }
+            if until == Some(k) {
+                endpoint = RsiEndpoint::new(rsi, gw)?;
+                let now = k * cycle_ns;
+                let startup = if resume {
+                    restart::judge(&state, now, LOCKSTEP_BOOT, endpoint.config_hash(), gap_ns)
+                } else {
+                    Startup::FailStop(FailStopReason::NoStateFile)
+                };
+                endpoint.start(now, startup);
+                writer = RecordWriter::after(&state);
+                down = false;
+            }
         }
         let pose = mock.actual_pose();
         let mut sensor = world.sense(pose, s.robot.cycle);
@@ -232,8 +260,18 @@ fn run_on_recorded(
         link.transmit(k * cycle_ns, &telegram, &mut arriving);
         for d in &arriving {
             let from = addresses.of(d.source);
-            let handled = endpoint.handle_datagram(d.at_ns, from, &d.bytes, &sensor, &mut reply);
+            let handled = if down {
+                Handled::Ignored
+            } else {
+                endpoint.handle_datagram(d.at_ns, from, &d.bytes, &sensor, &mut reply)
+            };
             let answered = handled.replied();
+            if answered
+                && !crashes.is_empty()
+                && let Some(snap) = endpoint.snapshot(LOCKSTEP_BOOT, d.at_ns)
+            {
+                writer.write(&mut state, &snap);
+            }
             if let Some(r) = recorder.as_deref_mut() {
                 if let Some(c) = endpoint.take_record() {
                     // Lockstep delivers every reply at once.

@@ -21,6 +21,7 @@
 //! | `stranger-port` | `±N` (0) | a copy (IPOC moved by N cycles) from another port of the robot's IP |
 //! | `stranger-ip` | `±N` (0) | the same from another IP |
 //! | `flood` | `N/S` (10/150) | N copies per cycle from another port of the robot's IP, IPOCs spread uniformly over ±S cycles |
+//! | `gateway-crash` | `resume` or `cold` (resume) | not the link: the gateway process dies at the window's start (telegrams go unanswered, the robot holds its correction) and a new one starts at its end — `resume`: with the dead one's state record, `cold`: without one (fail-stop) |
 //!
 //! A window without an end is open (from `time` on) for the per-telegram
 //! kinds (drop … corrupt) and a single cycle for the injecting kinds (replay,
@@ -125,6 +126,12 @@ pub enum Kind {
         /// IPOC spread, cycles.
         spread: u32,
     },
+    /// The gateway process dies for the window and a new one starts at its
+    /// end (the lockstep driver acts on it; the link passes datagrams as usual).
+    GatewayCrash {
+        /// The new process finds the dead one's state record.
+        resume: bool,
+    },
 }
 
 impl Kind {
@@ -177,6 +184,22 @@ impl Default for FaultSpec {
 }
 
 impl FaultSpec {
+    /// The gateway crashes of the spec: the cycle the process dies in, the
+    /// cycle a new one starts in (`None`: never), and whether it resumes.
+    pub fn gateway_crashes(&self, cycle_ns: u64) -> Vec<(u64, Option<u64>, bool)> {
+        self.faults
+            .iter()
+            .filter_map(|f| match f.kind {
+                Kind::GatewayCrash { resume } => Some((
+                    f.from.cycle(cycle_ns),
+                    f.until.map(|u| u.cycle(cycle_ns)),
+                    resume,
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Whether the link is clean.
     pub fn is_empty(&self) -> bool {
         self.faults.is_empty()
@@ -234,7 +257,7 @@ pub enum SpecError {
     },
 }
 
-const KINDS: [&str; 16] = [
+const KINDS: [&str; 17] = [
     "drop",
     "duplicate",
     "reorder",
@@ -251,6 +274,7 @@ const KINDS: [&str; 16] = [
     "stranger-port",
     "stranger-ip",
     "flood",
+    "gateway-crash",
 ];
 
 fn parse_time(text: &str, offset: usize) -> Result<At, SpecError> {
@@ -443,6 +467,22 @@ fn parse_fault(item: &str, offset: usize) -> Result<Fault, SpecError> {
                 cycles: parse_signed(kind_name, n, args_offset)?,
             }
         }
+        "gateway-crash" => {
+            too_many(1, "resume or cold")?;
+            let resume = match arg(0) {
+                None | Some("resume") => true,
+                Some("cold") => false,
+                Some(other) => {
+                    return Err(SpecError::BadArg {
+                        offset: args_offset,
+                        kind: kind_name,
+                        text: other.to_owned(),
+                        expected: "resume (with the state record) or cold (without one)",
+                    });
+                }
+            };
+            Kind::GatewayCrash { resume }
+        }
         "stranger-port" | "stranger-ip" => {
             too_many(1, "the IPOC offset in cycles")?;
             let cycles = match arg(0) {
@@ -540,6 +580,7 @@ impl fmt::Display for Fault {
             Kind::StrangerPort { .. } => "stranger-port",
             Kind::StrangerIp { .. } => "stranger-ip",
             Kind::Flood { .. } => "flood",
+            Kind::GatewayCrash { .. } => "gateway-crash",
         };
         write!(f, "{prefix}{name}@{}", self.from)?;
         if let Some(u) = self.until {
@@ -557,6 +598,9 @@ impl fmt::Display for Fault {
                 write!(f, ":{cycles:+}")
             }
             Kind::Flood { per_cycle, spread } => write!(f, ":{per_cycle}/{spread}"),
+            Kind::GatewayCrash { resume } => {
+                write!(f, ":{}", if resume { "resume" } else { "cold" })
+            }
         }
     }
 }

@@ -1,0 +1,114 @@
+//! Start-up of the restart-state record (issue 16): where the file is, what
+//! the predecessor left in it, and how the endpoint starts from that —
+//! resume, fail-stop or normal (`cycle::restart::judge`). Runs once, before
+//! the cycle thread answers anything; logs its decision.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use crate::config::GatewayConfig;
+use crate::cycle::endpoint::RsiEndpoint;
+use crate::cycle::restart::{self, FailStopReason, RECORD_LEN, RecordWriter, Startup};
+use crate::gateway::responder::StateRecord;
+use crate::platform::clock::now_ns;
+use crate::platform::state_file::{StateFile, boot_id};
+use crate::rsi::config::Protocol;
+
+/// The state file for a gateway listening on `local` (`None`: none).
+///
+/// `rsi.state_file` wins (`""`: none). Unset, a fixed port gets
+/// `forcegate-<udp|tcp>-<port>.state` in systemd's `$RUNTIME_DIRECTORY`, else
+/// in `/dev/shm`: one file per socket, which only one process can hold. An
+/// ephemeral port (0) gets none: a restarted process cannot get the port the
+/// controller was talking to.
+pub fn path_for(cfg: &GatewayConfig, protocol: Protocol, configured_port: u16) -> Option<PathBuf> {
+    if let Some(p) = &cfg.rsi.state_file {
+        return (!p.as_os_str().is_empty()).then(|| p.clone());
+    }
+    if configured_port == 0 {
+        return None;
+    }
+    let dir = std::env::var_os("RUNTIME_DIRECTORY")
+        .and_then(|v| {
+            v.to_str()
+                .and_then(|s| s.split(':').next().map(PathBuf::from))
+        })
+        .filter(|d| d.is_dir())
+        .or_else(|| Some(PathBuf::from("/dev/shm")).filter(|d| d.is_dir()))?;
+    let proto = match protocol {
+        Protocol::Udp => "udp",
+        Protocol::Tcp => "tcp",
+    };
+    Some(dir.join(format!("forcegate-{proto}-{configured_port}.state")))
+}
+
+/// Opens the record, decides how `endpoint` starts and tells it. Returns the
+/// record the cycle thread keeps writing (`None`: no file).
+pub fn start(
+    cfg: &GatewayConfig,
+    protocol: Protocol,
+    configured: SocketAddr,
+    endpoint: &mut RsiEndpoint,
+) -> Option<StateRecord> {
+    let gap_ns = u64::try_from(cfg.rsi.cycle.as_nanos())
+        .unwrap_or(u64::MAX)
+        .saturating_mul(u64::from(cfg.rsi.restart_gap_cycles));
+    let path = path_for(cfg, protocol, configured.port());
+    let opened = path.as_deref().map(|p| (p, StateFile::open(p, RECORD_LEN)));
+    let now = now_ns();
+    match opened {
+        None if configured.port() == 0 => {
+            endpoint.start(now, Startup::Normal);
+            None
+        }
+        None => {
+            tracing::warn!(
+                "no restart-state file (rsi.state_file): a restart of this gateway during a running RSI session cannot be resumed, so every start is fail-stop (nothing is answered until the controller has been silent for the restart gap)"
+            );
+            endpoint.start(now, Startup::FailStop(FailStopReason::NoStateFile));
+            None
+        }
+        Some((p, Err(e))) => {
+            tracing::warn!(
+                "restart-state file {}: {e}: a restart during a running RSI session cannot be resumed; starting fail-stop",
+                p.display()
+            );
+            endpoint.start(now, Startup::FailStop(FailStopReason::NoStateFile));
+            None
+        }
+        Some((p, Ok(file))) => {
+            let boot = boot_id();
+            let startup = restart::judge(file.bytes(), now, boot, endpoint.config_hash(), gap_ns);
+            log(p, &startup, file.bytes(), now);
+            endpoint.start(now, startup);
+            Some(StateRecord {
+                writer: RecordWriter::after(file.bytes()),
+                file,
+                boot_id: boot,
+            })
+        }
+    }
+}
+
+fn log(path: &Path, startup: &Startup, bytes: &[u8], now: u64) {
+    match startup {
+        Startup::Normal => tracing::debug!(
+            "restart-state file {}: no session recorded ({})",
+            path.display(),
+            restart::read(bytes).map_or_else(|e| e.to_string(), |_| "another boot's".into())
+        ),
+        Startup::Resume(s) => tracing::warn!(
+            "restart-state file {}: the previous process ran a session with {} (IPOC {}, RKorr {:?}, {} ms ago): resuming it if its next telegram continues the run",
+            path.display(),
+            s.peer,
+            s.last_ipoc,
+            s.correction,
+            now.saturating_sub(s.written_ns) / 1_000_000
+        ),
+        Startup::FailStop(r) => tracing::warn!(
+            "restart-state file {}: {}: starting fail-stop (no telegram is answered until the controller has been silent for the restart gap)",
+            path.display(),
+            r.name()
+        ),
+    }
+}

@@ -1,0 +1,264 @@
+//! Issue 16 over real sockets and a real process death: `serve` with the
+//! damping law answers a mock KR C2 paced at 12 ms, is SIGKILLed in the
+//! middle of the session, and the same command starts again 0.15 s or 0.6 s
+//! later on the same port — what `Restart=on-failure` does. The mock goes on
+//! sending every cycle and holds its correction while unanswered (a KR C2
+//! whose late limit outlives the outage).
+//!
+//! - With the state file: every reply the robot receives is within
+//!   `max_rate · 3 cycles` of the one it applied before (the restarted process
+//!   resumes the correction in force, it does not answer from zero).
+//! - Without one (`rsi.state_file = ""`): the restarted process answers no
+//!   telegram of the running session (fail-stop); after the controller was
+//!   silent for the restart gap, a new session is answered.
+//!
+//! The sensor (emulator) reads no force, so the damping law moves the tool at
+//! Ẋ_d: a correction that grows every cycle, which a restart from zero would
+//! step back by millimetres.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use forcegate::rsi::config::RsiConfig;
+use forcegate::rsi::telegram::TelegramParser;
+use forcegate::sim::ft_device::DeviceConfig;
+use forcegate::sim::mock_krc::{MockKrc, MockParams};
+
+const XML: &str = "rsi_configs/krc2/ethernet_udp.xml";
+/// damping.toml: max_rate 50 mm/s × 3 cycles of 12 ms.
+const MAX_STEP_MM: f64 = 1.8;
+const ROUNDING_MM: f64 = 1e-4;
+const CYCLE: Duration = Duration::from_millis(12);
+
+struct Served {
+    child: Child,
+    log: Arc<Mutex<Vec<String>>>,
+}
+
+fn serve(port: u16, sensor: SocketAddr, state_file: &str) -> Served {
+    let listen = format!("127.0.0.1:{port}");
+    let sensor = sensor.to_string();
+    let state = format!("rsi.state_file=\"{state_file}\"");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_forcegate"))
+        .args([
+            "serve",
+            "--config",
+            "rsi_configs/gateway/damping.toml",
+            "--listen",
+            &listen,
+            "--sensor",
+            &sensor,
+            "--allow",
+            "127.0.0.1",
+            "--no-record",
+            "--set",
+            "rsi.realtime.fifo_priority=0",
+            "--set",
+            "rsi.realtime.lock_memory=false",
+            "--set",
+            &state,
+        ])
+        .env("RUST_LOG", "info")
+        .env_remove("NOTIFY_SOCKET")
+        .env_remove("RUNTIME_DIRECTORY")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("forcegate runs");
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let log = Arc::new(Mutex::new(Vec::new()));
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        assert!(Instant::now() < deadline, "no start-up line: {log:?}");
+        let line = lines.next().expect("stderr open").unwrap();
+        let up = line.contains("serving RSI (Udp) on");
+        log.lock().unwrap().push(line);
+        if up {
+            break;
+        }
+    }
+    let sink = log.clone();
+    std::thread::spawn(move || {
+        for line in lines.map_while(Result::ok) {
+            sink.lock().unwrap().push(line);
+        }
+    });
+    Served { child, log }
+}
+
+/// The robot: a mock KR C2 that sends every 12 ms (at least) whether or not
+/// it was answered, and applies what comes back.
+struct Robot {
+    mock: MockKrc,
+    socket: UdpSocket,
+    to: SocketAddr,
+    parser: TelegramParser,
+    z: usize,
+    /// RKorr.Z of the last reply received (what the robot applies).
+    applied: Option<f64>,
+    /// (cycle, RKorr.Z) of every reply.
+    replies: Vec<(u64, f64)>,
+    cycle: u64,
+}
+
+impl Robot {
+    fn new(to: SocketAddr) -> Robot {
+        let rsi = RsiConfig::load(Path::new(XML)).unwrap();
+        let layout = rsi.receive_layout();
+        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+        socket.set_read_timeout(Some(CYCLE)).unwrap();
+        Robot {
+            mock: MockKrc::new(&rsi, MockParams::default()).unwrap(),
+            socket,
+            to,
+            parser: TelegramParser::new(layout.clone(), "Sen"),
+            z: layout.slot("RKorr", Some("Z")).unwrap(),
+            applied: None,
+            replies: Vec::new(),
+            cycle: 0,
+        }
+    }
+
+    /// `n` cycles; each waits for its reply at most one cycle.
+    fn run(&mut self, n: u64) {
+        let (mut tx, mut buf) = (Vec::new(), [0u8; 4096]);
+        for _ in 0..n {
+            let started = Instant::now();
+            self.mock.tick(&mut tx).expect("the mock runs");
+            self.socket.send_to(&tx, self.to).unwrap();
+            if let Ok((len, _)) = self.socket.recv_from(&mut buf) {
+                let bytes = &buf[..len];
+                let t = self.parser.parse(bytes).expect("a valid reply");
+                let z = t.value(self.z).expect("RKorr.Z");
+                if let Some(a) = self.applied {
+                    assert!(
+                        (z - a).abs() <= MAX_STEP_MM + ROUNDING_MM,
+                        "cycle {}: the reply moves RKorr.Z from {a:.4} (applied) to {z:.4}",
+                        self.cycle
+                    );
+                }
+                self.applied = Some(z);
+                self.replies.push((self.cycle, z));
+                self.mock.on_reply(bytes);
+            }
+            self.cycle += 1;
+            // Never faster than the controller's cycle: IPOCs never lead time.
+            if let Some(rest) = CYCLE.checked_sub(started.elapsed()) {
+                std::thread::sleep(rest);
+            }
+        }
+    }
+}
+
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn state_path(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("forcegate-restart-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join("session.state")
+}
+
+fn kill(mut s: Served) -> Vec<String> {
+    s.child.kill().unwrap();
+    s.child.wait().unwrap();
+    s.log.lock().unwrap().clone()
+}
+
+fn resumes_after(outage: Duration, name: &str) {
+    let emu = common::Emu::start(DeviceConfig::default(), 1);
+    let port = free_port();
+    let state = state_path(name);
+    let state = state.to_str().unwrap();
+    let first = serve(port, emu.addr, state);
+    let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    robot.run(80);
+    let before = robot.applied.expect("the first process answers");
+    assert!(before < -5.0, "the set-up is wrong: RKorr.Z {before}");
+    let _ = kill(first);
+    let down_from = robot.cycle;
+    let cycles = (outage.as_millis() / CYCLE.as_millis()) as u64;
+    robot.run(cycles);
+    let second = serve(port, emu.addr, state);
+    robot.run(60);
+    let log = kill(second);
+    let after: Vec<_> = robot
+        .replies
+        .iter()
+        .filter(|(k, _)| *k >= down_from)
+        .collect();
+    assert!(
+        after.len() > 30,
+        "the restarted process resumed the session: {after:?} {log:#?}"
+    );
+    assert!(
+        log.iter()
+            .any(|l| l.contains("resumed the running RSI session")),
+        "{log:#?}"
+    );
+    let _ = std::fs::remove_dir_all(Path::new(state).parent().unwrap());
+    emu.stop();
+}
+
+#[test]
+fn sigkill_and_a_restart_after_150_ms_resume_the_correction_in_force() {
+    resumes_after(Duration::from_millis(150), "150");
+}
+
+#[test]
+fn sigkill_and_a_restart_after_600_ms_resume_the_correction_in_force() {
+    resumes_after(Duration::from_millis(600), "600");
+}
+
+#[test]
+fn without_a_state_file_the_restarted_process_is_fail_stop() {
+    let emu = common::Emu::start(DeviceConfig::default(), 2);
+    let port = free_port();
+    let first = serve(port, emu.addr, "");
+    // Without a state file even the first start is fail-stop: a process that
+    // cannot tell a restart from a first start answers only a session it saw
+    // begin after the restart gap of silence.
+    std::thread::sleep(Duration::from_millis(1_500));
+    let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    robot.run(80);
+    assert!(robot.applied.is_some_and(|z| z < -5.0));
+    let _ = kill(first);
+    let down_from = robot.cycle;
+    robot.run(12);
+    let second = serve(port, emu.addr, "");
+    robot.run(60);
+    let answered: Vec<_> = robot
+        .replies
+        .iter()
+        .filter(|(k, _)| *k >= down_from)
+        .collect();
+    assert!(
+        answered.is_empty(),
+        "fail-stop answered the running session: {answered:?}"
+    );
+    // The controller stops (its late limit) and, after the restart gap
+    // (100 cycles), starts a new session: that one is answered.
+    std::thread::sleep(Duration::from_millis(1_500));
+    let mut next = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    next.run(20);
+    let log = kill(second);
+    assert!(
+        next.replies.len() >= 15,
+        "the new session is answered: {:?} {log:#?}",
+        next.replies
+    );
+    assert!(log.iter().any(|l| l.contains("fail-stop")), "{log:#?}");
+    emu.stop();
+}
