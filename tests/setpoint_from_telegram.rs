@@ -103,3 +103,60 @@ fn the_robot_program_switches_the_law_off_and_on_with_tech_c12() {
     assert_eq!(z[3], z[1]);
     assert!(z[4] < z[3]);
 }
+
+/// A setpoint outside the law's range (damping: |Ẋ_d| ≤ control.limits.max_rate)
+/// is refused for that telegram — the last valid one is held — counted per
+/// telegram, and announced once when the refusals begin and once when they end.
+#[test]
+fn an_out_of_range_setpoint_is_held_counted_and_announced_once() {
+    use forcegate::cycle::event::EventKind;
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
+    let cfg = GatewayConfig::load(
+        Path::new("rsi_configs/gateway/damping.toml"),
+        &[
+            "control.setpoint_source=\"Tech.C11\"".into(),
+            "sensor.processing.tare.at_start=false".into(),
+            "rsi.clock_check=false".into(),
+        ],
+    )
+    .unwrap();
+    let bound = cfg.control.limits.max_rate;
+    assert_eq!(cfg.control.setpoint_bound(), bound);
+    let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    let mut out = Vec::new();
+    let free = SensorInput {
+        wrench: Some(Wrench::ZERO),
+        samples: 10,
+        usable: true,
+    };
+    // 15 (what a KRL programmer thinking in N would write) is a valid Ẋ_d;
+    // 75, -75 and a corrupted 1e308 are beyond max_rate = 50 mm/s.
+    let sent = [8.0, 15.0, 75.0, -75.0, 1e308, 12.0, 75.0];
+    let held = [8.0, 15.0, 15.0, 15.0, 15.0, 12.0, 12.0];
+    for (k, (&v, &want)) in sent.iter().zip(&held).enumerate() {
+        let t = telegram(1_000 + 12 * k as u64, v);
+        assert_eq!(e.handle(t.as_bytes(), &free, 0, &mut out), Handled::Reply);
+        assert_eq!(e.last().1.setpoint, want, "telegram {k} ({v})");
+        assert_eq!(e.last().1.setpoint_refused, v.abs() > bound, "{k}");
+    }
+    assert_eq!(e.stats().setpoints_refused, 4);
+    let mut refused = Vec::new();
+    let mut accepted = Vec::new();
+    while let Some(ev) = e.poll_event() {
+        match ev.kind {
+            EventKind::SetpointRefused {
+                ipoc,
+                value,
+                bound: b,
+            } => {
+                assert_eq!(b, bound);
+                assert!(ev.kind.to_string().contains("-50..50"), "{}", ev.kind);
+                refused.push((ipoc, value));
+            }
+            EventKind::SetpointAccepted { ipoc, value } => accepted.push((ipoc, value)),
+            _ => {}
+        }
+    }
+    assert_eq!(refused, [(1_024, 75.0), (1_072, 75.0)]);
+    assert_eq!(accepted, [(1_060, 12.0)]);
+}

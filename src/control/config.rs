@@ -30,6 +30,48 @@ pub enum LawKind {
     ExplicitI,
 }
 
+/// What a law's run-time setpoint (`control.setpoint_source`, `control.schedule`)
+/// means: the one place that names it and its unit. The check-config listing, the
+/// start-up line of `serve`, the XML comments and the KRL templates say the same.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SetpointMeaning {
+    /// The paper's symbol: `Ẋ_d`, `X_d` or `F_d`.
+    pub symbol: &'static str,
+    /// Its unit: `mm/s`, `mm` or `N`.
+    pub unit: &'static str,
+    /// What it is, in words.
+    pub quantity: &'static str,
+    /// The key whose value bounds a setpoint from the telegram (`|value| ≤ it`).
+    pub bound_key: &'static str,
+}
+
+impl LawKind {
+    /// The law's run-time setpoint and its unit; `None` for `none` (no setpoint).
+    pub fn setpoint(self) -> Option<SetpointMeaning> {
+        match self {
+            LawKind::None => None,
+            LawKind::Damping => Some(SetpointMeaning {
+                symbol: "Ẋ_d",
+                unit: "mm/s",
+                quantity: "velocity along n until the force d·Ẋ_d holds the robot (eq. 8)",
+                bound_key: "control.limits.max_rate",
+            }),
+            LawKind::Stiffness | LawKind::Impedance => Some(SetpointMeaning {
+                symbol: "X_d",
+                unit: "mm",
+                quantity: "position along n from the start pose",
+                bound_key: "control.limits.max_correction",
+            }),
+            LawKind::ExplicitP | LawKind::ExplicitI => Some(SetpointMeaning {
+                symbol: "F_d",
+                unit: "N",
+                quantity: "pressing force along n",
+                bound_key: "control.limits.max_force",
+            }),
+        }
+    }
+}
+
 /// Whole control section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -847,6 +889,24 @@ impl ControlConfig {
             });
         }
         Ok(())
+    }
+
+    /// The largest magnitude a run-time setpoint from the telegram
+    /// (`control.setpoint_source`) may have, in the law's unit: the value of
+    /// [`SetpointMeaning::bound_key`] — a velocity Ẋ_d (damping) up to
+    /// `max_rate`, a position X_d (stiffness, impedance) up to
+    /// `max_correction`, a force F_d (explicit P / I) up to `max_force` when
+    /// that is on. `f64::MAX` where nothing bounds it (law `none`, or an
+    /// explicit law with `max_force` off). A telegram value beyond it is refused
+    /// for that cycle: the last setpoint inside the bound stays in effect.
+    pub fn setpoint_bound(&self) -> f64 {
+        let l = &self.limits;
+        match self.law {
+            LawKind::Damping => l.max_rate,
+            LawKind::Stiffness | LawKind::Impedance => l.max_correction,
+            LawKind::ExplicitP | LawKind::ExplicitI if l.max_force > 0.0 => l.max_force,
+            _ => f64::MAX,
+        }
     }
 
     /// The active law's own setpoint (used before the first schedule entry).

@@ -58,6 +58,9 @@ pub struct ControlOutput {
     /// The contact gain in effect (d_contact N·s/mm, ki_contact mm/(N·s), c N/mm;
     /// 0 for laws without one), first selected axis.
     pub gain: f64,
+    /// The run-time setpoint from the telegram was outside the law's range
+    /// ([`setpoint_bound`]) or not finite: refused, the last valid one held.
+    pub setpoint_refused: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -185,19 +188,17 @@ pub struct Controller {
 }
 
 /// The largest magnitude a run-time setpoint (`control.setpoint_source`)
-/// may have, from the limits the law already works within: a velocity
-/// Ẋ_d (damping) up to `max_rate`, a position X_d (stiffness, impedance) up
-/// to `max_correction`, a force F_d (explicit P / I) up to `max_force` when
-/// that is on. A telegram value beyond it (a corrupted Tech field, 1e308) is
-/// ignored: the last setpoint inside the bound stays in effect.
+/// may have ([`ControlConfig::setpoint_bound`], the law's unit from
+/// [`LawKind::setpoint`]). A telegram value beyond it (a corrupted Tech field,
+/// 1e308) is refused: the last setpoint inside the bound stays in effect, and
+/// [`ControlOutput::setpoint_refused`] says so.
 pub fn setpoint_bound(cfg: &ControlConfig) -> f64 {
-    let l = &cfg.limits;
-    match cfg.law {
-        LawKind::Damping => l.max_rate,
-        LawKind::Stiffness | LawKind::Impedance => l.max_correction,
-        LawKind::ExplicitP | LawKind::ExplicitI if l.max_force > 0.0 => l.max_force,
-        _ => f64::MAX,
-    }
+    cfg.setpoint_bound()
+}
+
+/// Whether a run-time setpoint `v` is accepted: finite and `|v| ≤ bound`.
+pub fn setpoint_in_range(v: f64, bound: f64) -> bool {
+    v.is_finite() && v.abs() <= bound
 }
 
 fn build_law(cfg: &ControlConfig, dt: f64) -> AxisLaw {
@@ -328,6 +329,11 @@ impl Controller {
         })
     }
 
+    /// The largest magnitude a run-time setpoint may have ([`setpoint_bound`]).
+    pub fn setpoint_bound(&self) -> f64 {
+        self.setpoint_bound
+    }
+
     /// The task space in use.
     pub fn task_space(&self) -> TaskSpace {
         self.space
@@ -340,14 +346,17 @@ impl Controller {
         } else {
             self.dt
         };
+        let mut setpoint_refused = false;
         let setpoint = match input.external_setpoint {
-            Some(v) if v.is_finite() && v.abs() <= self.setpoint_bound => {
+            Some(v) if setpoint_in_range(v, self.setpoint_bound) => {
                 self.last_external = Some(v);
                 v
             }
-            Some(_) => self
-                .last_external
-                .unwrap_or_else(|| self.schedule.value_at(input.t)),
+            Some(_) => {
+                setpoint_refused = true;
+                self.last_external
+                    .unwrap_or_else(|| self.schedule.value_at(input.t))
+            }
             None => self.schedule.value_at(input.t),
         };
         let mut saturated = false;
@@ -363,6 +372,7 @@ impl Controller {
                 law: self.kind,
                 along_n,
                 gain: 0.0,
+                setpoint_refused,
             };
         }
         match self.space {
@@ -419,6 +429,7 @@ impl Controller {
             law: self.kind,
             along_n,
             gain: self.contact_gain().unwrap_or(0.0),
+            setpoint_refused,
         }
     }
 

@@ -27,7 +27,8 @@ pub mod trajectory;
 pub use config::{
     AdaptationConfig, ApproachConfig, ControlConfig, DampingConfig, ExplicitIConfig,
     ExplicitPConfig, GainSwitchingConfig, IdentificationConfig, ImpedanceConfig, LandingMode,
-    LawKind, LimitsConfig, MoveShape, SchedulePoint, StiffnessConfig, TrajectoryConfig,
+    LawKind, LimitsConfig, MoveShape, SchedulePoint, SetpointMeaning, StiffnessConfig,
+    TrajectoryConfig,
 };
 pub use controller::{ControlInput, ControlOutput, Controller};
 pub use error::ControlError;

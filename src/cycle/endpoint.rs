@@ -110,6 +110,9 @@ pub struct EndpointStats {
     pub provisional: u64,
     /// Replies whose correction the reply guard clipped.
     pub step_limited: u64,
+    /// Telegrams whose run-time setpoint (`control.setpoint_source`) was
+    /// outside the law's range or not finite: refused, the last valid one held.
+    pub setpoints_refused: u64,
     /// Replies the OS refused to send (unreachable peer, port 0, …).
     pub send_errors: u64,
     /// Events dropped because the control plane did not poll in time.
@@ -284,6 +287,8 @@ pub struct RsiEndpoint {
     usable_was: Option<bool>,
     unusable_since_ns: u64,
     enabled_was: bool,
+    /// The previous law telegram's setpoint was refused.
+    setpoint_refused_was: bool,
     law: crate::control::LawKind,
     record: Option<CycleRecord>,
 }
@@ -406,6 +411,7 @@ impl RsiEndpoint {
             usable_was: None,
             unusable_since_ns: 0,
             enabled_was: true,
+            setpoint_refused_was: false,
             law: cfg.control.law,
             record: None,
         })
@@ -569,6 +575,7 @@ impl RsiEndpoint {
         self.epoch = self.epoch.wrapping_add(1);
         self.new_session = true;
         self.usable_was = None;
+        self.setpoint_refused_was = false;
         self.event(
             now_ns,
             EventKind::SessionStarted {
@@ -603,6 +610,7 @@ impl RsiEndpoint {
         let (output, sent) = match chosen.reply {
             Reply::Advance => {
                 let output = self.cycle.step(&state, sensor, now_ns);
+                self.note_setpoint(now_ns, &state, output.setpoint_refused);
                 let previous = self.guard.last();
                 let (absolute, clipped) = self.guard.bound(output.absolute);
                 if clipped {
@@ -711,6 +719,26 @@ impl RsiEndpoint {
             to: chosen.from,
             new_session,
         })
+    }
+
+    /// Counts a refused run-time setpoint; an event when refusals begin or end.
+    fn note_setpoint(&mut self, now_ns: u64, state: &RobotState, refused: bool) {
+        let ipoc = state.ipoc;
+        let value = state.setpoint.unwrap_or(f64::NAN);
+        if refused {
+            self.stats.setpoints_refused += 1;
+        }
+        match (self.setpoint_refused_was, refused) {
+            (false, true) => {
+                let bound = self.cycle.setpoint_bound();
+                self.event(now_ns, EventKind::SetpointRefused { ipoc, value, bound });
+            }
+            (true, false) if state.setpoint.is_some() => {
+                self.event(now_ns, EventKind::SetpointAccepted { ipoc, value });
+            }
+            _ => {}
+        }
+        self.setpoint_refused_was = refused;
     }
 
     /// Events for changes the control plane should hear about once.

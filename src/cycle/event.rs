@@ -155,6 +155,24 @@ pub enum EventKind {
         /// IPOC of the reply.
         ipoc: u64,
     },
+    /// The run-time setpoint from the telegram (`control.setpoint_source`) is
+    /// outside the law's range (or not finite): refused, the last valid one is
+    /// held. Emitted when the refusals begin; every refused cycle is counted.
+    SetpointRefused {
+        /// IPOC of the first refused telegram.
+        ipoc: u64,
+        /// The value it carried, in the law's setpoint unit.
+        value: f64,
+        /// The largest magnitude accepted (`control.setpoint_bound`).
+        bound: f64,
+    },
+    /// The telegram's setpoint is inside the law's range again.
+    SetpointAccepted {
+        /// IPOC of the first accepted telegram.
+        ipoc: u64,
+        /// The value it carried.
+        value: f64,
+    },
 }
 
 impl EventKind {
@@ -164,7 +182,8 @@ impl EventKind {
             EventKind::SessionStarted { .. }
             | EventKind::SensorRecovered { .. }
             | EventKind::StopCleared { .. }
-            | EventKind::LawEnabled { .. } => EventLevel::Info,
+            | EventKind::LawEnabled { .. }
+            | EventKind::SetpointAccepted { .. } => EventLevel::Info,
             EventKind::SafetyStop { .. } => EventLevel::Error,
             _ => EventLevel::Warn,
         }
@@ -190,6 +209,8 @@ impl EventKind {
             EventKind::Invalid { .. } => "invalid",
             EventKind::Oversize { .. } => "oversize",
             EventKind::StepLimited { .. } => "step_limited",
+            EventKind::SetpointRefused { .. } => "setpoint_refused",
+            EventKind::SetpointAccepted { .. } => "setpoint_accepted",
         }
     }
 }
@@ -302,6 +323,18 @@ impl fmt::Display for EventKind {
                     "reply to IPOC {ipoc}: correction step clipped to the bounded step"
                 )
             }
+            EventKind::SetpointRefused { ipoc, value, bound } => write!(
+                f,
+                "setpoint {} from the telegram at IPOC {ipoc} is outside the law's range -{}..{}: refused, the last valid setpoint is held (counted in setpoints_refused)",
+                crate::display::number(value),
+                crate::display::number(bound),
+                crate::display::number(bound)
+            ),
+            EventKind::SetpointAccepted { ipoc, value } => write!(
+                f,
+                "setpoint {} from the telegram at IPOC {ipoc} is inside the law's range again",
+                crate::display::number(value)
+            ),
         }
     }
 }

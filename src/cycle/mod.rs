@@ -110,6 +110,9 @@ pub struct CycleOutput {
     pub force_usable: bool,
     /// Setpoint in effect (X_d mm, Ẋ_d mm/s or F_d N by law).
     pub setpoint: f64,
+    /// The telegram's run-time setpoint was outside the law's range (or not
+    /// finite): refused for this cycle, the last valid one held.
+    pub setpoint_refused: bool,
     /// Contact state from the law's gain switching.
     pub in_contact: bool,
     /// A correction limit clipped the output.
@@ -469,6 +472,11 @@ impl Cycle {
         self.stop
     }
 
+    /// The largest magnitude a run-time setpoint from the telegram may have.
+    pub fn setpoint_bound(&self) -> f64 {
+        self.controller.setpoint_bound()
+    }
+
     /// Latches a stop decided after the law (the axis-correction mapping): the law
     /// holds from the next telegram on, as for a force-limit stop.
     pub fn latch_stop(&mut self, reason: StopReason) {
@@ -495,9 +503,17 @@ impl Cycle {
         });
         self.last_index = Some(state.cycle_index);
         let dt = cycles as f64 * self.cycle_s;
+        // A run-time setpoint outside the law's range is refused whether or
+        // not the law runs this cycle (the controller holds the last valid one).
+        let bound = self.controller.setpoint_bound();
         let mut out = CycleOutput {
             t,
             enabled: state.enabled != Some(false),
+            setpoint_refused: matches!(self.source, Source::Law)
+                && self.law != LawKind::None
+                && state
+                    .setpoint
+                    .is_some_and(|v| !crate::control::controller::setpoint_in_range(v, bound)),
             ..CycleOutput::default()
         };
         let absolute = match &self.source {

@@ -104,7 +104,7 @@ impl EventSource {
 }
 
 /// Number of [`EventKind`] variants.
-pub const KINDS: usize = 17;
+pub const KINDS: usize = 19;
 
 /// A dense index per kind. Exhaustive on purpose: a new kind does not
 /// compile until it has its own rate-limit slot.
@@ -127,6 +127,8 @@ fn kind_index(kind: &EventKind) -> usize {
         EventKind::Oversize { .. } => 14,
         EventKind::StepLimited { .. } => 15,
         EventKind::Suspect { .. } => 16,
+        EventKind::SetpointRefused { .. } => 17,
+        EventKind::SetpointAccepted { .. } => 18,
     }
 }
 

@@ -182,6 +182,12 @@ impl TelemetryCollector {
         )?;
         counter(
             enc,
+            "rsi_setpoints_refused",
+            "Telegrams whose run-time setpoint (control.setpoint_source) was outside the law's range: refused, the last valid one held.",
+            r.setpoints_refused,
+        )?;
+        counter(
+            enc,
             "rsi_sessions",
             "Controller sessions started (first, restarts, reconnects).",
             s.sessions,
@@ -381,6 +387,7 @@ mod tests {
             ("rsi_restarts", 5.0),
             ("rsi_strangers", 6.0),
             ("rsi_invalid", 7.0),
+            ("rsi_setpoints_refused", 8.0),
             ("rsi_sessions", 1.0),
             ("sensor_samples", 100.0),
             ("sensor_lost", 2.0),

@@ -72,6 +72,9 @@ pub struct RsiCounters {
     pub strangers: u64,
     /// Datagrams that were not valid telegrams.
     pub invalid: u64,
+    /// Telegrams whose run-time setpoint was outside the law's range (refused,
+    /// the last valid one held).
+    pub setpoints_refused: u64,
 }
 
 impl RsiCounters {
@@ -88,6 +91,7 @@ impl RsiCounters {
             restarts: session.restarts,
             strangers: endpoint.strangers,
             invalid: endpoint.invalid,
+            setpoints_refused: endpoint.setpoints_refused,
         }
     }
 }
@@ -256,6 +260,7 @@ pub struct Telemetry {
     restarts: AtomicU64,
     strangers: AtomicU64,
     invalid: AtomicU64,
+    setpoints_refused: AtomicU64,
     sessions: AtomicU64,
     session_active: AtomicBool,
     turnaround: [AtomicU64; TURNAROUND_BUCKETS],
@@ -296,6 +301,7 @@ impl Telemetry {
             restarts: AtomicU64::new(0),
             strangers: AtomicU64::new(0),
             invalid: AtomicU64::new(0),
+            setpoints_refused: AtomicU64::new(0),
             sessions: AtomicU64::new(0),
             session_active: AtomicBool::new(false),
             turnaround: std::array::from_fn(|_| AtomicU64::new(0)),
@@ -345,6 +351,7 @@ impl Telemetry {
         self.restarts.store(c.restarts, Relaxed);
         self.strangers.store(c.strangers, Relaxed);
         self.invalid.store(c.invalid, Relaxed);
+        self.setpoints_refused.store(c.setpoints_refused, Relaxed);
     }
 
     /// One reply's receive → send time.
@@ -448,6 +455,7 @@ impl Telemetry {
                 restarts: self.restarts.load(Relaxed),
                 strangers: self.strangers.load(Relaxed),
                 invalid: self.invalid.load(Relaxed),
+                setpoints_refused: self.setpoints_refused.load(Relaxed),
             },
             sessions: self.sessions.load(Relaxed),
             session_active: self.session_active.load(Relaxed),
@@ -491,7 +499,8 @@ pub(crate) fn test_telemetry(law: &str, sensor_required: bool) -> Telemetry {
 }
 
 /// Counters with every value distinct (telegrams 10, answered 9, late 1, missed 2,
-/// gaps 1, duplicates 3, stale 4, restarts 5, strangers 6, invalid 7), for tests that
+/// gaps 1, duplicates 3, stale 4, restarts 5, strangers 6, invalid 7, setpoints
+/// refused 8), for tests that
 /// follow each one through.
 #[cfg(test)]
 pub(crate) fn test_counters() -> RsiCounters {
@@ -506,6 +515,7 @@ pub(crate) fn test_counters() -> RsiCounters {
         restarts: 5,
         strangers: 6,
         invalid: 7,
+        setpoints_refused: 8,
     }
 }
 
