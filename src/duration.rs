@@ -39,10 +39,41 @@ pub fn format_seconds(seconds: f64) -> String {
 /// The visitor behind every duration field: strings parse, numbers are refused.
 struct DurationVisitor;
 
+/// What follows the number in the bare-number message, up to the hint.
+const BARE: &str = ": a bare number is not a duration; write it with its unit, e.g. ";
+
 fn bare_number<E: de::Error>(v: impl fmt::Display) -> E {
-    E::custom(format!(
-        "invalid duration {v}: a bare number is not a duration; write it with its unit, e.g. \"{v}s\" or \"500ms\""
-    ))
+    E::custom(format!("invalid duration {v}{BARE}\"{v}s\" or \"500ms\""))
+}
+
+/// Keys whose durations are a few cycles long (`rsi.cycle = "12ms"`), so a
+/// bare number there most likely meant milliseconds.
+const MILLISECOND_KEYS: &[&str] = &[
+    "cycle",
+    "late_after",
+    "stale_after",
+    "dead_time",
+    "max_hold",
+];
+
+/// The bare-number message of a duration deserialiser, with a hint that fits
+/// `key` (a dotted path): for a cycle-scale key (`rsi.cycle = 12`) a number
+/// of 1 or more is hinted in milliseconds (`"12ms"`), anything else in
+/// seconds. Other messages come back unchanged.
+pub fn hint_for_key(key: &str, message: &str) -> String {
+    let Some((v, _)) = message
+        .strip_prefix("invalid duration ")
+        .and_then(|rest| rest.split_once(BARE))
+    else {
+        return message.to_string();
+    };
+    let last = key.rsplit('.').next().unwrap_or(key);
+    let ms = MILLISECOND_KEYS.contains(&last) && v.parse::<f64>().is_ok_and(|x| x >= 1.0);
+    if ms {
+        format!("invalid duration {v}{BARE}\"{v}ms\" (or \"{v}s\" if seconds were meant)")
+    } else {
+        format!("invalid duration {v}{BARE}\"{v}s\" or \"500ms\"")
+    }
 }
 
 impl Visitor<'_> for DurationVisitor {
@@ -171,6 +202,30 @@ mod tests {
         );
         let e = toml::from_str::<T>("d = 12\ns = \"1s\"\no = \"0s\"").unwrap_err();
         assert!(e.message().contains("bare number"), "{e}");
+    }
+
+    #[test]
+    fn the_hint_fits_the_key() {
+        let e = toml::from_str::<T>("d = 12\ns = \"1s\"\no = \"0s\"").unwrap_err();
+        let m = e.message();
+        assert_eq!(
+            super::hint_for_key("rsi.cycle", m),
+            "invalid duration 12: a bare number is not a duration; write it with its unit, e.g. \"12ms\" (or \"12s\" if seconds were meant)"
+        );
+        assert!(
+            super::hint_for_key("rsi.late_after", m).contains("e.g. \"12ms\""),
+            "{m}"
+        );
+        // A fraction on a cycle key, or a key of seconds: seconds.
+        let e = toml::from_str::<T>("d = 0.012\ns = \"1s\"\no = \"0s\"").unwrap_err();
+        assert!(
+            super::hint_for_key("rsi.cycle", e.message()).ends_with("e.g. \"0.012s\" or \"500ms\""),
+            "{e}"
+        );
+        assert!(
+            super::hint_for_key("record.max_duration", m).ends_with("e.g. \"12s\" or \"500ms\"")
+        );
+        assert_eq!(super::hint_for_key("rsi.cycle", "other"), "other");
     }
 
     #[test]

@@ -129,9 +129,16 @@ const C: Case = Case {
 
 fn cases() -> Vec<Case> {
     vec![
+        // The refusal names rsi.allow where it is (or is not) written, not control.law.
         Case {
             no_allow: true,
-            expect: "{F}:11: rsi.allow = []: a force law needs the controller's IP (rsi.allow or --allow IP), or --latch-first to trust the first sender",
+            expect: "{F} (default): rsi.allow = []: a force law needs the controller's IP (rsi.allow or --allow IP), or --latch-first to trust the first sender",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            edit: Some((4, "decimals = 4\nallow = []")),
+            expect: "{F}:5: rsi.allow = []: a force law needs the controller's IP (rsi.allow or --allow IP), or --latch-first to trust the first sender",
             ..C
         },
         Case {
@@ -361,7 +368,18 @@ fn cases() -> Vec<Case> {
         },
         Case {
             sets: &["rsi.cycle=4"],
-            expect: "--set rsi.cycle=4: rsi.cycle: invalid duration 4: a bare number is not a duration; write it with its unit, e.g. \"4s\" or \"500ms\"",
+            expect: "--set rsi.cycle=4: rsi.cycle: invalid duration 4: a bare number is not a duration; write it with its unit, e.g. \"4ms\" (or \"4s\" if seconds were meant)",
+            ..C
+        },
+        // A bare number on a cycle-scale key hints milliseconds, elsewhere seconds.
+        Case {
+            edit: Some((3, "cycle = 12")),
+            expect: "{F}:3: rsi.cycle: invalid duration 12: a bare number is not a duration; write it with its unit, e.g. \"12ms\" (or \"12s\" if seconds were meant)",
+            ..C
+        },
+        Case {
+            sets: &["record.max_duration=60"],
+            expect: "--set record.max_duration=60: record.max_duration: invalid duration 60: a bare number is not a duration; write it with its unit, e.g. \"60s\" or \"500ms\"",
             ..C
         },
         Case {

@@ -33,7 +33,16 @@
       <ELEMENT TAG="DEF_Delay" TYPE="LONG" INDX="INTERNAL" HOLDON="1" />
       <!-- <Tech C11..C110/>: technology parameters of function generator 1, written by KRL
            (RSIPI, citing the RSI 3.3 manual: Tech.C1m = $TECHPAR_C[1,m]; not hardware-verified).
-           forcegate reads C11 = force setpoint along the contact direction (N),
+           forcegate reads C11 = the law's run-time setpoint when the gateway sets
+                                 control.setpoint_source = "Tech.C11"; its unit is the LAW's:
+                                   damping               Xdot_d, velocity along n (mm/s), |C11| <= control.limits.max_rate
+                                   stiffness, impedance  X_d, position along n (mm),        |C11| <= control.limits.max_correction
+                                   explicit_p/explicit_i F_d, pressing force (N),           |C11| <= control.limits.max_force
+                                   none                  not used
+                                 (damping: 15 is 15 mm/s, pressing d*15 = 75 N with d = 5, not 15 N).
+                                 A value outside the range is refused for that cycle (the last valid
+                                 one is held, counted). forcegate check-config prints the line
+                                 "setpoint_source Tech.C11 -> ..." for your config.
                            C12 = force law on (1) / off (0) when the gateway sets control.enable_source = "Tech.C12" (off holds the correction); C13..C110 unused. -->
       <ELEMENT TAG="DEF_Tech.C1" TYPE="DOUBLE" INDX="INTERNAL" HOLDON="1" />
     </ELEMENTS>

@@ -38,6 +38,7 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     for w in &serving.warnings {
         tracing::warn!("{w}");
     }
+    tracing::info!("{}", forcegate::config::render::setpoint(&serving.config));
     let cfg = &serving.config;
     let rsi = &serving.rsi;
     // The verdict itself was checked on the validation path (an unstable law

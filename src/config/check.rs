@@ -93,7 +93,7 @@ fn readable(s: String) -> String {
     s
 }
 
-/// The findings of one validation run, in check order.
+/// The findings of one validation run (in check order until sorted).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Findings {
     items: Vec<Finding>,
@@ -170,6 +170,12 @@ impl Findings {
                 f.source = Some(p.attributed(f.blame.as_deref().unwrap_or(&f.key)));
             }
         }
+    }
+
+    /// Orders the findings by `rank` of their source (a stable sort: findings
+    /// of one source keep the order the checks found them in).
+    pub fn sort_by_source<K: Ord>(&mut self, rank: impl Fn(Option<&Source>) -> K) {
+        self.items.sort_by_key(|f| rank(f.source.as_ref()));
     }
 
     /// Splits into refusals and warnings.

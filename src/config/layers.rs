@@ -400,10 +400,11 @@ impl Layers {
                 let key = e.path().to_string();
                 let key = if key == "." { String::new() } else { key };
                 let at = provenance.attributed(&key);
+                let message = e.into_inner().message().trim_end().to_string();
                 Err(ConfigError::Value {
+                    message: crate::duration::hint_for_key(&key, &message),
                     at,
                     key,
-                    message: e.into_inner().message().trim_end().to_string(),
                 })
             }
         }

@@ -153,6 +153,50 @@ pub fn telegrams(rsi: &RsiConfig, element: &str, mode: CorrectionMode) -> Result
     Ok(out)
 }
 
+/// What the law's setpoint means, in one line (`check-config` and `serve`
+/// print it): `setpoint_source Tech.C11 → Ẋ_d (mm/s), valid -50..50 …`, or
+/// where the setpoint comes from when no telegram field feeds it.
+pub fn setpoint(c: &GatewayConfig) -> String {
+    let law = c.control.law;
+    let source = c.control.setpoint_source.as_deref();
+    let Some(m) = law.setpoint().filter(|_| c.script.is_empty()) else {
+        let why = if c.script.is_empty() {
+            "law none has no setpoint"
+        } else {
+            "a scripted correction has no setpoint"
+        };
+        return match source {
+            Some(f) => format!("setpoint_source {f} → none: {why} (the field is not used)"),
+            None => format!("setpoint: none ({why})"),
+        };
+    };
+    let bound = c.control.setpoint_bound();
+    let valid = if bound < f64::MAX {
+        let b = crate::display::number(bound);
+        format!("valid -{b}..{b} ({} = {b})", m.bound_key)
+    } else {
+        format!("valid any finite value ({} is off)", m.bound_key)
+    };
+    let symbol = m.symbol;
+    let unit = m.unit;
+    let own = crate::display::number(c.control.default_setpoint());
+    match source {
+        Some(f) => format!(
+            "setpoint_source {f} → {symbol} ({unit}), {valid}; outside: refused for that telegram, the last valid one held and counted (setpoints_refused); before the first: {own} {unit} ({})",
+            m.config_key
+        ),
+        None => format!(
+            "setpoint: {symbol} ({unit}) = {own} from {}{} (no control.setpoint_source: the robot program cannot change it)",
+            m.config_key,
+            if c.control.schedule.is_empty() {
+                ""
+            } else {
+                ", then control.schedule"
+            }
+        ),
+    }
+}
+
 /// What `serve` would do with `s`, in plain lines.
 pub fn plan(s: &Serving) -> String {
     let c: &GatewayConfig = &s.config;
@@ -224,6 +268,7 @@ pub fn plan(s: &Serving) -> String {
         )
     };
     let _ = writeln!(out, "law: {law}");
+    let _ = writeln!(out, "{}", setpoint(c));
     let _ = match c.sensor.address {
         Some(a) => writeln!(
             out,

@@ -17,7 +17,7 @@
 //! to a start look at [`Context::serving`] and [`Context::rsi`]). Document the range
 //! in `docs/configuration.md`.
 
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -44,7 +44,9 @@ pub struct Context<'a> {
 /// A check: appends what is wrong.
 pub type Check = fn(&Context<'_>, &mut Findings);
 
-/// The checks, in the order their findings are reported. Append new ones here.
+/// The checks. Their findings are reported in file order (by the line of the
+/// key each names; then the controller XML, `--set` in the order given, the
+/// flags, and keys left at their defaults), not in this order. Append new ones here.
 pub const CHECKS: &[Check] = &[
     rsi_section,
     sensor_section,
@@ -60,6 +62,9 @@ pub const CHECKS: &[Check] = &[
     serve_record_dir,
     serve_sensor,
     serve_allow,
+    serve_reachable,
+    serve_force_limit,
+    serve_cycle,
     serve_preflight,
     serve_strict_xml,
 ];
@@ -189,11 +194,38 @@ fn run(cx: &Context<'_>, provenance: &Provenance) -> Result<Vec<Finding>, Config
     f.attribute(provenance, |key| {
         doc.as_ref().and_then(|d| value_at(d, key))
     });
+    f.sort_by_source(|s| file_order(s, provenance));
     let (refusals, warnings) = f.split();
     if refusals.is_empty() {
         Ok(warnings)
     } else {
         Err(ConfigError::Invalid(Refusals(refusals)))
+    }
+}
+
+/// Where a finding goes in the report: the config file by line, then the
+/// controller XML by line, then `--set` in the order given, then the flags,
+/// then keys left at their defaults.
+fn file_order(source: Option<&Source>, p: &Provenance) -> (u8, usize) {
+    let at = |l: &Option<usize>| l.unwrap_or(usize::MAX);
+    match source {
+        Some(Source::File { line, .. }) => (0, at(line)),
+        Some(Source::Xml { line, .. }) => (1, at(line)),
+        Some(Source::Set { flag, arg }) => (
+            2,
+            p.sets()
+                .iter()
+                .position(|(f, a)| f == flag && a == arg)
+                .unwrap_or(usize::MAX),
+        ),
+        Some(Source::Flag(name)) => (
+            3,
+            p.flags()
+                .iter()
+                .position(|(f, _)| f == name)
+                .unwrap_or(usize::MAX),
+        ),
+        Some(Source::Unwritten { .. } | Source::Default) | None => (4, 0),
     }
 }
 
@@ -301,12 +333,8 @@ fn law_name(law: LawKind) -> String {
 
 /// Why `ip` cannot be a controller's address in `rsi.allow` (no telegram comes
 /// from it, and as a wildcard it would read as "everyone").
-fn allow_entry_problem(ip: std::net::IpAddr) -> Option<&'static str> {
-    use std::net::IpAddr;
-    let ip = match ip {
-        IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(ip, IpAddr::V4),
-        v4 => v4,
-    };
+fn allow_entry_problem(ip: IpAddr) -> Option<&'static str> {
+    let ip = canonical(ip);
     if ip.is_unspecified() {
         Some(
             "the unspecified address is no sender's (an allow list of it matches nothing; leave rsi.allow empty and use --latch-first to accept the first sender)",
@@ -738,8 +766,133 @@ fn serve_allow(cx: &Context<'_>, f: &mut Findings) {
                 "rsi.allow",
                 Some("[]".into()),
                 "a force law needs the controller's IP (rsi.allow or --allow IP), or --latch-first to trust the first sender",
+            ),
+        );
+    }
+}
+
+/// IPv4-mapped IPv6 as IPv4.
+fn canonical(ip: IpAddr) -> IpAddr {
+    match ip {
+        IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(ip, IpAddr::V4),
+        v4 => v4,
+    }
+}
+
+/// A listen address the allowed controller can reach: a loopback listen
+/// (`rsi.listen` / `--listen`, else the XML's `IP_NUMBER`) only ever hears
+/// senders on this machine, so a non-loopback `rsi.allow` entry would never
+/// get an answer — on the robot that shows only as an ERX timeout. Refused,
+/// naming the line to change.
+fn serve_reachable(cx: &Context<'_>, f: &mut Findings) {
+    let (Some(rsi), true) = (cx.rsi, cx.serving) else {
+        return;
+    };
+    let c = cx.config;
+    let listen = c
+        .rsi
+        .listen
+        .unwrap_or_else(|| SocketAddr::new(IpAddr::V4(rsi.ip), rsi.port));
+    if !canonical(listen.ip()).is_loopback() {
+        return;
+    }
+    let remote: Vec<String> = c
+        .rsi
+        .allow
+        .iter()
+        .filter(|ip| !canonical(**ip).is_loopback())
+        .map(ToString::to_string)
+        .collect();
+    if remote.is_empty() {
+        return;
+    }
+    let port = listen.port();
+    let controllers = remote.join(", ");
+    let why = format!(
+        "the gateway would listen on loopback only, where the controller at {controllers} (rsi.allow) can never reach it (on the robot: an ERX timeout)"
+    );
+    if c.rsi.listen.is_some() {
+        f.push(Finding::refuse(
+            "rsi.listen",
+            Some(listen.to_string()),
+            format!(
+                "{why}: listen on the cell PC's address on the robot network, or on all of them (--listen 0.0.0.0:{port} or rsi.listen = \"0.0.0.0:{port}\")"
+            ),
+        ));
+    } else {
+        f.push(
+            Finding::refuse(
+                "rsi.listen",
+                Some(format!("{listen} (IP_NUMBER of {})", rsi.origin)),
+                format!(
+                    "{why}: set IP_NUMBER in {}:{} to the cell PC's address on the robot network, or pass --listen 0.0.0.0:{port} (rsi.listen = \"0.0.0.0:{port}\")",
+                    rsi.origin, rsi.ip_line
+                ),
             )
-            .blaming("control.law"),
+            .from_source(Source::Xml {
+                path: rsi.origin.clone(),
+                line: Some(rsi.ip_line),
+            }),
+        );
+    }
+}
+
+/// A force law is served only with a force limit: `control.limits.max_force`
+/// = 0 (off, the default) would let a runaway press on without a stop.
+fn serve_force_limit(cx: &Context<'_>, f: &mut Findings) {
+    let c = cx.config;
+    if cx.serving && force_law(c) && c.control.limits.max_force == 0.0 {
+        f.push(Finding::refuse(
+            "control.limits.max_force",
+            Some("0".into()),
+            format!(
+                "is off, and control.law = {} is a force law: set control.limits.max_force to the largest force (N) the tool, sensor and part may take — above it the gateway stops RSI (the shipped configs use 1000)",
+                law_name(c.control.law)
+            ),
+        ));
+    }
+}
+
+/// Cycle settings that disagree with each other or with the controller:
+/// warnings (the gateway runs, but its late count or pre-flight is off).
+fn serve_cycle(cx: &Context<'_>, f: &mut Findings) {
+    let r = &cx.config.rsi;
+    let fmt = crate::duration::format;
+    if r.late_after >= r.cycle {
+        f.push(Finding::warn(
+            "rsi.late_after",
+            Some(fmt(r.late_after)),
+            format!(
+                "is not shorter than rsi.cycle = {}: a reply that late has already missed the next telegram, yet is not counted late; set rsi.late_after below the cycle (KR C2: 10ms of 12ms)",
+                fmt(r.cycle)
+            ),
+        ));
+    }
+    let cell = cx.config.cell.cycle;
+    if (cell - r.cycle.as_secs_f64()).abs() > 1e-9 {
+        f.push(Finding::warn(
+            "rsi.cycle",
+            Some(fmt(r.cycle)),
+            format!(
+                "differs from cell.cycle = {}: the pre-flight (forcegate analyze) models the law at the cell's cycle, not the one served; set cell.cycle = \"{}\" (or rsi.cycle to the controller's)",
+                crate::duration::format_seconds(cell),
+                fmt(r.cycle)
+            ),
+        ));
+    }
+    if let Some(rsi) = cx.rsi
+        && rsi.is_krc2()
+        && r.cycle != 12 * MS
+    {
+        f.push(
+            Finding::warn(
+                "rsi.cycle",
+                Some(fmt(r.cycle)),
+                format!(
+                    "the controller XML {} is a KR C2 one (RSI 2.x: PROTOCOL / UNIT), and a KR C2 runs RSI at 12ms only: set rsi.cycle = \"12ms\", or use a KR C4/C5 XML",
+                    rsi.origin
+                ),
+            ),
         );
     }
 }

@@ -43,6 +43,9 @@ pub struct SetpointMeaning {
     pub quantity: &'static str,
     /// The key whose value bounds a setpoint from the telegram (`|value| ≤ it`).
     pub bound_key: &'static str,
+    /// The key of the law's own constant setpoint (before the first schedule
+    /// entry, without a run-time setpoint).
+    pub config_key: &'static str,
 }
 
 impl LawKind {
@@ -55,18 +58,35 @@ impl LawKind {
                 unit: "mm/s",
                 quantity: "velocity along n until the force d·Ẋ_d holds the robot (eq. 8)",
                 bound_key: "control.limits.max_rate",
+                config_key: "control.damping.velocity",
             }),
-            LawKind::Stiffness | LawKind::Impedance => Some(SetpointMeaning {
+            LawKind::Stiffness => Some(SetpointMeaning {
                 symbol: "X_d",
                 unit: "mm",
                 quantity: "position along n from the start pose",
                 bound_key: "control.limits.max_correction",
+                config_key: "control.stiffness.position",
             }),
-            LawKind::ExplicitP | LawKind::ExplicitI => Some(SetpointMeaning {
+            LawKind::Impedance => Some(SetpointMeaning {
+                symbol: "X_d",
+                unit: "mm",
+                quantity: "position along n from the start pose",
+                bound_key: "control.limits.max_correction",
+                config_key: "control.impedance.position",
+            }),
+            LawKind::ExplicitP => Some(SetpointMeaning {
                 symbol: "F_d",
                 unit: "N",
                 quantity: "pressing force along n",
                 bound_key: "control.limits.max_force",
+                config_key: "control.explicit_p.force",
+            }),
+            LawKind::ExplicitI => Some(SetpointMeaning {
+                symbol: "F_d",
+                unit: "N",
+                quantity: "pressing force along n",
+                bound_key: "control.limits.max_force",
+                config_key: "control.explicit_i.force",
             }),
         }
     }

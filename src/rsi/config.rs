@@ -77,6 +77,8 @@ pub struct ElementDecl {
 pub struct RsiConfig {
     /// `IP_NUMBER`: address of the PC (the gateway).
     pub ip: Ipv4Addr,
+    /// 1-based line of `IP_NUMBER` in the file (what a finding about it names).
+    pub ip_line: usize,
     /// `PORT` of the PC, never 0.
     pub port: u16,
     /// `PROTOCOL`; UDP when absent (KR C4 files have no such element).
@@ -324,11 +326,24 @@ pub enum ConfigError {
 }
 
 impl RsiConfig {
+    /// Whether this is a KR C2 (RSI 2.x) file: it declares `PROTOCOL` or
+    /// gives its elements a `UNIT`, which KR C4 / C5 files have not. A KR C2
+    /// runs RSI at 12 ms only.
+    pub fn is_krc2(&self) -> bool {
+        self.protocol_declared
+            || self
+                .send
+                .iter()
+                .chain(&self.receive)
+                .any(|e| e.unit.is_some())
+    }
+
     /// Parse the text of a config; `origin` (usually the file name) appears in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let raw = Parser::new(text, origin).run()?;
         let config = RsiConfig {
             ip: raw.ip,
+            ip_line: raw.ip_line,
             port: raw.port,
             protocol: raw.protocol,
             protocol_declared: raw.protocol_declared,
@@ -448,6 +463,7 @@ fn check_layout(
 
 struct Raw {
     ip: Ipv4Addr,
+    ip_line: usize,
     port: u16,
     protocol: Protocol,
     protocol_declared: bool,
@@ -818,6 +834,7 @@ impl<'t> Parser<'t> {
             }
         };
         let (l, v) = get("IP_NUMBER").ok_or_else(|| missing("IP_NUMBER"))?;
+        let ip_line = l;
         let ip: Ipv4Addr = v.parse().map_err(|_| {
             bad(
                 "IP_NUMBER",
@@ -866,6 +883,7 @@ impl<'t> Parser<'t> {
         };
         Ok(Raw {
             ip,
+            ip_line,
             port,
             protocol,
             protocol_declared,
