@@ -115,6 +115,9 @@ struct Case {
     expect: &'static str,
     /// Leave out `--allow 127.0.0.1`.
     no_allow: bool,
+    /// Listen where the XML's IP_NUMBER says (the process test adds no
+    /// `--listen 127.0.0.1:0`).
+    xml_listen: bool,
 }
 
 const C: Case = Case {
@@ -125,6 +128,7 @@ const C: Case = Case {
     rsi_config: None,
     expect: "",
     no_allow: false,
+    xml_listen: false,
 };
 
 fn cases() -> Vec<Case> {
@@ -163,6 +167,44 @@ fn cases() -> Vec<Case> {
             no_allow: true,
             sets: &["rsi.allow=[\"255.255.255.255\"]"],
             expect: "--set: rsi.allow = 255.255.255.255: must be the controller's unicast IP: the broadcast address is no sender's",
+            ..C
+        },
+        // A loopback listen the allowed (remote) controller can never reach:
+        // refused naming the line to change — the XML's IP_NUMBER, or the flag.
+        Case {
+            no_allow: true,
+            xml_listen: true,
+            sets: &["rsi.allow=[\"192.168.1.10\"]"],
+            expect: "{D}/ethernet.xml:13: rsi.listen = 127.0.0.1:49152 (IP_NUMBER): the gateway would listen on loopback only, where the controller at 192.168.1.10 (rsi.allow) can never reach it (on the robot: an ERX timeout): set IP_NUMBER on this line to the cell PC's address on the robot network, or pass --listen 0.0.0.0:49152 (rsi.listen = \"0.0.0.0:49152\")",
+            ..C
+        },
+        Case {
+            no_allow: true,
+            listen: Some("127.0.0.1:0"),
+            sets: &["rsi.allow=[\"127.0.0.1\", \"10.0.0.7\"]"],
+            expect: "--listen: rsi.listen = 127.0.0.1:0: the gateway would listen on loopback only, where the controller at 10.0.0.7 (rsi.allow) can never reach it (on the robot: an ERX timeout): listen on the cell PC's address on the robot network, or on all of them (--listen 0.0.0.0:0 or rsi.listen = \"0.0.0.0:0\")",
+            ..C
+        },
+        // A force law without a force limit (0 = off, the default) is not served.
+        Case {
+            edit: Some((18, "")),
+            expect: "{F} (default): control.limits.max_force = 0: is off, and control.law = damping is a force law: set control.limits.max_force to the largest force (N) the tool, sensor and part may take — above it the gateway stops RSI (the shipped configs use 1000)",
+            ..C
+        },
+        Case {
+            edit: Some((18, "max_force = 0.0")),
+            expect: "{F}:18: control.limits.max_force = 0: is off, and control.law = damping is a force law: …",
+            ..C
+        },
+        // Findings in file order, not in check order: [control] (line 14) is
+        // checked before [sensor] (line 8) and [rsi] (line 4); the flag last.
+        Case {
+            edit: Some((
+                18,
+                "max_force = -5.0\n\n[rsi.realtime]\nfifo_priority = 120",
+            )),
+            sets: &["sensor.counts_per_force=0"],
+            expect: "3 invalid values:\n  {F}:18: control.limits.max_force = -5: must be ≥ 0 (0 = off)\n  {F}:21: rsi.realtime.fifo_priority = 120: must be 0..=99\n  --set: sensor.counts_per_force = 0: must be > 0",
             ..C
         },
         Case {
@@ -792,6 +834,13 @@ fn check_config_and_serve_processes_refuse_alike_and_serve_does_not_start() {
         "rsi.cycl",
         "needs a force sensor",
         "<PORT>",
+        // issue 20: a listen the controller cannot reach, no force limit, the
+        // rsi.allow line, findings in file order.
+        "(IP_NUMBER)",
+        "--listen: rsi.listen = 127.0.0.1:0",
+        "(default): control.limits.max_force",
+        "{F}:5: rsi.allow",
+        "3 invalid values",
     ];
     for needle in picked {
         let case = all
@@ -800,7 +849,7 @@ fn check_config_and_serve_processes_refuse_alike_and_serve_does_not_start() {
             .expect("picked case");
         let file = case.file(&e).display().to_string();
         let mut args = case.args(&e);
-        if case.listen.is_none() {
+        if case.listen.is_none() && !case.xml_listen {
             args.extend(["--listen".into(), "127.0.0.1:0".into()]);
         }
         let check: Vec<String> = ["check-config".to_string(), file.clone()]
@@ -821,7 +870,11 @@ fn check_config_and_serve_processes_refuse_alike_and_serve_does_not_start() {
         );
         assert_eq!(err_c, err_s, "same message");
         assert!(err_c.starts_with("forcegate: error: "), "{err_c}");
-        assert_eq!(err_c.lines().count(), 1, "{err_c}");
+        assert_eq!(
+            err_c.lines().count(),
+            case.expect.lines().count(),
+            "{err_c}"
+        );
         assert!(!err_s.contains("serving RSI"), "{err_s}");
         case.check(
             &e,
@@ -932,4 +985,238 @@ fn scenario_override_typos_name_the_argument() {
     )
     .expect_err("range");
     assert_eq!(chain(err), "--sweep: control.damping.d = -3: must be > 0");
+}
+
+/// A config `serve` starts but warns about, or whose setpoint it names: what
+/// the library returns, what `check-config` prints (exit 0) and what `serve`
+/// logs at start must be the same lines.
+struct Printed {
+    sets: &'static [&'static str],
+    /// `--rsi-config` relative to the repository.
+    rsi_config: Option<&'static str>,
+    /// The warnings, in order (`{F}` = the config file).
+    warnings: &'static [&'static str],
+    /// The setpoint line.
+    setpoint: &'static str,
+}
+
+fn printed_cases() -> Vec<Printed> {
+    let damping = "setpoint: Ẋ_d (mm/s) = 10 from control.damping.velocity (no control.setpoint_source: the robot program cannot change it)";
+    vec![
+        // The unit of the run-time setpoint, and its range (max_rate defaults to 100 mm/s).
+        Printed {
+            sets: &["control.setpoint_source=\"Tech.C11\""],
+            rsi_config: None,
+            warnings: &[],
+            setpoint: "setpoint_source Tech.C11 → Ẋ_d (mm/s), valid -100..100 (control.limits.max_rate = 100); outside: refused for that telegram, the last valid one held and counted (setpoints_refused); before the first: 10 mm/s (control.damping.velocity)",
+        },
+        Printed {
+            sets: &[
+                "control.law=\"explicit_p\"",
+                "control.setpoint_source=\"Tech.C11\"",
+            ],
+            rsi_config: None,
+            warnings: &[],
+            setpoint: "setpoint_source Tech.C11 → F_d (N), valid -1000..1000 (control.limits.max_force = 1000); …",
+        },
+        // rsi.late_after not below rsi.cycle.
+        Printed {
+            sets: &["rsi.late_after=\"12ms\""],
+            rsi_config: None,
+            warnings: &[
+                "--set: rsi.late_after = 12ms: is not shorter than rsi.cycle = 12ms: a reply that late has already missed the next telegram, yet is not counted late; set rsi.late_after below the cycle (KR C2: 10ms of 12ms)",
+            ],
+            setpoint: damping,
+        },
+        // rsi.cycle ≠ cell.cycle (a KR C4 XML at 4 ms).
+        Printed {
+            sets: &["rsi.cycle=\"4ms\"", "rsi.late_after=\"3ms\""],
+            rsi_config: Some("rsi_configs/krc4/ethernet.xml"),
+            warnings: &[
+                "--set: rsi.cycle = 4ms: differs from cell.cycle = 12ms: the pre-flight (forcegate analyze) models the law at the cell's cycle, not the one served; set cell.cycle = \"4ms\" (or rsi.cycle to the controller's)",
+            ],
+            setpoint: damping,
+        },
+        // A KR C2 XML with a cycle other than 12 ms.
+        Printed {
+            sets: &[
+                "rsi.cycle=\"4ms\"",
+                "rsi.late_after=\"3ms\"",
+                "cell.cycle=\"4ms\"",
+            ],
+            rsi_config: None,
+            warnings: &[
+                "--set: rsi.cycle = 4ms: the controller XML {X} is a KR C2 one (RSI 2.x: PROTOCOL / UNIT), and a KR C2 runs RSI at 12ms only: set rsi.cycle = \"12ms\", or use a KR C4/C5 XML",
+            ],
+            setpoint: damping,
+        },
+    ]
+}
+
+fn matches(line: &str, want: &str) -> bool {
+    match want.strip_suffix('…') {
+        Some(prefix) => line.starts_with(prefix),
+        None => line == want,
+    }
+}
+
+#[test]
+fn setpoint_units_and_cycle_warnings_are_printed_alike_by_library_check_config_and_serve() {
+    let e = env("printed");
+    let xml = e.dir.join("ethernet.xml").display().to_string();
+    // A sensor address on loopback that never streams: serve gets as far as
+    // its start-up lines and waits for the sensor; it is killed then.
+    let sensor = UdpSocket::bind("127.0.0.1:0").expect("sensor stand-in");
+    let sensor = sensor.local_addr().expect("addr").to_string();
+    for case in printed_cases() {
+        let rsi_config = case.rsi_config.map(repo);
+        let warnings: Vec<String> = case
+            .warnings
+            .iter()
+            .map(|w| w.replace("{X}", &xml))
+            .collect();
+        // The library.
+        let s = ServeInputs {
+            sets: case.sets.iter().map(|s| s.to_string()).collect(),
+            rsi_config: rsi_config.clone(),
+            ..served()
+        }
+        .serving(&e.gw)
+        .unwrap_or_else(|err| panic!("{:?}: {err:#}", case.sets));
+        let got: Vec<String> = s.warnings.iter().map(|w| w.to_string()).collect();
+        assert_eq!(got, warnings, "{:?}", case.sets);
+        let line = forcegate::config::render::setpoint(&s.config);
+        assert!(
+            matches(&line, case.setpoint),
+            "{line:?}\nwanted {:?}",
+            case.setpoint
+        );
+        // Both commands.
+        let mut args: Vec<String> = Vec::new();
+        for set in case.sets {
+            args.extend(["--set".to_string(), set.to_string()]);
+        }
+        if let Some(p) = &rsi_config {
+            args.extend(["--rsi-config".to_string(), p.display().to_string()]);
+        }
+        args.extend(
+            [
+                "--listen",
+                "127.0.0.1:0",
+                "--allow",
+                "127.0.0.1",
+                "--sensor",
+                &sensor,
+            ]
+            .map(String::from),
+        );
+        let check = Command::new(env!("CARGO_BIN_EXE_forcegate"))
+            .arg("check-config")
+            .arg(&e.gw)
+            .args(&args)
+            .stdin(Stdio::null())
+            .output()
+            .expect("check-config runs");
+        let stdout = String::from_utf8_lossy(&check.stdout);
+        assert_eq!(check.status.code(), Some(0), "{stdout}");
+        let printed: Vec<&str> = stdout
+            .lines()
+            .filter_map(|l| l.strip_prefix("warning: "))
+            .collect();
+        assert_eq!(printed, warnings, "check-config {args:?}");
+        assert!(
+            stdout.lines().any(|l| matches(l, case.setpoint)),
+            "check-config {args:?}: no {:?} in\n{stdout}",
+            case.setpoint
+        );
+        let logged = serve_start_lines(&e.gw, &args, case.setpoint);
+        for w in &warnings {
+            assert!(
+                logged
+                    .iter()
+                    .any(|l| l.contains("WARN") && l.ends_with(w.as_str())),
+                "serve {args:?}: no warning {w:?} in {logged:#?}"
+            );
+        }
+        assert_eq!(
+            logged.iter().filter(|l| l.contains("WARN")).count(),
+            warnings.len(),
+            "serve {args:?}: {logged:#?}"
+        );
+    }
+}
+
+/// `serve`'s stderr up to and including the line that ends with the setpoint
+/// line `until` (logged after the warnings, before the gateway starts);
+/// then the process is killed.
+fn serve_start_lines(config: &Path, args: &[String], until: &str) -> Vec<String> {
+    use std::io::BufRead;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_forcegate"))
+        .args(["serve", "--config"])
+        .arg(config)
+        .args(args)
+        .args([
+            "--no-record",
+            "--set",
+            "rsi.realtime.fifo_priority=0",
+            "--set",
+            "rsi.realtime.lock_memory=false",
+            "--log-format",
+            "text",
+        ])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("serve runs");
+    let stderr = child.stderr.take().expect("stderr");
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut lines = Vec::new();
+    let found = loop {
+        // A bound, not a synchronisation: the line normally comes at once.
+        match rx.recv_timeout(Duration::from_secs(30)) {
+            Ok(line) => {
+                let plain = strip_ansi(&line);
+                let done = plain.contains("setpoint")
+                    && plain
+                        .split_once("setpoint")
+                        .is_some_and(|(_, rest)| matches(&format!("setpoint{rest}"), until));
+                lines.push(plain);
+                if done {
+                    break true;
+                }
+            }
+            Err(_) => break false,
+        }
+    };
+    let _ = child.kill();
+    let _ = child.wait();
+    let _ = reader.join();
+    assert!(found, "serve never logged {until:?}: {lines:#?}");
+    lines
+}
+
+fn strip_ansi(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut chars = s.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for c in chars.by_ref() {
+                if c.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }

@@ -823,10 +823,9 @@ fn serve_reachable(cx: &Context<'_>, f: &mut Findings) {
         f.push(
             Finding::refuse(
                 "rsi.listen",
-                Some(format!("{listen} (IP_NUMBER of {})", rsi.origin)),
+                Some(format!("{listen} (IP_NUMBER)")),
                 format!(
-                    "{why}: set IP_NUMBER in {}:{} to the cell PC's address on the robot network, or pass --listen 0.0.0.0:{port} (rsi.listen = \"0.0.0.0:{port}\")",
-                    rsi.origin, rsi.ip_line
+                    "{why}: set IP_NUMBER on this line to the cell PC's address on the robot network, or pass --listen 0.0.0.0:{port} (rsi.listen = \"0.0.0.0:{port}\")"
                 ),
             )
             .from_source(Source::Xml {
