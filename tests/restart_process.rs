@@ -114,7 +114,16 @@ impl Robot {
         let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
         socket.set_read_timeout(Some(CYCLE)).unwrap();
         Robot {
-            mock: MockKrc::new(&rsi, MockParams::default()).unwrap(),
+            // It rides out the outage holding its correction.
+            mock: MockKrc::new(
+                &rsi,
+                MockParams {
+                    max_late_consecutive: u32::MAX,
+                    max_late_percent: 100.0,
+                    ..MockParams::default()
+                },
+            )
+            .unwrap(),
             socket,
             to,
             parser: TelegramParser::new(layout.clone(), "Sen"),

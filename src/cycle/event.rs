@@ -174,6 +174,24 @@ pub enum EventKind {
     },
     /// Fail-stop ended: the controller was silent for the restart gap.
     FailStopEnded,
+    /// The run-time setpoint from the telegram (`control.setpoint_source`) is
+    /// outside the law's range (or not finite): refused, the last valid one is
+    /// held. Emitted when the refusals begin; every refused cycle is counted.
+    SetpointRefused {
+        /// IPOC of the first refused telegram.
+        ipoc: u64,
+        /// The value it carried, in the law's setpoint unit.
+        value: f64,
+        /// The largest magnitude accepted (`control.setpoint_bound`).
+        bound: f64,
+    },
+    /// The telegram's setpoint is inside the law's range again.
+    SetpointAccepted {
+        /// IPOC of the first accepted telegram.
+        ipoc: u64,
+        /// The value it carried.
+        value: f64,
+    },
 }
 
 impl EventKind {
@@ -184,7 +202,8 @@ impl EventKind {
             | EventKind::SensorRecovered { .. }
             | EventKind::StopCleared { .. }
             | EventKind::LawEnabled { .. }
-            | EventKind::FailStopEnded => EventLevel::Info,
+            | EventKind::FailStopEnded
+            | EventKind::SetpointAccepted { .. } => EventLevel::Info,
             EventKind::SafetyStop { .. } | EventKind::FailStop { .. } => EventLevel::Error,
             _ => EventLevel::Warn,
         }
@@ -213,6 +232,8 @@ impl EventKind {
             EventKind::Resumed { .. } => "resumed",
             EventKind::FailStop { .. } => "fail_stop",
             EventKind::FailStopEnded => "fail_stop_ended",
+            EventKind::SetpointRefused { .. } => "setpoint_refused",
+            EventKind::SetpointAccepted { .. } => "setpoint_accepted",
         }
     }
 }
@@ -355,6 +376,18 @@ impl fmt::Display for EventKind {
             EventKind::FailStopEnded => write!(
                 f,
                 "fail-stop ended: the controller was silent for the restart gap; the next session is answered"
+            ),
+            EventKind::SetpointRefused { ipoc, value, bound } => write!(
+                f,
+                "setpoint {} from the telegram at IPOC {ipoc} is outside the law's range -{}..{}: refused, the last valid setpoint is held (counted in setpoints_refused)",
+                crate::display::number(value),
+                crate::display::number(bound),
+                crate::display::number(bound)
+            ),
+            EventKind::SetpointAccepted { ipoc, value } => write!(
+                f,
+                "setpoint {} from the telegram at IPOC {ipoc} is inside the law's range again",
+                crate::display::number(value)
             ),
         }
     }

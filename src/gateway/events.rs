@@ -104,7 +104,7 @@ impl EventSource {
 }
 
 /// Number of [`EventKind`] variants.
-pub const KINDS: usize = 20;
+pub const KINDS: usize = 22;
 
 /// A dense index per kind. Exhaustive on purpose: a new kind does not
 /// compile until it has its own rate-limit slot.
@@ -130,6 +130,8 @@ fn kind_index(kind: &EventKind) -> usize {
         EventKind::Resumed { .. } => 17,
         EventKind::FailStop { .. } => 18,
         EventKind::FailStopEnded => 19,
+        EventKind::SetpointRefused { .. } => 20,
+        EventKind::SetpointAccepted { .. } => 21,
     }
 }
 
