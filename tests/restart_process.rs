@@ -41,8 +41,18 @@ struct Served {
     log: Arc<Mutex<Vec<String>>>,
 }
 
+/// The restart gap of the resume cases, cycles: 6 s, for a debug build whose
+/// start-up (validation, pre-flight analysis, sensor) takes most of a second
+/// on this shared machine — the restarted process must be answering within it.
+const GAP_CYCLES: &str = "rsi.restart_gap_cycles=500";
+
 fn serve(port: u16, sensor: SocketAddr, state_file: &str) -> Served {
     let listen = format!("127.0.0.1:{port}");
+    let gap = if state_file.is_empty() {
+        "rsi.restart_gap_cycles=100"
+    } else {
+        GAP_CYCLES
+    };
     let sensor = sensor.to_string();
     let state = format!("rsi.state_file=\"{state_file}\"");
     let mut child = Command::new(env!("CARGO_BIN_EXE_forcegate"))
@@ -63,6 +73,8 @@ fn serve(port: u16, sensor: SocketAddr, state_file: &str) -> Served {
             "rsi.realtime.lock_memory=false",
             "--set",
             &state,
+            "--set",
+            gap,
         ])
         .env("RUST_LOG", "info")
         .env_remove("NOTIFY_SOCKET")
