@@ -8,6 +8,10 @@
 //! - With the state file: every reply the robot receives is within
 //!   `max_rate · 3 cycles` of the one it applied before (the restarted process
 //!   resumes the correction in force, it does not answer from zero).
+//! - The same over TCP: the controller reconnects to the restarted process,
+//!   whose new connection from the recorded IP continues the session.
+//! - A watchdog kill (the process stalled longer than the restart gap, then
+//!   killed): the record is stale, the restart is fail-stop.
 //! - Without one (`rsi.state_file = ""`): the restarted process answers no
 //!   telegram of the running session (fail-stop); after the controller was
 //!   silent for the restart gap, a new session is answered.
@@ -18,19 +22,21 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
-use std::net::{SocketAddr, UdpSocket};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use forcegate::rsi::config::RsiConfig;
+use forcegate::rsi::framing::Framer;
 use forcegate::rsi::telegram::TelegramParser;
 use forcegate::sim::ft_device::DeviceConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
 
 const XML: &str = "rsi_configs/krc2/ethernet_udp.xml";
+const XML_TCP: &str = "rsi_configs/krc2/ethernet_tcp.xml";
 /// damping.toml: max_rate 50 mm/s × 3 cycles of 12 ms.
 const MAX_STEP_MM: f64 = 1.8;
 const ROUNDING_MM: f64 = 1e-4;
@@ -47,12 +53,19 @@ struct Served {
 const GAP_CYCLES: &str = "rsi.restart_gap_cycles=500";
 
 fn serve(port: u16, sensor: SocketAddr, state_file: &str) -> Served {
-    let listen = format!("127.0.0.1:{port}");
     let gap = if state_file.is_empty() {
-        "rsi.restart_gap_cycles=100"
+        DEFAULT_GAP
     } else {
         GAP_CYCLES
     };
+    serve_on(XML, port, sensor, state_file, gap)
+}
+
+/// The shipped restart gap: 100 cycles, 1.2 s.
+const DEFAULT_GAP: &str = "rsi.restart_gap_cycles=100";
+
+fn serve_on(xml: &str, port: u16, sensor: SocketAddr, state_file: &str, gap: &str) -> Served {
+    let listen = format!("127.0.0.1:{port}");
     let sensor = sensor.to_string();
     let state = format!("rsi.state_file=\"{state_file}\"");
     let mut child = Command::new(env!("CARGO_BIN_EXE_forcegate"))
@@ -60,6 +73,8 @@ fn serve(port: u16, sensor: SocketAddr, state_file: &str) -> Served {
             "serve",
             "--config",
             "rsi_configs/gateway/damping.toml",
+            "--rsi-config",
+            xml,
             "--listen",
             &listen,
             "--sensor",
@@ -89,7 +104,7 @@ fn serve(port: u16, sensor: SocketAddr, state_file: &str) -> Served {
     loop {
         assert!(Instant::now() < deadline, "no start-up line: {log:?}");
         let line = lines.next().expect("stderr open").unwrap();
-        let up = line.contains("serving RSI (Udp) on");
+        let up = line.contains("serving RSI (");
         log.lock().unwrap().push(line);
         if up {
             break;
@@ -106,9 +121,78 @@ fn serve(port: u16, sensor: SocketAddr, state_file: &str) -> Served {
 
 /// The robot: a mock KR C2 that sends every 12 ms (at least) whether or not
 /// it was answered, and applies what comes back.
+/// The robot's side of the wire: UDP, or a TCP connection it re-opens when
+/// the gateway's end goes away (a controller reconnecting to a restarted PC).
+enum Wire {
+    Udp(UdpSocket),
+    Tcp {
+        stream: Option<TcpStream>,
+        framer: Framer,
+    },
+}
+
+impl Wire {
+    /// Sends `tx` and waits at most one cycle for one reply into `doc`.
+    fn exchange(&mut self, to: SocketAddr, tx: &[u8], doc: &mut Vec<u8>) -> bool {
+        match self {
+            Wire::Udp(socket) => {
+                socket.send_to(tx, to).unwrap();
+                let mut buf = [0u8; 4096];
+                match socket.recv_from(&mut buf) {
+                    Ok((n, _)) => {
+                        doc.clear();
+                        doc.extend_from_slice(&buf[..n]);
+                        true
+                    }
+                    Err(_) => false,
+                }
+            }
+            Wire::Tcp { stream, framer } => {
+                if stream.is_none() {
+                    *stream = TcpStream::connect_timeout(&to, CYCLE).ok();
+                    framer.clear();
+                    if let Some(s) = stream.as_ref() {
+                        s.set_read_timeout(Some(CYCLE)).unwrap();
+                        s.set_nodelay(true).unwrap();
+                    }
+                }
+                let Some(s) = stream.as_mut() else {
+                    return false;
+                };
+                if s.write_all(tx).is_err() {
+                    *stream = None;
+                    return false;
+                }
+                let deadline = Instant::now() + CYCLE;
+                let mut buf = [0u8; 4096];
+                while Instant::now() < deadline {
+                    if framer.next_document(doc) {
+                        return true;
+                    }
+                    match s.read(&mut buf) {
+                        Ok(0) | Err(_) if Instant::now() >= deadline => break,
+                        Ok(0) => {
+                            *stream = None;
+                            return false;
+                        }
+                        Ok(n) => framer.push(&buf[..n]),
+                        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                        Err(e) if e.kind() == std::io::ErrorKind::TimedOut => break,
+                        Err(_) => {
+                            *stream = None;
+                            return false;
+                        }
+                    }
+                }
+                framer.next_document(doc)
+            }
+        }
+    }
+}
+
 struct Robot {
     mock: MockKrc,
-    socket: UdpSocket,
+    wire: Wire,
     to: SocketAddr,
     parser: TelegramParser,
     z: usize,
@@ -121,10 +205,22 @@ struct Robot {
 
 impl Robot {
     fn new(to: SocketAddr) -> Robot {
-        let rsi = RsiConfig::load(Path::new(XML)).unwrap();
+        Robot::on(XML, to)
+    }
+
+    fn on(xml: &str, to: SocketAddr) -> Robot {
+        let rsi = RsiConfig::load(Path::new(xml)).unwrap();
         let layout = rsi.receive_layout();
-        let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
-        socket.set_read_timeout(Some(CYCLE)).unwrap();
+        let wire = if xml == XML_TCP {
+            Wire::Tcp {
+                stream: None,
+                framer: Framer::new("Sen"),
+            }
+        } else {
+            let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+            socket.set_read_timeout(Some(CYCLE)).unwrap();
+            Wire::Udp(socket)
+        };
         Robot {
             // It rides out the outage holding its correction.
             mock: MockKrc::new(
@@ -136,7 +232,7 @@ impl Robot {
                 },
             )
             .unwrap(),
-            socket,
+            wire,
             to,
             parser: TelegramParser::new(layout.clone(), "Sen"),
             z: layout.slot("RKorr", Some("Z")).unwrap(),
@@ -148,13 +244,12 @@ impl Robot {
 
     /// `n` cycles; each waits for its reply at most one cycle.
     fn run(&mut self, n: u64) {
-        let (mut tx, mut buf) = (Vec::new(), [0u8; 4096]);
+        let (mut tx, mut doc) = (Vec::new(), Vec::new());
         for _ in 0..n {
             let started = Instant::now();
             self.mock.tick(&mut tx).expect("the mock runs");
-            self.socket.send_to(&tx, self.to).unwrap();
-            if let Ok((len, _)) = self.socket.recv_from(&mut buf) {
-                let bytes = &buf[..len];
+            if self.wire.exchange(self.to, &tx, &mut doc) {
+                let bytes = &doc[..];
                 let t = self.parser.parse(bytes).expect("a valid reply");
                 let z = t.value(self.z).expect("RKorr.Z");
                 if let Some(a) = self.applied {
@@ -199,12 +294,16 @@ fn kill(mut s: Served) -> Vec<String> {
 }
 
 fn resumes_after(outage: Duration, name: &str) {
+    resumes_on(XML, outage, name);
+}
+
+fn resumes_on(xml: &str, outage: Duration, name: &str) {
     let emu = common::Emu::start(DeviceConfig::default(), 1);
     let port = free_port();
     let state = state_path(name);
     let state = state.to_str().unwrap();
-    let first = serve(port, emu.addr, state);
-    let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    let first = serve_on(xml, port, emu.addr, state, GAP_CYCLES);
+    let mut robot = Robot::on(xml, SocketAddr::from(([127, 0, 0, 1], port)));
     robot.run(80);
     let before = robot.applied.expect("the first process answers");
     assert!(before < -5.0, "the set-up is wrong: RKorr.Z {before}");
@@ -212,7 +311,7 @@ fn resumes_after(outage: Duration, name: &str) {
     let down_from = robot.cycle;
     let cycles = (outage.as_millis() / CYCLE.as_millis()) as u64;
     robot.run(cycles);
-    let second = serve(port, emu.addr, state);
+    let second = serve_on(xml, port, emu.addr, state, GAP_CYCLES);
     robot.run(60);
     let log = kill(second);
     let after: Vec<_> = robot
@@ -241,6 +340,54 @@ fn sigkill_and_a_restart_after_150_ms_resume_the_correction_in_force() {
 #[test]
 fn sigkill_and_a_restart_after_600_ms_resume_the_correction_in_force() {
     resumes_after(Duration::from_millis(600), "600");
+}
+
+#[test]
+fn over_tcp_the_reconnected_controller_resumes_the_correction_in_force() {
+    resumes_on(XML_TCP, Duration::from_millis(150), "tcp");
+}
+
+/// A watchdog kill: the cycle thread stalls (SIGSTOP here) for longer than
+/// the restart gap, then the process is killed and started again. Its state
+/// record is stale — the session it names may still be running on a
+/// controller with a long late limit — so the new process is fail-stop.
+#[test]
+fn a_stalled_and_killed_process_restarts_fail_stop() {
+    let emu = common::Emu::start(DeviceConfig::default(), 3);
+    let port = free_port();
+    let state = state_path("stall");
+    let state = state.to_str().unwrap();
+    // The default gap (100 cycles) for this case: the stall outlives it.
+    let first = serve_on(XML, port, emu.addr, state, DEFAULT_GAP);
+    let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    robot.run(80);
+    assert!(robot.applied.is_some_and(|z| z < -5.0));
+    let pid = first.child.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-STOP", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let down_from = robot.cycle;
+    robot.run(110);
+    let _ = kill(first);
+    let second = serve_on(XML, port, emu.addr, state, DEFAULT_GAP);
+    robot.run(60);
+    let log = kill(second);
+    let answered: Vec<_> = robot
+        .replies
+        .iter()
+        .filter(|(k, _)| *k >= down_from)
+        .collect();
+    assert!(
+        answered.is_empty(),
+        "a stale record was resumed: {answered:?} {log:#?}"
+    );
+    assert!(log.iter().any(|l| l.contains("stale_state")), "{log:#?}");
+    let _ = std::fs::remove_dir_all(Path::new(state).parent().unwrap());
+    emu.stop();
 }
 
 #[test]

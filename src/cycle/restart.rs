@@ -87,13 +87,13 @@ pub enum RecordError {
 }
 
 /// How a gateway starts, from what its predecessor left.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Startup {
     /// No session can be running that this process did not see begin.
     Normal,
     /// Continue the recorded session if its controller's next telegram
     /// continues its IPOC; otherwise fail-stop.
-    Resume(Snapshot),
+    Resume(Box<Snapshot>),
     /// A session may be running that cannot be resumed: answer no telegram
     /// until the controller has been silent for the restart gap.
     FailStop(FailStopReason),
@@ -143,7 +143,7 @@ pub fn judge(bytes: &[u8], now_ns: u64, boot_id: u64, config_hash: u64, gap_ns: 
         Ok(s) if s.written_ns > now_ns => Startup::FailStop(FailStopReason::Corrupt),
         Ok(s) if now_ns - s.written_ns >= gap_ns => Startup::FailStop(FailStopReason::Stale),
         Ok(s) if s.config_hash != config_hash => Startup::FailStop(FailStopReason::OtherConfig),
-        Ok(s) => Startup::Resume(s),
+        Ok(s) => Startup::Resume(Box::new(s)),
     }
 }
 
@@ -466,7 +466,10 @@ mod tests {
     fn the_fresh_record_of_the_same_config_resumes() {
         let s = snap();
         let now = s.written_ns + 150_000_000;
-        assert_eq!(judge(&written(&s), now, 9, 7, GAP), Startup::Resume(s));
+        assert_eq!(
+            judge(&written(&s), now, 9, 7, GAP),
+            Startup::Resume(Box::new(s))
+        );
     }
 
     #[test]
