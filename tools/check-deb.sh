@@ -14,7 +14,8 @@ cd "$(dirname "$0")/.."
 deb="${1:-}"
 if [ -z "$deb" ]; then
   # The newest package cargo deb wrote.
-  deb="$(ls -t target/debian/forcegate_*.deb 2>/dev/null | head -n 1 || true)"
+  deb="$(find target/debian -maxdepth 1 -name 'forcegate_*.deb' -printf '%T@ %p\n' 2>/dev/null \
+    | sort -rn | head -n 1 | cut -d' ' -f2- || true)"
 fi
 if [ -z "$deb" ] || [ ! -f "$deb" ]; then
   echo "check-deb: no package given and none in target/debian (run cargo deb first)" >&2
@@ -98,7 +99,7 @@ done
 
 # --- every shipped TOML parses with a strict third-party parser
 if python3 -c 'import tomllib' 2>/dev/null; then
-  find "$root" -name '*.toml' -print0 | xargs -0 python3 -c '
+  if find "$root" -name '*.toml' -print0 | xargs -0 python3 -c '
 import sys, tomllib
 bad = 0
 for p in sys.argv[1:]:
@@ -109,7 +110,11 @@ for p in sys.argv[1:]:
         print(f"check-deb: FAIL: {p}: {e}", file=sys.stderr)
         bad += 1
 sys.exit(1 if bad else 0)
-' && ok "TOML files parse (tomllib)" || fail "a shipped TOML file does not parse"
+'; then
+    ok "TOML files parse (tomllib)"
+  else
+    fail "a shipped TOML file does not parse"
+  fi
 else
   echo "check-deb: skip: python3 tomllib unavailable (Python < 3.11), TOML not re-parsed"
 fi
