@@ -4,8 +4,9 @@
 # and the conffiles list, controller XMLs, KRL templates, gateway configs), parses every
 # shipped TOML with a strict TOML parser (Python's tomllib), validates the shipped cell.toml
 # with the extracted binary's `check-config` (its /usr/share/forcegate paths pointing into
-# the extracted tree; no socket is opened, no traffic is sent), and runs
-# `systemd-analyze verify` on the units where it is available.
+# the extracted tree; no socket is opened, no traffic is sent), runs the postinst against
+# stub commands (the user is created, nothing is enabled), and runs `systemd-analyze verify`
+# on the units where it is available.
 #
 #   tools/check-deb.sh [target/debian/forcegate_*.deb]
 set -euo pipefail
@@ -161,6 +162,47 @@ for g in "$root"/usr/share/forcegate/gateway/*.toml; do
     fail "check-config on the packaged gateway/$(basename "$g")"
   fi
 done
+
+# --- postinst, run against stub commands (nothing on this machine changes): with no user
+# forcegate it must create one through systemd-sysusers and the shipped sysusers file, and
+# through adduser where systemd-sysusers is missing; with the user present, neither.
+run_postinst() { # STUBS... ; prints the calls the script made
+  local stubs="$work/stubs" calls="$work/calls"
+  rm -rf "$stubs" && mkdir -p "$stubs" && : >"$calls"
+  for tool in awk cat; do ln -s "$(command -v "$tool")" "$stubs/$tool"; done
+  for stub in "$@"; do
+    case "$stub" in
+      getent-missing) printf '#!/bin/sh\nexit 2\n' >"$stubs/getent" ;;
+      getent-present) printf '#!/bin/sh\necho "forcegate:x:999:999::/var/lib/forcegate:/usr/sbin/nologin"\n' >"$stubs/getent" ;;
+      *) printf '#!/bin/sh\necho "%s $*" >>"%s"\n' "$stub" "$calls" >"$stubs/$stub" ;;
+    esac
+  done
+  chmod +x "$stubs"/*
+  PATH="$stubs" /bin/sh "$control/postinst" configure "" >/dev/null
+  tr '\n' ';' <"$calls"
+}
+calls="$(run_postinst getent-missing systemd-sysusers adduser systemctl)"
+case "$calls" in
+  "systemd-sysusers /usr/lib/sysusers.d/forcegate.conf;"*) ;;
+  *) fail "postinst without the user: expected systemd-sysusers /usr/lib/sysusers.d/forcegate.conf, got '$calls'" ;;
+esac
+calls="$(run_postinst getent-missing adduser systemctl)"
+case "$calls" in
+  "adduser --system --group --home /var/lib/forcegate --no-create-home forcegate;"*) ;;
+  *) fail "postinst without systemd-sysusers: expected adduser --system …, got '$calls'" ;;
+esac
+calls="$(run_postinst getent-present systemd-sysusers adduser systemctl)"
+case "$calls" in
+  *sysusers*|*adduser*) fail "postinst with the user present still created one: '$calls'" ;;
+esac
+case "$calls" in
+  *enable*|*start*) fail "postinst enables or starts a unit: '$calls'" ;;
+esac
+if grep -q '^u forcegate ' "$root/usr/lib/sysusers.d/forcegate.conf"; then
+  ok "postinst creates the user forcegate (systemd-sysusers, else adduser), enables nothing"
+else
+  fail "sysusers.d/forcegate.conf declares no user forcegate"
+fi
 
 # --- systemd-analyze verify. It checks that ExecStart's binary exists, so the checked
 # copies run the extracted binary; anything it prints (unknown keys are only warnings,
