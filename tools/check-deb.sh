@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Checks a built forcegate .deb without installing it: extracts it with dpkg-deb into a
-# temporary directory, checks the layout (binary, units, sysusers, /etc/forcegate/cell.toml
+# temporary directory (and unpacks it with dpkg into a private root), checks the layout (binary, units, sysusers, /etc/forcegate/cell.toml
 # and the conffiles list, controller XMLs, KRL templates, gateway configs), parses every
 # shipped TOML with a strict TOML parser (Python's tomllib), validates the shipped cell.toml
 # with the extracted binary's `check-config` (its /usr/share/forcegate paths pointing into
@@ -162,6 +162,22 @@ for g in "$root"/usr/share/forcegate/gateway/*.toml; do
     fail "check-config on the packaged gateway/$(basename "$g")"
   fi
 done
+
+# --- dpkg itself accepts the archive: unpacked (no maintainer script runs at --unpack; this
+# package has no preinst) into a private root with its own empty dpkg database, it registers
+# /etc/forcegate/cell.toml as its conffile.
+droot="$work/dpkg-root"
+mkdir -p "$droot/var/lib/dpkg/info" "$droot/var/lib/dpkg/updates" "$droot/var/lib/dpkg/triggers"
+: >"$droot/var/lib/dpkg/status"
+if [ -e "$control/preinst" ]; then
+  fail "a preinst would run at unpack; extend this check before adding one"
+elif dpkg --root="$droot" --force-depends --unpack "$deb" >"$work/dpkg.log" 2>&1 \
+    && dpkg --root="$droot" -s forcegate | grep -q '^ /etc/forcegate/cell.toml '; then
+  ok "dpkg --unpack into a private root: conffile /etc/forcegate/cell.toml registered"
+else
+  cat "$work/dpkg.log" >&2
+  fail "dpkg --unpack into a private root"
+fi
 
 # --- postinst, run against stub commands (nothing on this machine changes): with no user
 # forcegate it must create one through systemd-sysusers and the shipped sysusers file, and
