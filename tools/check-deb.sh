@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Checks a built forcegate .deb without installing it: extracts it with dpkg-deb into a
-# temporary directory (and unpacks it with dpkg into a private root), checks the layout (binary, units, sysusers, /etc/forcegate/cell.toml
-# and the conffiles list, controller XMLs, KRL templates, gateway configs), parses every
-# shipped TOML with a strict TOML parser (Python's tomllib), validates the shipped cell.toml
-# with the extracted binary's `check-config` (its /usr/share/forcegate paths pointing into
-# the extracted tree; no socket is opened, no traffic is sent), runs the postinst against
-# stub commands (the user is created, nothing is enabled), and runs `systemd-analyze verify`
-# on the units where it is available.
+# temporary directory (and unpacks it with dpkg into a private root), checks the layout
+# (binary, units, sysusers, /etc/forcegate/cell.toml and the conffiles list, controller
+# XMLs, KRL templates, gateway configs), parses every shipped TOML with a strict TOML parser
+# (Python's tomllib), validates the shipped cell.toml with the extracted binary's
+# `check-config` (its /usr/share/forcegate paths pointing into the extracted tree; no socket
+# is opened, no traffic is sent), runs the postinst against stub commands (the user is
+# created, nothing is enabled), and runs `systemd-analyze verify` on the units where it is
+# available.
 #
 #   tools/check-deb.sh [target/debian/forcegate_*.deb]
 set -euo pipefail
