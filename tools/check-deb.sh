@@ -131,6 +131,15 @@ while IFS= read -r p; do
   [ -f "$root$p" ] || fail "cell.toml names $p, which the package does not ship"
 done < <(grep -o '"/usr/share/forcegate/[^"]*"' "$cell" | tr -d '"')
 
+# --- record.dir is a directory the unit creates and may write (ProtectSystem=strict makes
+# everything else read-only; a mismatch would only show when the first session records).
+record_dir="$(sed -n '/^\[record\]/,/^\[/s/^dir = "\(.*\)"/\1/p' "$cell")"
+state_dirs="$(sed -n 's/^StateDirectory=//p' "$root/usr/lib/systemd/system/forcegate.service")"
+case " $state_dirs " in
+  *" ${record_dir#/var/lib/} "*) ok "record.dir $record_dir is a StateDirectory of forcegate.service" ;;
+  *) fail "cell.toml record.dir = '$record_dir' is not among forcegate.service's StateDirectory=$state_dirs" ;;
+esac
+
 # --- check-config on the shipped cell.toml, as shipped (placeholder addresses), with the
 # XML from the extracted tree and the recordings in a scratch directory. check-config
 # opens no socket: the placeholder addresses are only parsed and validated.
