@@ -10,8 +10,7 @@ pub mod analysis;
 pub mod config;
 pub mod control;
 pub mod cycle;
-pub mod display;
-pub mod duration;
+
 pub mod ft;
 pub mod gateway;
 pub mod harness;
@@ -21,7 +20,9 @@ pub mod platform;
 pub mod record;
 pub mod report;
 pub mod rsi;
+pub mod signal;
 pub mod sim;
+pub mod units;
 
 /// An error and its sources on one line: `error: cause: root cause`.
 pub fn error_chain(e: &dyn std::error::Error) -> String {

@@ -24,8 +24,8 @@
 use serde::Serialize;
 
 use super::cell::CellModel;
-use super::discrete::Zoh;
 use super::loops::LawParams;
+use crate::signal::zoh::Zoh;
 
 const PI: f64 = std::f64::consts::PI;
 /// Grid of the crossover search in `θ = ωh`.

@@ -4,7 +4,7 @@
 //! `[environment]` describe the same cell ([`crate::sim::scenario::Scenario::cell`]).
 //! [`CellModel::PAPER`] is the one definition of the paper's cell: every default
 //! (the analysis, the simulated robot and environment) starts from it. Durations are
-//! strings (`"36ms"`, see [`crate::duration`]). Unknown keys are errors so a typo cannot
+//! strings (`"36ms"`, see [`crate::units::duration`]). Unknown keys are errors so a typo cannot
 //! silently fall back to the paper's cell.
 
 use serde::{Deserialize, Serialize};
@@ -17,13 +17,13 @@ pub struct CellModel {
     #[serde(rename = "stiffness")]
     pub c_e: f64,
     /// `cell.time_constant`: robot time constant `T_Rob`, s (paper: 0.5).
-    #[serde(rename = "time_constant", with = "crate::duration::seconds")]
+    #[serde(rename = "time_constant", with = "crate::units::duration::seconds")]
     pub t_rob: f64,
     /// `cell.dead_time`: robot dead time `T_d`, s (paper: 36 ms).
-    #[serde(rename = "dead_time", with = "crate::duration::seconds")]
+    #[serde(rename = "dead_time", with = "crate::units::duration::seconds")]
     pub t_d: f64,
     /// `cell.cycle`: interpolation cycle `h`, s (KR C2: 12 ms).
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub cycle: f64,
 }
 

@@ -40,7 +40,7 @@ pub fn adaptive_gain_key(law: crate::control::LawKind) -> Option<&'static str> {
 #[derive(Debug, Error, PartialEq)]
 pub enum AnalysisError {
     /// A parameter was not finite or out of range.
-    #[error("analysis: {name} = {} is invalid ({why})", crate::display::value(name, *value))]
+    #[error("analysis: {name} = {} is invalid ({why})", crate::units::value(name, *value))]
     Invalid {
         /// Parameter name (config key where there is one).
         name: &'static str,

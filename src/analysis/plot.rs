@@ -221,10 +221,10 @@ pub fn write_plots(
     let title = format!(
         "{} on c_E = {} N/mm, T_Rob = {} s, T_d = {} ms, cycle {} ms",
         law.name(),
-        crate::display::number(cell.c_e),
-        crate::display::number(cell.t_rob),
-        crate::display::number(cell.t_d * 1e3),
-        crate::display::number(cell.cycle * 1e3)
+        crate::units::number(cell.c_e),
+        crate::units::number(cell.t_rob),
+        crate::units::number(cell.t_d * 1e3),
+        crate::units::number(cell.cycle * 1e3)
     );
     let both = |c: Vec<(f64, f64)>, d: Vec<(f64, f64)>| {
         let mut v = Vec::new();

@@ -226,10 +226,10 @@ pub fn render_text(p: &Preflight) -> String {
     let _ = writeln!(
         s,
         "cell             c_E = {} N/mm, T_Rob = {} s, T_d = {} ms, cycle {} ms",
-        crate::display::number(c.c_e),
-        crate::display::number(c.t_rob),
-        crate::display::number(c.t_d * 1e3),
-        crate::display::number(c.cycle * 1e3)
+        crate::units::number(c.c_e),
+        crate::units::number(c.t_rob),
+        crate::units::number(c.t_d * 1e3),
+        crate::units::number(c.cycle * 1e3)
     );
     let _ = writeln!(
         s,

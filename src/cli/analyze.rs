@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 
 use forcegate::analysis::{CellModel, report};
 use forcegate::config::GatewayConfig;
-use forcegate::duration;
+use forcegate::units::duration;
 
 use super::flags::{ReportArgs, SetArgs};
 

@@ -52,7 +52,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         Layers::text(SCENARIO, SCENARIO_ORIGIN, Path::new("."))?.flag(
             "--duration",
             "duration",
-            Value::String(forcegate::duration::format(a.duration)),
+            Value::String(forcegate::units::duration::format(a.duration)),
         )?,
     )?;
     scenario.name = "demo".into();

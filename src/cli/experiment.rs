@@ -66,7 +66,7 @@ pub fn parse_sweep(arg: &str) -> Result<Sweep> {
     let (a, b, unit) = match (a.trim().parse::<f64>(), b.trim().parse::<f64>()) {
         (Ok(a), Ok(b)) => (a, b, false),
         _ => {
-            let d = |s: &str| forcegate::duration::parse(s).map(|d| d.as_secs_f64());
+            let d = |s: &str| forcegate::units::duration::parse(s).map(|d| d.as_secs_f64());
             (
                 d(a).ok().with_context(usage)?,
                 d(b).ok().with_context(usage)?,
@@ -232,7 +232,7 @@ fn run_sweep(
     let mut traces = Vec::new();
     let mut name = String::new();
     for &v in &sweep.values {
-        bar.set_message(format!("{}={}", sweep.key, forcegate::display::number(v)));
+        bar.set_message(format!("{}={}", sweep.key, forcegate::units::number(v)));
         let s = Scenario::load_swept(scenario, sets, Some((&sweep.spec, &sweep.set(v))))?;
         let outcome = experiment::run(&s)?;
         rows.push((v, outcome.metrics));
@@ -291,7 +291,7 @@ fn run_sweep(
         let last = m.segments.last();
         println!(
             "  {:>12} {:>7} {:>10} {:>10.2} {:>12.3} {:>10} {:>10.3}",
-            forcegate::display::fixed(*v, 4),
+            forcegate::units::fixed(*v, 4),
             if m.stable { "yes" } else { "NO" },
             m.time_to_contact_s
                 .map_or("never".into(), |t| format!("{t:.3}")),
@@ -308,7 +308,7 @@ fn run_sweep(
 /// `5`, `2.5`, `0.333333` rather than `5.0` or `0.3333333333333333`.
 fn trim_number(v: f64) -> String {
     if v.is_finite() && (v.abs() >= 1e9 || (v != 0.0 && v.abs() < 1e-6)) {
-        return forcegate::display::number(v);
+        return forcegate::units::number(v);
     }
     let s = format!("{v:.6}");
     let s = s.trim_end_matches('0').trim_end_matches('.');

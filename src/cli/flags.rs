@@ -155,7 +155,7 @@ impl LogArgs {
 
 /// A duration flag, by the one rule of config files (`"12ms"`, `"1.5s"`).
 pub fn duration(s: &str) -> Result<std::time::Duration, String> {
-    forcegate::duration::parse(s)
+    forcegate::units::duration::parse(s)
 }
 
 /// A fraction flag: a number in 0..=1 (`0.2` = 20 %).

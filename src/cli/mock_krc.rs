@@ -134,7 +134,7 @@ fn six(v: &[f64], flag: &str, non_negative: bool) -> Result<[f64; 6]> {
 /// The mock's parameters from the flags (before the XML is read).
 fn params(a: &MockKrcArgs) -> Result<MockParams> {
     let model = RobotModel::from(a.robot);
-    let cycle = forcegate::duration::format(a.cycle);
+    let cycle = forcegate::units::duration::format(a.cycle);
     if a.cycle.subsec_nanos() % 1_000_000 != 0
         || a.cycle < Duration::from_millis(1)
         || a.cycle > Duration::from_secs(1)

@@ -127,10 +127,10 @@ pub fn parse_fault(spec: &str) -> Result<(Duration, Fault)> {
         Some((a, b)) => (a, Some(b)),
         None => (rest, None),
     };
-    let at = forcegate::duration::parse(at).map_err(|_| anyhow::anyhow!(usage()))?;
+    let at = forcegate::units::duration::parse(at).map_err(|_| anyhow::anyhow!(usage()))?;
     let dur = |a: Option<&str>| -> Result<u64> {
-        let d =
-            forcegate::duration::parse(a.unwrap_or("1s")).map_err(|_| anyhow::anyhow!(usage()))?;
+        let d = forcegate::units::duration::parse(a.unwrap_or("1s"))
+            .map_err(|_| anyhow::anyhow!(usage()))?;
         Ok(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
     };
     let fault = match kind.trim() {

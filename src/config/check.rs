@@ -88,7 +88,7 @@ fn readable(s: String) -> String {
         && s.parse::<i128>().is_err()
         && let Ok(x) = s.parse::<f64>()
     {
-        return crate::display::number(x);
+        return crate::units::number(x);
     }
     s
 }
@@ -119,13 +119,13 @@ impl Findings {
 
     /// `value` must be finite and > 0 (a duration key's value is shown with its unit).
     pub fn positive(&mut self, key: &str, value: f64) {
-        let shown = crate::display::value(key, value);
+        let shown = crate::units::value(key, value);
         self.require(key, shown, value.is_finite() && value > 0.0, "must be > 0");
     }
 
     /// `value` must be finite and ≥ 0 (a duration key's value is shown with its unit).
     pub fn non_negative(&mut self, key: &str, value: f64) {
-        let shown = crate::display::value(key, value);
+        let shown = crate::units::value(key, value);
         self.require(key, shown, value.is_finite() && value >= 0.0, "must be ≥ 0");
     }
 
@@ -144,7 +144,7 @@ impl Findings {
         lo: std::time::Duration,
         hi: std::time::Duration,
     ) {
-        let f = crate::duration::format;
+        let f = crate::units::duration::format;
         let rule = format!("must be ≥ {} and ≤ {}", f(lo), f(hi));
         self.require(key, f(value), value >= lo && value <= hi, &rule);
     }

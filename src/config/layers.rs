@@ -402,7 +402,7 @@ impl Layers {
                 let at = provenance.attributed(&key);
                 let message = e.into_inner().message().trim_end().to_string();
                 Err(ConfigError::Value {
-                    message: crate::duration::hint_for_key(&key, &message),
+                    message: crate::units::duration::hint_for_key(&key, &message),
                     at,
                     key,
                 })

@@ -113,10 +113,10 @@ pub struct RsiSection {
     /// Decimals written in replies.
     pub decimals: u8,
     /// Interpolation cycle of the controller.
-    #[serde(with = "crate::duration::std_duration")]
+    #[serde(with = "crate::units::duration::std_duration")]
     pub cycle: Duration,
     /// A reply slower than this counts as late (KR C2: about 10 ms of 12).
-    #[serde(with = "crate::duration::std_duration")]
+    #[serde(with = "crate::units::duration::std_duration")]
     pub late_after: Duration,
     /// RECEIVE element carrying the correction: `auto` finds `RKorr` (Cartesian) or
     /// `AK` / `AKorr` (axis) in the RECEIVE list; a name demands that element (its
@@ -186,7 +186,7 @@ impl Default for RealtimeSection {
 #[serde(deny_unknown_fields)]
 pub struct ScriptStep {
     /// Time since the first telegram.
-    #[serde(with = "crate::duration::std_duration")]
+    #[serde(with = "crate::units::duration::std_duration")]
     pub at: Duration,
     /// Absolute correction X Y Z A B C (mm, deg) from then on.
     pub correction: [f64; 6],
@@ -201,7 +201,7 @@ pub struct RecordSection {
     /// A file reaching this size is closed and the session goes on in a new one (bytes).
     pub max_file_size: u64,
     /// A file spanning this long is closed and the session goes on in a new one.
-    #[serde(with = "crate::duration::std_duration")]
+    #[serde(with = "crate::units::duration::std_duration")]
     pub max_duration: Duration,
     /// The oldest `forcegate-*.mcap` files in `dir` are deleted above this total
     /// (bytes, default 10 GiB; 0 = keep all). Other files are never touched.
@@ -258,14 +258,14 @@ pub struct SensorSection {
     /// Counts per N·m (`cfgcpt`).
     pub counts_per_torque: f64,
     /// A sample older than this is not used for control.
-    #[serde(with = "crate::duration::std_duration")]
+    #[serde(with = "crate::units::duration::std_duration")]
     pub stale_after: Duration,
     /// Send the device's set-bias command (0x0042) before streaming.
     pub hardware_bias: bool,
     /// How long a force law may hold its correction on unusable force (stale,
     /// status error, non-finite, or no data for the start-up tare) before the
     /// gateway stops RSI (RECEIVE `Stop` = 1, reason in `EStr`).
-    #[serde(with = "crate::duration::std_duration")]
+    #[serde(with = "crate::units::duration::std_duration")]
     pub max_hold: Duration,
     /// Frames, tool load, tare, filter, deadband.
     pub processing: crate::ft::processing::ProcessingConfig,

@@ -172,14 +172,14 @@ pub fn setpoint(c: &GatewayConfig) -> String {
     };
     let bound = c.control.setpoint_bound();
     let valid = if bound < f64::MAX {
-        let b = crate::display::number(bound);
+        let b = crate::units::number(bound);
         format!("valid -{b}..{b} ({} = {b})", m.bound_key)
     } else {
         format!("valid any finite value ({} is off)", m.bound_key)
     };
     let symbol = m.symbol;
     let unit = m.unit;
-    let own = crate::display::number(c.control.default_setpoint());
+    let own = crate::units::number(c.control.default_setpoint());
     match source {
         Some(f) => format!(
             "setpoint_source {f} → {symbol} ({unit}), {valid}; outside: refused for that telegram, the last valid one held and counted (setpoints_refused); before the first: {own} {unit} ({})",
@@ -252,8 +252,8 @@ pub fn plan(s: &Serving) -> String {
     let _ = writeln!(
         out,
         "cycle: {} (a reply later than {} counts as late)",
-        crate::duration::format(c.rsi.cycle),
-        crate::duration::format(c.rsi.late_after)
+        crate::units::duration::format(c.rsi.cycle),
+        crate::units::duration::format(c.rsi.late_after)
     );
     let law = toml::Value::try_from(c.control.law)
         .ok()

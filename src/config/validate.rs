@@ -319,7 +319,7 @@ fn lookup<'a>(t: &'a toml::Table, part: &str) -> Option<&'a toml::Value> {
 pub fn display_value(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
-        toml::Value::Float(x) => crate::display::number(*x),
+        toml::Value::Float(x) => crate::units::number(*x),
         other => other.to_string(),
     }
 }
@@ -373,7 +373,7 @@ fn rsi_section(cx: &Context<'_>, f: &mut Findings) {
     f.duration_within("rsi.cycle", r.cycle, MS, SECOND);
     f.require(
         "rsi.cycle",
-        crate::duration::format(r.cycle),
+        crate::units::duration::format(r.cycle),
         r.cycle.subsec_nanos() % 1_000_000 == 0,
         "must be whole milliseconds (the IPOC counts milliseconds)",
     );
@@ -431,7 +431,7 @@ fn sensor_section(cx: &Context<'_>, f: &mut Findings) {
     if s.max_hold > 2 * SECOND && force_law(cx.config) {
         f.push(Finding::warn(
             "sensor.max_hold",
-            Some(crate::duration::format(s.max_hold)),
+            Some(crate::units::duration::format(s.max_hold)),
             "longer than 2s: a force law holds its correction that long without usable force before RSI is stopped",
         ));
     }
@@ -468,7 +468,7 @@ fn processing_section(cx: &Context<'_>, f: &mut Findings) {
 /// to where the user wrote them).
 pub fn control_finding(e: &ControlError) -> Finding {
     // Durations are shown as written (`"0s"`), not as the seconds the law keeps.
-    let shown = crate::display::value;
+    let shown = crate::units::value;
     match e {
         ControlError::Invalid { key, value, why } => {
             Finding::refuse(*key, Some(shown(key, *value)), *why)
@@ -504,7 +504,7 @@ fn cell_section(cx: &Context<'_>, f: &mut Findings) {
     match crate::analysis::loops::check_cell(&cx.config.cell) {
         Ok(()) => {}
         Err(AnalysisError::Invalid { name, value, why }) => {
-            let shown = crate::display::value(name, value);
+            let shown = crate::units::value(name, value);
             f.push(Finding::refuse(name, Some(shown), why));
         }
         Err(e) => f.push(Finding::refuse("cell", None, e.to_string())),
@@ -539,7 +539,7 @@ fn script_section(cx: &Context<'_>, f: &mut Findings) {
         if let Some(prev) = i.checked_sub(1).and_then(|p| script.get(p)) {
             f.require(
                 &format!("script[{i}].at"),
-                crate::duration::format(s.at),
+                crate::units::duration::format(s.at),
                 s.at >= prev.at,
                 "must be ≥ the previous step's time",
             );
@@ -856,7 +856,7 @@ fn serve_force_limit(cx: &Context<'_>, f: &mut Findings) {
 /// warnings (the gateway runs, but its late count or pre-flight is off).
 fn serve_cycle(cx: &Context<'_>, f: &mut Findings) {
     let r = &cx.config.rsi;
-    let fmt = crate::duration::format;
+    let fmt = crate::units::duration::format;
     if r.late_after >= r.cycle {
         f.push(Finding::warn(
             "rsi.late_after",
@@ -874,7 +874,7 @@ fn serve_cycle(cx: &Context<'_>, f: &mut Findings) {
             Some(fmt(r.cycle)),
             format!(
                 "differs from cell.cycle = {}: the pre-flight (forcegate analyze) models the law at the cell's cycle, not the one served; set cell.cycle = \"{}\" (or rsi.cycle to the controller's)",
-                crate::duration::format_seconds(cell),
+                crate::units::duration::format_seconds(cell),
                 fmt(r.cycle)
             ),
         ));
@@ -935,10 +935,10 @@ fn serve_preflight(cx: &Context<'_>, f: &mut Findings) {
     let cell = &p.cell;
     let mut why = format!(
         "the pre-flight finds the law unstable on [cell] (c_E = {} N/mm, T_Rob = {}, T_d = {}): largest pole |z| = {}",
-        crate::display::number(cell.c_e),
-        crate::duration::format_seconds(cell.t_rob),
-        crate::duration::format_seconds(cell.t_d),
-        crate::display::fixed(p.spectral_radius, 4)
+        crate::units::number(cell.c_e),
+        crate::units::duration::format_seconds(cell.t_rob),
+        crate::units::duration::format_seconds(cell.t_d),
+        crate::units::fixed(p.spectral_radius, 4)
     );
     let critical = p.critical.iter().find(|k| k.value.is_some());
     if let Some(k) = critical {

@@ -34,7 +34,7 @@
 //!
 //! Pure and allocation free: fixed-size history, no clock.
 
-use crate::analysis::discrete::Zoh;
+use crate::signal::zoh::Zoh;
 
 use super::config::{ApproachConfig, LandingMode};
 

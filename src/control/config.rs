@@ -216,7 +216,7 @@ pub struct ApproachConfig {
     pub max_step: Option<f64>,
     /// `control.approach.hold_max`: the longest the landed command is held (and
     /// the longest a planned landing waits) before the contact law takes over.
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub hold_max: f64,
     /// `control.approach.settle_band`: the law takes over once the predicted force
     /// is within this fraction of its target (0 < band ≤ 1).
@@ -261,7 +261,7 @@ pub struct AdaptationConfig {
     pub threshold: f64,
     /// `control.adaptation.time_constant`: the gain moves to a new design with
     /// this time constant (in log scale: bumpless and rate limited).
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub time_constant: f64,
     /// `control.adaptation.max_ratio`: the adapted gain stays within this factor
     /// of the configured contact gain (1..=1000).
@@ -298,19 +298,19 @@ pub struct IdentificationConfig {
     /// away from the surface: a negative amplitude moves away).
     pub amplitude: f64,
     /// `control.identification.duration`: length of the commissioning move.
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub duration: f64,
     /// `control.identification.shape`: `steps` or `chirp`.
     pub shape: MoveShape,
     /// `control.identification.max_dead_time`: the dead-time search covers
     /// 0 ..= this (at most 40 cycles).
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub max_dead_time: f64,
     /// `control.identification.window`: memory of the robot-lag estimator.
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub window: f64,
     /// `control.identification.stiffness_window`: memory of the c_E estimator.
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub stiffness_window: f64,
 }
 
@@ -394,13 +394,13 @@ pub struct StiffnessConfig {
     /// `control.stiffness.position`: X_d (mm) when no schedule / external setpoint applies.
     pub position: f64,
     /// `control.stiffness.filter_f1`: G_F1 on X_d (Fig. 8); paper: 200 ms, the recommended one.
-    #[serde(with = "crate::duration::optional_seconds")]
+    #[serde(with = "crate::units::duration::optional_seconds")]
     pub filter_f1: Option<f64>,
     /// `control.stiffness.filter_f2`: G_F2 on the measured force (adds lag inside the loop).
-    #[serde(with = "crate::duration::optional_seconds")]
+    #[serde(with = "crate::units::duration::optional_seconds")]
     pub filter_f2: Option<f64>,
     /// `control.stiffness.filter_f3`: G_F3 on the command X_d − ΔX_d (inside the loop too).
-    #[serde(with = "crate::duration::optional_seconds")]
+    #[serde(with = "crate::units::duration::optional_seconds")]
     pub filter_f3: Option<f64>,
     /// `control.stiffness.trajectory`: Fig. 9 trajectory generator from X_t.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -553,7 +553,7 @@ pub struct GainSwitchingConfig {
     pub force_off: f64,
     /// `control.gain_switching.blend`: time constant with which the P law's re-basing
     /// offset decays after a switch (only explicit P needs it).
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub blend: f64,
 }
 
@@ -573,7 +573,7 @@ impl Default for GainSwitchingConfig {
 #[serde(deny_unknown_fields)]
 pub struct SchedulePoint {
     /// Time since RSI start (humantime, e.g. `"2s"`).
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub at: f64,
     /// Setpoint in the law's unit (X_d mm, Ẋ_d mm/s, or F_d N).
     pub setpoint: f64,

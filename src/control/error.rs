@@ -6,7 +6,7 @@ use thiserror::Error;
 #[derive(Debug, Error, PartialEq)]
 pub enum ControlError {
     /// A numeric parameter is out of range or not finite.
-    #[error("{key} = {}: {why}", crate::display::value(key, *value))]
+    #[error("{key} = {}: {why}", crate::units::value(key, *value))]
     Invalid {
         /// Dotted key, e.g. `control.damping.d`.
         key: &'static str,
@@ -16,7 +16,7 @@ pub enum ControlError {
         why: &'static str,
     },
     /// A schedule entry is out of order or not finite.
-    #[error("control.schedule[{index}].{field} = {}: {why}", crate::display::value(field, *value))]
+    #[error("control.schedule[{index}].{field} = {}: {why}", crate::units::value(field, *value))]
     Schedule {
         /// Index of the entry in `control.schedule`.
         index: usize,

@@ -16,7 +16,7 @@ pub mod damping;
 pub mod error;
 pub mod explicit_i;
 pub mod explicit_p;
-pub mod filter;
+
 pub mod impedance;
 pub mod limits;
 pub mod schedule;

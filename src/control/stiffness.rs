@@ -12,8 +12,8 @@
 //! Optional trajectory generation (Fig. 9) turns a target X_t into X_d before G_F1.
 
 use super::axis::AxisInput;
-use super::filter::FirstOrder;
 use super::trajectory::Trajectory;
+use crate::signal::filter::FirstOrder;
 
 /// Stiffness law of one axis.
 #[derive(Debug, Clone, PartialEq)]

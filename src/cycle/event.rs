@@ -380,14 +380,14 @@ impl fmt::Display for EventKind {
             EventKind::SetpointRefused { ipoc, value, bound } => write!(
                 f,
                 "setpoint {} from the telegram at IPOC {ipoc} is outside the law's range -{}..{}: refused, the last valid setpoint is held (counted in setpoints_refused)",
-                crate::display::number(value),
-                crate::display::number(bound),
-                crate::display::number(bound)
+                crate::units::number(value),
+                crate::units::number(bound),
+                crate::units::number(bound)
             ),
             EventKind::SetpointAccepted { ipoc, value } => write!(
                 f,
                 "setpoint {} from the telegram at IPOC {ipoc} is inside the law's range again",
-                crate::display::number(value)
+                crate::units::number(value)
             ),
         }
     }

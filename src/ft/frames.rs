@@ -11,7 +11,7 @@
 use nalgebra::{Rotation3, Vector3};
 
 use super::Wrench;
-use super::pose::rotation_from_abc;
+use crate::kin::pose::rotation_from_abc;
 
 /// mm → m, because torque is N·m while positions are configured in mm.
 const M_PER_MM: f64 = 1e-3;

@@ -10,7 +10,7 @@ pub mod calibration;
 pub mod client;
 pub mod frames;
 pub mod health;
-pub mod pose;
+
 pub mod processing;
 pub mod rdt;
 mod wrench;

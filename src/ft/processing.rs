@@ -62,8 +62,8 @@ pub use tare::TareAccumulator;
 
 use super::Wrench;
 use super::frames::{WrenchTransform, rotate_wrench, unrotate_wrench};
-use super::pose::rotation_from_abc;
-use crate::control::filter::FirstOrder;
+use crate::kin::pose::rotation_from_abc;
+use crate::signal::filter::FirstOrder;
 use filter::deadband_wrench;
 
 /// mm → m, for lever arms.

@@ -2,7 +2,7 @@
 //! forward and inverse kinematics and the Jacobian, in the controller's own terms —
 //! axis angles A1..A6 in degrees as `AIPos` reports them (KUKA's sign convention, A2 =
 //! −90° with the upper arm vertical), poses as `RIst` reports them (the TCP of `$TOOL`
-//! in the base frame, X Y Z in mm, A B C in degrees, [`crate::ft::pose`]).
+//! in the base frame, X Y Z in mm, A B C in degrees, [`crate::kin::pose`]).
 //!
 //! The analytic solutions are the `rs-opw-kinematics` crate's; this module adds the
 //! KUKA presets ([`RobotModel`], ROS-Industrial's published parameter sets), the tool,
@@ -13,6 +13,7 @@
 //! Sans-IO: no clock, no socket; every function is pure.
 
 mod config;
+pub mod pose;
 mod presets;
 #[cfg(test)]
 mod tests;
@@ -27,7 +28,7 @@ use rs_opw_kinematics::kinematics_impl::OPWKinematics;
 use rs_opw_kinematics::parameters::opw_kinematics::Parameters;
 use serde::Serialize;
 
-use crate::ft::pose::{Pose, rotation_from_abc};
+use pose::{Pose, rotation_from_abc};
 
 /// Axis angles A1..A6, deg.
 pub type Axes = [f64; 6];
@@ -45,7 +46,7 @@ pub const IK_ROTATION_TOLERANCE: f64 = 1e-12;
 
 /// A pose coordinate in an error: 3 decimals, exponent notation when huge.
 fn fixed(x: f64) -> String {
-    crate::display::fixed(x, 3)
+    crate::units::fixed(x, 3)
 }
 
 /// Why a robot model cannot be built, or a kinematic computation failed.
@@ -141,7 +142,7 @@ pub fn iso_from_pose(p: &[f64; 6]) -> Isometry3<f64> {
 }
 
 /// A rigid transform as `[X, Y, Z, A, B, C]` (mm, deg; A B C in the ranges of
-/// [`crate::ft::pose::abc_from_rotation`]).
+/// [`crate::kin::pose::abc_from_rotation`]).
 pub fn pose_from_iso(iso: &Isometry3<f64>) -> [f64; 6] {
     let t = iso.translation.vector;
     let p = Pose::from_rotation(t, &iso.rotation.to_rotation_matrix());

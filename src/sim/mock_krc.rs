@@ -30,7 +30,7 @@ use nalgebra::{Rotation3, Vector3};
 use thiserror::Error;
 
 use crate::config::CorrectionMode;
-use crate::ft::pose::abc_from_rotation;
+use crate::kin::pose::abc_from_rotation;
 use crate::kin::{
     AXIS_NAMES, Axes, KinError, Robot, RobotConfig, Singularity, Violation, iso_from_pose,
 };

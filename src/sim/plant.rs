@@ -15,7 +15,7 @@
 use thiserror::Error;
 
 use crate::analysis::CellModel;
-use crate::analysis::discrete::Zoh;
+use crate::signal::zoh::Zoh;
 
 /// Largest dead time the plant accepts, in cycles; bounds the delay line.
 pub const MAX_DELAY_CYCLES: usize = 250;
@@ -24,7 +24,7 @@ pub const MAX_DELAY_CYCLES: usize = 250;
 #[derive(Debug, Error, PartialEq)]
 pub enum PlantError {
     /// A parameter was not finite or out of range.
-    #[error("robot model: {name} = {} is invalid ({why})", crate::display::value(name, *value))]
+    #[error("robot model: {name} = {} is invalid ({why})", crate::units::value(name, *value))]
     Invalid {
         /// Parameter name as in the scenario / config file.
         name: &'static str,

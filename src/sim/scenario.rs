@@ -29,13 +29,13 @@ pub type ScenarioError = ConfigError;
 #[serde(deny_unknown_fields, default)]
 pub struct RobotParams {
     /// `T_Rob` (paper: 0.5 s).
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub time_constant: f64,
     /// `T_d` (paper: 36 ms = 3 cycles).
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub dead_time: f64,
     /// Interpolation cycle (KR C2: 12 ms), whole milliseconds.
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub cycle: f64,
     /// Position resolution of the actual pose, mm (0 = exact).
     pub quantum: f64,
@@ -82,7 +82,7 @@ pub struct Scenario {
     /// What it shows.
     pub description: String,
     /// Robot time to simulate.
-    #[serde(with = "crate::duration::seconds")]
+    #[serde(with = "crate::units::duration::seconds")]
     pub duration: f64,
     /// The contact environment.
     pub environment: EnvironmentParams,
@@ -258,7 +258,7 @@ impl Scenario {
     }
 
     fn check(&self, f: &mut Findings) {
-        let secs = crate::duration::format_seconds;
+        let secs = crate::units::duration::format_seconds;
         let d = self.duration;
         f.require(
             "duration",

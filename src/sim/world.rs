@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 use crate::cycle::SensorInput;
 use crate::ft::Wrench;
 use crate::ft::frames::WrenchTransform;
-use crate::ft::pose::rotation_from_abc;
 use crate::ft::processing::{ProcessingConfig, ProcessingError, WrenchProcessor};
+use crate::kin::pose::rotation_from_abc;
 use crate::sim::environment::{Environment, EnvironmentParams};
 use crate::sim::noise::Gaussian;
 

@@ -140,7 +140,7 @@ impl Default for TareConfig {
 pub struct LowPassConfig {
     /// Time constant T, a duration (`"20ms"`); stored in s.
     #[serde(
-        with = "crate::duration::present_seconds",
+        with = "crate::units::duration::present_seconds",
         skip_serializing_if = "Option::is_none"
     )]
     pub time_constant: Option<f64>,

@@ -1,6 +1,6 @@
 //! Signal conditioning on the base-frame wrench: a continuous (radial) deadband.
 //! The low pass is the crate's one first-order filter,
-//! [`crate::control::filter::FirstOrder`], on whole wrenches.
+//! [`crate::signal::filter::FirstOrder`], on whole wrenches.
 
 use nalgebra::Vector3;
 

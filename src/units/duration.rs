@@ -32,7 +32,7 @@ pub fn format_seconds(seconds: f64) -> String {
     if seconds.is_finite() && (0.0..1e12).contains(&seconds) {
         format(Duration::from_secs_f64(seconds))
     } else {
-        format!("{} s", crate::display::number(seconds))
+        format!("{} s", super::number(seconds))
     }
 }
 
