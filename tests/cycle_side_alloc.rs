@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use forcegate::cycle::StopReason;
 use forcegate::cycle::event::{EventKind, GatewayEvent};
-use forcegate::gateway::events::event_ring;
+use forcegate::cycle::event_ring::event_ring;
 use forcegate::gateway::telemetry::{
     ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry, TelemetryInfo,
 };

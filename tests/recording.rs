@@ -19,8 +19,9 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use forcegate::config::GatewayConfig;
+use forcegate::cycle::event_ring::{EVENT_RING_CAPACITY, event_ring};
 use forcegate::ft::Wrench;
-use forcegate::gateway::events::{EVENT_RING_CAPACITY, EventLogger, event_ring};
+use forcegate::gateway::events::EventLogger;
 use forcegate::gateway::server::{Attachments, Gateway};
 use forcegate::gateway::telemetry::{Telemetry, TelemetryInfo};
 use forcegate::harness::mock_krc::{self as mock_io, MockRun};

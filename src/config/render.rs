@@ -232,7 +232,7 @@ pub fn plan(s: &Serving) -> String {
         .is_ok_and(|k| k.kind == CorrectionKind::Axis);
     if axis {
         let r = &c.robot;
-        let window = crate::cycle::DT_CAP_CYCLES as f64 * c.rsi.cycle.as_secs_f64();
+        let window = crate::control::config::DT_CAP_CYCLES as f64 * c.rsi.cycle.as_secs_f64();
         let step: Vec<String> = r
             .max_joint_rate
             .iter()

@@ -683,7 +683,7 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
     let why = if !existing.is_dir() {
         Some(format!("{} is not a directory", existing.display()))
     } else {
-        crate::record::probe_writable(existing)
+        crate::platform::fs::probe_writable(existing)
             .err()
             .map(|e| format!("{}: {e}", existing.display()))
     };

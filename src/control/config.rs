@@ -7,9 +7,11 @@
 use super::error::{ControlError, require};
 use serde::{Deserialize, Serialize};
 
-/// Cycles of `control.limits.max_rate` one landing step may take: the reply
-/// guard's bound (`cycle::DT_CAP_CYCLES`), so a landing step is never clipped.
-pub const LANDING_STEP_CYCLES: u64 = 3;
+/// The longest time step a law integrates in one telegram, and the window of
+/// the reply guard's bound, in cycles: no reply moves the correction by more
+/// than `max_rate` over this many cycles (and a landing step, which may take
+/// all of it, is never clipped).
+pub const DT_CAP_CYCLES: u64 = 3;
 
 /// Which law runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

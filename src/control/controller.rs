@@ -8,7 +8,7 @@
 
 use super::approach::{Approach, ApproachInput, LagModel, Target};
 use super::axis::AxisInput;
-use super::config::{ControlConfig, LANDING_STEP_CYCLES, LawKind};
+use super::config::{ControlConfig, DT_CAP_CYCLES, LawKind};
 use super::contact::ContactDetector;
 use super::damping::Damping;
 use super::error::ControlError;
@@ -269,7 +269,7 @@ impl Controller {
         let g = &cfg.gain_switching;
         // The reply guard passes max_rate × 3 cycles per reply; a landing step stays
         // just inside it so the guard never clips (and counts) one.
-        let guard_step = l.max_rate * (LANDING_STEP_CYCLES as f64 * dt);
+        let guard_step = l.max_rate * (DT_CAP_CYCLES as f64 * dt);
         let landing_step = match cfg.approach.max_step {
             Some(s) if s > guard_step => {
                 return Err(ControlError::Invalid {

@@ -20,6 +20,7 @@ pub mod admission;
 pub mod axis;
 pub mod endpoint;
 pub mod event;
+pub mod event_ring;
 pub mod guard;
 pub mod record;
 pub mod restart;
@@ -38,8 +39,7 @@ use crate::ident::{CellEstimate, CellEstimator, Sample};
 /// than `tare.samples` samples arrived (120 ms at 12 ms).
 const TARE_MAX_CYCLES: u32 = 10;
 
-/// The longest time step a law integrates in one telegram, in cycles.
-pub const DT_CAP_CYCLES: u64 = 3;
+pub use crate::control::config::DT_CAP_CYCLES;
 
 /// What the gateway knows about the robot after parsing one telegram.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

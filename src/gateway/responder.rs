@@ -8,8 +8,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::cycle::endpoint::{Answer, Offered, RsiEndpoint};
+use crate::cycle::event_ring::EventSink;
 use crate::cycle::record::CycleRecord;
-use crate::gateway::events::EventSink;
 use crate::gateway::sensor_source::SensorSource;
 use crate::gateway::telemetry::{ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry};
 use crate::gateway::turnaround::Turnaround;

@@ -24,9 +24,10 @@ use tokio::sync::watch;
 
 use crate::config::GatewayConfig;
 use crate::control::LawKind;
+use crate::cycle::event_ring::{EVENT_RING_CAPACITY, EventSink, event_ring};
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
-use crate::gateway::events::{EVENT_RING_CAPACITY, EventLogger, EventSink, event_ring};
+use crate::gateway::events::EventLogger;
 use crate::gateway::http::{HttpConfig, HttpError, HttpServer, serve_http};
 use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
@@ -238,7 +239,7 @@ pub fn run_recording(
 async fn serve_control_plane(
     gateway: &mut Gateway,
     telemetry: Arc<Telemetry>,
-    events: crate::gateway::events::EventSource,
+    events: crate::cycle::event_ring::EventSource,
     recorder_events: Option<EventSink>,
     recorder: Option<&Recorder>,
     options: ServiceOptions,

@@ -5,6 +5,7 @@
 //! use it; they receive `now` as an argument.
 
 pub mod clock;
+pub mod fs;
 pub mod handover;
 pub mod state_file;
 pub mod sys;

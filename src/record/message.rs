@@ -617,7 +617,7 @@ pub fn event_log(e: &GatewayEvent, stamp_ns: u64) -> Log {
 
 /// `/gateway/log` of a control-plane warning or error (`forcegate.<module>`,
 /// e.g. `forcegate.gateway.sensor`), with its source location.
-pub fn control_log(l: &crate::gateway::logging::ControlLog) -> Log {
+pub fn control_log(l: &crate::record::control_log::ControlLog) -> Log {
     let module = l.target.strip_prefix("forcegate::").unwrap_or(&l.target);
     Log {
         timestamp: Time::from_ns(l.unix_ns),

@@ -21,6 +21,7 @@
 //! `log_time` plus `cycle_index × cycle`). A chunk is closed and flushed at
 //! least every [`FLUSH_PERIOD`], so a SIGKILL loses at most that much.
 
+pub mod control_log;
 pub mod file;
 pub mod message;
 pub mod reader;

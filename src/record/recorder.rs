@@ -23,11 +23,11 @@ use std::time::Duration;
 use super::RecordError;
 use super::session::{Metadata, RecorderConfig, RecorderStats, Sessions, Shared, Target};
 use crate::cycle::event::GatewayEvent;
+use crate::cycle::event_ring::{EventSink, EventSource, event_ring};
 use crate::cycle::record::{CycleRecord, RecordSink};
 use crate::ft::SampleRecord;
-use crate::gateway::events::{EventSink, EventSource, event_ring};
-use crate::gateway::logging::ControlLogSubscription;
 use crate::platform::clock::{now_ns, unix_ns};
+use crate::record::control_log::ControlLogSubscription;
 
 /// Cycle records the ring holds: 16 s at 4 ms.
 pub const CYCLE_RING: usize = 4096;
@@ -49,14 +49,7 @@ pub fn check_dir(dir: &Path) -> Result<(), RecordError> {
     probe_writable(dir).map_err(bad)
 }
 
-/// Whether files can be created in the existing directory `dir`: what the OS
-/// says (a probe file written and removed), not the mode bits — root writes
-/// into a 0555 directory, nobody into a read-only mount.
-pub fn probe_writable(dir: &Path) -> std::io::Result<()> {
-    let probe = dir.join(format!(".forcegate-write-test-{}", std::process::id()));
-    std::fs::write(&probe, b"forcegate")?;
-    std::fs::remove_file(&probe)
-}
+pub use crate::platform::fs::probe_writable;
 
 /// Checks that `target` can be written: a directory as [`check_dir`]; a file by
 /// opening it for writing (its directory created if missing; a file it creates is

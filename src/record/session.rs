@@ -20,7 +20,7 @@ use crate::control::ControlConfig;
 use crate::cycle::event::GatewayEvent;
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
-use crate::gateway::logging::ControlLog;
+use crate::record::control_log::ControlLog;
 
 /// Index of each topic in [`TOPICS`].
 const STATE: usize = 0;
