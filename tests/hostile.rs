@@ -16,7 +16,7 @@ use forcegate::gateway::responder::Responder;
 use forcegate::gateway::rsi_udp;
 use forcegate::gateway::sensor_source::SensorSource;
 use forcegate::gateway::server::Gateway;
-use forcegate::gateway::server::StopSignal;
+use forcegate::gateway::stop::StopSignal;
 use forcegate::rsi::config::RsiConfig;
 
 use common::unprivileged_config;

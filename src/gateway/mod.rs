@@ -21,6 +21,7 @@ pub mod sensor;
 pub mod sensor_source;
 pub mod server;
 pub mod service;
+pub mod stop;
 pub mod systemd;
 pub mod telemetry;
 pub mod turnaround;

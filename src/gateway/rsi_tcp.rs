@@ -26,7 +26,7 @@ use tokio::task::AbortHandle;
 
 use crate::cycle::endpoint::Offered;
 use crate::gateway::responder::Responder;
-use crate::gateway::server::{StopSignal, heartbeat};
+use crate::gateway::stop::{StopSignal, heartbeat};
 use crate::platform::clock::now_ns;
 use crate::rsi::framing::Framer;
 

@@ -17,7 +17,7 @@ use std::rc::Rc;
 use tokio::net::UdpSocket;
 
 use crate::gateway::responder::Responder;
-use crate::gateway::server::{HEARTBEAT, StopSignal};
+use crate::gateway::stop::{HEARTBEAT, StopSignal};
 use crate::platform::clock::now_ns;
 
 /// Receive buffer: larger than any legal telegram (64 KiB) so oversize shows.

@@ -14,12 +14,10 @@ use std::io;
 use std::net::{IpAddr, SocketAddr};
 use std::rc::Rc;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::thread::JoinHandle;
-use std::time::Duration;
 
 use thiserror::Error;
-use tokio::sync::Notify;
 
 use crate::config::GatewayConfig;
 use crate::control::LawKind;
@@ -33,21 +31,12 @@ use crate::gateway::responder::Responder;
 use crate::gateway::rsi_tcp::{self, TcpStats};
 use crate::gateway::rsi_udp;
 use crate::gateway::sensor_source::{self, SensorSource};
+use crate::gateway::stop::StopSignal;
 use crate::gateway::telemetry::Telemetry;
 use crate::gateway::turnaround::TurnaroundSummary;
 use crate::platform::clock::now_ns;
 use crate::rsi::config::{Protocol, RsiConfig};
 use crate::rsi::session::SessionStats;
-
-/// The cycle thread wakes at least this often, telegrams or not.
-pub const HEARTBEAT: Duration = Duration::from_millis(50);
-
-/// The heartbeat interval of a cycle-thread task (missed ticks are not made up).
-pub fn heartbeat() -> tokio::time::Interval {
-    let mut beat = tokio::time::interval(HEARTBEAT);
-    beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    beat
-}
 
 /// Why the gateway could not start or stopped with an error.
 #[derive(Debug, Error)]
@@ -118,49 +107,6 @@ pub struct ServeReport {
     /// The cell the online identification learnt (T_Rob, T_d, c_E with their
     /// uncertainty), when it runs (approach compensation or adaptive gains).
     pub cell_estimate: Option<crate::ident::CellEstimate>,
-}
-
-/// How the cycle thread is told to stop: a flag (also set by signal
-/// handlers) and a wake-up for tasks waiting on their sockets.
-#[derive(Clone)]
-pub struct StopSignal {
-    flag: Arc<AtomicBool>,
-    wake: Arc<Notify>,
-}
-
-impl StopSignal {
-    /// A signal around `flag`.
-    pub fn new(flag: Arc<AtomicBool>) -> Self {
-        Self {
-            flag,
-            wake: Arc::new(Notify::new()),
-        }
-    }
-
-    /// Asks every task to stop.
-    pub fn stop(&self) {
-        self.flag.store(true, Ordering::Relaxed);
-        self.wake.notify_waiters();
-    }
-
-    /// Whether a stop was asked for.
-    pub fn is_stopped(&self) -> bool {
-        self.flag.load(Ordering::Relaxed)
-    }
-
-    /// Completes once a stop is asked for through [`stop`](Self::stop); a
-    /// flag set elsewhere is seen at the next heartbeat.
-    pub async fn stopped(&self) {
-        loop {
-            let notified = self.wake.notified();
-            tokio::pin!(notified);
-            notified.as_mut().enable();
-            if self.is_stopped() {
-                return;
-            }
-            notified.await;
-        }
-    }
 }
 
 /// What the production runtime plugs into the cycle thread; every part is
@@ -361,7 +307,7 @@ impl Gateway {
 
     /// The stop flag (set it to stop the gateway within one heartbeat).
     pub fn stop_flag(&self) -> Arc<AtomicBool> {
-        self.stop.flag.clone()
+        self.stop.flag()
     }
 
     /// Asks the cycle thread to stop, at once.

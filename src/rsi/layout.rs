@@ -8,7 +8,47 @@
 //! text elements `<Name>v</Name>`. Every value gets a numbered *slot* so the
 //! per-cycle code works on a flat `&[f64]` and never on names.
 
-use crate::rsi::config::{ElementDecl, ValueType};
+/// Declared `TYPE` of an element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ValueType {
+    /// `BOOL`: on the wire `0`/`1` (the robot may send `1.000000`).
+    Bool,
+    /// `STRING`: text, e.g. `EStr`.
+    String,
+    /// `LONG`: integer.
+    Long,
+    /// `DOUBLE` (and `FLOAT`, accepted as a synonym as IPA/Orocos do).
+    Double,
+}
+
+/// `INDX` of an element.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Index {
+    /// `INTERNAL`: bound to system variables, used by `DEF_` tags.
+    Internal,
+    /// Input/output channel `1..=64` of the RSI Ethernet object.
+    Channel(u8),
+}
+
+/// Highest channel number of the RSI Ethernet object (reference §1.3, §2.2).
+pub const MAX_CHANNEL: u8 = 64;
+
+/// One `ELEMENT` line of SEND or RECEIVE, as written.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ElementDecl {
+    /// `TAG` as written (`DEF_RIst`, `RKorr.X`, `Stop`).
+    pub tag: String,
+    /// `TYPE`.
+    pub value_type: ValueType,
+    /// `INDX`.
+    pub index: Index,
+    /// `HOLDON` (absent → false): the robot keeps the last value when no valid new one arrives.
+    pub holdon: bool,
+    /// `UNIT` (KR C2 files; semantics unknown, kept for round-trips).
+    pub unit: Option<i32>,
+    /// 1-based line of the `<ELEMENT` in the file.
+    pub line: usize,
+}
 
 /// How the values of one wire element are carried.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -397,7 +437,6 @@ pub(crate) fn build(decls: &[ElementDecl]) -> (Layout, Vec<Conflict>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rsi::config::Index;
 
     fn decl(tag: &str, t: ValueType) -> ElementDecl {
         ElementDecl {

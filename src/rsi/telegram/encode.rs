@@ -8,7 +8,7 @@
 use std::ops::Range;
 
 use super::fixed::write_fixed;
-use crate::rsi::config::ValueType;
+use crate::rsi::layout::ValueType;
 use crate::rsi::layout::{ElementShape, Layout};
 
 /// Longest STRING value kept by [`TelegramEncoder::set_text`], in bytes

@@ -16,7 +16,7 @@ mod template;
 use template::Template;
 
 use super::{TelegramError, XmlName};
-use crate::rsi::config::ValueType;
+use crate::rsi::layout::ValueType;
 use crate::rsi::layout::{ElementShape, Layout};
 
 /// Largest telegram accepted, in bytes (RSIPI saw configs exceed 1 KiB; 64 KiB

@@ -18,7 +18,7 @@ use super::{
     MAX_IPOC_DIGITS, PLAIN_ATTRS, TelegramParser, is_name_char, is_name_start, is_ws,
     plain_decimal_prefix, plain_tag,
 };
-use crate::rsi::config::ValueType;
+use crate::rsi::layout::ValueType;
 use crate::rsi::layout::{ElementShape, Layout};
 
 /// The fixed bytes of a canonical telegram of one layout.
