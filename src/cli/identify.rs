@@ -39,6 +39,11 @@ pub struct IdentifyArgs {
     /// Force/torque sensor address (ATI Net F/T RDT).
     #[arg(long)]
     pub sensor: Option<SocketAddr>,
+    /// The controller's IP, allowed to talk RSI (repeatable); writes rsi.allow, as
+    /// `serve --allow` does. A unicast address: 0.0.0.0, ::, multicast and broadcast are
+    /// refused.
+    #[arg(long = "allow", value_name = "IP")]
+    pub allow: Vec<std::net::IpAddr>,
     /// Controller-side Ethernet config (KUKA XML); overrides rsi.ethernet_config.
     #[arg(long)]
     pub rsi_config: Option<PathBuf>,
@@ -65,6 +70,7 @@ pub fn run_cmd(a: IdentifyArgs) -> Result<ExitCode> {
             config: &a.config,
             listen: a.listen,
             sensor: a.sensor,
+            allow: &a.allow,
             rsi_config: a.rsi_config.clone(),
             json: a.json,
             lockstep: a.lockstep.as_deref(),
@@ -83,6 +89,8 @@ pub struct Args<'a> {
     pub listen: Option<SocketAddr>,
     /// Sensor address override.
     pub sensor: Option<SocketAddr>,
+    /// `--allow IP`: written to `rsi.allow` (replacing the file's list).
+    pub allow: &'a [std::net::IpAddr],
     /// Controller-side Ethernet config override.
     pub rsi_config: Option<PathBuf>,
     /// Print one JSON document.
@@ -132,8 +140,31 @@ struct Identified {
 
 #[derive(Debug, Serialize)]
 struct Report {
-    cell: CellSnippet,
+    /// The `[cell]` values; `null` when T_Rob and T_d were not both identified.
+    cell: Option<CellSnippet>,
+    /// Why nothing is printed as `[cell]` (`null` when `cell` is given).
+    not_identified: Option<String>,
     confidence: Confidence,
+}
+
+/// Why the run identified nothing worth a `[cell]` snippet, or `None` when T_Rob and
+/// T_d were both identified.
+fn not_identified(records: u64, e: &CellEstimate) -> Option<String> {
+    const HOW: &str = "check that RSI runs on the controller, that its IP is in rsi.allow (--allow IP) and that the move ran to its end";
+    match (records, e.time_constant.is_some(), e.dead_time.is_some()) {
+        (0, _, _) => Some(format!(
+            "no telegram was answered, so nothing was identified: {HOW}"
+        )),
+        (_, true, true) => None,
+        (n, t, d) => Some(format!(
+            "the fit over {n} telegrams identified {}: the robot's answers (RIst) did not follow the move clearly enough (too few telegrams, or the robot did not move); {HOW}",
+            match (t, d) {
+                (false, false) => "neither T_Rob nor T_d",
+                (true, false) => "T_Rob but not T_d",
+                _ => "T_d but not T_Rob",
+            }
+        )),
+    }
 }
 
 /// A duration as the config writes it, to 0.1 ms.
@@ -144,13 +175,15 @@ fn duration(seconds: f64) -> String {
 
 fn report(cfg: &GatewayConfig, e: &CellEstimate, records: u64) -> Report {
     let (c_e, t_rob, t_d) = e.values_or(cfg.cell.c_e, cfg.cell.t_rob, cfg.cell.t_d);
+    let why = not_identified(records, e);
     Report {
-        cell: CellSnippet {
+        cell: why.is_none().then(|| CellSnippet {
             stiffness: (c_e * 10.0).round() / 10.0,
             time_constant: duration(t_rob),
             dead_time: duration(t_d),
             cycle: duration(cfg.rsi.cycle.as_secs_f64()),
-        },
+        }),
+        not_identified: why,
         confidence: Confidence {
             time_constant_std_s: e.time_constant.map(|v| v.std),
             dead_time_std_s: e.dead_time.map(|v| v.std),
@@ -180,6 +213,16 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
         i.duration,
         c.records
     );
+    let Some(cell) = &r.cell else {
+        // Nothing to paste: the reason, on stderr, and no snippet.
+        eprintln!(
+            "identify: nothing identified, no [cell] snippet: {}",
+            r.not_identified
+                .as_deref()
+                .unwrap_or("T_Rob and T_d were not identified")
+        );
+        return;
+    };
     let std = |v: Option<f64>, scale: f64, unit: &str| {
         v.map_or_else(
             || "not identified: [cell] value kept".to_string(),
@@ -188,12 +231,12 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
     };
     println!(
         "  T_Rob   {:<12} {}",
-        r.cell.time_constant,
+        cell.time_constant,
         std(c.time_constant_std_s, 1e3, "ms")
     );
     println!(
         "  T_d     {:<12} {}{}",
-        r.cell.dead_time,
+        cell.dead_time,
         std(c.dead_time_std_s, 1e3, "ms"),
         c.delay_cycles.map_or(String::new(), |d| format!(
             ", {d} whole cycles (next best fits {:.0}× worse)",
@@ -202,7 +245,7 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
     );
     println!(
         "  c_E     {:<12} {}",
-        format!("{} N/mm", r.cell.stiffness),
+        format!("{} N/mm", cell.stiffness),
         if c.identified.stiffness {
             std(c.stiffness_std, 1.0, "N/mm")
         } else {
@@ -211,10 +254,10 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
     );
     println!();
     println!("[cell]");
-    println!("stiffness = {:?}", r.cell.stiffness);
-    println!("time_constant = {:?}", r.cell.time_constant);
-    println!("dead_time = {:?}", r.cell.dead_time);
-    println!("cycle = {:?}", r.cell.cycle);
+    println!("stiffness = {:?}", cell.stiffness);
+    println!("time_constant = {:?}", cell.time_constant);
+    println!("dead_time = {:?}", cell.dead_time);
+    println!("cycle = {:?}", cell.cycle);
 }
 
 /// The c_E line when it was not identified: the commissioning move is a script, which
@@ -238,9 +281,19 @@ fn towards_surface(i: &forcegate::control::IdentificationConfig) -> Option<Strin
     }
 }
 
-/// Runs the command; exit 1 when T_Rob / T_d could not be identified.
+/// Runs the command; exit 1 (the reason on stderr, no `[cell]` snippet) when T_Rob
+/// and T_d were not both identified — also after 0 telegrams.
 pub fn run(args: &Args<'_>, stop: Arc<AtomicBool>) -> Result<ExitCode> {
-    let mut cfg = GatewayConfig::load(args.config, args.sets)?;
+    let mut layers = forcegate::config::Layers::file(args.config)?.set(args.sets)?;
+    if !args.allow.is_empty() {
+        let ips = args
+            .allow
+            .iter()
+            .map(|ip| toml::Value::String(ip.to_string()))
+            .collect();
+        layers = layers.flag("--allow", "rsi.allow", toml::Value::Array(ips))?;
+    }
+    let mut cfg = forcegate::config::validate(GatewayConfig::layered(layers)?)?.config;
     let i = &cfg.control.identification;
     if i.amplitude.abs() > cfg.control.limits.max_correction {
         bail!(
@@ -255,6 +308,9 @@ pub fn run(args: &Args<'_>, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     let (estimate, records, how) = match args.lockstep {
         Some(path) => {
             let s = forcegate::sim::scenario::Scenario::load(path, args.lockstep_sets)?;
+            // The simulated robot has no address on the cell's network: `--allow`
+            // (checked above) applies to a served run.
+            cfg.rsi.allow.clear();
             let out = forcegate::sim::commissioning::run(&s, &cfg)?;
             if let Some(r) = out.stopped {
                 bail!("the mock KR C2 stopped RSI: {r}");
@@ -289,13 +345,11 @@ pub fn run(args: &Args<'_>, stop: Arc<AtomicBool>) -> Result<ExitCode> {
     } else {
         print_text(&cfg, &r, &how);
     }
-    Ok(
-        if r.confidence.identified.time_constant && r.confidence.identified.dead_time {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::from(1)
-        },
-    )
+    Ok(if r.cell.is_some() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// Serves the move until the robot has run it (robot time), then stops.
@@ -317,8 +371,18 @@ fn served(
     };
     let mut gw = Gateway::start_with(cfg, rsi, listen, stop.clone(), attach)
         .context("starting the gateway")?;
+    let allowed = if cfg.rsi.allow.is_empty() {
+        "the first sender (no rsi.allow / --allow)".to_string()
+    } else {
+        cfg.rsi
+            .allow
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     eprintln!(
-        "identify: serving the commissioning move on {} ({:?}); start RSI on the controller (Ctrl-C stops)",
+        "identify: serving the commissioning move on {} ({:?}) to {allowed}; start RSI on the controller (Ctrl-C stops)",
         gw.local_addr(),
         rsi.protocol
     );
@@ -377,6 +441,26 @@ mod tests {
             w.contains("±3 mm") && w.contains("whatever the amplitude's sign"),
             "{w}"
         );
+    }
+
+    #[test]
+    fn nothing_identified_gives_a_reason_and_no_snippet() {
+        let cfg = GatewayConfig::default();
+        let none = CellEstimate::default();
+        let r = report(&cfg, &none, 0);
+        assert!(r.cell.is_none());
+        let why = r.not_identified.unwrap();
+        assert!(why.contains("no telegram was answered"), "{why}");
+        assert!(why.contains("--allow IP"), "{why}");
+        let r = report(&cfg, &none, 250);
+        assert!(r.cell.is_none());
+        let why = r.not_identified.unwrap();
+        assert!(
+            why.contains("over 250 telegrams identified neither"),
+            "{why}"
+        );
+        let json = serde_json::to_value(report(&cfg, &none, 0)).unwrap();
+        assert!(json["cell"].is_null(), "{json}");
     }
 
     #[test]
