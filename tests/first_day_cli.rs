@@ -166,3 +166,87 @@ fn identify_served_answers_the_allowed_controller() {
     assert!(out.status.success(), "{stdout}\n{log:#?}");
     assert!(stdout.contains("[cell]\n"), "{stdout}");
 }
+
+fn experiment_recording(path: &std::path::Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "experiment",
+        "rsi_configs/scenarios/fig12_damping_free_space.toml",
+        "--set",
+        "duration=\"1s\"",
+        "--record",
+        path.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    forcegate(&args)
+}
+
+#[test]
+fn record_refuses_an_existing_file_without_force_and_a_missing_directory() {
+    let dir = temp_dir("record");
+    let file = dir.join("run.mcap");
+    let out = experiment_recording(&file, &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let first = std::fs::read(&file).unwrap();
+    // Again: refused, naming the file and the way out; the file is untouched.
+    let out = experiment_recording(&file, &[]);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&file.display().to_string())
+            && err.contains("exists")
+            && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&file).unwrap(), first);
+    // With --force it is replaced.
+    let out = experiment_recording(&file, &["--force"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    // A missing directory is refused (as docs/operations.md says), not created.
+    let deep = dir.join("no/such/run.mcap");
+    let out = experiment_recording(&deep, &[]);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("does not exist"), "{err}");
+    assert!(!dir.join("no").exists());
+    // --force without --record is a usage error.
+    let out = forcegate(&["demo", "--force"]);
+    assert_eq!(out.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn report_says_na_for_a_turnaround_it_has_no_timing_for() {
+    // A lockstep recording has no /gateway/timing (nothing was sent over a socket).
+    let dir = temp_dir("report-na");
+    let file = dir.join("run.mcap");
+    let out = experiment_recording(&file, &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = forcegate(&["report", file.to_str().unwrap()]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", text(&out.stderr));
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("turnaround"))
+        .expect("a turnaround row");
+    assert!(line.contains("n/a"), "{line}");
+    assert!(!line.contains("0.0 / 0.0"), "{line}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn demo_says_why_it_exits_1() {
+    // 0.3 s of robot time cannot reach a surface 5 mm away at 10 mm/s.
+    let out = forcegate(&["demo", "--duration", "300ms"]);
+    let stdout = text(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    let why = stdout
+        .lines()
+        .find(|l| l.contains("FAILED (exit 1)"))
+        .unwrap_or_else(|| panic!("no reason in {stdout}"));
+    assert!(
+        why.contains("no contact in 0.30 s of robot time")
+            && why.contains("5.0 mm from the surface")
+            && why.contains("10 mm/s"),
+        "{why}"
+    );
+}

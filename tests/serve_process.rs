@@ -123,11 +123,9 @@ impl Served {
 #[test]
 fn sigterm_during_a_session_stops_cleanly_with_the_report() {
     let (notify, path) = notify_socket("sigterm");
-    let served = Served::start(
-        &common::SERVE_ARGS,
-        &notify,
-        &[("NOTIFY_SOCKET", path.as_os_str())],
-    );
+    let mut args = common::SERVE_ARGS.to_vec();
+    args.push("--json");
+    let served = Served::start(&args, &notify, &[("NOTIFY_SOCKET", path.as_os_str())]);
     served.exchange(30);
     // SIGTERM during the session.
     let (stdout, _) = served.terminate(&notify);
@@ -135,6 +133,34 @@ fn sigterm_during_a_session_stops_cleanly_with_the_report() {
         serde_json::from_slice(&stdout).expect("the session report as JSON");
     assert_eq!(report["session"]["answered"], 30, "{report}");
     assert_eq!(report["controller"], "127.0.0.1");
+    let _ = std::fs::remove_file(&path);
+}
+
+/// Without `--json` the report is a table a person reads, not a JSON dump.
+#[test]
+fn the_session_report_is_a_table_without_json() {
+    let (notify, path) = notify_socket("table");
+    let served = Served::start(
+        &common::SERVE_ARGS,
+        &notify,
+        &[("NOTIFY_SOCKET", path.as_os_str())],
+    );
+    served.exchange(30);
+    let (stdout, _) = served.terminate(&notify);
+    let table = String::from_utf8_lossy(&stdout);
+    assert!(
+        table.starts_with("forcegate serve — session report"),
+        "{table}"
+    );
+    assert!(
+        table.contains("telegrams received / answered      30 / 30"),
+        "{table}"
+    );
+    assert!(table.contains("127.0.0.1:"), "{table}");
+    // law none: no sensor, no recording — said so, not zeros.
+    assert!(table.contains("n/a (no sensor used)"), "{table}");
+    assert!(!table.trim_start().starts_with('{'), "{table}");
+    assert!(table.lines().count() < 30, "{table}");
     let _ = std::fs::remove_file(&path);
 }
 

@@ -172,7 +172,7 @@ fn sim_stops_on_sigint_with_stats() {
 fn serve_stops_on_sigint_with_its_report() {
     let mut r = Run::start(&common::SERVE_ARGS);
     r.wait_for("serving RSI");
-    assert_clean("serve", r.interrupt(), "\"session\"");
+    assert_clean("serve", r.interrupt(), "session report");
 }
 
 #[test]
@@ -181,7 +181,7 @@ fn serve_stops_on_sighup_with_its_report() {
     // on the spot, without a Stop, a report or STOPPING=1 (review finding).
     let mut r = Run::start(&common::SERVE_ARGS);
     r.wait_for("serving RSI");
-    assert_clean("serve", r.signal("-HUP"), "\"session\"");
+    assert_clean("serve", r.signal("-HUP"), "session report");
 }
 
 #[test]
@@ -217,7 +217,7 @@ fn serve_stops_on_sigterm_while_waiting_for_a_silent_sensor() {
         !stderr.iter().any(|l| l.contains("serving RSI")),
         "{stderr:#?}"
     );
-    assert_clean("serve", (code, stdout, stderr), "\"session\"");
+    assert_clean("serve", (code, stdout, stderr), "session report");
 }
 
 #[test]

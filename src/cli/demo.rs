@@ -35,9 +35,13 @@ pub struct DemoArgs {
     #[arg(long, default_value = "8s", value_parser = duration)]
     pub duration: Duration,
     /// Record the run as MCAP into FILE (the same recorder as `serve`); checked
-    /// before the run: a FILE that cannot be created is an error at once.
+    /// before the run: a FILE that cannot be created (its directory missing, or it
+    /// exists and no --force) is an error at once.
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Let --record replace an existing FILE (without it an existing file is refused).
+    #[arg(long, requires = "record")]
+    pub force: bool,
     #[command(flatten)]
     pub log: LogArgs,
 }
@@ -85,7 +89,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     // The recorder as `serve` runs it: its own thread, fed by the rings.
     let (recorder, attach) = match &a.record {
         Some(path) => {
-            let rc = RecorderConfig::to_file(path.clone(), cfg);
+            let rc = RecorderConfig::to_file(path.clone(), cfg).overwriting(a.force);
             // Validated on serve's path: an unstable law was refused above.
             let verdict = if super::preflight_stable(cfg) {
                 "stable"
@@ -223,6 +227,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     }
     if let Some(r) = &cell.stopped {
         println!("  KRC: {r}");
+        println!(
+            "  FAILED (exit 1): the mock KR C2 stopped RSI after {} telegrams ({} late by its count): the loop did not run to its end",
+            cell.mock.sent, cell.mock.late
+        );
         return Ok(ExitCode::from(1));
     }
     if interrupted {
@@ -234,12 +242,33 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
     }
     // Late replies are shown above (a loaded machine may deschedule a thread);
     // the demo fails when the loop did not close: RSI stopped, or no contact.
-    let ok = m.time_to_contact_s.is_some();
-    Ok(if ok {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    match no_contact(&scenario, m) {
+        None => Ok(ExitCode::SUCCESS),
+        Some(why) => {
+            println!("  FAILED (exit 1): {why}");
+            Ok(ExitCode::from(1))
+        }
+    }
+}
+
+/// Why the demo fails when the tool never touched the surface (the check: a contact
+/// instant), with the numbers: robot time run, the gap to the surface, the approach
+/// speed and the robot time it needs.
+fn no_contact(s: &Scenario, m: &forcegate::analysis::metrics::ExperimentMetrics) -> Option<String> {
+    if m.time_to_contact_s.is_some() {
+        return None;
+    }
+    let peak_force_n = m.peak_force_n;
+    let gap = s.environment.surface;
+    let speed = s.control.damping.velocity;
+    let needs = (speed > 0.0 && gap.is_finite()).then(|| gap / speed);
+    Some(format!(
+        "no contact in {:.2} s of robot time (peak force {peak_force_n:.1} N): the tool starts {gap:.1} mm from the surface and approaches at {speed} mm/s{}",
+        s.duration,
+        needs.map_or(String::new(), |t| format!(
+            ", so it needs about {t:.1} s plus the robot's lag to touch it; run longer (--duration, default 8s)"
+        ))
+    ))
 }
 
 fn row(label: &str, value: String) {

@@ -46,9 +46,13 @@ pub struct ExperimentArgs {
     /// such as 0ms..100ms), with a progress bar and a summary table.
     #[arg(long, value_name = "KEY=A..B:N")]
     pub sweep: Option<String>,
-    /// Record the run as MCAP into FILE (log_time from simulated time).
+    /// Record the run as MCAP into FILE (log_time from simulated time; its directory
+    /// must exist; an existing FILE needs --force).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Let --record replace an existing FILE (without it an existing file is refused).
+    #[arg(long, requires = "record")]
+    pub force: bool,
 }
 
 /// Parses `KEY=A..B:N` (N ≥ 2 evenly spaced values from A to B; A and B both plain
@@ -119,7 +123,7 @@ pub fn run(a: ExperimentArgs) -> Result<ExitCode> {
     let s = Scenario::load(scenario, sets)?;
     let outcome = match record {
         None => experiment::run(&s)?,
-        Some(path) => run_recording(&s, path)?,
+        Some(path) => run_recording(&s, path, a.force)?,
     };
     if let Some(dir) = plot {
         let files = super::sim::write_plots(
@@ -142,9 +146,10 @@ pub fn run(a: ExperimentArgs) -> Result<ExitCode> {
 }
 
 /// One lockstep run recorded into `path` (log_time from simulated time).
-fn run_recording(s: &Scenario, path: &Path) -> Result<Outcome> {
+fn run_recording(s: &Scenario, path: &Path, force: bool) -> Result<Outcome> {
     let cycle = Duration::from_secs_f64(s.robot.cycle);
-    let cfg = RecorderConfig::for_simulation(path.to_path_buf(), &s.control, cycle);
+    let cfg =
+        RecorderConfig::for_simulation(path.to_path_buf(), &s.control, cycle).overwriting(force);
     let meta = Metadata {
         source: "experiment".into(),
         config_toml: toml::to_string(s).unwrap_or_default(),

@@ -17,6 +17,7 @@ pub mod mock_krc;
 pub mod report;
 pub mod sensor;
 pub mod serve;
+pub mod serve_report;
 pub mod sim;
 
 use std::sync::Arc;

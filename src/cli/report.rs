@@ -119,6 +119,22 @@ fn write_plots(dir: &Path, report: &Report) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// The turnaround row: "n/a" when nothing was measured, never 0.0 µs: a robot-side
+/// `sim` recording has no `/gateway/timing`, and a lockstep one (`experiment`) stamps
+/// every reply 0 ns (no clock is read; a measured turnaround is never 0).
+fn turnaround(t: &forcegate::record::report::TurnaroundStats) -> String {
+    if t.count == 0 {
+        "n/a (not measured: no /gateway/timing in this recording)".into()
+    } else if t.max_us <= 0.0 {
+        "n/a (not measured: a lockstep run reads no clock)".into()
+    } else {
+        format!(
+            "{:.1} / {:.1} / {:.1} µs ({} replies)",
+            t.p50_us, t.p99_us, t.max_us, t.count
+        )
+    }
+}
+
 fn row(label: &str, value: String) {
     println!("  {label:<28} {value}");
 }
@@ -160,13 +176,7 @@ fn print_run(run: &RunReport) {
         format!("{} / {} / {}", h.duplicates, h.stale, h.provisional),
     );
     row("restarts before this session", h.restarts.to_string());
-    row(
-        "turnaround p50 / p99 / max",
-        format!(
-            "{:.1} / {:.1} / {:.1} µs",
-            h.turnaround.p50_us, h.turnaround.p99_us, h.turnaround.max_us
-        ),
-    );
+    row("turnaround p50 / p99 / max", turnaround(&h.turnaround));
     let s = &h.sensor;
     row(
         "sensor samples / missing",

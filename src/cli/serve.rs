@@ -1,7 +1,8 @@
 //! `forcegate serve`: the gateway as a production service (see
 //! `gateway::service`): validated exactly as `check-config` validates, then
 //! served on the tokio runtime until SIGINT/SIGTERM; the session report goes
-//! to stdout as JSON.
+//! to stdout as a table (`--json`: one JSON document; under systemd stdout is the
+//! journal).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,6 +28,10 @@ pub struct ServeArgs {
     pub config: PathBuf,
     #[command(flatten)]
     pub flags: ServeFlags,
+    /// Print the session report at exit as one JSON document on stdout (every
+    /// counter) instead of the table.
+    #[arg(long)]
+    pub json: bool,
     #[command(flatten)]
     pub log: LogArgs,
 }
@@ -92,7 +97,11 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     };
     let outcome =
         service::run_recording(cfg, rsi, options, RecorderTaps::default(), recording, hooks)?;
-    println!("{}", serde_json::to_string_pretty(&outcome.report)?);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&outcome.report)?);
+    } else {
+        print!("{}", super::serve_report::table(&outcome.report));
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -40,9 +40,13 @@ pub struct SimArgs {
     /// `seed=1,drop@2s..3s:0.1,replay@4s,forge-ipoc@5s:+99`.
     #[arg(long, value_name = "SPEC")]
     pub faults: Option<forcegate::sim::link::FaultSpec>,
-    /// Record the robot side as MCAP into FILE.
+    /// Record the robot side as MCAP into FILE (its directory must exist; an existing
+    /// FILE needs --force).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Let --record replace an existing FILE (without it an existing file is refused).
+    #[arg(long, requires = "record")]
+    pub force: bool,
     #[command(flatten)]
     pub set: SetArgs,
     #[command(flatten)]
@@ -80,7 +84,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     let mut taps = None;
     if let Some(path) = &a.record {
         let cycle = std::time::Duration::from_secs_f64(s.robot.cycle);
-        let cfg = RecorderConfig::for_simulation(path.clone(), &s.control, cycle);
+        let cfg =
+            RecorderConfig::for_simulation(path.clone(), &s.control, cycle).overwriting(a.force);
         let meta = Metadata {
             source: "sim".into(),
             config_toml: toml::to_string(&s).unwrap_or_default(),

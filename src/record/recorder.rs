@@ -59,10 +59,12 @@ pub fn probe_writable(dir: &Path) -> std::io::Result<()> {
 }
 
 /// Checks that `target` can be written: a directory as [`check_dir`]; a file by
-/// opening it for writing (its directory created if missing; a file it creates is
-/// removed again, an existing one is left as it is), so a directory, a missing or
-/// read-only location is an error naming the file before anything runs.
-pub fn check_target(target: &Target) -> Result<(), RecordError> {
+/// opening it for writing, so a directory, a missing or read-only location is an
+/// error naming the file before anything runs. Its directory must exist (a missing
+/// one is refused, not created: a typo in a path is not a new directory); an existing
+/// file is refused unless `overwrite` (`--force`), and then left as it is until the
+/// recording replaces it; a file the check creates is removed again.
+pub fn check_target(target: &Target, overwrite: bool) -> Result<(), RecordError> {
     match target {
         Target::Dir(dir) => check_dir(dir),
         Target::File(path) => {
@@ -70,18 +72,34 @@ pub fn check_target(target: &Target) -> Result<(), RecordError> {
                 path: path.clone(),
                 source,
             };
+            let refuse = |kind, why: String| Err(bad(std::io::Error::new(kind, why)));
             if path.is_dir() {
-                return Err(bad(std::io::Error::new(
+                return refuse(
                     std::io::ErrorKind::IsADirectory,
-                    "it is a directory, not a file name (e.g. DIR/run.mcap)",
-                )));
+                    "it is a directory, not a file name (e.g. DIR/run.mcap)".into(),
+                );
             }
             let parent = path
                 .parent()
                 .filter(|p| !p.as_os_str().is_empty())
                 .unwrap_or(Path::new("."));
-            std::fs::create_dir_all(parent).map_err(bad)?;
+            if !parent.exists() {
+                return refuse(
+                    std::io::ErrorKind::NotFound,
+                    format!(
+                        "its directory {} does not exist (create it first: mkdir -p {})",
+                        parent.display(),
+                        parent.display()
+                    ),
+                );
+            }
             let existed = path.exists();
+            if existed && !overwrite {
+                return refuse(
+                    std::io::ErrorKind::AlreadyExists,
+                    "the file exists: pass --force to replace it, or name a new file".into(),
+                );
+            }
             std::fs::OpenOptions::new()
                 .write(true)
                 .create(true)
@@ -130,7 +148,7 @@ impl Recorder {
         cfg: RecorderConfig,
         metadata: Metadata,
     ) -> Result<(Recorder, RecorderTaps), RecordError> {
-        check_target(&cfg.target)?;
+        check_target(&cfg.target, cfg.overwrite)?;
         let (cycle_tx, cycles) = rtrb::RingBuffer::new(CYCLE_RING);
         let (sample_tx, samples) = rtrb::RingBuffer::new(SAMPLE_RING);
         let (event_tx, events) = event_ring(EVENT_RING);
@@ -243,7 +261,7 @@ impl LockstepRecorder {
         metadata: Metadata,
         start_unix_ns: u64,
     ) -> Result<Self, RecordError> {
-        check_target(&cfg.target)?;
+        check_target(&cfg.target, cfg.overwrite)?;
         let shared = Arc::new(Shared::new(
             Arc::new(AtomicU64::new(0)),
             Arc::new(AtomicU64::new(0)),

@@ -65,6 +65,9 @@ pub struct RecorderConfig {
     pub control: ControlConfig,
     /// The controller's interpolation cycle (robot time from the IPOC).
     pub cycle: Duration,
+    /// A file target may replace an existing file (`--force`); without it an
+    /// existing file is refused before the run.
+    pub overwrite: bool,
 }
 
 impl RecorderConfig {
@@ -91,6 +94,7 @@ impl RecorderConfig {
             wrench: WrenchRecording::All,
             control: control.clone(),
             cycle,
+            overwrite: false,
         }
     }
 
@@ -103,7 +107,14 @@ impl RecorderConfig {
             wrench: cfg.record.wrench,
             control: cfg.control.clone(),
             cycle: cfg.rsi.cycle,
+            overwrite: false,
         }
+    }
+
+    /// Lets a file target replace an existing file (`--force`).
+    pub fn overwriting(mut self, overwrite: bool) -> Self {
+        self.overwrite = overwrite;
+        self
     }
 }
 

@@ -48,6 +48,7 @@ fn config(target: Target) -> RecorderConfig {
         wrench: WrenchRecording::All,
         control: control(),
         cycle: Duration::from_millis(12),
+        overwrite: false,
     }
 }
 
@@ -499,7 +500,7 @@ fn damaged_recordings_never_panic_the_reader() {
 #[test]
 fn a_file_target_that_cannot_be_created_is_refused_naming_the_file() {
     let dir = temp_dir("file-target");
-    let check = |p: &Path| super::check_target(&Target::File(p.to_path_buf()));
+    let check = |p: &Path| super::check_target(&Target::File(p.to_path_buf()), false);
     // A directory given as the file.
     let e = check(&dir).unwrap_err();
     assert!(
@@ -516,11 +517,28 @@ fn a_file_target_that_cannot_be_created_is_refused_naming_the_file() {
         matches!(&e, super::RecordError::Create { path, .. } if *path == inside),
         "{e}"
     );
-    // A writable name passes and leaves nothing behind; an existing file is kept.
-    let fine = dir.join("new/run.mcap");
+    // A writable name passes and leaves nothing behind.
+    let fine = dir.join("run.mcap");
     check(&fine).unwrap();
     assert!(!fine.exists());
-    check(&plain).unwrap();
+    // A missing directory is refused (not created), naming the file and the directory.
+    let missing = dir.join("new/run.mcap");
+    let e = check(&missing).unwrap_err();
+    assert!(
+        matches!(&e, super::RecordError::Create { path, .. } if *path == missing),
+        "{e}"
+    );
+    let msg = format!("{:#}", anyhow::Error::new(e));
+    assert!(
+        msg.contains("does not exist") && msg.contains("new"),
+        "{msg}"
+    );
+    assert!(!dir.join("new").exists());
+    // An existing file is refused without --force, taken with it, and kept as it is.
+    let e = check(&plain).unwrap_err();
+    let msg = format!("{:#}", anyhow::Error::new(e));
+    assert!(msg.contains("--force"), "{msg}");
+    super::check_target(&Target::File(plain.clone()), true).unwrap();
     assert_eq!(std::fs::read(&plain).unwrap(), b"x");
     let _ = std::fs::remove_dir_all(&dir);
 }
