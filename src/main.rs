@@ -21,6 +21,11 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run the gateway: answer the controller's RSI telegrams every cycle.
+    ///
+    /// A force law first waits for its sensor to stream, up to `sensor.startup_wait`
+    /// (default 5min; a line every 10 s; e.g. --set sensor.startup_wait=30s), so the
+    /// sensor or `forcegate ft-emulator` may be started after `serve`; past it, exit 2.
+    /// At exit the session report is printed as a table on stdout (--json: JSON).
     Serve(cli::serve::ServeArgs),
     /// Run gateway, mock KR C2 and sensor emulator over loopback with the embedded default.
     Demo(cli::demo::DemoArgs),

@@ -250,3 +250,61 @@ fn demo_says_why_it_exits_1() {
         "{why}"
     );
 }
+
+const DAMPING_SERVE: [&str; 11] = [
+    "serve",
+    "--config",
+    "rsi_configs/gateway/damping.toml",
+    "--listen",
+    "127.0.0.1:0",
+    "--allow",
+    "127.0.0.1",
+    "--no-record",
+    "--set",
+    "rsi.realtime.fifo_priority=0",
+    "--set",
+];
+
+#[test]
+fn serve_waits_for_the_sensor_as_long_as_sensor_startup_wait_says() {
+    // Nothing answers on a port this test holds (bound, never read).
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let sensor = silent.local_addr().unwrap().to_string();
+    let mut args = DAMPING_SERVE.to_vec();
+    args.extend([
+        "rsi.realtime.lock_memory=false",
+        "--sensor",
+        &sensor,
+        "--set",
+        "sensor.startup_wait=1s",
+    ]);
+    let out = forcegate(&args);
+    let err = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("waiting up to 1s (sensor.startup_wait)"),
+        "the wait names its key: {err}"
+    );
+    assert!(
+        err.contains("needs a streaming sensor within sensor.startup_wait"),
+        "{err}"
+    );
+    assert!(!err.contains("serving RSI"), "{err}");
+    // The key is checked like every duration: 0 and beyond a day are refused.
+    for bad in ["sensor.startup_wait=0s", "sensor.startup_wait=25h"] {
+        let out = forcegate(&[
+            "check-config",
+            "rsi_configs/gateway/none.toml",
+            "--set",
+            bad,
+        ]);
+        let err = text(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{bad}: {err}");
+        assert!(
+            err.contains("sensor.startup_wait") && err.contains("1s"),
+            "{err}"
+        );
+    }
+    let help = text(&forcegate(&["serve", "--help"]).stdout);
+    assert!(help.contains("sensor.startup_wait"), "{help}");
+}

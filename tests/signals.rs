@@ -89,7 +89,9 @@ impl Run {
             Ok(r) => r,
             Err(_) => panic!("did not exit within 60 s of {signal}; saw {:#?}", self.seen),
         };
-        self.seen.extend(self.stderr.try_iter());
+        // The child has exited: read its stderr to EOF (a non-blocking drain raced the
+        // reader thread and lost the last lines under load).
+        self.seen.extend(self.stderr.iter());
         (code, stdout, self.seen)
     }
 }

@@ -6,7 +6,6 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use anyhow::Result;
 
@@ -17,10 +16,7 @@ use forcegate::record::{Metadata, RecorderConfig};
 
 use super::flags::{LogArgs, ServeFlags};
 
-/// How long start-up waits for a force law's sensor before giving up (no READY).
-const SENSOR_WAIT: Duration = Duration::from_secs(5);
-
-/// `forcegate serve`.
+/// `forcegate serve` (its `--help` text is the `Serve` variant's in `main.rs`).
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
     /// Gateway config (TOML), e.g. rsi_configs/gateway/none.toml.
@@ -74,7 +70,7 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
         listen: None,
         metrics: cfg.metrics.listen,
         preflight_stable,
-        sensor_wait: SENSOR_WAIT,
+        sensor_wait: cfg.sensor.startup_wait,
     };
     let recording = match RecorderConfig::from_gateway(cfg) {
         Some(config) => {

@@ -254,6 +254,11 @@ pub struct SensorSection {
     pub stale_after: Duration,
     /// Send the device's set-bias command (0x0042) before streaming.
     pub hardware_bias: bool,
+    /// How long `serve` waits at start for a force law's sensor to stream before it
+    /// gives up (exit 2, never READY); it logs a line every 10 s while it waits. Long
+    /// by default, so a sensor (or the emulator) started by hand after `serve` is met.
+    #[serde(with = "crate::duration::std_duration")]
+    pub startup_wait: Duration,
     /// How long a force law may hold its correction on unusable force (stale,
     /// status error, non-finite, or no data for the start-up tare) before the
     /// gateway stops RSI (RECEIVE `Stop` = 1, reason in `EStr`).
@@ -272,6 +277,7 @@ impl Default for SensorSection {
             counts_per_torque: 1_000_000.0,
             stale_after: Duration::from_millis(20),
             hardware_bias: false,
+            startup_wait: Duration::from_secs(300),
             max_hold: Duration::from_millis(500),
             processing: crate::ft::processing::ProcessingConfig::default(),
         }
@@ -344,6 +350,12 @@ impl GatewayConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sensor_wait_is_long_enough_to_start_a_sensor_by_hand() {
+        // Issue 20: 5 s was not enough to type the emulator's command line.
+        assert!(SensorSection::default().startup_wait >= Duration::from_secs(60));
+    }
 
     #[test]
     fn defaults_and_overrides() {

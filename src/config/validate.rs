@@ -400,6 +400,12 @@ fn sensor_section(cx: &Context<'_>, f: &mut Findings) {
     f.positive("sensor.counts_per_torque", s.counts_per_torque);
     f.duration_within("sensor.stale_after", s.stale_after, MS, SECOND);
     f.duration_within("sensor.max_hold", s.max_hold, MS, 3600 * SECOND);
+    f.duration_within(
+        "sensor.startup_wait",
+        s.startup_wait,
+        SECOND,
+        24 * 3600 * SECOND,
+    );
     if s.max_hold > 2 * SECOND && force_law(cx.config) {
         f.push(Finding::warn(
             "sensor.max_hold",

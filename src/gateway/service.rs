@@ -35,6 +35,9 @@ use crate::gateway::telemetry::{Telemetry, TelemetryInfo};
 use crate::record::{Metadata, RecordError, Recorder, RecorderConfig};
 use crate::rsi::config::RsiConfig;
 
+/// How often the start-up wait for the sensor says it is still waiting.
+const SENSOR_WAIT_LOG: Duration = Duration::from_secs(10);
+
 /// What `serve` decided before the service starts.
 #[derive(Debug, Clone)]
 pub struct ServiceOptions {
@@ -44,7 +47,8 @@ pub struct ServiceOptions {
     pub metrics: Option<SocketAddr>,
     /// The pre-flight verdict (published as a metric and in the report).
     pub preflight_stable: bool,
-    /// How long start-up waits for a force law's sensor to stream.
+    /// How long start-up waits for a force law's sensor to stream
+    /// (`sensor.startup_wait`).
     pub sensor_wait: Duration,
 }
 
@@ -87,7 +91,7 @@ pub enum ServiceError {
     #[error(transparent)]
     Record(#[from] RecordError),
     /// The sensor did not stream in time (READY is not sent).
-    #[error("the force law needs a streaming sensor")]
+    #[error("the force law needs a streaming sensor within sensor.startup_wait")]
     Sensor(#[source] SensorError),
     /// The metrics/health server could not bind (READY is not sent).
     #[error(transparent)]
@@ -256,7 +260,7 @@ async fn serve_control_plane(
     let metrics_addr = http.as_ref().map(HttpServer::local_addr);
     if let Some(sensor) = gateway.sensor() {
         tracing::info!(
-            "waiting up to {:?} for the sensor at {} to stream (SIGINT/SIGTERM/SIGHUP stops)",
+            "waiting up to {:?} (sensor.startup_wait) for the sensor at {} to stream (SIGINT/SIGTERM/SIGHUP stops)",
             options.sensor_wait,
             sensor.address()
         );
@@ -264,11 +268,22 @@ async fn serve_control_plane(
         let wait = sensor.streaming(options.sensor_wait);
         tokio::pin!(wait);
         let mut check = tokio::time::interval(Duration::from_millis(50));
+        // A person starting the sensor by hand sees that serve is still waiting.
+        let started = tokio::time::Instant::now();
+        let mut progress = tokio::time::interval_at(started + SENSOR_WAIT_LOG, SENSOR_WAIT_LOG);
         let stopped = loop {
             tokio::select! {
                 r = &mut wait => {
                     r.map_err(ServiceError::Sensor)?;
                     break None;
+                }
+                _ = progress.tick() => {
+                    tracing::info!(
+                        "still waiting for the sensor at {} to stream ({:.0} s of sensor.startup_wait = {:?})",
+                        sensor.address(),
+                        started.elapsed().as_secs_f64(),
+                        options.sensor_wait
+                    );
                 }
                 Some(()) = recv(&mut signals.term) => break Some("SIGTERM"),
                 Some(()) = recv(&mut signals.int) => break Some("SIGINT"),
