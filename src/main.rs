@@ -36,8 +36,20 @@ enum Command {
     /// Read a real or emulated sensor and print samples and stream health.
     FtProbe(cli::sensor::FtProbeArgs),
     /// Mock KR C2 + sensor emulator sharing one simulated world, against a gateway.
+    ///
+    /// sim plays only the robot and the sensor: the law that runs is the gateway's, from
+    /// the config the gateway was started with. The scenario's [control] and --set
+    /// control.* are ignored (a warning says so); only control.contact_direction (the
+    /// world's pressing direction) is used. `experiment --config FILE SCENARIO` runs your
+    /// gateway config on the scenario in lockstep.
     Sim(cli::sim::SimArgs),
     /// Lockstep simulation of a scenario with the gateway's own cycle, with metrics.
+    ///
+    /// The law is the scenario's [control], or with --config FILE your gateway config's
+    /// (its law, limits, [cell], sensor processing). Lockstep answers every telegram at
+    /// once and samples the sensor at the cycle's instant, with no network or scheduling
+    /// delay, so its numbers differ from a live run (`serve` + `sim`, or the robot), which
+    /// has real latency and OS jitter.
     Experiment(cli::experiment::ExperimentArgs),
     /// Pre-flight stability analysis of a config's law on its `[cell]` (exit 1 if unstable).
     Analyze(cli::analyze::AnalyzeArgs),

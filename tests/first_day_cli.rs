@@ -308,3 +308,103 @@ fn serve_waits_for_the_sensor_as_long_as_sensor_startup_wait_says() {
     let help = text(&forcegate(&["serve", "--help"]).stdout);
     assert!(help.contains("sensor.startup_wait"), "{help}");
 }
+
+#[test]
+fn sim_says_the_law_is_the_gateways_and_warns_about_ignored_control() {
+    // A gateway that never answers (a bound, unread port): the mock stops RSI after its
+    // late-reply limit, and sim still says what ran where.
+    let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let gateway = silent.local_addr().unwrap().to_string();
+    let out = forcegate(&[
+        "sim",
+        "--scenario",
+        "rsi_configs/scenarios/fig12_damping_free_space.toml",
+        "--gateway",
+        &gateway,
+        "--sensor-listen",
+        "127.0.0.1:0",
+        "--set",
+        "duration=\"1s\"",
+        "--set",
+        "control.damping.d=8",
+        "--set",
+        "control.damping.velocity=3",
+    ]);
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(
+        stderr.contains("[control] (") && stderr.contains("is ignored"),
+        "the scenario's [control]: {stderr}"
+    );
+    assert!(
+        stderr.contains("--set control.damping.d=8 --set control.damping.velocity=3 ignored"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("the law that runs is the gateway's"),
+        "{stderr}"
+    );
+    let header = stdout.lines().next().unwrap_or_default();
+    assert!(
+        header.contains("the law ran in the gateway at") && !header.contains("law damping"),
+        "the header must not claim the scenario's law: {stdout}"
+    );
+}
+
+fn experiment(args: &[&str]) -> (String, String) {
+    let mut all = vec!["experiment"];
+    all.extend_from_slice(args);
+    let out = forcegate(&all);
+    let (stdout, stderr) = (text(&out.stdout), text(&out.stderr));
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    (stdout, stderr)
+}
+
+fn final_force(stdout: &str) -> f64 {
+    stdout
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("final force"))
+        .and_then(|r| r.trim().trim_end_matches(" N").parse().ok())
+        .unwrap_or_else(|| panic!("no final force in {stdout}"))
+}
+
+#[test]
+fn experiment_with_config_runs_the_users_gateway_config() {
+    let fig12 = "rsi_configs/scenarios/fig12_damping_free_space.toml";
+    // The scenario's own law (the paper's, no approach compensation): d·Ẋ_d = 5·10 =
+    // 50 N at the end, after an impact of ~160 N.
+    let (own, _) = experiment(&[fig12]);
+    assert!(own.contains("from the scenario's [control]"), "{own}");
+    assert!((final_force(&own) - 50.0).abs() < 2.0, "{own}");
+    // The user's config, with --set control.* written to it: 5·2 = 10 N.
+    let (mine, err) = experiment(&[
+        fig12,
+        "--config",
+        "rsi_configs/gateway/damping.toml",
+        "--set",
+        "control.damping.velocity=2",
+    ]);
+    assert!(
+        mine.contains("from rsi_configs/gateway/damping.toml"),
+        "{mine}"
+    );
+    assert!((final_force(&mine) - 10.0).abs() < 1.0, "{mine}\n{err}");
+    // On a stiffness scenario the config's law runs, and the notes say what changed.
+    let (mine, err) = experiment(&[
+        "rsi_configs/scenarios/fig10_stiffness_steps.toml",
+        "--config",
+        "rsi_configs/gateway/damping.toml",
+    ]);
+    assert!(
+        mine.starts_with("experiment fig10_stiffness_steps — law damping"),
+        "{mine}"
+    );
+    assert!(
+        err.contains("(law stiffness) is replaced by the config's (law damping)"),
+        "{err}"
+    );
+    assert!(
+        err.contains("[[schedule]] (3 setpoints) is not used"),
+        "{err}"
+    );
+    assert!((final_force(&mine) - 50.0).abs() < 1.0, "{mine}");
+}

@@ -42,6 +42,12 @@ pub struct ExperimentArgs {
     pub out: ReportArgs,
     #[command(flatten)]
     pub set: SetArgs,
+    /// Run this gateway config (TOML, e.g. your cell.toml) in lockstep instead of the
+    /// scenario's [control]: its law, setpoint, limits, [cell] and sensor processing, in
+    /// the scenario's world and robot. With it, --set control.*, cell.* and rsi.* keys
+    /// write the config; the others the scenario.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// Sweep one key: KEY=A..B:N (N values; A and B both numbers, or both durations
     /// such as 0ms..100ms), with a progress bar and a summary table.
     #[arg(long, value_name = "KEY=A..B:N")]
@@ -118,12 +124,24 @@ pub fn run(a: ExperimentArgs) -> Result<ExitCode> {
         if record.is_some() {
             bail!("--record records one run: use it without --sweep");
         }
+        if a.config.is_some() {
+            bail!("--config runs one gateway config: use it without --sweep");
+        }
         return run_sweep(scenario, json, plot, sets, &parse_sweep(spec)?);
     }
-    let s = Scenario::load(scenario, sets)?;
+    let (scenario_sets, config_sets) = split_sets(sets, a.config.is_some());
+    let mut s = Scenario::load(scenario, &scenario_sets)?;
+    let own = match &a.config {
+        None => None,
+        Some(file) => Some(own_gateway(&mut s, file, &config_sets)?),
+    };
+    let (gw, rsi) = match own {
+        Some((gw, rsi)) => (gw, rsi),
+        None => (s.gateway_config(), None),
+    };
     let outcome = match record {
-        None => experiment::run(&s)?,
-        Some(path) => run_recording(&s, path, a.force)?,
+        None => experiment::run_gateway(&s, rsi.as_ref(), &gw, None)?,
+        Some(path) => run_recording(&s, &gw, rsi.as_ref(), path, a.force)?,
     };
     if let Some(dir) = plot {
         let files = super::sim::write_plots(
@@ -140,13 +158,57 @@ pub fn run(a: ExperimentArgs) -> Result<ExitCode> {
     if json {
         println!("{}", serde_json::to_string_pretty(&outcome.metrics)?);
     } else {
-        print_table(&s, &outcome);
+        print_table(&s, &outcome, a.config.as_deref());
     }
     Ok(ExitCode::SUCCESS)
 }
 
+/// The `--set` arguments for the scenario and for the `--config` file: with a config,
+/// keys under `control.`, `cell.` and `rsi.` are the gateway's.
+fn split_sets(sets: &[String], config: bool) -> (Vec<String>, Vec<String>) {
+    if !config {
+        return (sets.to_vec(), Vec::new());
+    }
+    sets.iter().cloned().partition(|a| {
+        let key = a.split('=').next().unwrap_or("").trim();
+        !["control", "cell", "rsi"]
+            .iter()
+            .any(|s| key == *s || key.starts_with(&format!("{s}.")))
+    })
+}
+
+/// Loads and validates the user's gateway config (offline, as `analyze` does) and makes
+/// it the one the lockstep run serves; its Ethernet config too when it names one.
+fn own_gateway(
+    s: &mut Scenario,
+    file: &Path,
+    sets: &[String],
+) -> Result<(GatewayConfig, Option<forcegate::rsi::config::RsiConfig>)> {
+    let cfg = GatewayConfig::load(file, sets)?;
+    let rsi = match &cfg.rsi.ethernet_config {
+        Some(p) => Some(forcegate::rsi::config::RsiConfig::load(p)?),
+        None => None,
+    };
+    let (gw, notes) = experiment::own_gateway(s, cfg);
+    eprintln!(
+        "experiment: running {} (its law, limits, [cell]) in lockstep on the world and robot of scenario {}",
+        file.display(),
+        s.name
+    );
+    for n in notes {
+        eprintln!("experiment: note: {n}");
+    }
+    Ok((gw, rsi))
+}
+
 /// One lockstep run recorded into `path` (log_time from simulated time).
-fn run_recording(s: &Scenario, path: &Path, force: bool) -> Result<Outcome> {
+fn run_recording(
+    s: &Scenario,
+    gw: &GatewayConfig,
+    rsi: Option<&forcegate::rsi::config::RsiConfig>,
+    path: &Path,
+    force: bool,
+) -> Result<Outcome> {
     let cycle = Duration::from_secs_f64(s.robot.cycle);
     let cfg =
         RecorderConfig::for_simulation(path.to_path_buf(), &s.control, cycle).overwriting(force);
@@ -159,13 +221,13 @@ fn run_recording(s: &Scenario, path: &Path, force: bool) -> Result<Outcome> {
     }
     // The analysis serve runs on the config that serves the scenario's law (its
     // `cell`, the gateway's prior); an experiment runs an unstable law anyway.
-    .with_preflight(if super::preflight_stable(&s.gateway_config()) {
+    .with_preflight(if super::preflight_stable(gw) {
         "stable"
     } else {
         "unstable (experiment runs it anyway)"
     });
     let mut recorder = LockstepRecorder::create(cfg, meta, unix_ns())?;
-    let outcome = experiment::run_recorded(s, Some(&mut recorder))?;
+    let outcome = experiment::run_gateway(s, rsi, gw, Some(&mut recorder))?;
     let stats = recorder.finish()?;
     eprintln!(
         "recorded {} cycles, {} sensor samples, {} events to {}",
@@ -177,14 +239,22 @@ fn run_recording(s: &Scenario, path: &Path, force: bool) -> Result<Outcome> {
     Ok(outcome)
 }
 
-fn print_table(s: &Scenario, o: &Outcome) {
+fn print_table(s: &Scenario, o: &Outcome, config: Option<&Path>) {
     let m = &o.metrics;
+    let from = config.map_or_else(
+        || "the scenario's [control]".to_string(),
+        |c| c.display().to_string(),
+    );
     println!(
-        "experiment {} — law {} ({} s robot time, lockstep)",
+        "experiment {} — law {} from {from} ({} s robot time, lockstep)",
         m.scenario, m.law, s.duration
     );
     if !s.description.is_empty() {
-        println!("  {}", s.description);
+        match config {
+            // The description tells of the scenario's own law, not of this run's.
+            Some(_) => println!("  scenario (world and robot): {}", s.description),
+            None => println!("  {}", s.description),
+        }
     }
     println!("  {:<24} {}", "stable", if m.stable { "yes" } else { "NO" });
     println!(

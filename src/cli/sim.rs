@@ -18,7 +18,8 @@ use forcegate::sim::scenario::Scenario;
 
 use super::flags::{LogArgs, SetArgs};
 
-/// `forcegate sim`.
+/// `forcegate sim`: plays the robot and the sensor only; the law runs in the gateway
+/// it talks to (the scenario's `[control]` and `--set control.*` are not sent to it).
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
     /// Scenario (TOML), e.g. rsi_configs/scenarios/fig12_damping_free_space.toml.
@@ -62,6 +63,9 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         sets.push(format!("link.faults={:?}", spec.to_string()));
     }
     let s = Scenario::load(&a.scenario, &sets)?;
+    for w in ignored_control(&a.scenario, &a.set.sets) {
+        tracing::warn!("sim: {w}");
+    }
     let rsi = match &a.rsi_config {
         Some(p) => RsiConfig::load(p)?,
         None => RsiConfig::parse(
@@ -74,7 +78,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         .unwrap_or_else(|| SocketAddr::new(rsi.ip.into(), rsi.port));
     let sensor = Sensor::start(&s, a.sensor_listen)?;
     tracing::info!(
-        "sim: scenario {} — mock KR C2 → {gateway} ({:?}, {} ms), RDT emulator on {}",
+        "sim: scenario {} — plays the robot and the sensor only: mock KR C2 → {gateway} ({:?}, {} ms), RDT emulator on {}; the law runs in the gateway (its own config)",
         s.name,
         rsi.protocol,
         (s.robot.cycle * 1000.0).round(),
@@ -97,7 +101,9 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         recorder = Some(r);
         taps = Some(t);
     }
-    let report = sim_cell::run_recorded(&s, &rsi, gateway, &sensor, &stop, taps.as_mut())?;
+    let mut report = sim_cell::run_recorded(&s, &rsi, gateway, &sensor, &stop, taps.as_mut())?;
+    // sim does not know the gateway's law: the scenario's is not what ran.
+    report.metrics.law = GATEWAY_LAW.into();
     if let Some(r) = recorder {
         let stats = r.stop()?;
         if let Some(why) = &stats.failed {
@@ -121,7 +127,10 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         let m = &report.metrics;
-        println!("sim {} — law {}", m.scenario, m.law);
+        println!(
+            "sim {} — robot + sensor simulated; the law ran in the gateway at {gateway} (its config, not the scenario's [control])",
+            m.scenario
+        );
         println!(
             "  telegrams {}  replies {}  late {}",
             report.mock.sent, report.mock.replies, report.mock.late
@@ -140,6 +149,47 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// What `sim --json` gives as the law: sim plays the robot and the sensor, the law is
+/// the gateway's (of its own config), which sim does not know.
+const GATEWAY_LAW: &str = "gateway's (not known to sim)";
+
+/// The warnings for what `sim` ignores: the scenario file's `[control]` keys and `--set
+/// control.*`, except `control.contact_direction` (the world's pressing direction, which
+/// sim uses). sim plays only the robot and the sensor; the law is the gateway's.
+fn ignored_control(scenario: &Path, sets: &[String]) -> Vec<String> {
+    const USED: &str = "contact_direction";
+    let why = "sim plays only the robot (mock KR C2) and the sensor (RDT emulator); the law that runs is the gateway's, from the config the gateway was started with (serve --config FILE). To run this scenario's law in lockstep use `forcegate experiment SCENARIO`; to run your config on this scenario, `forcegate experiment --config FILE SCENARIO`";
+    let mut out = Vec::new();
+    let in_file: Vec<String> = std::fs::read_to_string(scenario)
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .and_then(|t| t.get("control").and_then(|c| c.as_table()).cloned())
+        .map(|c| c.keys().filter(|k| *k != USED).cloned().collect())
+        .unwrap_or_default();
+    if !in_file.is_empty() {
+        out.push(format!(
+            "warning: {}: [control] ({}) is ignored: {why}",
+            scenario.display(),
+            in_file.join(", ")
+        ));
+    }
+    let set: Vec<&str> = sets
+        .iter()
+        .map(String::as_str)
+        .filter(|a| {
+            let key = a.split('=').next().unwrap_or("").trim();
+            (key == "control" || key.starts_with("control.")) && key != "control.contact_direction"
+        })
+        .collect();
+    if !set.is_empty() {
+        out.push(format!(
+            "warning: --set {} ignored: {why}",
+            set.join(" --set ")
+        ));
+    }
+    out
 }
 
 /// Writes `<name>.csv` and `<name>.svg` (force, position and correction
@@ -204,4 +254,43 @@ pub fn write_run(
     let refs = References::new(traces);
     plot::write(&svg_path, &run_figure(traces, &refs))?;
     Ok([csv_path, svg_path])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ignored_control_is_named() {
+        let file = Path::new("rsi_configs/scenarios/fig12_damping_free_space.toml");
+        let w = ignored_control(
+            file,
+            &[
+                "control.damping.d=8".into(),
+                "robot.dead_time=\"40ms\"".into(),
+            ],
+        );
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(
+            w[0].contains("[control] (") && w[0].contains("law"),
+            "{}",
+            w[0]
+        );
+        assert!(
+            w[1].starts_with("warning: --set control.damping.d=8 ignored"),
+            "{}",
+            w[1]
+        );
+        assert!(
+            w[1].contains("the law that runs is the gateway's"),
+            "{}",
+            w[1]
+        );
+        // The world's pressing direction is used, not ignored.
+        let w = ignored_control(
+            Path::new("no/such/file.toml"),
+            &["control.contact_direction=[0,0,1]".into()],
+        );
+        assert!(w.is_empty(), "{w:?}");
+    }
 }

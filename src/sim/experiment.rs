@@ -149,6 +149,72 @@ pub fn run_recorded(
     run_inner(s, &s.gateway_config(), s.mock_params(), &mut (), recorder)
 }
 
+/// Makes `s` the scenario for the user's own gateway config `gw` (`experiment --config
+/// FILE`): the gateway runs `gw` as it is — its law, setpoint, limits, `[cell]`, sensor
+/// processing — except `rsi.allow`, which is cleared (the lockstep robot has no address
+/// on the cell's network). The scenario keeps its world, robot, link and duration; its
+/// `[control]` is replaced by `gw`'s (so the world presses along `gw`'s contact
+/// direction and the metrics name `gw`'s law and setpoints), and the robot is told
+/// `gw`'s cycle and correction mode where they differ, as a real controller must be.
+/// Returns the config to run and one line per change a user should know of.
+pub fn own_gateway(s: &mut Scenario, mut gw: GatewayConfig) -> (GatewayConfig, Vec<String>) {
+    let mut notes = Vec::new();
+    if s.control.law != gw.control.law {
+        notes.push(format!(
+            "the scenario's [control] (law {}) is replaced by the config's (law {})",
+            law_name(s),
+            serde_json::to_value(gw.control.law)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_else(|| format!("{:?}", gw.control.law))
+        ));
+    }
+    if !s.control.schedule.is_empty() && s.control.schedule != gw.control.schedule {
+        notes.push(format!(
+            "the scenario's [[schedule]] ({} setpoints) is not used: the config's own setpoint runs",
+            s.control.schedule.len()
+        ));
+    }
+    let cycle = gw.rsi.cycle.as_secs_f64();
+    if (cycle - s.robot.cycle).abs() > 1e-9 {
+        notes.push(format!(
+            "the robot runs the config's rsi.cycle = {} (the scenario's robot.cycle was {} ms)",
+            crate::duration::format(gw.rsi.cycle),
+            s.robot.cycle * 1e3
+        ));
+        s.robot.cycle = cycle;
+    }
+    if s.robot.correction != gw.rsi.correction {
+        notes.push(format!(
+            "the robot applies corrections as the config's rsi.correction = {:?} says (the scenario's robot.correction was {:?})",
+            gw.rsi.correction, s.robot.correction
+        ));
+        s.robot.correction = gw.rsi.correction;
+    }
+    if !gw.rsi.allow.is_empty() {
+        gw.rsi.allow.clear();
+        gw.rsi.latch_first = false;
+    }
+    s.control = gw.control.clone();
+    s.cell = gw.cell;
+    (gw, notes)
+}
+
+/// Runs `s` in lockstep on the gateway config `gw` (from [`own_gateway`]) and the
+/// controller's Ethernet config `rsi` (the embedded KR C2 one when `None`), handing
+/// every record to `recorder` when given.
+pub fn run_gateway(
+    s: &Scenario,
+    rsi: Option<&RsiConfig>,
+    gw: &GatewayConfig,
+    recorder: Option<&mut dyn RecordSink>,
+) -> Result<Outcome, ExperimentError> {
+    match rsi {
+        Some(rsi) => run_on_recorded(s, rsi, gw, s.mock_params(), &mut (), recorder),
+        None => run_inner(s, gw, s.mock_params(), &mut (), recorder),
+    }
+}
+
 /// Runs a scenario in lockstep against an endpoint built from `gw` (its
 /// `[rsi]`, `[sensor]` limits and `[control]`) and a mock controller built
 /// from `robot` (usually `s.mock_params()`), in the scenario's world and
@@ -328,4 +394,39 @@ pub fn segments(s: &Scenario, rec: &Recorded) -> Vec<SegmentSpec> {
         .into_iter()
         .filter(|g| rec.t.iter().any(|&t| t >= g.start_s && t < g.end_s))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::CorrectionMode;
+
+    #[test]
+    fn own_gateway_serves_the_config_and_tells_the_robot_its_cycle_and_mode() {
+        let mut s = Scenario::default();
+        s.control.law = crate::control::LawKind::Stiffness;
+        s.robot.cycle = 0.012;
+        s.robot.correction = CorrectionMode::Absolute;
+        let mut gw = GatewayConfig::default();
+        gw.control.law = crate::control::LawKind::Damping;
+        gw.rsi.cycle = std::time::Duration::from_millis(4);
+        gw.rsi.correction = CorrectionMode::Relative;
+        gw.rsi.allow = vec!["192.168.1.10".parse().unwrap()];
+        gw.cell.c_e = 40.0;
+        let (run, notes) = own_gateway(&mut s, gw);
+        assert_eq!(run.control.law, crate::control::LawKind::Damping);
+        assert!(
+            run.rsi.allow.is_empty(),
+            "the lockstep robot has no address"
+        );
+        assert_eq!(s.control.law, crate::control::LawKind::Damping);
+        assert_eq!(s.cell.c_e, 40.0);
+        assert!((s.robot.cycle - 0.004).abs() < 1e-12);
+        assert_eq!(s.robot.correction, CorrectionMode::Relative);
+        assert_eq!(notes.len(), 3, "{notes:?}");
+        assert!(notes[0].contains("(law stiffness) is replaced by the config's (law damping)"));
+        // It runs: the config's law on the scenario's world.
+        let out = run_gateway(&s, None, &run, None).unwrap();
+        assert_eq!(out.metrics.law, "damping");
+    }
 }
