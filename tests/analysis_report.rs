@@ -94,3 +94,70 @@ fn plots_are_written_as_csv_and_svg() {
     let e = write_plots(&dir.join("step.csv"), &CellModel::default(), &law).unwrap_err();
     assert!(e.to_string().contains("step.csv"), "{e}");
 }
+
+/// Issue 20's plot fixes, in the SVG text: the margins `analyze` prints are drawn with
+/// the same numbers, the Nichols phase axis spans the curve (not −800…0°), and the
+/// continuous loop is drawn wide and pale under the discrete one.
+#[test]
+fn plots_draw_the_margins_on_fitted_axes_and_both_loops() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("analysis_plots_fixes");
+    let cfg = ControlConfig {
+        law: LawKind::Damping,
+        ..Default::default()
+    };
+    let law = law_params(&cfg).unwrap();
+    write_plots(&dir, &CellModel::default(), &law).unwrap();
+    let printed = render_text(&analyze(&cfg, &CellModel::default()).unwrap());
+    let nichols = std::fs::read_to_string(dir.join("nichols.svg")).unwrap();
+    let nyquist = std::fs::read_to_string(dir.join("nyquist.svg")).unwrap();
+    // The discrete margins as printed ("margins (disc.)  gain G dB, phase P °") are
+    // the ones drawn.
+    let line = printed
+        .lines()
+        .find(|l| l.starts_with("margins (disc.)"))
+        .unwrap_or_else(|| panic!("{printed}"));
+    let gain = line
+        .split("gain ")
+        .nth(1)
+        .unwrap()
+        .split(" dB")
+        .next()
+        .unwrap();
+    let phase = line
+        .split("phase ")
+        .nth(1)
+        .unwrap()
+        .split(" °")
+        .next()
+        .unwrap();
+    assert!(
+        gain.parse::<f64>().is_ok() && phase.parse::<f64>().is_ok(),
+        "{line}"
+    );
+    for svg in [&nichols, &nyquist] {
+        assert!(
+            svg.contains(&format!("phase margin {phase}° (discrete)")),
+            "phase margin {phase} not drawn"
+        );
+        assert!(
+            svg.contains(&format!("gain margin {gain} dB (discrete)")),
+            "gain margin {gain} not drawn"
+        );
+        assert!(svg.contains("continuous (paper, Fig. 16): wide, pale"));
+        // The wide band: a 7 px stroke; the discrete line on it: 2 px.
+        assert!(
+            svg.contains("stroke-width=\"7\""),
+            "no wide continuous line"
+        );
+    }
+    // The phase axis is fitted to the curve (about −220…−90° within ±40 dB): its
+    // lowest tick is about −250°, not −800°.
+    let ticks: Vec<f64> = nichols
+        .split("<text")
+        .skip(1)
+        .filter_map(|t| t.split('>').nth(1)?.split('<').next()?.trim().parse().ok())
+        .collect();
+    let lowest = ticks.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!((-300.0..=-200.0).contains(&lowest), "phase ticks {ticks:?}");
+    assert!(nyquist.contains("|L| = 1"), "unit circle");
+}

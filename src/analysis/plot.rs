@@ -16,7 +16,7 @@ use super::discrete::DiscretePlant;
 use super::law_model::{self, DiscreteLaw};
 use super::loops::{self, LawParams};
 use super::transfer::FrequencyResponse;
-use crate::report::plot::{self, COLORS, Figure, Line, Panel, RGBColor, Stroke};
+use crate::report::plot::{self, COLORS, Figure, LegendAt, Line, Panel, RGBColor, Stroke};
 
 /// Frequencies of the plots: 0.01 rad/s up to the cycle's Nyquist frequency `π/h`.
 pub fn frequency_grid(cell: &CellModel, points: usize) -> Vec<f64> {
@@ -93,10 +93,59 @@ const STEP_SECONDS: f64 = 20.0;
 /// Points of the frequency sweeps.
 const SWEEP_POINTS: usize = 600;
 
-struct Series<'a> {
-    name: &'a str,
+struct Series {
+    name: String,
     color: RGBColor,
+    stroke: Stroke,
     points: Vec<(f64, f64)>,
+}
+
+impl Series {
+    fn new(
+        name: impl Into<String>,
+        color: RGBColor,
+        stroke: Stroke,
+        points: Vec<(f64, f64)>,
+    ) -> Self {
+        Self {
+            name: name.into(),
+            color,
+            stroke,
+            points,
+        }
+    }
+}
+
+/// Where a sampled curve crosses `level` in its `k`-th coordinate first (linear
+/// interpolation between samples), going in sweep order: the point on the curve.
+fn first_crossing(points: &[(f64, f64)], k: usize, level: f64) -> Option<(f64, f64)> {
+    let at = |p: &(f64, f64)| if k == 0 { p.0 } else { p.1 };
+    points.windows(2).find_map(|w| {
+        let (a, b) = (w[0], w[1]);
+        let (va, vb) = (at(&a) - level, at(&b) - level);
+        if !(va.is_finite() && vb.is_finite())
+            || va == vb
+            || va.signum() == vb.signum() && va != 0.0
+        {
+            return None;
+        }
+        let s = va / (va - vb);
+        Some((a.0 + s * (b.0 - a.0), a.1 + s * (b.1 - a.1)))
+    })
+}
+
+/// A margin and where it is read: `(margin, phase in °)` for the phase margin,
+/// `(margin in dB, gain in dB)` for the gain margin.
+type Margin = (f64, f64);
+
+/// Stability margins read off a Nichols curve (unwrapped phase in degrees, gain in
+/// dB) as drawn: the phase margin at the first 0 dB crossing (phase + 180°, the
+/// crossing's phase) and the gain margin at the first −180° crossing (−gain, the
+/// crossing's gain). The phase crossing is the odd multiple of 180° nearest below 0.
+fn margins_on(nichols: &[(f64, f64)]) -> (Option<Margin>, Option<Margin>) {
+    let pm = first_crossing(nichols, 1, 0.0).map(|(phase, _)| (phase + 180.0, phase));
+    let gm = first_crossing(nichols, 0, -180.0).map(|(_, gain)| (-gain, gain));
+    (pm, gm)
 }
 
 struct Chart<'a> {
@@ -106,7 +155,8 @@ struct Chart<'a> {
     x_range: Option<(f64, f64)>,
     y_range: Option<(f64, f64)>,
     marker: Option<(f64, f64, &'a str)>,
-    series: Vec<Series<'a>>,
+    series: Vec<Series>,
+    legend: LegendAt,
     size: (u32, u32),
 }
 
@@ -124,11 +174,11 @@ fn svg(chart: &Chart) -> Result<String, AnalysisError> {
             .iter()
             .zip(&columns)
             .map(|(s, (x, y))| Line {
-                label: s.name.to_string(),
+                label: s.name.clone(),
                 x,
                 y,
                 color: s.color,
-                stroke: Stroke::Solid,
+                stroke: s.stroke,
             })
             .collect(),
         y_range: chart.y_range,
@@ -137,6 +187,7 @@ fn svg(chart: &Chart) -> Result<String, AnalysisError> {
             .iter()
             .map(|(x, y, label)| (*x, *y, (*label).to_string()))
             .collect(),
+        legend: chart.legend,
     };
     let fig = Figure {
         title: chart.title.to_string(),
@@ -226,22 +277,64 @@ pub fn write_plots(
         crate::display::number(cell.t_d * 1e3),
         crate::display::number(cell.cycle * 1e3)
     );
+    // The continuous loop wide and pale under the discrete one: where they coincide
+    // both stay visible (the discrete line runs inside the wide band).
     let both = |c: Vec<(f64, f64)>, d: Vec<(f64, f64)>| {
         let mut v = Vec::new();
         if !c.is_empty() {
-            v.push(Series {
-                name: "continuous",
-                color: COLORS[0],
-                points: c,
-            });
+            v.push(Series::new(
+                "continuous (paper, Fig. 16): wide, pale",
+                COLORS[0],
+                Stroke::Wide,
+                c,
+            ));
         }
-        v.push(Series {
-            name: "discrete (what the simulation runs)",
-            color: COLORS[1],
-            points: d,
-        });
+        v.push(Series::new(
+            "discrete (what the simulation runs)",
+            COLORS[1],
+            Stroke::Solid,
+            d,
+        ));
         v
     };
+    let margin_color = RGBColor(60, 60, 60);
+    let (pm, gm) = margins_on(&nd);
+    // Nyquist: the unit circle, and the margins of the discrete loop where they are read.
+    let disc_xy: Vec<(f64, f64)> = disc.iter().map(|c| (c.re, c.im)).collect();
+    let mut nyq_series = both(cont.iter().map(|c| (c.re, c.im)).collect(), disc_xy.clone());
+    nyq_series.push(Series::new(
+        "|L| = 1",
+        margin_color,
+        Stroke::Dashed,
+        (0..=180)
+            .map(|k| {
+                let a = f64::from(k) * std::f64::consts::TAU / 180.0;
+                (a.cos(), a.sin())
+            })
+            .collect(),
+    ));
+    if let Some((margin, phase)) = pm {
+        let r = phase.to_radians();
+        nyq_series.push(Series::new(
+            format!("phase margin {margin:.1}° (discrete)"),
+            COLORS[2],
+            Stroke::Thin,
+            vec![(0.0, 0.0), (r.cos(), r.sin())],
+        ));
+    }
+    if let Some((margin, _)) = gm
+        && let Some(cross) = first_crossing(&disc_xy, 1, 0.0).filter(|p| p.0 < 0.0)
+    {
+        nyq_series.push(Series::new(
+            format!(
+                "gain margin {margin:.1} dB (discrete): L crosses the real axis at {:.3}",
+                cross.0
+            ),
+            COLORS[4],
+            Stroke::Solid,
+            vec![cross, (-1.0, 0.0)],
+        ));
+    }
     let nyq = Chart {
         title: &title,
         x_label: "Re L (dimensionless)",
@@ -250,21 +343,57 @@ pub fn write_plots(
         y_range: Some((-3.0, 1.0)),
         marker: Some((-1.0, 0.0, "critical point −1")),
         size: (760, 720),
-        series: both(
-            cont.iter().map(|c| (c.re, c.im)).collect(),
-            disc.iter().map(|c| (c.re, c.im)).collect(),
-        ),
+        series: nyq_series,
+        legend: LegendAt::LowerRight,
     };
     write(dir, "nyquist.svg", &svg(&nyq)?, &mut out)?;
+    // Nichols: the phase axis fitted to the curves within the gain range drawn
+    // (and the critical point), the margins drawn where they are read.
+    let gain_range = (-40.0, 40.0);
+    let in_range = |p: &&(f64, f64)| (gain_range.0..=gain_range.1).contains(&p.1);
+    let phases = nc
+        .iter()
+        .filter(in_range)
+        .chain(nd.iter().filter(in_range))
+        .map(|p| p.0);
+    let (lo, hi) = phases.fold((-180.0f64, -180.0f64), |(lo, hi), p| {
+        if p.is_finite() {
+            (lo.min(p), hi.max(p))
+        } else {
+            (lo, hi)
+        }
+    });
+    let phase_range = (
+        (lo / 30.0).floor() * 30.0 - 30.0,
+        (hi / 30.0).ceil() * 30.0 + 30.0,
+    );
+    let mut nic_series = both(nc, nd);
+    if let Some((margin, phase)) = pm {
+        nic_series.push(Series::new(
+            format!("phase margin {margin:.1}° (discrete)"),
+            COLORS[2],
+            Stroke::Solid,
+            vec![(-180.0, 0.0), (phase, 0.0)],
+        ));
+    }
+    if let Some((margin, gain)) = gm {
+        nic_series.push(Series::new(
+            format!("gain margin {margin:.1} dB (discrete)"),
+            COLORS[4],
+            Stroke::Solid,
+            vec![(-180.0, gain), (-180.0, 0.0)],
+        ));
+    }
     let nic = Chart {
         title: &title,
         x_label: "phase of L / deg",
         y_label: "gain of L / dB",
-        x_range: None,
-        y_range: Some((-40.0, 40.0)),
+        x_range: Some(phase_range),
+        y_range: Some(gain_range),
         marker: Some((-180.0, 0.0, "critical point (−180°, 0 dB)")),
         size: (900, 600),
-        series: both(nc, nd),
+        series: nic_series,
+        legend: LegendAt::LowerRight,
     };
     write(dir, "nichols.svg", &svg(&nic)?, &mut out)?;
     let st = Chart {
@@ -275,12 +404,38 @@ pub fn write_plots(
         y_range: None,
         marker: None,
         size: (900, 420),
-        series: vec![Series {
-            name: "F(t)",
-            color: COLORS[2],
-            points: step,
-        }],
+        series: vec![Series::new("F(t)", COLORS[2], Stroke::Solid, step)],
+        legend: LegendAt::LowerRight,
     };
     write(dir, "step.svg", &svg(&st)?, &mut out)?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn margins_are_read_where_the_curve_crosses() {
+        // Gain falls through 0 dB at −135° and the phase through −180° at −20 dB.
+        let curve = [
+            (-90.0, 20.0),
+            (-135.0, 0.0),
+            (-180.0, -20.0),
+            (-225.0, -40.0),
+        ];
+        let (pm, gm) = margins_on(&curve);
+        let (pm, gm) = (pm.unwrap(), gm.unwrap());
+        assert!(
+            (pm.0 - 45.0).abs() < 1e-9 && (pm.1 + 135.0).abs() < 1e-9,
+            "{pm:?}"
+        );
+        assert!(
+            (gm.0 - 20.0).abs() < 1e-9 && (gm.1 + 20.0).abs() < 1e-9,
+            "{gm:?}"
+        );
+        // Never above 0 dB: no phase margin to draw.
+        let low = [(-90.0, -5.0), (-200.0, -30.0)];
+        assert_eq!(margins_on(&low).0, None);
+    }
 }

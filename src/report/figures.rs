@@ -1,5 +1,5 @@
 //! The figures of a run, shared by `experiment --plot`, `report --plot` and
-//! `sim`: force / position / correction panels over robot time, with the
+//! `sim`: force, commanded-vs-actual position and lag panels over robot time, with the
 //! setpoint and the law's target force as reference lines and the contact
 //! instant and safety stops marked; and the step-response overlay of a sweep.
 
@@ -34,6 +34,8 @@ pub struct RunTraces<'a> {
 #[derive(Debug, Clone, Default)]
 pub struct References {
     target: Vec<f64>,
+    /// Commanded minus actual position along n, mm.
+    lag: Vec<f64>,
 }
 
 /// Distinct values of a series, in order (at most `max`).
@@ -66,11 +68,18 @@ impl References {
                 .iter()
                 .map(|s| target_force(tr.control, *s).unwrap_or(f64::NAN))
                 .collect(),
+            lag: tr
+                .correction
+                .iter()
+                .zip(tr.position)
+                .map(|(c, x)| c - x)
+                .collect(),
         }
     }
 }
 
-/// The run's figure: force, position and correction over robot time.
+/// The run's figure: force; commanded (the correction sent) and actual position along
+/// n on one axis; and their difference, over robot time.
 pub fn run_figure<'a>(tr: &RunTraces<'a>, refs: &'a References) -> Figure<'a> {
     let law = tr.control.law;
     let mut force = Panel {
@@ -78,25 +87,44 @@ pub fn run_figure<'a>(tr: &RunTraces<'a>, refs: &'a References) -> Figure<'a> {
         y_label: "F / N".into(),
         ..Panel::default()
     };
+    // With two force traces (true and measured, often equal) the first is drawn wide
+    // and pale under the second, so both stay visible.
+    let several = tr.force.len() > 1;
     for (i, (label, y)) in tr.force.iter().enumerate() {
         force.lines.push(Line {
             label: (*label).to_string(),
             x: tr.t,
             y,
             color: COLORS.get(i).copied().unwrap_or(COLORS[0]),
-            stroke: Stroke::Solid,
+            stroke: if several && i == 0 {
+                Stroke::Wide
+            } else {
+                Stroke::Solid
+            },
         });
     }
+    // Commanded (the correction sent, from the start pose) and actual (RIst) position
+    // along n on one axis: where the robot was told to be and where it was.
     let mut position = Panel {
-        title: "position along the contact direction n (from the start pose)".into(),
+        title: "position along the contact direction n from the start pose: commanded vs actual"
+            .into(),
         y_label: "X / mm".into(),
-        lines: vec![Line {
-            label: "X".into(),
-            x: tr.t,
-            y: tr.position,
-            color: COLORS[0],
-            stroke: Stroke::Solid,
-        }],
+        lines: vec![
+            Line {
+                label: "commanded ΔX (RKorr sent)".into(),
+                x: tr.t,
+                y: tr.correction,
+                color: COLORS[3],
+                stroke: Stroke::Solid,
+            },
+            Line {
+                label: "actual X (RIst)".into(),
+                x: tr.t,
+                y: tr.position,
+                color: COLORS[0],
+                stroke: Stroke::Solid,
+            },
+        ],
         ..Panel::default()
     };
     match law {
@@ -130,13 +158,13 @@ pub fn run_figure<'a>(tr: &RunTraces<'a>, refs: &'a References) -> Figure<'a> {
         LawKind::None => {}
     }
     let correction = Panel {
-        title: "correction along n (absolute)".into(),
-        y_label: "ΔX / mm".into(),
+        title: "commanded − actual position along n (the robot's lag)".into(),
+        y_label: "ΔX − X / mm".into(),
         lines: vec![Line {
-            label: "ΔX".into(),
+            label: "ΔX − X".into(),
             x: tr.t,
-            y: tr.correction,
-            color: COLORS[3],
+            y: &refs.lag,
+            color: COLORS[4],
             stroke: Stroke::Solid,
         }],
         ..Panel::default()
@@ -244,5 +272,50 @@ pub fn sweep_figure<'a>(title: String, variants: &[Variant<'a>]) -> Figure<'a> {
         panels: vec![panel],
         markers: Vec::new(),
         size: Some((960, 520)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commanded_and_actual_position_share_one_panel() {
+        let control = ControlConfig {
+            law: LawKind::Damping,
+            ..ControlConfig::default()
+        };
+        let t = [0.0, 0.012, 0.024];
+        let x = [0.0, 0.1, 0.3];
+        let c = [0.1, 0.3, 0.4];
+        let f = [0.0, 0.0, 1.0];
+        let sp = [10.0; 3];
+        let tr = RunTraces {
+            title: "t".into(),
+            control: &control,
+            t: &t,
+            force: vec![("true F", &f), ("measured F", &f)],
+            setpoint: &sp,
+            position: &x,
+            correction: &c,
+            contact_s: None,
+            stops: Vec::new(),
+        };
+        let refs = References::new(&tr);
+        let fig = run_figure(&tr, &refs);
+        let labels: Vec<&str> = fig.panels[1]
+            .lines
+            .iter()
+            .map(|l| l.label.as_str())
+            .collect();
+        assert_eq!(labels, ["commanded ΔX (RKorr sent)", "actual X (RIst)"]);
+        let lag = fig.panels[2].lines[0].y;
+        assert!(
+            (lag[1] - 0.2).abs() < 1e-12 && (lag[2] - 0.1).abs() < 1e-12,
+            "{lag:?}"
+        );
+        // Equal force traces stay both visible: the first wide under the second.
+        assert_eq!(fig.panels[0].lines[0].stroke, Stroke::Wide);
+        assert_eq!(fig.panels[0].lines[1].stroke, Stroke::Solid);
     }
 }

@@ -39,13 +39,61 @@ pub enum PlotError {
     },
 }
 
-/// How a line is drawn.
+/// How a line is drawn (its legend sample is drawn the same way).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stroke {
     /// A data trace.
     Solid,
     /// A reference (setpoint, target).
     Dashed,
+    /// A data trace drawn wide and pale, under a [`Stroke::Solid`] one it may coincide
+    /// with (e.g. the continuous loop under the discrete one): both stay visible.
+    Wide,
+    /// A thin solid line (margins, construction lines).
+    Thin,
+}
+
+impl Stroke {
+    fn style(self, color: RGBColor) -> ShapeStyle {
+        match self {
+            Stroke::Solid => ShapeStyle::from(&color).stroke_width(2),
+            Stroke::Dashed | Stroke::Thin => ShapeStyle::from(&color).stroke_width(1),
+            Stroke::Wide => ShapeStyle::from(&color.mix(0.45)).stroke_width(7),
+        }
+    }
+}
+
+/// Dash and gap of dashed lines and of marker lines, px.
+const DASH: (u32, u32) = (8, 5);
+const MARKER_DASH: (u32, u32) = (4, 3);
+
+/// The four pieces of a 22 px legend sample, dashed as the line is (`dash` = None:
+/// solid); unused pieces are empty (zero length) at the sample's end.
+fn legend_pieces(dash: Option<(u32, u32)>) -> [(i32, i32); 4] {
+    const LEN: i32 = 22;
+    let (on, off) = dash.map_or((LEN, 0), |(a, b)| (a as i32, b as i32));
+    let mut out = [(LEN, LEN); 4];
+    let mut x = 0;
+    for piece in &mut out {
+        if x >= LEN {
+            break;
+        }
+        *piece = (x, (x + on).min(LEN));
+        x += on + off;
+    }
+    out
+}
+
+/// The legend sample at `(px, py)`: `style`, dashed as `dash` says (an expression, so
+/// plotters infers the composed element's type at each use).
+macro_rules! legend_sample {
+    ($at:expr, $style:expr, $dash:expr) => {{
+        let (px, py) = $at;
+        let style = $style;
+        let [a, b, c, d] = legend_pieces($dash);
+        let piece = move |(x0, x1): (i32, i32)| PathElement::new(vec![(x0, 0), (x1, 0)], style);
+        EmptyElement::at((px, py)) + piece(a) + piece(b) + piece(c) + piece(d)
+    }};
 }
 
 /// One line of a panel.
@@ -76,6 +124,18 @@ pub struct Panel<'a> {
     pub y_range: Option<(f64, f64)>,
     /// Points marked with a circle (e.g. the critical point −1 of a Nyquist plot).
     pub points: Vec<(f64, f64, String)>,
+    /// Where the legend goes (a corner the data leaves free).
+    pub legend: LegendAt,
+}
+
+/// A legend's corner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LegendAt {
+    /// Upper right (the default).
+    #[default]
+    UpperRight,
+    /// Lower right.
+    LowerRight,
 }
 
 /// A vertical marker through every panel.
@@ -333,26 +393,25 @@ fn draw_panel(
     mesh.draw().map_err(e())?;
     let mut labelled = false;
     for line in &panel.lines {
-        let color = line.color;
-        let width = if line.stroke == Stroke::Dashed { 1 } else { 2 };
-        let style = ShapeStyle::from(&color).stroke_width(width);
+        let style = line.stroke.style(line.color);
+        let dash = (line.stroke == Stroke::Dashed).then_some(DASH);
         for (k, seg) in segments(line.x, line.y, (x_lo, x_hi), (y_lo, y_hi))
             .into_iter()
             .enumerate()
         {
-            let series = match line.stroke {
-                Stroke::Solid => chart
+            let series = match dash {
+                None => chart
                     .draw_series(LineSeries::new(seg, style))
                     .map_err(e())?,
-                Stroke::Dashed => chart
-                    .draw_series(DashedLineSeries::new(seg, 8, 5, style))
+                Some((on, off)) => chart
+                    .draw_series(DashedLineSeries::new(seg, on, off, style))
                     .map_err(e())?,
             };
             if k == 0 && !line.label.is_empty() {
                 labelled = true;
                 series
                     .label(line.label.clone())
-                    .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 22, py)], style));
+                    .legend(move |at| legend_sample!(at, style, dash));
             }
         }
     }
@@ -364,8 +423,8 @@ fn draw_panel(
         let series = chart
             .draw_series(DashedLineSeries::new(
                 vec![(m.x, y_lo), (m.x, y_hi)],
-                4,
-                3,
+                MARKER_DASH.0,
+                MARKER_DASH.1,
                 style,
             ))
             .map_err(e())?;
@@ -375,7 +434,7 @@ fn draw_panel(
             labelled = true;
             series
                 .label(m.label.clone())
-                .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 22, py)], style));
+                .legend(move |at| legend_sample!(at, style, Some(MARKER_DASH)));
         }
     }
     for (px, py, label) in &panel.points {
@@ -392,7 +451,10 @@ fn draw_panel(
     if labelled {
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(match panel.legend {
+                LegendAt::UpperRight => SeriesLabelPosition::UpperRight,
+                LegendAt::LowerRight => SeriesLabelPosition::LowerRight,
+            })
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(180, 180, 180))
             .label_font(("sans-serif", 12).into_font())
@@ -429,6 +491,22 @@ mod tests {
         assert_eq!(tick_label(-0.0, 1.0), "0");
         assert_eq!(tick_label(0.2, 0.2), "0.2");
         assert_eq!(tick_label(150.0, 50.0), "150");
+    }
+
+    #[test]
+    fn legend_samples_are_dashed_as_their_lines() {
+        // Solid: one piece over the whole sample (the rest empty at its end).
+        assert_eq!(legend_pieces(None), [(0, 22), (22, 22), (22, 22), (22, 22)]);
+        // A dashed line's sample: 8 on, 5 off, as the line.
+        assert_eq!(
+            legend_pieces(Some(DASH)),
+            [(0, 8), (13, 21), (22, 22), (22, 22)]
+        );
+        // A marker's 4/3 dash.
+        assert_eq!(
+            legend_pieces(Some(MARKER_DASH)),
+            [(0, 4), (7, 11), (14, 18), (21, 22)]
+        );
     }
 
     #[test]
