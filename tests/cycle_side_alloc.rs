@@ -120,6 +120,9 @@ fn the_recorder_hand_off_never_allocates() {
         })
         .collect();
     let dir = std::env::temp_dir().join(format!("forcegate-alloc-{}", std::process::id()));
+    // A file target's directory must exist (a missing one is refused).
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("alloc.mcap");
     let (recorder, mut taps) = Recorder::start(
         RecorderConfig::to_file(path, &gw),

@@ -97,6 +97,15 @@ fn identified_doc(
     let cell = doc
         .get("cell")
         .context("no \"cell\" object (the output of forcegate identify --json)")?;
+    if cell.is_null() {
+        // identify identified nothing (it exited 1) and says why.
+        bail!(
+            "the identification failed: \"cell\" is null: {}; run identify again, or analyse on [cell] without --identified",
+            doc.get("not_identified")
+                .and_then(|w| w.as_str())
+                .unwrap_or("T_Rob and T_d were not identified")
+        );
+    }
     let mut cell: CellModel = serde_json::from_value(cell.clone()).context("cell")?;
     let mut notes = Vec::new();
     match doc.get("confidence").and_then(|c| c.get("identified")) {
@@ -175,6 +184,22 @@ mod tests {
             identified_doc(&identified(true, false, false), &cfg).unwrap_err()
         );
         assert!(e.contains(": dead_time (T_d) not identified"), "{e}");
+    }
+
+    #[test]
+    fn identifys_null_cell_is_refused_with_its_reason() {
+        // What identify --json prints when nothing was identified.
+        let d = doc(
+            r#"{"cell":null,"not_identified":"no telegram was answered, so nothing was identified","confidence":{"identified":{"time_constant":false,"dead_time":false,"stiffness":false}}}"#,
+        );
+        let e = format!(
+            "{:#}",
+            identified_doc(&d, &GatewayConfig::default()).unwrap_err()
+        );
+        assert!(
+            e.contains("\"cell\" is null: no telegram was answered"),
+            "{e}"
+        );
     }
 
     #[test]
