@@ -299,6 +299,16 @@ pub fn write_plots(
     };
     let margin_color = RGBColor(60, 60, 60);
     let (pm, gm) = margins_on(&nd);
+    // The numbers `analyze` prints where it computes discrete margins for this law (the
+    // same crossings, found by bisection); else the ones read off the drawn curve.
+    let printed = super::adaptive::discrete_margins(cell, law);
+    let how = if printed.is_some() {
+        "discrete"
+    } else {
+        "discrete, read off the curve"
+    };
+    let pm = pm.map(|(m, at)| (printed.and_then(|p| p.phase_margin_deg).unwrap_or(m), at));
+    let gm = gm.map(|(m, at)| (printed.and_then(|p| p.gain_margin_db).unwrap_or(m), at));
     // Nyquist: the unit circle, and the margins of the discrete loop where they are read.
     let disc_xy: Vec<(f64, f64)> = disc.iter().map(|c| (c.re, c.im)).collect();
     let mut nyq_series = both(cont.iter().map(|c| (c.re, c.im)).collect(), disc_xy.clone());
@@ -316,7 +326,7 @@ pub fn write_plots(
     if let Some((margin, phase)) = pm {
         let r = phase.to_radians();
         nyq_series.push(Series::new(
-            format!("phase margin {margin:.1}° (discrete)"),
+            format!("phase margin {margin:.1}° ({how})"),
             COLORS[2],
             Stroke::Thin,
             vec![(0.0, 0.0), (r.cos(), r.sin())],
@@ -327,7 +337,7 @@ pub fn write_plots(
     {
         nyq_series.push(Series::new(
             format!(
-                "gain margin {margin:.1} dB (discrete): L crosses the real axis at {:.3}",
+                "gain margin {margin:.1} dB ({how}): L crosses the real axis at {:.3}",
                 cross.0
             ),
             COLORS[4],
@@ -368,9 +378,28 @@ pub fn write_plots(
         (hi / 30.0).ceil() * 30.0 + 30.0,
     );
     let mut nic_series = both(nc, nd);
+    // A margin the curve does not have is said in the legend (a one-point, invisible line).
+    let absent = |label: &str| {
+        Series::new(
+            label,
+            RGBColor(120, 120, 120),
+            Stroke::Thin,
+            vec![(-180.0, 0.0)],
+        )
+    };
+    if pm.is_none() {
+        nic_series.push(absent(
+            "phase margin: none to read (|L| never crosses 0 dB)",
+        ));
+    }
+    if gm.is_none() {
+        nic_series.push(absent(
+            "gain margin: none to read (the phase never crosses −180°)",
+        ));
+    }
     if let Some((margin, phase)) = pm {
         nic_series.push(Series::new(
-            format!("phase margin {margin:.1}° (discrete)"),
+            format!("phase margin {margin:.1}° ({how})"),
             COLORS[2],
             Stroke::Solid,
             vec![(-180.0, 0.0), (phase, 0.0)],
@@ -378,7 +407,7 @@ pub fn write_plots(
     }
     if let Some((margin, gain)) = gm {
         nic_series.push(Series::new(
-            format!("gain margin {margin:.1} dB (discrete)"),
+            format!("gain margin {margin:.1} dB ({how})"),
             COLORS[4],
             Stroke::Solid,
             vec![(-180.0, gain), (-180.0, 0.0)],
@@ -393,7 +422,8 @@ pub fn write_plots(
         marker: Some((-180.0, 0.0, "critical point (−180°, 0 dB)")),
         size: (900, 600),
         series: nic_series,
-        legend: LegendAt::LowerRight,
+        // Low phase at high gain: where a loop's Nichols curve does not go.
+        legend: LegendAt::UpperLeft,
     };
     write(dir, "nichols.svg", &svg(&nic)?, &mut out)?;
     let st = Chart {

@@ -398,7 +398,10 @@ fn served(
             break;
         }
         if est.records() == 0 && started.elapsed() > WAIT_FOR_CONTROLLER {
-            bail!("no telegram from the controller within {WAIT_FOR_CONTROLLER:?}");
+            bail!(
+                "no telegram from the controller within {WAIT_FOR_CONTROLLER:?}, so nothing was identified: check that RSI runs on the controller, that it sends to {} and that its IP is in rsi.allow (--allow IP)",
+                gw.local_addr()
+            );
         }
         std::thread::sleep(Duration::from_millis(20));
     }

@@ -136,6 +136,8 @@ pub enum LegendAt {
     UpperRight,
     /// Lower right.
     LowerRight,
+    /// Upper left.
+    UpperLeft,
 }
 
 /// A vertical marker through every panel.
@@ -454,6 +456,7 @@ fn draw_panel(
             .position(match panel.legend {
                 LegendAt::UpperRight => SeriesLabelPosition::UpperRight,
                 LegendAt::LowerRight => SeriesLabelPosition::LowerRight,
+                LegendAt::UpperLeft => SeriesLabelPosition::UpperLeft,
             })
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(180, 180, 180))
