@@ -126,7 +126,7 @@ fn turnaround(t: &forcegate::record::report::TurnaroundStats) -> String {
     if t.count == 0 {
         "n/a (not measured: no /gateway/timing in this recording)".into()
     } else if t.max_us <= 0.0 {
-        "n/a (not measured: a lockstep run reads no clock)".into()
+        "n/a (not measured: a lockstep run or the robot side of sim stamps no turnaround)".into()
     } else {
         format!(
             "{:.1} / {:.1} / {:.1} µs ({} replies)",
@@ -141,10 +141,20 @@ fn row(label: &str, value: String) {
 
 fn print_run(run: &RunReport) {
     let h = &run.health;
+    // A sim recording is the robot side: the law ran in the gateway, which sim does
+    // not know; the name recorded is the scenario's.
+    let law = if h.source == "sim" {
+        format!(
+            "{} (the scenario's; the gateway's law is not recorded by sim)",
+            run.law
+        )
+    } else {
+        run.law.clone()
+    };
     println!(
         "report {} — law {} ({}, session {}, {} → {})",
         run.name,
-        run.law,
+        law,
         h.source,
         h.session,
         h.start.as_deref().unwrap_or("?"),
