@@ -119,16 +119,42 @@ fn write_plots(dir: &Path, report: &Report) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// The turnaround row: "n/a" when nothing was measured, never 0.0 µs: a robot-side
+/// `sim` recording has no `/gateway/timing`, and a lockstep one (`experiment`) stamps
+/// every reply 0 ns (no clock is read; a measured turnaround is never 0).
+fn turnaround(t: &forcegate::record::report::TurnaroundStats) -> String {
+    if t.count == 0 {
+        "n/a (not measured: no /gateway/timing in this recording)".into()
+    } else if t.max_us <= 0.0 {
+        "n/a (not measured: a lockstep run or the robot side of sim stamps no turnaround)".into()
+    } else {
+        format!(
+            "{:.1} / {:.1} / {:.1} µs ({} replies)",
+            t.p50_us, t.p99_us, t.max_us, t.count
+        )
+    }
+}
+
 fn row(label: &str, value: String) {
     println!("  {label:<28} {value}");
 }
 
 fn print_run(run: &RunReport) {
     let h = &run.health;
+    // A sim recording is the robot side: the law ran in the gateway, which sim does
+    // not know; the name recorded is the scenario's.
+    let law = if h.source == "sim" {
+        format!(
+            "{} (the scenario's; the gateway's law is not recorded by sim)",
+            run.law
+        )
+    } else {
+        run.law.clone()
+    };
     println!(
         "report {} — law {} ({}, session {}, {} → {})",
         run.name,
-        run.law,
+        law,
         h.source,
         h.session,
         h.start.as_deref().unwrap_or("?"),
@@ -160,13 +186,7 @@ fn print_run(run: &RunReport) {
         format!("{} / {} / {}", h.duplicates, h.stale, h.provisional),
     );
     row("restarts before this session", h.restarts.to_string());
-    row(
-        "turnaround p50 / p99 / max",
-        format!(
-            "{:.1} / {:.1} / {:.1} µs",
-            h.turnaround.p50_us, h.turnaround.p99_us, h.turnaround.max_us
-        ),
-    );
+    row("turnaround p50 / p99 / max", turnaround(&h.turnaround));
     let s = &h.sensor;
     row(
         "sensor samples / missing",

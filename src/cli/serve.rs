@@ -1,11 +1,11 @@
 //! `forcegate serve`: the gateway as a production service (see
 //! `gateway::service`): validated exactly as `check-config` validates, then
 //! served on the tokio runtime until SIGINT/SIGTERM; the session report goes
-//! to stdout as JSON.
+//! to stdout as a table (`--json`: one JSON document; under systemd stdout is the
+//! journal).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use anyhow::Result;
 
@@ -16,10 +16,7 @@ use forcegate::record::{Metadata, RecorderConfig};
 
 use super::flags::{LogArgs, ServeFlags};
 
-/// How long start-up waits for a force law's sensor before giving up (no READY).
-const SENSOR_WAIT: Duration = Duration::from_secs(5);
-
-/// `forcegate serve`.
+/// `forcegate serve` (its `--help` text is the `Serve` variant's in `main.rs`).
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
     /// Gateway config (TOML), e.g. rsi_configs/gateway/none.toml.
@@ -27,6 +24,10 @@ pub struct ServeArgs {
     pub config: PathBuf,
     #[command(flatten)]
     pub flags: ServeFlags,
+    /// Print the session report at exit as one JSON document on stdout (every
+    /// counter) instead of the table.
+    #[arg(long)]
+    pub json: bool,
     #[command(flatten)]
     pub log: LogArgs,
 }
@@ -70,7 +71,7 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
         listen: None,
         metrics: cfg.metrics.listen,
         preflight_stable,
-        sensor_wait: SENSOR_WAIT,
+        sensor_wait: cfg.sensor.startup_wait,
     };
     let recording = match RecorderConfig::from_gateway(cfg) {
         Some(config) => {
@@ -93,7 +94,11 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     };
     let outcome =
         service::run_recording(cfg, rsi, options, RecorderTaps::default(), recording, hooks)?;
-    println!("{}", serde_json::to_string_pretty(&outcome.report)?);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&outcome.report)?);
+    } else {
+        print!("{}", super::serve_report::table(&outcome.report));
+    }
     Ok(ExitCode::SUCCESS)
 }
 
