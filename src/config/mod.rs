@@ -265,7 +265,7 @@ pub struct SensorSection {
     /// How long `serve` waits at start for a force law's sensor to stream before it
     /// gives up (exit 2, never READY); it logs a line every 10 s while it waits. Long
     /// by default, so a sensor (or the emulator) started by hand after `serve` is met.
-    #[serde(with = "crate::duration::std_duration")]
+    #[serde(with = "crate::units::duration::std_duration")]
     pub startup_wait: Duration,
     /// How long a force law may hold its correction on unusable force (stale,
     /// status error, non-finite, or no data for the start-up tare) before the

@@ -183,7 +183,7 @@ pub fn own_gateway(s: &mut Scenario, mut gw: GatewayConfig) -> (GatewayConfig, V
     if (cycle - s.robot.cycle).abs() > 1e-9 {
         notes.push(format!(
             "the robot runs the config's rsi.cycle = {} (the scenario's robot.cycle was {} ms)",
-            crate::duration::format(gw.rsi.cycle),
+            crate::units::duration::format(gw.rsi.cycle),
             s.robot.cycle * 1e3
         ));
         s.robot.cycle = cycle;
