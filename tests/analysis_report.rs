@@ -1,9 +1,10 @@
 //! `forcegate analyze` output: the config mapping, the JSON document, the text table and
 //! the plot files.
 
-use forcegate::analysis::report::{analyze, law_params, render_text, write_plots};
+use forcegate::analysis::report::{analyze, law_params, render_text};
 use forcegate::analysis::{CellModel, LawParams};
 use forcegate::control::{ControlConfig, LawKind};
+use forcegate::report::analysis_plots::write_plots;
 
 #[derive(serde::Deserialize)]
 struct File {

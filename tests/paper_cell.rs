@@ -3,7 +3,7 @@
 //! against a lockstep simulation with `sim::plant` (exact ZOH + linear spring).
 
 use forcegate::analysis::critical::{self, Side};
-use forcegate::analysis::loops::{self, KG_TO_N_S2_PER_MM};
+use forcegate::analysis::loops::KG_TO_N_S2_PER_MM;
 use forcegate::analysis::polynomial::Polynomial;
 use forcegate::analysis::{CellModel, LawParams, preflight};
 use forcegate::sim::plant::{Plant, PlantParams};
@@ -343,5 +343,8 @@ fn preflight_serialises() {
         forcegate::analysis::preflight::plot_data(&cell(), &mass_damper(10.0, 2.0)).unwrap();
     assert!(plots.nichols.len() > 100);
     // Discrete controller for a law can be had on its own for the control module's tests.
-    assert!(loops::discrete_controller(&cell(), &mass_damper(10.0, 2.0)).is_ok());
+    assert!(
+        forcegate::analysis::law_model::discrete_controller(&cell(), &mass_damper(10.0, 2.0))
+            .is_ok()
+    );
 }

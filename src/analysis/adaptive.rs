@@ -364,7 +364,7 @@ impl Adapter {
 mod tests {
     use super::*;
     use crate::analysis::discrete::DiscretePlant;
-    use crate::analysis::loops::discrete_controller;
+    use crate::analysis::law_model::discrete_controller;
     use nalgebra::Complex;
 
     fn cell(c_e: f64, t: f64, td: f64) -> CellModel {

@@ -95,7 +95,7 @@ pub fn find_critical(
 /// Exact discrete-time stability of a law on a cell.
 pub fn discrete_stable(cell: &CellModel, law: &LawParams) -> Result<bool, AnalysisError> {
     let plant = DiscretePlant::new(cell.t_rob, cell.t_d, cell.cycle)?;
-    discrete::is_stable(&plant, &loops::discrete_controller(cell, law)?)
+    discrete::is_stable(&plant, &super::law_model::discrete_controller(cell, law)?)
 }
 
 /// Continuous stability: Routh–Hurwitz without dead time, Nyquist with it.

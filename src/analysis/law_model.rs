@@ -198,6 +198,15 @@ pub fn force_step_response(
         .collect())
 }
 
+/// Discrete controller `K(z)` (position → minus command) of a law, as
+/// `crate::control` computes it (see [`discrete_law`]).
+pub fn discrete_controller(
+    cell: &CellModel,
+    law: &LawParams,
+) -> Result<DiscreteController, AnalysisError> {
+    Ok(discrete_law(cell, law)?.feedback(cell))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

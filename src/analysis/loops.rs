@@ -21,14 +21,12 @@
 //! mass (51.3 kg for d = 2 N·s/mm, c_E = 82 N/mm, T_Rob = 0.5 s).
 //!
 //! Discrete controllers: derived from what `crate::control` computes each cycle, see
-//! [`crate::analysis::law_model`]; [`discrete_controller`] is its feedback part.
+//! `analysis::law_model`; `law_model::discrete_controller` is its feedback part.
 
 use nalgebra::Complex;
 use serde::Serialize;
 
 use super::AnalysisError;
-use super::discrete::DiscreteController;
-use super::law_model;
 use super::polynomial::Polynomial;
 use super::transfer::{FrequencyResponse, PositionFeedbackLoop, TransferFunction};
 
@@ -308,15 +306,6 @@ pub fn open_loop(cell: &CellModel, law: &LawParams) -> Result<OpenLoop, Analysis
     })
 }
 
-/// Discrete controller `K(z)` (position → minus command) of a law, as
-/// `crate::control` computes it (see [`law_model::discrete_law`]).
-pub fn discrete_controller(
-    cell: &CellModel,
-    law: &LawParams,
-) -> Result<DiscreteController, AnalysisError> {
-    Ok(law_model::discrete_law(cell, law)?.feedback(cell))
-}
-
 /// Steady-state contact force and the relation it comes from.
 pub fn steady_state_force(cell: &CellModel, law: &LawParams) -> (Option<f64>, &'static str) {
     let series = |c: f64| cell.c_e * c / (cell.c_e + c);
@@ -358,6 +347,7 @@ pub fn steady_state_force(cell: &CellModel, law: &LawParams) -> (Option<f64>, &'
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::analysis::law_model::discrete_controller;
     use crate::analysis::polynomial::routh_hurwitz;
 
     fn no_delay() -> CellModel {

@@ -12,7 +12,6 @@ pub mod law_model;
 pub mod loops;
 pub mod margins;
 pub mod metrics;
-pub mod plot;
 pub mod polynomial;
 pub mod preflight;
 pub mod report;

@@ -73,7 +73,7 @@ pub fn preflight(cell: &CellModel, law: &LawParams) -> Result<Preflight, Analysi
     loops::check_law(law)?;
     let mut warnings = Vec::new();
     let plant = DiscretePlant::new(cell.t_rob, cell.t_d, cell.cycle)?;
-    let ctrl = loops::discrete_controller(cell, law)?;
+    let ctrl = super::law_model::discrete_controller(cell, law)?;
     let poles = discrete::closed_loop_poles(&plant, &ctrl)?;
     let spectral_radius = poles.first().map_or(0.0, |p| p.magnitude);
     let stable_discrete = spectral_radius < 1.0 - 1e-9;

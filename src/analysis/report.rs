@@ -16,8 +16,6 @@ use super::loops::LawParams;
 use super::preflight::{Preflight, preflight};
 use crate::control::{ControlConfig, LawKind};
 
-pub use super::plot::write_plots;
-
 /// The setpoint in effect at the end of the schedule.
 fn final_setpoint(cfg: &ControlConfig) -> f64 {
     cfg.schedule

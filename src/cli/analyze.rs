@@ -51,7 +51,7 @@ pub fn run(a: AnalyzeArgs) -> Result<ExitCode> {
     }
     if let Some(dir) = plot {
         let (law, _) = report::contact_law(&cfg.control, &cfg.cell, &cell)?;
-        for f in report::write_plots(dir, &cell, &law)? {
+        for f in forcegate::report::analysis_plots::write_plots(dir, &cell, &law)? {
             eprintln!("wrote {}", f.display());
         }
     }

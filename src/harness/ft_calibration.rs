@@ -28,7 +28,7 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{Semaphore, watch};
 
 use crate::ft::calibration::{COMMAND_LEN, CalInfo, Pages, TcpCommand, write_response};
-use crate::harness::ft_emulator::SharedWrench;
+use crate::harness::shared_wrench::SharedWrench;
 
 /// Connections served at once, per service.
 pub const MAX_CONNECTIONS: usize = 16;

@@ -13,11 +13,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::time::Duration;
 
-use crate::ft::Wrench;
 use crate::ft::calibration::{CalInfo, Pages};
 use crate::harness::ft_calibration::{Bound, CalibrationStats};
+pub use crate::harness::shared_wrench::SharedWrench;
 use crate::platform::clock::now_ns;
-use crate::platform::handover::SeqCell;
 use crate::sim::ft_device::{DeviceConfig, DeviceError, DeviceStats, Fault, FtDevice};
 
 /// Errors of the emulator server.
@@ -50,37 +49,6 @@ pub enum EmulatorError {
         /// The OS error.
         source: std::io::Error,
     },
-}
-
-/// The true wrench of the simulated world, shared between the thread that moves the world
-/// and the emulator (a seqlock over six f64 words; `get` never waits for a lock).
-pub struct SharedWrench {
-    cell: SeqCell<6>,
-}
-
-impl SharedWrench {
-    /// A cell holding `w`.
-    pub fn new(w: Wrench) -> SharedWrench {
-        SharedWrench {
-            cell: SeqCell::new(w.to_array().map(f64::to_bits)),
-        }
-    }
-
-    /// Replaces the wrench.
-    pub fn set(&self, w: Wrench) {
-        self.cell.set(&w.to_array().map(f64::to_bits));
-    }
-
-    /// The current wrench.
-    pub fn get(&self) -> Wrench {
-        Wrench::from(self.cell.get().map(f64::from_bits))
-    }
-}
-
-impl Default for SharedWrench {
-    fn default() -> Self {
-        SharedWrench::new(Wrench::ZERO)
-    }
 }
 
 /// Injects faults into a running emulator from any thread.

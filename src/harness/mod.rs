@@ -8,4 +8,5 @@ pub mod ft_calibration;
 pub mod ft_emulator;
 pub mod ft_probe;
 pub mod mock_krc;
+pub mod shared_wrench;
 pub mod sim_cell;

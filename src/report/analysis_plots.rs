@@ -2,21 +2,21 @@
 //! (continuous, as in the paper's Fig. 16, and discrete at the cycle, which the simulation
 //! follows) and the discrete closed-loop force step response, as CSV plus simple SVG.
 //!
-//! The SVGs are drawn by `report::plot` (plotters' SVG backend). This is the only place in
-//! `analysis` that writes files: it is report output, never on the cycle path.
+//! The SVGs are drawn by `report::plot` (plotters' SVG backend). Report output, never on
+//! the cycle path; `analysis` itself writes no files.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Complex;
 
-use super::AnalysisError;
-use super::cell::CellModel;
-use super::discrete::DiscretePlant;
-use super::law_model::{self, DiscreteLaw};
-use super::loops::{self, LawParams};
-use super::transfer::FrequencyResponse;
-use crate::report::plot::{self, COLORS, Figure, LegendAt, Line, Panel, RGBColor, Stroke};
+use super::plot::{self, COLORS, Figure, LegendAt, Line, Panel, RGBColor, Stroke};
+use crate::analysis::AnalysisError;
+use crate::analysis::cell::CellModel;
+use crate::analysis::discrete::DiscretePlant;
+use crate::analysis::law_model::{self, DiscreteLaw};
+use crate::analysis::loops::{self, LawParams};
+use crate::analysis::transfer::FrequencyResponse;
 
 /// Frequencies of the plots: 0.01 rad/s up to the cycle's Nyquist frequency `π/h`.
 pub fn frequency_grid(cell: &CellModel, points: usize) -> Vec<f64> {
@@ -301,7 +301,7 @@ pub fn write_plots(
     let (pm, gm) = margins_on(&nd);
     // The numbers `analyze` prints where it computes discrete margins for this law (the
     // same crossings, found by bisection); else the ones read off the drawn curve.
-    let printed = super::adaptive::discrete_margins(cell, law);
+    let printed = crate::analysis::adaptive::discrete_margins(cell, law);
     let how = if printed.is_some() {
         "discrete"
     } else {
