@@ -269,9 +269,24 @@ pub fn design(
     })
 }
 
+/// One standard deviation of each parameter of a [`CellModel`] as identified (0: a
+/// value taken as exact, e.g. the configured prior).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct CellUncertainty {
+    /// Of `c_E`, N/mm.
+    pub c_e: f64,
+    /// Of `T_Rob`, s.
+    pub t_rob: f64,
+    /// Of `T_d`, s.
+    pub t_d: f64,
+}
+
 /// The adaptive gain on the cycle: re-designs when the cell moves by more than
 /// `threshold`, then moves the gain there exponentially in log scale (time constant
-/// `tau`): bumpless and rate limited.
+/// `tau`): bumpless and rate limited. A move counts only when the estimate is
+/// confident of it ([`update_within`](Adapter::update_within)): its standard
+/// deviation below `threshold` of the value and the move beyond two of them, so a
+/// re-design never rests on a value outside the estimate's confidence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Adapter {
     law: LawParams,
@@ -323,20 +338,37 @@ impl Adapter {
         self.last
     }
 
-    fn moved(&self, cell: &CellModel) -> bool {
+    fn moved(&self, cell: &CellModel, u: &CellUncertainty) -> bool {
         let Some(old) = &self.designed_for else {
             return true;
         };
+        // Confident of the new value (σ < threshold of it) and of the move (> 2σ).
+        let sure = |new: f64, old: f64, std: f64| {
+            let std = if std.is_finite() {
+                std.abs()
+            } else {
+                f64::INFINITY
+            };
+            std < self.threshold * new.abs() && (new - old).abs() > 2.0 * std
+        };
         let rel = |a: f64, b: f64| (a - b).abs() > self.threshold * b.abs().max(1e-9);
         // The dead time counts in cycles: a change of one cycle always re-designs.
-        rel(cell.c_e, old.c_e)
-            || rel(cell.t_rob, old.t_rob)
-            || (cell.t_d - old.t_d).abs() > (self.threshold * old.t_d).max(0.5 * cell.cycle)
+        (rel(cell.c_e, old.c_e) && sure(cell.c_e, old.c_e, u.c_e))
+            || (rel(cell.t_rob, old.t_rob) && sure(cell.t_rob, old.t_rob, u.t_rob))
+            || ((cell.t_d - old.t_d).abs() > (self.threshold * old.t_d).max(0.5 * cell.cycle)
+                && (cell.t_d - old.t_d).abs() > 2.0 * u.t_d)
     }
 
-    /// One cycle of `dt` with the cell as now known; returns the gain to use.
+    /// One cycle of `dt` with the cell as now known, taken as exact; returns the
+    /// gain to use.
     pub fn update(&mut self, cell: &CellModel, dt: f64) -> f64 {
-        if self.moved(cell)
+        self.update_within(cell, &CellUncertainty::default(), dt)
+    }
+
+    /// One cycle of `dt` with the cell as now estimated, `u` its standard
+    /// deviations: a move the estimate is not confident of does not re-design.
+    pub fn update_within(&mut self, cell: &CellModel, u: &CellUncertainty, dt: f64) -> f64 {
+        if self.moved(cell, u)
             && let Some(d) = design(cell, &self.law, self.pm_deg, self.bounds, self.c_target)
         {
             self.designed_for = Some(*cell);
@@ -513,7 +545,17 @@ mod tests {
         let before = a.design();
         a.update(&cell(210.0, 0.5, 0.036), 0.012);
         assert_eq!(a.design(), before);
-        a.update(&cell(240.0, 0.5, 0.036), 0.012);
+        // 20 % that the estimate is not sure of does not either: the move (40 N/mm)
+        // within 2σ (σ = 22 N/mm), or σ above the threshold (20 % of the value).
+        let unsure = |c_e| CellUncertainty {
+            c_e,
+            ..CellUncertainty::default()
+        };
+        a.update_within(&cell(240.0, 0.5, 0.036), &unsure(22.0), 0.012);
+        assert_eq!(a.design(), before);
+        a.update_within(&cell(240.0, 0.5, 0.036), &unsure(48.0), 0.012);
+        assert_eq!(a.design(), before);
+        a.update_within(&cell(240.0, 0.5, 0.036), &unsure(2.0), 0.012);
         assert_ne!(a.design(), before);
     }
 }

@@ -191,11 +191,7 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         format!("{:.2} N ({expected:.1} N)", m.final_force_n),
     );
     if let Some(e) = &report.cell_estimate {
-        let v = |x: Option<forcegate::ident::Estimated>, scale: f64, unit: &str| {
-            x.map_or("not identified".into(), |x| {
-                format!("{:.1} ± {:.1} {unit}", x.value * scale, x.std * scale)
-            })
-        };
+        let v = |x, scale, unit| forcegate::ident::describe(x, scale, 1, unit);
         row(
             "identified cell (T_Rob, T_d, c_E)",
             format!(

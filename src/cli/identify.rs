@@ -21,7 +21,7 @@ use serde::Serialize;
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::record::CycleRecord;
 use forcegate::gateway::server::{Attachments, Gateway};
-use forcegate::ident::{CellEstimate, RecordEstimator, commissioning};
+use forcegate::ident::{self, CellEstimate, RecordEstimator, commissioning};
 use forcegate::rsi::config::RsiConfig;
 
 /// Longest wait for the controller's first telegram in a served run.
@@ -119,6 +119,9 @@ struct Confidence {
     stiffness_std: Option<f64>,
     /// Which `[cell]` values were identified (the others are the config's).
     identified: Identified,
+    /// Each value's status: `identified` (the data in memory support it), `held`
+    /// (the last value they supported, at `held_since_s`) or `not identified`.
+    status: Status,
     /// Telegrams behind the fit.
     records: u64,
 }
@@ -128,6 +131,16 @@ struct Identified {
     time_constant: bool,
     dead_time: bool,
     stiffness: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Status {
+    time_constant: &'static str,
+    dead_time: &'static str,
+    stiffness: &'static str,
+    /// When a held value was last supported, s of the session (`null`: not held).
+    time_constant_held_since_s: Option<f64>,
+    stiffness_held_since_s: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -162,6 +175,13 @@ fn report(cfg: &GatewayConfig, e: &CellEstimate, records: u64) -> Report {
                 dead_time: e.dead_time.is_some(),
                 stiffness: e.stiffness.is_some(),
             },
+            status: Status {
+                time_constant: ident::status(e.time_constant),
+                dead_time: ident::status(e.dead_time),
+                stiffness: ident::status(e.stiffness),
+                time_constant_held_since_s: e.time_constant.and_then(|v| v.held_since),
+                stiffness_held_since_s: e.stiffness.and_then(|v| v.held_since),
+            },
             records,
         },
     }
@@ -180,6 +200,11 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
         i.duration,
         c.records
     );
+    let held = |since: Option<f64>| {
+        since.map_or(String::new(), |t| {
+            format!(", held since t = {t:.1} s (no excitation since)")
+        })
+    };
     let std = |v: Option<f64>, scale: f64, unit: &str| {
         v.map_or_else(
             || "not identified: [cell] value kept".to_string(),
@@ -187,14 +212,16 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
         )
     };
     println!(
-        "  T_Rob   {:<12} {}",
+        "  T_Rob   {:<12} {}{}",
         r.cell.time_constant,
-        std(c.time_constant_std_s, 1e3, "ms")
+        std(c.time_constant_std_s, 1e3, "ms"),
+        held(c.status.time_constant_held_since_s)
     );
     println!(
-        "  T_d     {:<12} {}{}",
+        "  T_d     {:<12} {}{}{}",
         r.cell.dead_time,
         std(c.dead_time_std_s, 1e3, "ms"),
+        held(c.status.time_constant_held_since_s),
         c.delay_cycles.map_or(String::new(), |d| format!(
             ", {d} whole cycles (next best fits {:.0}× worse)",
             c.delay_ratio.unwrap_or(1.0)
@@ -204,7 +231,7 @@ fn print_text(cfg: &GatewayConfig, r: &Report, how: &str) {
         "  c_E     {:<12} {}",
         format!("{} N/mm", r.cell.stiffness),
         if c.identified.stiffness {
-            std(c.stiffness_std, 1.0, "N/mm")
+            std(c.stiffness_std, 1.0, "N/mm") + &held(c.status.stiffness_held_since_s)
         } else {
             STIFFNESS_NOT_ESTIMATED.into()
         }

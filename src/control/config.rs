@@ -250,6 +250,11 @@ pub struct IdentificationConfig {
     /// `control.identification.stiffness_window`: memory of the c_E estimator.
     #[serde(with = "crate::duration::seconds")]
     pub stiffness_window: f64,
+    /// `control.identification.position_resolution`, mm: the step of the positions
+    /// the controller reports (`RIst` with the ETHERNET object's `Precision`
+    /// decimals: 4 → 0.0001 mm). The estimators count its quantisation error
+    /// (variance q²/12 per sample) in their uncertainty; 0: exact positions.
+    pub position_resolution: f64,
 }
 
 impl Default for IdentificationConfig {
@@ -261,6 +266,7 @@ impl Default for IdentificationConfig {
             max_dead_time: 0.3,
             window: 10.0,
             stiffness_window: 2.0,
+            position_resolution: 1e-4,
         }
     }
 }
@@ -834,6 +840,12 @@ impl ControlConfig {
             i.stiffness_window,
             i.stiffness_window >= 0.05 && i.stiffness_window <= 3600.0,
             "must be 50 ms ..= 1 h",
+        )?;
+        require(
+            "control.identification.position_resolution",
+            i.position_resolution,
+            (0.0..=0.1).contains(&i.position_resolution),
+            "must be 0 ..= 0.1 mm (the step of RIst: 0.0001 for 4 decimals)",
         )?;
         if self.adaptive
             && !matches!(

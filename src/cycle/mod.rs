@@ -26,7 +26,7 @@ pub mod record;
 use thiserror::Error;
 
 use crate::analysis::CellModel;
-use crate::analysis::adaptive::Adapter;
+use crate::analysis::adaptive::{Adapter, CellUncertainty};
 use crate::config::{CorrectionMode, GatewayConfig};
 use crate::control::{ControlError, ControlInput, Controller, LawKind};
 use crate::ft::Wrench;
@@ -690,7 +690,15 @@ impl Cycle {
                     t_d,
                     cycle: p.cycle,
                 };
-                let g = a.update(&cell, dt);
+                // Only trusted values (identified, or held) reach the design, and
+                // it moves only on a change they are confident of.
+                let std = |e: Option<crate::ident::Estimated>| e.map_or(0.0, |e| e.std);
+                let u = CellUncertainty {
+                    c_e: std(estimate.stiffness),
+                    t_rob: std(estimate.time_constant),
+                    t_d: std(estimate.dead_time),
+                };
+                let g = a.update_within(&cell, &u, dt);
                 self.controller.set_contact_gain(g, force);
             }
         }

@@ -13,6 +13,11 @@
 //! Confidence: the residual variance and the inverse normal matrix give the
 //! parameters' covariance, propagated to `T` and `T_d` to first order; the dead time's
 //! cycle is trusted when the second-best `d` leaves a clearly larger residual.
+//! The positions are quantised (step `q`, error variance `σ_u² = q²/12` per sample):
+//! `X[k−1]` enters both regressors and the response, so the least-squares fit is
+//! biased by `n·σ_u²·a·N⁻¹·(1, 1)ᵀ` (`N` the normal matrix, `a = 1 − b₀ − b₁`); that
+//! bias is added to the parameters' covariance, so a fit on positions that barely
+//! leave one step of `q` cannot look confident.
 //! Allocation free: fixed arrays sized for [`MAX_DELAY`] cycles.
 
 /// Longest dead time searched, cycles.
@@ -129,12 +134,15 @@ pub struct LagEstimator {
     last_x: Option<f64>,
     sums: [Sums; MAX_DELAY + 1],
     n: f64,
+    /// `σ_u²` of a position, mm².
+    position_variance: f64,
 }
 
 impl LagEstimator {
     /// For cycle `h` (s), dead times up to `max_dead_time` (s, capped at
-    /// [`MAX_DELAY`] cycles) and a memory of `window` (s).
-    pub fn new(h: f64, max_dead_time: f64, window: f64) -> Self {
+    /// [`MAX_DELAY`] cycles), a memory of `window` (s) and positions reported with
+    /// resolution `quantum` (mm, 0: exact).
+    pub fn new(h: f64, max_dead_time: f64, window: f64, quantum: f64) -> Self {
         let h = if h.is_finite() && h > 0.0 { h } else { 0.012 };
         let d = (max_dead_time / h).ceil();
         let max_delay = if d.is_finite() && d >= 0.0 {
@@ -157,6 +165,11 @@ impl LagEstimator {
             last_x: None,
             sums: [Sums::default(); MAX_DELAY + 1],
             n: 0.0,
+            position_variance: if quantum.is_finite() && quantum > 0.0 {
+                quantum * quantum / 12.0
+            } else {
+                0.0
+            },
         }
     }
 
@@ -269,7 +282,14 @@ impl LagEstimator {
         let delay = ((d as f64 * h + tau) / h + 0.02).floor().max(0.0) as usize;
         let dof = (self.n - 2.0).max(1.0);
         let sigma2 = rss / dof;
-        let (v00, v01, v11) = (sigma2 * inv[0], sigma2 * inv[1], sigma2 * inv[2]);
+        // The errors-in-variables bias of the quantised positions, as an error.
+        let k = self.n * self.position_variance * a;
+        let (e0, e1) = (k * (inv[0] + inv[1]), k * (inv[1] + inv[2]));
+        let (v00, v01, v11) = (
+            sigma2 * inv[0] + e0 * e0,
+            sigma2 * inv[1] + e0 * e1,
+            sigma2 * inv[2] + e1 * e1,
+        );
         // ∂T/∂b₀ = ∂T/∂b₁ = −h/(a·ln²a).
         let dt_db = -h / (a * la * la);
         let var_t = dt_db * dt_db * (v00 + v11 + 2.0 * v01);
@@ -321,7 +341,7 @@ mod tests {
             0.0,
         )
         .unwrap();
-        let mut est = LagEstimator::new(h, 0.3, 10.0);
+        let mut est = LagEstimator::new(h, 0.3, 10.0, 0.0);
         let mut x = plant.output();
         for k in 0..cycles {
             est.observe(x);
@@ -349,7 +369,7 @@ mod tests {
             (e.time_constant - 0.5).abs() < 1e-6 && e.delay_cycles == 3,
             "{e:?}"
         );
-        let mut est = LagEstimator::new(0.012, 0.3, 10.0);
+        let mut est = LagEstimator::new(0.012, 0.3, 10.0, 0.0);
         for _ in 0..100 {
             est.observe(0.0);
             est.command(0.0);

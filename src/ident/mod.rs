@@ -38,16 +38,66 @@ pub struct Sample {
     pub force_usable: bool,
 }
 
-/// A value with its standard deviation.
+/// A value with its standard deviation, and whether the data in memory still
+/// support it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Estimated {
     /// The estimate.
     pub value: f64,
     /// One standard deviation.
     pub std: f64,
+    /// `None`: identified, the data in memory support it now. `Some(t)`: **held**,
+    /// the last value the data supported, at `t` (s of the session, from its first
+    /// telegram; a held value may come from an earlier session): since then there
+    /// was no excitation (a press standing still, free space) to tell a new one.
+    pub held_since: Option<f64>,
 }
 
-/// What the cell looks like so far. `None`: not (yet) identified with confidence.
+impl Estimated {
+    /// `"81.99 ± 0.02 N/mm"` (identified) or `"… (held since t = 21.3 s)"`, the
+    /// value and std times `scale` with `decimals` decimals.
+    /// (A std too small for `decimals` is shown with one significant digit.)
+    pub fn describe(&self, scale: f64, decimals: usize, unit: &str) -> String {
+        let std = self.std * scale;
+        let tiny = 0.5 * 10f64.powi(-i32::try_from(decimals).unwrap_or(0));
+        let std = if std > 0.0 && std < tiny {
+            format!("{std:.0e}")
+        } else {
+            format!("{std:.decimals$}")
+        };
+        let v = format!("{:.decimals$} ± {std} {unit}", self.value * scale);
+        match self.held_since {
+            None => v,
+            Some(t) => format!("{v} (held since t = {t:.1} s)"),
+        }
+    }
+
+    /// `"identified"`, `"held"` (see [`held_since`](Self::held_since)).
+    pub fn status(&self) -> &'static str {
+        if self.held_since.is_some() {
+            "held"
+        } else {
+            "identified"
+        }
+    }
+}
+
+/// [`Estimated::describe`], or `"not identified"`.
+pub fn describe(e: Option<Estimated>, scale: f64, decimals: usize, unit: &str) -> String {
+    e.map_or_else(
+        || "not identified".into(),
+        |e| e.describe(scale, decimals, unit),
+    )
+}
+
+/// The status word of an estimate: `identified`, `held` or `not identified`.
+pub fn status(e: Option<Estimated>) -> &'static str {
+    e.map_or("not identified", |e| e.status())
+}
+
+/// What the cell looks like so far. `None`: not (yet) identified with confidence;
+/// a value is held (see [`Estimated::held_since`]) while the data cannot support a
+/// new one.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct CellEstimate {
     /// `T_Rob`, s.
@@ -82,23 +132,57 @@ impl CellEstimate {
     }
 }
 
+/// Whether a new trusted lag fit replaces the trusted one: unless it is less precise
+/// and agrees with it (`T_Rob` and `T_d` within 2σ of both, the same whole cycles).
+fn lag_replaces(new: &LagEstimate, old: &LagEstimate) -> bool {
+    let agree = |a: f64, sa: f64, b: f64, sb: f64| (a - b).abs() <= 2.0 * sa.hypot(sb);
+    new.time_constant_std <= old.time_constant_std
+        || new.delay_cycles != old.delay_cycles
+        || !agree(
+            new.time_constant,
+            new.time_constant_std,
+            old.time_constant,
+            old.time_constant_std,
+        )
+        || !agree(
+            new.dead_time,
+            new.dead_time_std,
+            old.dead_time,
+            old.dead_time_std,
+        )
+}
+
 /// The estimator of the whole cell.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CellEstimator {
     lag: LagEstimator,
     stiffness: StiffnessEstimator,
     last_index: Option<u64>,
+    h: f64,
     trusted_lag: Option<LagEstimate>,
+    /// When the lag fit was last trusted (s of the session), and whether it was at
+    /// the last sample.
+    lag_at: f64,
+    lag_now: bool,
+    /// The same for the stiffness fit.
+    stiffness_at: f64,
+    stiffness_now: bool,
 }
 
 impl CellEstimator {
     /// For the controller cycle `h` (s); contact above `min_force` (N).
     pub fn new(cfg: &IdentificationConfig, h: f64, min_force: f64) -> Self {
+        let q = cfg.position_resolution;
         Self {
-            lag: LagEstimator::new(h, cfg.max_dead_time, cfg.window),
-            stiffness: StiffnessEstimator::new(min_force, h, cfg.stiffness_window),
+            lag: LagEstimator::new(h, cfg.max_dead_time, cfg.window, q),
+            stiffness: StiffnessEstimator::new(min_force, h, cfg.stiffness_window, q),
             last_index: None,
+            h: if h.is_finite() && h > 0.0 { h } else { 0.0 },
             trusted_lag: None,
+            lag_at: 0.0,
+            lag_now: false,
+            stiffness_at: 0.0,
+            stiffness_now: false,
         }
     }
 
@@ -114,6 +198,7 @@ impl CellEstimator {
             _ => {}
         }
         self.last_index = Some(s.cycle_index);
+        let t = s.cycle_index as f64 * self.h;
         self.lag.observe(s.position);
         self.lag.command(s.command);
         if s.force_usable {
@@ -121,8 +206,17 @@ impl CellEstimator {
         } else {
             self.stiffness.restart();
         }
+        self.stiffness_now = self.stiffness.supported();
+        if self.stiffness_now {
+            self.stiffness_at = t;
+        }
+        self.lag_now = false;
         if let Some(e) = self.lag.estimate().filter(|e| e.excited) {
-            self.trusted_lag = Some(e);
+            if self.trusted_lag.is_none_or(|old| lag_replaces(&e, &old)) {
+                self.trusted_lag = Some(e);
+            }
+            self.lag_now = true;
+            self.lag_at = t;
         }
     }
 
@@ -131,26 +225,33 @@ impl CellEstimator {
         self.last_index = None;
         self.lag.session_start();
         self.stiffness.restart();
+        self.lag_now = false;
+        self.stiffness_now = false;
     }
 
     /// The current estimate: each part only once it is trusted, then held.
     pub fn estimate(&self) -> CellEstimate {
         let lag = self.trusted_lag;
         let st = self.stiffness.estimate();
+        let held = |now: bool, at: f64| if now { None } else { Some(at) };
+        let lag_held = held(self.lag_now, self.lag_at);
         CellEstimate {
             time_constant: lag.map(|l| Estimated {
                 value: l.time_constant,
                 std: l.time_constant_std,
+                held_since: lag_held,
             }),
             dead_time: lag.map(|l| Estimated {
                 value: l.dead_time,
                 std: l.dead_time_std,
+                held_since: lag_held,
             }),
             delay_cycles: lag.map(|l| l.delay_cycles),
             delay_ratio: lag.map(|l| l.delay_ratio),
             stiffness: st.map(|s| Estimated {
                 value: s.stiffness,
                 std: s.stiffness_std,
+                held_since: held(self.stiffness_now, self.stiffness_at),
             }),
             surface: st.map(|s| s.surface),
             force_lag_cycles: st.map(|s| s.lag_cycles),
@@ -170,5 +271,7 @@ impl CellEstimator {
         self.stiffness.reset();
         self.last_index = None;
         self.trusted_lag = None;
+        self.lag_now = false;
+        self.stiffness_now = false;
     }
 }

@@ -2,24 +2,50 @@
 //! along n: `F = c_E·(X − X_E)` while in contact, a straight line in `X`.
 //!
 //! Exponentially weighted least squares of `F` on `X` over the contact samples
-//! (memory `window`); the slope is reported with its standard error
-//! `s/√Σ(X − X̄)²`, so a press that stands still (no spread of `X`, no excitation)
-//! cannot produce a confident number. The estimate is **held** at its last trusted
-//! value while the excitation is insufficient, and the sums restart after the contact
-//! was lost (a new contact may meet the surface elsewhere). Allocation free.
+//! (memory `window`). The sums are **centred** (a weighted Welford update of the
+//! means and the co-moments), so a press that stands still at X ≈ 5.6 mm keeps
+//! `Σw(X − X̄)²` exact down to zero instead of taking it as the difference of two
+//! large raw sums (`ΣwX² − n·X̄²`, which cancels catastrophically under forgetting and
+//! produced a slope of noise with zero uncertainty).
+//!
+//! The slope's uncertainty has two parts:
+//! - the sensor noise (and everything else the line does not explain): the residual
+//!   variance `s²` over `Σw(X − X̄)²` — with weights ≤ 1 this bounds the weighted
+//!   least-squares variance from above;
+//! - the quantisation of `RIst` (step `q`, the controller's decimals): each position
+//!   carries an error `u` of variance `σ_u² = q²/12`, and the slope moves by
+//!   `−c·Σw(X − X̄)u / Σw(X − X̄)²` (errors in the variables). Independent errors
+//!   would only attenuate it by `c·σ_u²/v_X` (`v_X` the weighted variance of the
+//!   measured positions), but a press standing still repeats *one* error for
+//!   thousands of samples: with errors as correlated as they can be the slope's
+//!   standard deviation is `c·σ_u/√v_X` (Cauchy–Schwarz), and that is the term added.
+//!
+//! An estimate is **trusted** with ≥ 5 samples, a relative standard error below 3 %
+//! and positions spread over at least [`MIN_SPREAD_QUANTA`] steps of `q`; a trusted
+//! fit less precise than the one before and agreeing with it does not replace it
+//! (the excitation fading from memory keeps its best value). While the
+//! data cannot support a trusted value (no excitation, out of contact) the last
+//! trusted one is **held**; the sums restart after the contact was lost (a new
+//! contact may meet the surface elsewhere). Allocation free.
 
 /// Cycles below the contact threshold after which the sums restart.
 const LOST_AFTER: u32 = 5;
 /// Force-to-position lags searched, cycles (0 ..= MAX_LAG): a sensor stream that
 /// reaches the cycle later than `RIst` pairs each force with an earlier position.
 pub const MAX_LAG: usize = 3;
+/// Least spread of the positions behind a trusted fit, in steps of the resolution.
+pub const MIN_SPREAD_QUANTA: f64 = 10.0;
+/// Largest relative standard error of a trusted fit.
+pub const MAX_RELATIVE_STD: f64 = 0.03;
+/// Fewest (effective) samples behind a trusted fit.
+const MIN_SAMPLES: f64 = 5.0;
 
 /// A stiffness estimate.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct StiffnessEstimate {
     /// `c_E`, N/mm.
     pub stiffness: f64,
-    /// Its standard error, N/mm.
+    /// Its standard error, N/mm (sensor noise and the quantisation of `X`).
     pub stiffness_std: f64,
     /// `X_E`, mm along n (same frame as the positions fed).
     pub surface: f64,
@@ -42,52 +68,63 @@ struct Line {
     spread: f64,
 }
 
-/// Weighted sums of one alignment.
+/// Centred, exponentially weighted sums of one alignment: the total weight, the
+/// weighted means and the co-moments about them.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Sums {
     n: f64,
-    sx: f64,
-    sf: f64,
-    sxx: f64,
-    sxf: f64,
-    sff: f64,
+    mx: f64,
+    mf: f64,
+    cxx: f64,
+    cxf: f64,
+    cff: f64,
 }
 
 impl Sums {
+    /// The old samples' weights times `l`, the new one's 1 (West's weighted update:
+    /// `C' = l·C + (l·n/n')·δ_x·δ_f` with `δ` from the old means).
     fn add(&mut self, l: f64, x: f64, f: f64) {
-        self.n = self.n * l + 1.0;
-        self.sx = self.sx * l + x;
-        self.sf = self.sf * l + f;
-        self.sxx = self.sxx * l + x * x;
-        self.sxf = self.sxf * l + x * f;
-        self.sff = self.sff * l + f * f;
+        let old = self.n * l;
+        let n = old + 1.0;
+        let (dx, df) = (x - self.mx, f - self.mf);
+        let k = old / n;
+        self.mx += dx / n;
+        self.mf += df / n;
+        self.cxx = self.cxx * l + k * dx * dx;
+        self.cxf = self.cxf * l + k * dx * df;
+        self.cff = self.cff * l + k * df * df;
+        self.n = n;
     }
 
-    fn fit(&self) -> Option<Line> {
-        if self.n < 3.0 {
+    /// The line, with the position error variance `vu` (= q²/12) in its uncertainty.
+    fn fit(&self, vu: f64) -> Option<Line> {
+        if self.n < 3.0 || self.cxx.is_nan() || self.cxx <= 0.0 {
             return None;
         }
-        let mx = self.sx / self.n;
-        let mf = self.sf / self.n;
-        let cxx = self.sxx - self.n * mx * mx;
-        let cxf = self.sxf - self.n * mx * mf;
-        let cff = self.sff - self.n * mf * mf;
-        if cxx <= 0.0 {
-            return None;
-        }
-        let c = cxf / cxx;
+        let c = self.cxf / self.cxx;
         if !(c.is_finite() && c > 0.0) {
             return None;
         }
-        let s2 = (cff - c * cxf).max(0.0) / (self.n - 2.0).max(1.0);
+        let s2 = (self.cff - c * self.cxf).max(0.0) / (self.n - 2.0).max(1.0);
+        let vx = self.cxx / self.n;
+        // The errors in X, correlated as they can be (see the module docs).
+        let eiv = c * (vu / vx).sqrt();
         Some(Line {
             c,
-            std: (s2 / cxx).sqrt(),
-            surface: mx - mf / c,
+            std: (s2 / self.cxx + eiv * eiv).sqrt(),
+            surface: self.mx - self.mf / c,
             variance: s2,
-            spread: (cxx / self.n).sqrt(),
+            spread: vx.sqrt(),
         })
     }
+}
+
+/// Whether a new trusted fit replaces the trusted one: unless it is less precise and
+/// agrees with it (within 2σ of both), as the same data fading from memory do — the
+/// more precise value is kept; a value that disagrees is a changed cell.
+fn replaces(new: &StiffnessEstimate, old: &StiffnessEstimate) -> bool {
+    new.stiffness_std <= old.stiffness_std
+        || (new.stiffness - old.stiffness).abs() > 2.0 * new.stiffness_std.hypot(old.stiffness_std)
 }
 
 /// Recursive estimator of `c_E`.
@@ -95,17 +132,22 @@ impl Sums {
 pub struct StiffnessEstimator {
     min_force: f64,
     forget: f64,
+    /// Resolution of the positions, mm.
+    quantum: f64,
     sums: [Sums; MAX_LAG + 1],
     /// Recent positions, newest first (for the lagged alignments).
     positions: [f64; MAX_LAG + 1],
     known: usize,
     below: u32,
     trusted: Option<StiffnessEstimate>,
+    /// Whether the last sample's fit was trusted (else the estimate is held).
+    supported: bool,
 }
 
 impl StiffnessEstimator {
-    /// Samples count as contact above `min_force` (N); memory `window` (s) at cycle `h` (s).
-    pub fn new(min_force: f64, h: f64, window: f64) -> Self {
+    /// Samples count as contact above `min_force` (N); memory `window` (s) at cycle
+    /// `h` (s); positions reported with resolution `quantum` (mm, 0: exact).
+    pub fn new(min_force: f64, h: f64, window: f64, quantum: f64) -> Self {
         let forget = if h > 0.0 && window.is_finite() && window > 0.0 {
             (-h / window).exp()
         } else {
@@ -118,17 +160,24 @@ impl StiffnessEstimator {
                 0.0
             },
             forget,
+            quantum: if quantum.is_finite() && quantum > 0.0 {
+                quantum
+            } else {
+                0.0
+            },
             sums: [Sums::default(); MAX_LAG + 1],
             positions: [0.0; MAX_LAG + 1],
             known: 0,
             below: 0,
             trusted: None,
+            supported: false,
         }
     }
 
     /// One usable sample of consecutive cycles: position `x` (mm) and pressing force
     /// `f` (N). (A gap in the stream: call [`restart`](Self::restart).)
     pub fn push(&mut self, x: f64, f: f64) {
+        self.supported = false;
         if !(x.is_finite() && f.is_finite()) {
             return;
         }
@@ -149,11 +198,22 @@ impl StiffnessEstimator {
             }
         }
         if let Some(e) = self.current()
-            && e.samples >= 5.0
-            && e.stiffness_std < 0.03 * e.stiffness
+            && self.trustworthy(&e)
         {
-            self.trusted = Some(e);
+            if self.trusted.is_none_or(|t| replaces(&e, &t)) {
+                self.trusted = Some(e);
+            }
+            self.supported = true;
         }
+    }
+
+    /// Whether a fit supports a value: enough samples, a small relative error, and
+    /// positions spread over enough steps of the resolution.
+    fn trustworthy(&self, e: &StiffnessEstimate) -> bool {
+        e.samples >= MIN_SAMPLES
+            && e.stiffness_std < MAX_RELATIVE_STD * e.stiffness
+            && e.spread > 0.0
+            && e.spread >= MIN_SPREAD_QUANTA * self.quantum
     }
 
     fn clear_sums(&mut self) {
@@ -163,6 +223,7 @@ impl StiffnessEstimator {
     /// The fit of the samples in memory, trusted or not: the alignment with the
     /// smallest residual.
     pub fn current(&self) -> Option<StiffnessEstimate> {
+        let vu = self.quantum * self.quantum / 12.0;
         let n0 = self.sums.first().map_or(0.0, |s| s.n);
         let mut best: Option<(usize, Line)> = None;
         for (lag, s) in self.sums.iter().enumerate() {
@@ -170,7 +231,7 @@ impl StiffnessEstimator {
             if s.n + 1.0 < n0 {
                 continue;
             }
-            if let Some(f) = s.fit()
+            if let Some(f) = s.fit(vu)
                 && best.is_none_or(|(_, b)| f.variance < b.variance)
             {
                 best = Some((lag, f));
@@ -187,9 +248,16 @@ impl StiffnessEstimator {
         })
     }
 
-    /// The last trusted estimate (relative standard error < 3 %, ≥ 5 samples).
+    /// The last trusted estimate (see the module docs), held while the data do not
+    /// support a new one.
     pub fn estimate(&self) -> Option<StiffnessEstimate> {
         self.trusted
+    }
+
+    /// Whether the last sample's data supported the estimate (`false`: it is held,
+    /// or there is none).
+    pub fn supported(&self) -> bool {
+        self.supported
     }
 
     /// A gap in the stream, or a new contact elsewhere (a new session): the sums
@@ -198,6 +266,7 @@ impl StiffnessEstimator {
         self.clear_sums();
         self.known = 0;
         self.below = 0;
+        self.supported = false;
     }
 
     /// Forgets everything.
@@ -213,7 +282,7 @@ mod tests {
 
     #[test]
     fn slope_of_eq_10_with_noise_and_held_without_excitation() {
-        let mut e = StiffnessEstimator::new(5.0, 0.012, 2.0);
+        let mut e = StiffnessEstimator::new(5.0, 0.012, 2.0, 0.0);
         let mut noise = crate::sim::noise::Gaussian::new(3);
         // An impact: X rises 0.6 mm into a 200 N/mm surface at 4.0 mm.
         for k in 0..6 {
@@ -237,7 +306,7 @@ mod tests {
         assert!(e.current().is_none());
         assert_eq!(e.estimate(), Some(held));
         // A press that never moved cannot give a stiffness at all.
-        let mut still = StiffnessEstimator::new(5.0, 0.012, 2.0);
+        let mut still = StiffnessEstimator::new(5.0, 0.012, 2.0, 0.0);
         for _ in 0..800 {
             still.push(4.25, 50.0 + 0.15 * noise.normal());
         }
@@ -247,7 +316,7 @@ mod tests {
     #[test]
     fn a_force_one_cycle_late_is_aligned() {
         // The force of X[k−1] arrives with X[k] (a sensor stream a cycle behind RIst).
-        let mut e = StiffnessEstimator::new(2.0, 0.012, 2.0);
+        let mut e = StiffnessEstimator::new(2.0, 0.012, 2.0, 0.0);
         let mut prev = 4.0f64;
         for k in 0..40 {
             // Into the surface at 4 mm at 0.1 mm/cycle, then coming to rest at 4.5 mm
@@ -264,5 +333,99 @@ mod tests {
         let est = e.estimate().unwrap();
         assert_eq!(est.lag_cycles, 1, "{est:?}");
         assert!((est.stiffness - 82.0).abs() < 1e-6, "{est:?}");
+    }
+
+    /// `x` as `RIst` reports it with 4 decimals.
+    fn quantised(x: f64) -> f64 {
+        (x / 1e-4).round() * 1e-4
+    }
+
+    /// An 82 N/mm surface at 5.0 mm, the demo's cell: `F` of the true position.
+    fn spring(x: f64) -> f64 {
+        82.0 * (x - 5.0).max(0.0)
+    }
+
+    /// Whether an estimate is right or honest: within 3σ of 82 N/mm.
+    fn honest(e: &StiffnessEstimate) -> bool {
+        (e.stiffness - 82.0).abs() <= 3.0 * e.stiffness_std
+    }
+
+    #[test]
+    fn a_press_standing_still_on_quantised_positions_holds_or_says_it_cannot_tell() {
+        for noise_n in [0.0, 0.05, 0.5] {
+            let mut noise = crate::sim::noise::Gaussian::new(7);
+            // The true position creeps within a step of the resolution, across the
+            // boundary between two values RIst can show, for 10 min (the memory 2 s).
+            let still = |k: usize| 5.609_76 + 0.6e-4 * (k as f64 * 0.003).sin();
+            let mut never_moved = StiffnessEstimator::new(5.0, 0.012, 2.0, 1e-4);
+            let mut landed = StiffnessEstimator::new(5.0, 0.012, 2.0, 1e-4);
+            // The landing: 0.6 mm into the surface at 10 mm/s, then the still press.
+            for k in 0..60 {
+                let x = 5.0 + 0.01 * f64::from(k).min(61.0);
+                landed.push(quantised(x), spring(x) + noise_n * noise.normal());
+            }
+            let first = landed.estimate().expect("identified in the landing");
+            assert!(landed.supported() && honest(&first), "{noise_n}: {first:?}");
+            let mut held_at = None;
+            for k in 0..50_000 {
+                let x = still(k);
+                let f = spring(x) + noise_n * noise.normal();
+                never_moved.push(quantised(x), f);
+                landed.push(quantised(x), f);
+                assert_eq!(never_moved.estimate(), None, "{noise_n}: cycle {k}");
+                let e = landed.estimate().expect("held");
+                assert!(honest(&e), "{noise_n}: cycle {k}: {e:?}");
+                if !landed.supported() && held_at.is_none() {
+                    held_at = Some(k);
+                }
+                if held_at.is_some() {
+                    assert!(!landed.supported(), "{noise_n}: cycle {k}: {e:?}");
+                }
+            }
+            // The landing's data are forgotten within a minute: held, not re-fitted.
+            assert!(held_at.is_some_and(|k| k < 5_000), "{noise_n}: {held_at:?}");
+            assert!((landed.estimate().unwrap().stiffness - 82.0).abs() < 0.03 * 82.0);
+        }
+    }
+
+    #[test]
+    fn an_excited_press_on_quantised_positions_identifies_within_a_few_percent() {
+        let mut noise = crate::sim::noise::Gaussian::new(11);
+        // Never landed: pressing at 5.6 mm with X chirped ±50 µm (0.2 … 3 Hz) or in
+        // steps of ±40 µm, 0.5 N of sensor noise.
+        for (name, x_of) in [
+            (
+                "chirp",
+                Box::new(|t: f64| {
+                    let phase = std::f64::consts::TAU * (0.2 * t + 2.8 * t * t / 40.0);
+                    5.6 + 0.05 * phase.sin()
+                }) as Box<dyn Fn(f64) -> f64>,
+            ),
+            (
+                "steps",
+                Box::new(|t: f64| {
+                    5.6 + if (t / 0.5) as u64 % 2 == 0 {
+                        0.04
+                    } else {
+                        -0.04
+                    }
+                }),
+            ),
+        ] {
+            let mut e = StiffnessEstimator::new(5.0, 0.012, 2.0, 1e-4);
+            for k in 0..1_700 {
+                let x = x_of(k as f64 * 0.012);
+                e.push(quantised(x), spring(x) + 0.5 * noise.normal());
+                if k > 400 {
+                    let est = e.estimate().unwrap_or_else(|| panic!("{name}: cycle {k}"));
+                    assert!(e.supported(), "{name}: cycle {k}: {est:?}");
+                    assert!(honest(&est), "{name}: cycle {k}: {est:?}");
+                    assert!(
+                        (est.stiffness - 82.0).abs() < 0.03 * 82.0,
+                        "{name}: {est:?}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -19,6 +19,9 @@ pub struct Run {
     pub metrics: ExperimentMetrics,
     /// The estimate after every cycle (same index as `rec.t`).
     pub estimates: Vec<CellEstimate>,
+    /// The cycle's own estimate (what `demo` prints and the adaptive gain uses)
+    /// after every cycle, when the cycle identifies.
+    pub cycle_estimates: Vec<Option<CellEstimate>>,
     /// The contact gain in effect every cycle.
     pub gain: Vec<f64>,
     pub stopped: Option<String>,
@@ -75,6 +78,7 @@ pub fn run(s: &Scenario) -> Run {
     let cycles = (s.duration / s.robot.cycle).round() as u64;
     let mut rec = Recorded::default();
     let (mut estimates, mut gain) = (Vec::new(), Vec::new());
+    let mut cycle_estimates = Vec::new();
     for k in 0..cycles {
         let Some(pose) = served.step(k) else {
             break;
@@ -89,6 +93,7 @@ pub fn run(s: &Scenario) -> Run {
         rec.correction.push(along(out.absolute));
         rec.in_contact.push(out.in_contact);
         estimates.push(served.est.estimate());
+        cycle_estimates.push(served.endpoint.cell_estimate());
         gain.push(out.gain);
     }
     let metrics = experiment::metrics_of(s, &rec).unwrap();
@@ -96,6 +101,7 @@ pub fn run(s: &Scenario) -> Run {
         rec,
         metrics,
         estimates,
+        cycle_estimates,
         gain,
         stopped: served
             .mock
