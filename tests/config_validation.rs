@@ -579,6 +579,50 @@ fn every_bad_config_is_refused_naming_key_value_range_and_source() {
     }
 }
 
+/// Issue 16: a duplicate key named with its table; a malformed controller XML's
+/// cause printed once.
+fn named_once_cases() -> Vec<Case> {
+    vec![
+        Case {
+            edit: Some((3, "decimals = 5")),
+            expect: "{F}:4: rsi.decimals: duplicate key",
+            ..C
+        },
+        Case {
+            edit: Some((0, "[rsi]\ncycle = \"4ms\"\n")),
+            expect: "{F}:19: rsi: duplicate key",
+            ..C
+        },
+        Case {
+            rsi_config: Some("{D}/malformed.xml"),
+            expect: "{D}/malformed.xml:24: malformed XML in <SENTYPE>: ill-formed document: expected `</SENTYPE>`, but `</CONFIG>` was found",
+            ..C
+        },
+    ]
+}
+
+#[test]
+fn a_duplicate_key_is_named_and_an_xml_cause_printed_once() {
+    let e = env("named_once");
+    std::fs::write(
+        e.dir.join("malformed.xml"),
+        xml_text().replacen("</SENTYPE>", "", 1),
+    )
+    .expect("xml");
+    for case in &named_once_cases() {
+        let file = case.file(&e);
+        let err = case
+            .inputs(&e)
+            .serving(&file)
+            .err()
+            .unwrap_or_else(|| panic!("accepted: {:?} {:?}", case.edit, case.sets));
+        let any = anyhow::Error::from(err);
+        let printed = format!("{any:#}");
+        assert_causes_once(any.as_ref(), &printed);
+        case.check(&e, &file, &printed);
+    }
+}
+
 #[test]
 fn warnings_do_not_refuse_and_name_their_source() {
     let e = env("warnings");

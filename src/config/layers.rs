@@ -226,6 +226,53 @@ fn column_of(text: &str, offset: usize) -> usize {
     })
 }
 
+/// The dotted name of the key the TOML parser found twice, from its `span` (the
+/// repeated key part): the key parts of its line up to the span, under the table
+/// header above it (or, in a header, the header's parts up to the span).
+fn duplicated_key(text: &str, span: std::ops::Range<usize>) -> Option<String> {
+    let line_start = text.get(..span.start)?.rfind('\n').map_or(0, |i| i + 1);
+    let upto = text.get(line_start..span.end)?;
+    let parts = |s: &str| -> Vec<String> {
+        s.split('.')
+            .map(|p| p.trim().trim_matches(['"', '\'']).to_string())
+            .filter(|p| !p.is_empty())
+            .collect()
+    };
+    let mut path = Vec::new();
+    let trimmed = upto.trim_start();
+    if let Some(header) = trimmed.strip_prefix('[') {
+        // `[a.b]` (or `[[a.b]]`) defined twice.
+        path.extend(parts(header.trim_start_matches('[')));
+    } else {
+        // Under the last header above the line.
+        if let Some(h) = text.get(..line_start)?.lines().rev().find_map(table_header) {
+            path.extend(parts(h));
+        }
+        // `k.l = …` or `k = { l = …, m = … }`: each `{` opens the key before its `=`.
+        let mut pieces = upto.split('{').peekable();
+        while let Some(piece) = pieces.next() {
+            let pair = piece.rsplit(',').next().unwrap_or(piece);
+            let key = if pieces.peek().is_some() {
+                pair.rsplit_once('=').map_or(pair, |(k, _)| k)
+            } else {
+                pair
+            };
+            path.extend(parts(key));
+        }
+    }
+    (!path.is_empty()).then(|| path.join("."))
+}
+
+/// The name inside a `[table]` or `[[array]]` header line (nothing after it but a
+/// comment); `None` for any other line.
+fn table_header(line: &str) -> Option<&str> {
+    let t = line.trim();
+    let inner = t.strip_prefix("[[").or_else(|| t.strip_prefix('['))?;
+    let (name, rest) = inner.split_once(']')?;
+    let rest = rest.trim_start_matches(']').trim_start();
+    (rest.is_empty() || rest.starts_with('#')).then_some(name)
+}
+
 fn walk_table(text: &str, prefix: &str, table: &DeTable<'_>, p: &mut Provenance) {
     for (key, value) in table.iter() {
         let path = if prefix.is_empty() {
@@ -294,6 +341,15 @@ impl Layers {
     pub fn text(text: &str, origin: &str, base: &Path) -> Result<Self, ConfigError> {
         let syntax = |e: toml::de::Error| {
             let at = e.span().map_or(0, |s| s.start);
+            if e.message().trim_end() == "duplicate key"
+                && let Some(key) = e.span().and_then(|s| duplicated_key(text, s))
+            {
+                return ConfigError::DuplicateKey {
+                    origin: origin.to_string(),
+                    line: line_of(text, at),
+                    key,
+                };
+            }
             ConfigError::Syntax {
                 origin: origin.to_string(),
                 line: line_of(text, at),
@@ -423,6 +479,34 @@ impl<T> Loaded<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_duplicate_key_is_named_with_its_table() {
+        for (text, line, key) in [
+            (
+                "[rsi]\ncycle = 1\ndecimals = 4\ndecimals = 5\n",
+                4,
+                "rsi.decimals",
+            ),
+            ("[rsi]\na = 1\n[rsi] # again\nb = 2\n", 3, "rsi"),
+            (
+                "[control.damping]\nd = 1\n[control]\nlaw = 1\ndamping.d = 2\n",
+                5,
+                "control.damping",
+            ),
+            ("[x]\na = { d = 1, d = 2 }\n", 2, "x.a.d"),
+            ("[x]\n\"q k\" = 1\n'q k' = 2\n", 3, "x.q k"),
+            ("a.b = 1\na . b = 2\n", 2, "a.b"),
+            ("[[list]]\nv = [\n  [1],\n]\nv = 2\n", 5, "list.v"),
+        ] {
+            let err = Layers::text(text, "f.toml", Path::new(".")).err().unwrap();
+            assert_eq!(
+                err.to_string(),
+                format!("f.toml:{line}: {key}: duplicate key"),
+                "{text:?}"
+            );
+        }
+    }
 
     #[derive(Debug, serde::Deserialize)]
     #[serde(deny_unknown_fields)]

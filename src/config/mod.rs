@@ -47,6 +47,16 @@ pub enum ConfigError {
         /// The parser's message.
         message: String,
     },
+    /// A key (or table) written twice in one file.
+    #[error("{origin}:{line}: {key}: duplicate key")]
+    DuplicateKey {
+        /// File path (or label of embedded text).
+        origin: String,
+        /// 1-based line of the second one.
+        line: usize,
+        /// Dotted key.
+        key: String,
+    },
     /// A malformed `--set`.
     #[error(transparent)]
     Override(#[from] overrides::OverrideError),

@@ -167,6 +167,21 @@ pub enum StrictIssue {
 
 /// Why a config was rejected. Every variant names the origin and the 1-based
 /// line; element/attribute/value where there is one.
+/// The XML reader's error as the last cause of a [`ConfigError::Xml`]: its message
+/// already contains its own cause (`ill-formed document: expected </SENTYPE>, but
+/// </CONFIG> was found`), so it reports no further source — an error chain prints
+/// the reason once.
+#[derive(Debug)]
+pub struct XmlCause(pub quick_xml::Error);
+
+impl std::fmt::Display for XmlCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for XmlCause {}
+
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
@@ -184,7 +199,7 @@ pub enum ConfigError {
         /// Innermost open element (`document` outside the root).
         element: String,
         #[source]
-        source: quick_xml::Error,
+        source: XmlCause,
     },
     /// Not usable as a config although the XML reader accepted it.
     #[error("{origin}:{line}: malformed XML in <{element}>: {reason}")]
@@ -520,7 +535,7 @@ impl<'t> Parser<'t> {
             origin: self.origin.to_owned(),
             line: self.line_at(offset),
             element: Self::innermost(stack),
-            source,
+            source: XmlCause(source),
         }
     }
 
@@ -899,7 +914,7 @@ impl<'t> Parser<'t> {
                 origin: self.origin.to_owned(),
                 line,
                 element: "ELEMENT".to_owned(),
-                source: err.into(),
+                source: XmlCause(err.into()),
             })?;
             let key = String::from_utf8_lossy(a.key.as_ref()).to_ascii_uppercase();
             let value = a
@@ -908,7 +923,7 @@ impl<'t> Parser<'t> {
                     origin: self.origin.to_owned(),
                     line,
                     element: format!("ELEMENT {key}"),
-                    source: err,
+                    source: XmlCause(err),
                 })?
                 .trim()
                 .to_owned();
