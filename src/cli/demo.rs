@@ -191,7 +191,10 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         format!("{:.2} N ({expected:.1} N)", m.final_force_n),
     );
     if let Some(e) = &report.cell_estimate {
-        let v = |x, scale, unit| forcegate::ident::describe(x, scale, 1, unit);
+        let v = |x, scale, unit: &str| {
+            let decimals = if unit == "N/mm" { 2 } else { 1 };
+            forcegate::ident::describe(x, scale, decimals, unit)
+        };
         row(
             "identified cell (T_Rob, T_d, c_E)",
             format!(
