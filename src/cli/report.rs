@@ -148,6 +148,20 @@ fn print_run(run: &RunReport) {
         }
         None => row("metrics", "none (no force trace)".into()),
     }
+    if let Some(id) = &run.identification {
+        let v = |x: &forcegate::record::message::IdentifiedValue, scale, decimals, unit| {
+            forcegate::ident::describe(x.estimated(), scale, decimals, unit)
+        };
+        row(
+            "identified (T_Rob, T_d, c_E)",
+            format!(
+                "{}, {}, {}",
+                v(&id.t_rob, 1e3, 1, "ms"),
+                v(&id.t_d, 1e3, 1, "ms"),
+                v(&id.c_e, 1.0, 2, "N/mm")
+            ),
+        );
+    }
     println!("  health");
     row("telegrams answered", h.telegrams.to_string());
     row("late replies", h.late.to_string());

@@ -126,6 +126,9 @@ pub struct CycleOutput {
     pub stop: Option<StopReason>,
     /// A latched stop was cleared by this step.
     pub stop_cleared: bool,
+    /// The online identification's estimate after this cycle (`None`: it does not
+    /// run, or did not run this cycle), for the recording.
+    pub estimate: Option<CellEstimate>,
 }
 
 /// Why the cycle asks the controller to stop RSI.
@@ -675,6 +678,7 @@ impl Cycle {
             });
             let p = &l.prior;
             let estimate = l.estimator.estimate();
+            out.estimate = Some(estimate);
             let (c_e, t_rob, t_d) = estimate.values_or(p.c_e, p.t_rob, p.t_d);
             if let Some(lag) = estimate.force_lag_cycles {
                 self.controller.set_force_lag(lag);

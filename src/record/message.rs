@@ -201,6 +201,67 @@ pub struct RsiCorrection {
     pub sent: bool,
 }
 
+/// One identified parameter of `/control/state.identification`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct IdentifiedValue {
+    /// `identified`, `held` or `not identified`.
+    pub status: String,
+    /// The value (absent: not identified).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
+    /// One standard deviation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std: Option<f64>,
+    /// Held: the robot time (s of the session) the data last supported it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_since: Option<f64>,
+}
+
+impl IdentifiedValue {
+    /// From the estimator's value.
+    pub fn of(e: Option<crate::ident::Estimated>) -> Self {
+        let e = e.filter(|e| e.value.is_finite());
+        Self {
+            status: crate::ident::status(e).to_string(),
+            value: e.map(|e| e.value),
+            std: e.and_then(|e| fin(e.std)),
+            held_since: e.and_then(|e| e.held_since).and_then(fin),
+        }
+    }
+
+    /// Back to the estimator's form (`None`: not identified).
+    pub fn estimated(&self) -> Option<crate::ident::Estimated> {
+        Some(crate::ident::Estimated {
+            value: self.value?,
+            std: self.std.unwrap_or(f64::INFINITY),
+            held_since: self.held_since,
+        })
+    }
+}
+
+/// `/control/state.identification`: the online identification of the cell after
+/// this cycle, as `demo` prints it and the adaptive gain uses it.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Identification {
+    /// `T_Rob`, s.
+    pub t_rob: IdentifiedValue,
+    /// `T_d`, s.
+    pub t_d: IdentifiedValue,
+    /// `c_E`, N/mm.
+    pub c_e: IdentifiedValue,
+}
+
+impl Identification {
+    /// From the cycle's estimate.
+    pub fn of(e: &crate::ident::CellEstimate) -> Self {
+        Self {
+            t_rob: IdentifiedValue::of(e.time_constant),
+            t_d: IdentifiedValue::of(e.dead_time),
+            c_e: IdentifiedValue::of(e.stiffness),
+        }
+    }
+}
+
 /// `/control/state`: what the law saw and decided.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct ControlState {
@@ -258,6 +319,9 @@ pub struct ControlState {
     pub saturated: bool,
     /// Still collecting the start-up tare.
     pub taring: bool,
+    /// The online identification after this cycle (absent: it does not run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identification: Option<Identification>,
     /// The law ran this cycle.
     pub law_ran: bool,
     /// The law is switched on.
@@ -565,6 +629,7 @@ impl MessageBuilder {
             samples: r.samples,
             saturated: o.saturated,
             taring: o.taring,
+            identification: o.estimate.as_ref().map(Identification::of),
             law_ran: o.law_ran,
             enabled: o.enabled,
             stop_reason,

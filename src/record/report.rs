@@ -14,7 +14,9 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use super::file::rfc3339;
-use super::message::{ControlState, Dropped, Log, RsiCorrection, RsiState, Timing, WrenchStamped};
+use super::message::{
+    ControlState, Dropped, Identification, Log, RsiCorrection, RsiState, Timing, WrenchStamped,
+};
 pub use super::reader::Cut;
 use super::reader::{self, FileInfo, Message, ReadError, Visitor};
 use super::schema::{
@@ -213,6 +215,10 @@ pub struct RunReport {
     pub metrics: Option<ExperimentMetrics>,
     /// Health.
     pub health: Health,
+    /// The online identification as the run's last `/control/state` recorded it
+    /// (absent: the run did not identify).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub identification: Option<Identification>,
     /// The law.
     #[serde(skip)]
     pub law: String,
@@ -316,6 +322,8 @@ struct Acc {
     /// (log_time, cycle_index) of `/rsi/state`, in read order.
     states: Vec<(u64, u64)>,
     rows: Vec<(ControlRow, Option<String>, u64, bool, bool, bool)>,
+    /// The newest `/control/state.identification` and its `log_time`.
+    identification: Option<(u64, Identification)>,
     replies: BTreeMap<String, u64>,
     send_errors: u64,
     late: u64,
@@ -382,6 +390,11 @@ impl Visitor for FileVisitor {
                     a.law = m.law.clone();
                 }
                 a.contact.row(t, m.force);
+                if let Some(id) = m.identification.clone()
+                    && a.identification.as_ref().is_none_or(|(at, _)| *at <= t)
+                {
+                    a.identification = Some((t, id));
+                }
                 let row = ControlRow {
                     log_time: t,
                     t: nan(m.t),
@@ -539,6 +552,11 @@ fn merge(a: &mut Acc, b: Acc) {
     a.contact.merge(b.contact);
     a.states.extend(b.states);
     a.rows.extend(b.rows);
+    if let Some((t, id)) = b.identification
+        && a.identification.as_ref().is_none_or(|(at, _)| *at <= t)
+    {
+        a.identification = Some((t, id));
+    }
     for (k, v) in b.replies {
         *a.replies.entry(k).or_default() += v;
     }
@@ -675,6 +693,7 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
     RunReport {
         metrics: metrics.ok(),
         health,
+        identification: a.identification.map(|(_, id)| id),
         law: a.law,
         name: a.name,
         config_toml: a.config_toml,

@@ -159,6 +159,33 @@ fn wrench_value(description: &str) -> Value {
     })
 }
 
+fn identified(description: &str, unit: &str) -> Value {
+    json!({
+        "type": "object",
+        "description": description,
+        "properties": {
+            "status": one_of("identified (the data support it now), held (the last value they supported) or not identified", &["identified", "held", "not identified"]),
+            "value": number(&format!("The estimate, {unit}")),
+            "std": number(&format!("One standard deviation, {unit}")),
+            "held_since": number("Held: robot time the data last supported it, s of the session")
+        },
+        "required": ["status"]
+    })
+}
+
+fn identification() -> Value {
+    json!({
+        "type": "object",
+        "description": "The online identification of the cell after this cycle",
+        "properties": {
+            "t_rob": identified("T_Rob, the robot's lag", "s"),
+            "t_d": identified("T_d, the robot's dead time", "s"),
+            "c_e": identified("c_E, the environment stiffness", "N/mm")
+        },
+        "required": ["t_rob", "t_d", "c_e"]
+    })
+}
+
 fn top(title: &str, description: &str, props: Value, required: &[&str]) -> Value {
     json!({
         "title": title,
@@ -265,6 +292,7 @@ pub fn schema(topic: Topic) -> Value {
                 "samples": integer("Sensor samples behind this cycle's force"),
                 "saturated": boolean("A correction limit clipped the output"),
                 "taring": boolean("Still collecting the start-up tare"),
+                "identification": identification(),
                 "law_ran": boolean("The law ran this cycle"),
                 "enabled": boolean("The law is switched on"),
                 "stop_reason": one_of("Why the gateway asks the controller to stop RSI (latched)", &STOPS),

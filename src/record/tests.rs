@@ -97,11 +97,29 @@ fn record(session: u64, k: u64) -> CycleRecord {
             stop: (k == 99).then_some(StopReason::ForceLimit),
             law_ran: true,
             enabled: true,
+            estimate: (k > 10).then(estimate),
             ..CycleOutput::default()
         },
         law: LawKind::Damping,
         mode: CorrectionMode::Absolute,
         samples: 3,
+    }
+}
+
+/// T_Rob and T_d identified, c_E held since 0.1 s.
+fn estimate() -> crate::ident::CellEstimate {
+    let v = |value, std, held_since| {
+        Some(crate::ident::Estimated {
+            value,
+            std,
+            held_since,
+        })
+    };
+    crate::ident::CellEstimate {
+        time_constant: v(0.5, 1e-3, None),
+        dead_time: v(0.036, 1e-4, None),
+        stiffness: v(82.0, 0.1, Some(0.1)),
+        ..crate::ident::CellEstimate::default()
     }
 }
 
@@ -196,6 +214,15 @@ fn every_message_matches_its_schema() {
             validate(&schema::schema(TOPICS[i]), &v, TOPICS[i].topic).unwrap();
             checked[i] += 1;
         }
+        let id = cs.identification.as_ref();
+        assert_eq!(id.is_some(), k > 10, "{k}");
+        if let Some(id) = id {
+            assert_eq!(
+                (id.t_rob.status.as_str(), id.c_e.status.as_str()),
+                ("identified", "held")
+            );
+            assert_eq!(id.c_e.held_since, Some(0.1));
+        }
         if k == 99 {
             assert_eq!(co.stop_reason.as_deref(), Some("force_limit"));
             assert_eq!(cs.gain_name.as_deref(), Some("d_contact"));
@@ -284,6 +311,13 @@ fn rotation_and_new_sessions_open_new_files_that_read_back_as_two_runs() {
     );
     assert_eq!(run1.health.safety_stops.len(), 1);
     assert_eq!(run1.health.safety_stops[0].reason, "force_limit");
+    // The last cycle's identification, as `report` prints it.
+    let id = run1
+        .identification
+        .as_ref()
+        .expect("identification recorded");
+    assert_eq!(id.c_e.estimated(), estimate().stiffness);
+    assert_eq!(id.t_rob.estimated(), estimate().time_constant);
     assert_eq!(rep.runs[1].health.session, 2);
     assert_eq!(rep.runs[1].health.restarts, 1);
     assert_eq!(shared.snapshot().cycles, 210);
