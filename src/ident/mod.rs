@@ -275,3 +275,70 @@ impl CellEstimator {
         self.stiffness_now = false;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::plant::{Plant, PlantParams};
+
+    /// The demo's robot (T_Rob 500 ms, T_d 36 ms) on RIst with 4 decimals, pressing an
+    /// 82 N/mm surface at 5 mm from the start: `command(k)` for `cycles` cycles, with
+    /// the estimate after each.
+    fn run(command: impl Fn(usize) -> f64, cycles: usize) -> Vec<CellEstimate> {
+        let h = 0.012;
+        let params = PlantParams {
+            time_constant: 0.5,
+            dead_time: 0.036,
+            cycle: h,
+            quantum: 1e-4,
+        };
+        let mut plant = Plant::new(params, 0.0).unwrap();
+        let mut est = CellEstimator::new(&IdentificationConfig::default(), h, 5.0);
+        let mut x = plant.output();
+        let mut out = Vec::new();
+        for k in 0..cycles {
+            let u = command(k);
+            est.push(&Sample {
+                cycle_index: k as u64,
+                position: x,
+                command: u,
+                force: 82.0 * (x - 5.0).max(0.0),
+                force_usable: true,
+            });
+            out.push(est.estimate());
+            x = plant.step(u);
+        }
+        out
+    }
+
+    #[test]
+    fn rest_is_not_identified_and_a_step_then_rest_is_held_with_its_time() {
+        let rest = run(|_| 0.0, 2_000);
+        assert!(rest.iter().all(|e| *e == CellEstimate::default()));
+        // A 2 mm step at 0.12 s, then 10 min at rest.
+        let step = run(|k| if k >= 10 { 2.0 } else { 0.0 }, 50_000);
+        let identified = step[200].time_constant.expect("identified");
+        assert_eq!(identified.held_since, None);
+        let last = step.last().unwrap();
+        let t = last.time_constant.expect("held");
+        let since = t.held_since.expect("held, not identified from rest");
+        assert!(since > 2.0 && since < 120.0, "{t:?}");
+        assert!((t.value - 0.5).abs() <= 3.0 * t.std + 1e-9, "{t:?}");
+        assert!((t.value - 0.5).abs() < 0.01 * 0.5, "{t:?}");
+        let d = last.dead_time.unwrap();
+        assert_eq!(d.held_since, Some(since));
+        assert!((d.value - 0.036).abs() < 0.5 * 0.012, "{d:?}");
+        assert_eq!(last.stiffness, None, "never in contact");
+        // Every value on the way was right within its own uncertainty.
+        for e in &step {
+            if let Some(t) = e.time_constant {
+                assert!((t.value - 0.5).abs() <= 3.0 * t.std + 1e-9, "{t:?}");
+            }
+        }
+        assert_eq!(status(last.stiffness), "not identified");
+        assert!(
+            t.describe(1e3, 1, "ms")
+                .ends_with(&format!("(held since t = {since:.1} s)"))
+        );
+    }
+}
