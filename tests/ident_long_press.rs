@@ -83,3 +83,35 @@ fn a_ten_minute_press_holds_the_right_values_and_says_so() {
         );
     }
 }
+
+/// With `control.adaptive`, the contact gain is designed from the landing's estimate
+/// and never re-designed in the still press (the held value does not move).
+#[test]
+fn the_adaptive_gain_stays_put_through_a_ten_minute_press() {
+    for noise in ["0", "0.5"] {
+        let s = scenario(
+            DEMO,
+            &[
+                "duration=\"600s\"".into(),
+                format!("sensor.noise_force={noise}"),
+                "control.adaptive=true".into(),
+            ],
+        );
+        let r = run(&s);
+        assert_eq!(r.stopped, None);
+        let i60 = (60.0 / 0.012) as usize;
+        let g = r.gain[i60];
+        assert!(g > 0.0, "noise {noise}: {g}");
+        assert!(
+            r.gain[i60..].iter().all(|x| *x == g),
+            "noise {noise}: the gain moved after 60 s: {g} → {:?}",
+            r.gain[i60..].iter().find(|x| **x != g)
+        );
+        let f = &r.rec.true_force[i60..];
+        let worst = f.iter().map(|f| (f - 50.0).abs()).fold(0.0, f64::max);
+        assert!(worst < 2.0, "noise {noise}: |F − 50 N| up to {worst}");
+        eprintln!(
+            "noise {noise} N: adaptive contact gain {g:.3} N·s/mm from 60 s to 600 s, |F − 50| ≤ {worst:.3} N"
+        );
+    }
+}
