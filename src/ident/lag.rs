@@ -72,16 +72,23 @@ impl Sums {
                 });
             }
         }
-        // One parameter (integer dead time): b₁ = 0.
+        // One parameter (integer dead time): b₁ = 0. How well the data pin b₁ to 0
+        // (the two-parameter fit's variance of b₁, when it exists) stays in the
+        // covariance: a fractional dead time the data cannot exclude is uncertainty.
         if self.s00 > 0.0 {
             let b0 = self.r0 / self.s00;
             if b0 > 0.0 {
                 let rss = self.q - b0 * self.r0;
+                let i11 = if scale > 0.0 && det > 1e-9 * scale {
+                    self.s00 / det
+                } else {
+                    0.0
+                };
                 return Some(Fit {
                     b0,
                     b1: 0.0,
                     rss: rss.max(0.0),
-                    inv: [1.0 / self.s00, 0.0, 0.0],
+                    inv: [1.0 / self.s00, 0.0, i11],
                 });
             }
         }
