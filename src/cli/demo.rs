@@ -195,10 +195,9 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         format!("{:.2} N ({expected:.1} N)", m.final_force_n),
     );
     if let Some(e) = &report.cell_estimate {
-        let v = |x: Option<forcegate::ident::Estimated>, scale: f64, unit: &str| {
-            x.map_or("not identified".into(), |x| {
-                format!("{:.1} ± {:.1} {unit}", x.value * scale, x.std * scale)
-            })
+        let v = |x, scale, unit: &str| {
+            let decimals = if unit == "N/mm" { 2 } else { 1 };
+            forcegate::ident::describe(x, scale, decimals, unit)
         };
         row(
             "identified cell (T_Rob, T_d, c_E)",

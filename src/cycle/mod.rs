@@ -28,7 +28,7 @@ pub mod restart;
 use thiserror::Error;
 
 use crate::analysis::CellModel;
-use crate::analysis::adaptive::Adapter;
+use crate::analysis::adaptive::{Adapter, CellUncertainty};
 use crate::config::{CorrectionMode, GatewayConfig};
 use crate::control::{ControlError, ControlInput, Controller, LawKind};
 use crate::ft::Wrench;
@@ -130,6 +130,9 @@ pub struct CycleOutput {
     pub stop: Option<StopReason>,
     /// A latched stop was cleared by this step.
     pub stop_cleared: bool,
+    /// The online identification's estimate after this cycle (`None`: it does not
+    /// run, or did not run this cycle), for the recording.
+    pub estimate: Option<CellEstimate>,
 }
 
 /// Why the cycle asks the controller to stop RSI.
@@ -729,6 +732,7 @@ impl Cycle {
             });
             let p = &l.prior;
             let estimate = l.estimator.estimate();
+            out.estimate = Some(estimate);
             let (c_e, t_rob, t_d) = estimate.values_or(p.c_e, p.t_rob, p.t_d);
             if let Some(lag) = estimate.force_lag_cycles {
                 self.controller.set_force_lag(lag);
@@ -744,7 +748,15 @@ impl Cycle {
                     t_d,
                     cycle: p.cycle,
                 };
-                let g = a.update(&cell, dt);
+                // Only trusted values (identified, or held) reach the design, and
+                // it moves only on a change they are confident of.
+                let std = |e: Option<crate::ident::Estimated>| e.map_or(0.0, |e| e.std);
+                let u = CellUncertainty {
+                    c_e: std(estimate.stiffness),
+                    t_rob: std(estimate.time_constant),
+                    t_d: std(estimate.dead_time),
+                };
+                let g = a.update_within(&cell, &u, dt);
                 self.controller.set_contact_gain(g, force);
             }
         }
