@@ -16,9 +16,9 @@ use std::time::Duration;
 
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::record::CycleRecord;
+use forcegate::cycle::record_estimator::RecordEstimator;
 use forcegate::gateway::server::{Attachments, Gateway};
 use forcegate::harness::sim_cell::{self, Sensor};
-use forcegate::ident::RecordEstimator;
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::scenario::Scenario;
 
@@ -138,8 +138,8 @@ fn served_damping_lands_without_impact_and_identifies_the_robot() {
 #[test]
 fn served_commissioning_move_identifies_the_robot() {
     let mut cfg = served_damping();
-    let n = forcegate::ident::record::direction(&cfg.control);
-    cfg.script = forcegate::ident::commissioning::script(&cfg.control.identification, n, 0.012);
+    let n = forcegate::ident::direction::direction(&cfg.control);
+    cfg.script = forcegate::sim::commissioning_move::script(&cfg.control.identification, n, 0.012);
     let s = Scenario::load(
         Path::new("rsi_configs/scenarios/approach_fast_paper.toml"),
         &[

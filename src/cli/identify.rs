@@ -20,9 +20,11 @@ use serde::Serialize;
 
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::record::CycleRecord;
+use forcegate::cycle::record_estimator::RecordEstimator;
 use forcegate::gateway::server::{Attachments, Gateway};
-use forcegate::ident::{self, CellEstimate, RecordEstimator, commissioning};
+use forcegate::ident::{self, CellEstimate};
 use forcegate::rsi::config::RsiConfig;
+use forcegate::sim::commissioning_move as commissioning;
 
 /// Longest wait for the controller's first telegram in a served run.
 const WAIT_FOR_CONTROLLER: Duration = Duration::from_secs(120);
@@ -387,7 +389,7 @@ fn served(
     stop: Arc<AtomicBool>,
 ) -> Result<(CellEstimate, u64)> {
     let h = cfg.rsi.cycle.as_secs_f64();
-    let n = forcegate::ident::record::direction(&cfg.control);
+    let n = forcegate::ident::direction::direction(&cfg.control);
     cfg.script = commissioning::script(&cfg.control.identification, n, h);
     let end = cfg.control.identification.duration + forcegate::sim::commissioning::TAIL;
     let (producer, mut consumer) = rtrb::RingBuffer::<CycleRecord>::new(4096);

@@ -23,6 +23,7 @@ pub mod event;
 pub mod event_ring;
 pub mod guard;
 pub mod record;
+pub mod record_estimator;
 pub mod restart;
 
 use thiserror::Error;
@@ -303,7 +304,7 @@ impl Learning {
         };
         Ok(Some(Self {
             estimator: CellEstimator::new(&c.identification, cycle_s, c.gain_switching.force_on),
-            n: crate::ident::record::direction(c),
+            n: crate::ident::direction::direction(c),
             prior: CellModel {
                 cycle: cycle_s,
                 ..cfg.cell

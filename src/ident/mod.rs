@@ -5,18 +5,15 @@
 //!
 //! Sans-IO and allocation free: one [`Sample`] per answered telegram in, an
 //! [`CellEstimate`] out. The same estimator runs inside the cycle (lockstep
-//! experiments and the adaptive gains) and, fed [`CycleRecord`]s through
-//! [`RecordEstimator`], on the control plane of `serve` and in `forcegate identify`.
-//!
-//! [`CycleRecord`]: crate::cycle::record::CycleRecord
+//! experiments and the adaptive gains) and, fed cycle records through
+//! `cycle::record_estimator::RecordEstimator`, on the control plane of `serve`
+//! and in `forcegate identify`.
 
-pub mod commissioning;
+pub mod direction;
 pub mod lag;
-pub mod record;
 pub mod stiffness;
 
 pub use lag::{LagEstimate, LagEstimator};
-pub use record::RecordEstimator;
 pub use stiffness::{StiffnessEstimate, StiffnessEstimator};
 
 use serde::Serialize;

@@ -7,8 +7,10 @@
 
 use crate::config::GatewayConfig;
 use crate::cycle::endpoint::RsiEndpoint;
-use crate::ident::{CellEstimate, RecordEstimator, commissioning};
+use crate::cycle::record_estimator::RecordEstimator;
+use crate::ident::CellEstimate;
 use crate::rsi::config::RsiConfig;
+use crate::sim::commissioning_move as commissioning;
 use crate::sim::experiment::{ETHERNET_CONFIG, ExperimentError};
 use crate::sim::mock_krc::MockKrc;
 use crate::sim::scenario::Scenario;
@@ -103,7 +105,7 @@ pub fn run(s: &Scenario, gw: &GatewayConfig) -> Result<Commissioned, ExperimentE
     cfg.rsi.correction = s.robot.correction;
     cfg.rsi.cycle = std::time::Duration::from_secs_f64(s.robot.cycle);
     cfg.rsi.decimals = 6;
-    let n = crate::ident::record::direction(&cfg.control);
+    let n = crate::ident::direction::direction(&cfg.control);
     cfg.script = commissioning::script(&cfg.control.identification, n, s.robot.cycle);
     let mut served = ServedLockstep::new(&rsi, &cfg, s)?;
     let duration = cfg.control.identification.duration + TAIL;

@@ -4,6 +4,7 @@
 //! the mock controller and the gateway.
 
 pub mod commissioning;
+pub mod commissioning_move;
 pub mod environment;
 pub mod experiment;
 pub mod ft_device;

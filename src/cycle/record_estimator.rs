@@ -7,10 +7,10 @@
 //! telegram of the session, as the cycle takes it), the command is the absolute
 //! correction that went on the wire (after the reply guard), the force the cycle's.
 
-use crate::control::{ControlConfig, TaskSpace};
+use crate::control::ControlConfig;
 use crate::cycle::record::{CycleRecord, ReplyKind};
-
-use super::{CellEstimate, CellEstimator, Sample};
+use crate::ident::direction::direction;
+use crate::ident::{CellEstimate, CellEstimator, Sample};
 
 /// A [`CellEstimator`] fed [`CycleRecord`]s.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,22 +21,6 @@ pub struct RecordEstimator {
     start: Option<[f64; 6]>,
     last_command: f64,
     records: u64,
-}
-
-/// The unit direction a control section presses along, as six weights X..C.
-pub fn direction(cfg: &ControlConfig) -> [f64; 6] {
-    match TaskSpace::from_config(cfg) {
-        TaskSpace::Contact(n) => [n[0], n[1], n[2], 0.0, 0.0, 0.0],
-        TaskSpace::Axes(sel) => {
-            let mut w = [0.0; 6];
-            if let Some(k) = sel.iter().position(|s| *s)
-                && let Some(slot) = w.get_mut(k)
-            {
-                *slot = 1.0;
-            }
-            w
-        }
-    }
 }
 
 impl RecordEstimator {

@@ -7,7 +7,7 @@
 //! stay within `amplitude`; the reply guard splits a step larger than
 //! `max_rate × 3 cycles` into several replies (the estimator uses what was sent).
 //!
-//! [`CellEstimator`]: super::CellEstimator
+//! [`CellEstimator`]: crate::ident::CellEstimator
 
 use std::time::Duration;
 
