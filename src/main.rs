@@ -26,6 +26,13 @@ enum Command {
     /// (default 5min; a line every 10 s; e.g. --set sensor.startup_wait=30s), so the
     /// sensor or `forcegate ft-emulator` may be started after `serve`; past it, exit 2.
     /// At exit the session report is printed as a table on stdout (--json: JSON).
+    ///
+    /// Crash and restart: on a fixed port the session state is kept in a
+    /// memory-mapped file (`rsi.state_file`; default $RUNTIME_DIRECTORY or /dev/shm
+    /// /forcegate-udp-PORT.state; check-config names it). A restart within the
+    /// restart gap (1.2 s at 12 ms) resumes a running session with the correction in
+    /// force; any other start answers nothing until the controller has been silent
+    /// for the gap (fail-stop). docs/operations.md, "Crash and restart".
     Serve(cli::serve::ServeArgs),
     /// Run gateway, mock KR C2 and sensor emulator over loopback with the embedded default.
     Demo(cli::demo::DemoArgs),

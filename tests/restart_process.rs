@@ -280,11 +280,40 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// A state file holding a record of another boot: the first `serve` starts
+/// normally, as after a reboot. (An empty or missing file would make it
+/// fail-stop for the restart gap: a first start cannot be told from a restart
+/// whose record was removed.)
 fn state_path(name: &str) -> PathBuf {
+    use forcegate::cycle::restart::{RECORD_LEN, RecordWriter, Snapshot};
+    use std::os::unix::fs::PermissionsExt;
     let dir = std::env::temp_dir().join(format!("forcegate-restart-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    dir.join("session.state")
+    let path = dir.join("session.state");
+    let mut record = vec![0u8; RECORD_LEN];
+    let old = Snapshot {
+        config_hash: 0,
+        boot_id: forcegate::platform::state_file::boot_id() ^ 1,
+        written_ns: 1,
+        last_rx_ns: 1,
+        peer: "127.0.0.1:1".parse().unwrap(),
+        tcp: false,
+        last_ipoc: 1,
+        step: 12,
+        cycle_index: 0,
+        correction: [0.0; 6],
+        start_pose: None,
+        bias: None,
+        stop: None,
+        in_contact: false,
+        gain: 0.0,
+        setpoint: None,
+    };
+    RecordWriter::default().write(&mut record, &old);
+    std::fs::write(&path, &record).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    path
 }
 
 fn kill(mut s: Served) -> Vec<String> {
@@ -386,6 +415,40 @@ fn a_stalled_and_killed_process_restarts_fail_stop() {
         "a stale record was resumed: {answered:?} {log:#?}"
     );
     assert!(log.iter().any(|l| l.contains("stale_state")), "{log:#?}");
+    let _ = std::fs::remove_dir_all(Path::new(state).parent().unwrap());
+    emu.stop();
+}
+
+/// `systemctl stop` removes the runtime directory (and the record in it); a
+/// start then finds no record — as a first start would — and must not answer
+/// a session that may still be running.
+#[test]
+fn a_removed_record_makes_the_restart_fail_stop() {
+    let emu = common::Emu::start(DeviceConfig::default(), 4);
+    let port = free_port();
+    let state = state_path("removed");
+    let state = state.to_str().unwrap();
+    let first = serve_on(XML, port, emu.addr, state, GAP_CYCLES);
+    let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    robot.run(80);
+    assert!(robot.applied.is_some_and(|z| z < -5.0));
+    let _ = kill(first);
+    std::fs::remove_file(state).unwrap();
+    let down_from = robot.cycle;
+    robot.run(12);
+    let second = serve_on(XML, port, emu.addr, state, GAP_CYCLES);
+    robot.run(60);
+    let log = kill(second);
+    let answered: Vec<_> = robot
+        .replies
+        .iter()
+        .filter(|(k, _)| *k >= down_from)
+        .collect();
+    assert!(
+        answered.is_empty(),
+        "a start without a record answered the running session: {answered:?} {log:#?}"
+    );
+    assert!(log.iter().any(|l| l.contains("no_record")), "{log:#?}");
     let _ = std::fs::remove_dir_all(Path::new(state).parent().unwrap());
     emu.stop();
 }

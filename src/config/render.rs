@@ -222,6 +222,27 @@ pub fn plan(s: &Serving) -> String {
         "serve would listen on {listen} over {protocol} and answer <Sen Type=\"{}\">",
         rsi.sentype
     );
+    let port = c.rsi.listen.map_or(rsi.port, |a| a.port());
+    let state = match &c.rsi.state_file {
+        Some(p) if p.as_os_str().is_empty() => None,
+        Some(p) => Some(p.clone()),
+        None => crate::platform::state_file::default_path(&protocol.to_ascii_lowercase(), port),
+    };
+    let _ = match (state, port) {
+        (_, 0) => writeln!(
+            out,
+            "restart-state file: none (an ephemeral port: no controller can be talking to it before the start)"
+        ),
+        (Some(p), _) => writeln!(
+            out,
+            "restart-state file: {} (a crash restarted within the restart gap resumes the session; otherwise a start is fail-stop until the controller is silent for the gap)",
+            p.display()
+        ),
+        (None, _) => writeln!(
+            out,
+            "restart-state file: none (rsi.state_file): every start is fail-stop until the controller is silent for the restart gap"
+        ),
+    };
     match telegrams(rsi, &c.rsi.correction_element, c.rsi.correction) {
         Ok(t) => out.push_str(&t),
         Err(e) => {

@@ -60,6 +60,7 @@ pub const CHECKS: &[Check] = &[
     serve_correction,
     serve_fields,
     serve_record_dir,
+    serve_state_file,
     serve_sensor,
     serve_allow,
     serve_reachable,
@@ -702,6 +703,47 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
     }
 }
 
+/// `rsi.state_file`: its directory must exist and be writable (the file is
+/// created at start); `""` is allowed and warned about (every start on a fixed
+/// port is then fail-stop).
+fn serve_state_file(cx: &Context<'_>, f: &mut Findings) {
+    if !cx.serving {
+        return;
+    }
+    let Some(path) = &cx.config.rsi.state_file else {
+        return;
+    };
+    let value = Some(path.display().to_string());
+    if path.as_os_str().is_empty() {
+        f.push(Finding::warn(
+            "rsi.state_file",
+            value,
+            "is empty: no restart-state record, so a restart cannot resume a running session and every start on a fixed port is fail-stop (nothing answered until the controller is silent for the restart gap)",
+        ));
+        return;
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let why = if !dir.is_dir() {
+        Some(format!("{} is not an existing directory", dir.display()))
+    } else if path.is_dir() {
+        Some(format!("{} is a directory", path.display()))
+    } else {
+        crate::platform::fs::probe_writable(dir)
+            .err()
+            .map(|e| format!("{}: {e}", dir.display()))
+    };
+    if let Some(why) = why {
+        f.push(Finding::refuse(
+            "rsi.state_file",
+            value,
+            format!("cannot be created: {why} (a file on a tmpfs, e.g. /run/forcegate/cell.state)"),
+        ));
+    }
+}
+
 fn serve_controller(cx: &Context<'_>, f: &mut Findings) {
     let (Some(rsi), true) = (cx.rsi, cx.serving) else {
         return;
@@ -1012,5 +1054,11 @@ pub(super) fn resolve_paths(loaded: &mut Loaded<GatewayConfig>) {
         loaded.resolve("record.dir", p);
     }
     loaded.value.record.dir = d;
+    let mut st: Option<PathBuf> = loaded.value.rsi.state_file.take();
+    // `""` (no file) stays empty.
+    if let Some(p) = st.as_mut().filter(|p| !p.as_os_str().is_empty()) {
+        loaded.resolve("rsi.state_file", p);
+    }
+    loaded.value.rsi.state_file = st;
     loaded.value.sensor.processing.contact_direction = loaded.value.control.contact_direction;
 }

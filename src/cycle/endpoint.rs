@@ -492,10 +492,24 @@ impl RsiEndpoint {
         self.config_hash
     }
 
+    /// Ties state records to the socket `listen` names (a record of a
+    /// gateway on another port, sharing a state file by mistake, is foreign).
+    /// Call before [`start`](Self::start).
+    pub fn bind_listen(&mut self, listen: SocketAddr) {
+        let mut h = crc32fast::Hasher::new_with_initial(self.config_hash as u32);
+        h.update(listen.to_string().as_bytes());
+        self.config_hash = (self.config_hash & !0xffff_ffff) | u64::from(h.finalize());
+    }
+
     fn resume(&mut self, s: &Snapshot) {
-        if self.axis.is_some() || !self.cycle.resumable() {
+        if self.axis.is_some() || !self.cycle.resumable() || self.mode != CorrectionMode::Absolute {
             // Never recorded by such a config; a record claiming so is not trusted.
             self.fail_stop(s.last_rx_ns, FailStopReason::OtherConfig);
+            return;
+        }
+        if !self.guard.admits(&s.correction) {
+            // Beyond what this config could ever have sent: not its record.
+            self.fail_stop(s.last_rx_ns, FailStopReason::Corrupt);
             return;
         }
         self.admission.resume(s.peer, s.last_rx_ns);
@@ -540,7 +554,14 @@ impl RsiEndpoint {
     /// (no session, a provisional reply, fail-stop, axis corrections or a
     /// scripted correction). Plain values: no allocation.
     pub fn snapshot(&self, boot_id: u64, written_ns: u64) -> Option<Snapshot> {
-        if !self.snapshot_ready || self.lifecycle != Lifecycle::Normal || self.axis.is_some() {
+        // Relative corrections are not resumed: while unanswered, a robot
+        // with HOLDON re-applies the last increment every cycle, so what it
+        // applies after an outage is not what the record says.
+        if !self.snapshot_ready
+            || self.lifecycle != Lifecycle::Normal
+            || self.axis.is_some()
+            || self.mode != CorrectionMode::Absolute
+        {
             return None;
         }
         Some(Snapshot {
@@ -596,18 +617,6 @@ impl RsiEndpoint {
     /// happen here, once; the session's bookkeeping follows every valid
     /// telegram; the best candidate of the batch is kept for [`answer`](Self::answer).
     pub fn offer(&mut self, now_ns: u64, from: SocketAddr, bytes: &[u8]) -> Offered {
-        if let Lifecycle::Resuming { peer, tcp: true } = self.lifecycle
-            && from != peer
-            && crate::cycle::admission::same_ip(from.ip(), peer.ip())
-        {
-            // The controller reconnected to the restarted gateway: its new
-            // connection carries the recorded session.
-            self.admission.rebind(from);
-            self.lifecycle = Lifecycle::Resuming {
-                peer: from,
-                tcp: true,
-            };
-        }
         let source = self.admission.source(now_ns, from);
         if source == Source::Stranger {
             self.stats.strangers += 1;
@@ -641,6 +650,35 @@ impl RsiEndpoint {
                 self.event(now_ns, EventKind::Invalid { from, error });
                 return Offered::Invalid;
             }
+        };
+        let source = match self.lifecycle {
+            Lifecycle::Resuming { peer, tcp } => {
+                let reconnected = tcp
+                    && from != peer
+                    && crate::cycle::admission::same_ip(from.ip(), peer.ip())
+                    && matches!(
+                        self.session.classify(state.ipoc, now_ns),
+                        Verdict::Fresh { .. }
+                    );
+                if reconnected {
+                    // The controller reconnected to the restarted gateway and
+                    // its telegram continues the recorded run: the new
+                    // connection carries the session.
+                    self.admission.rebind(from);
+                    self.lifecycle = Lifecycle::Resuming { peer: from, tcp };
+                    Source::Peer
+                } else if source != Source::Peer || ipoc_only {
+                    // Anyone else first, or the recorded peer beginning a new
+                    // RSI run (its first telegram carries only the IPOC): the
+                    // recorded session cannot be continued.
+                    self.fail_stop(now_ns, FailStopReason::NotContinued);
+                    let _ = self.blind(now_ns);
+                    return Offered::Ignored;
+                } else {
+                    source
+                }
+            }
+            _ => source,
         };
         let reply = match source {
             Source::Peer => self.peer_telegram(now_ns, from, state.ipoc),

@@ -351,23 +351,7 @@ impl fmt::Display for EventKind {
                 "resumed the running RSI session of {peer} at IPOC {ipoc} from the state record ({missed} cycle(s) unanswered): holding the correction in force, then the law goes on"
             ),
             EventKind::FailStop { reason } => {
-                let why = match reason {
-                    crate::cycle::restart::FailStopReason::Corrupt => {
-                        "the state file holds no consistent record"
-                    }
-                    crate::cycle::restart::FailStopReason::OtherConfig => {
-                        "its state record is of another config or forcegate version"
-                    }
-                    crate::cycle::restart::FailStopReason::Stale => {
-                        "its state record is older than the restart gap"
-                    }
-                    crate::cycle::restart::FailStopReason::NotContinued => {
-                        "the controller's telegram did not continue the recorded session"
-                    }
-                    crate::cycle::restart::FailStopReason::NoStateFile => {
-                        "there is no state file (rsi.state_file) to resume from"
-                    }
-                };
+                let why = reason.describe();
                 write!(
                     f,
                     "fail-stop: an RSI session may be running that this process did not see begin ({why}): answering nothing until the controller is silent for the restart gap (its late limit stops RSI)"

@@ -49,6 +49,15 @@ impl ReplyGuard {
         self.last = [0.0; 6];
     }
 
+    /// Whether `correction` is finite and within `max_correction` /
+    /// `max_rotation` per axis: what this guard could have let through.
+    pub fn admits(&self, correction: &[f64; 6]) -> bool {
+        correction
+            .iter()
+            .zip(self.max_abs.iter())
+            .all(|(c, m)| c.is_finite() && c.abs() <= *m + 1e-9)
+    }
+
     /// A resumed session (`cycle::restart`): the correction in force is the
     /// one every next reply is bounded against.
     pub fn resume(&mut self, correction: [f64; 6]) {

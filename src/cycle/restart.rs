@@ -9,11 +9,14 @@
 //! (odd counter or bad CRC) and the other, one reply older, intact. The
 //! reader takes the newest consistent slot.
 //!
-//! What decides at start ([`judge`]): no record (or one of another boot) → a
-//! normal start; a fresh record of the same config → resume from it; any
-//! other record — older than the restart gap (a watchdog kill after a stall:
-//! the controller may still be running if its late limit is long), of
-//! another config, or unreadable → **fail-stop**: answer nothing until the
+//! What decides at start ([`judge`]): a record of another boot → a normal
+//! start (the tmpfs keeps none across a reboot; a file system that did is not
+//! trusted either way); a fresh record of the same config → resume from it;
+//! anything else — no record at all (a first start cannot be told from a
+//! restart whose record was removed, e.g. by `systemctl stop`), a record older
+//! than the restart gap (a watchdog kill after a stall: the controller may
+//! still be running if its late limit is long), of another config, or
+//! unreadable → **fail-stop**: answer nothing until the
 //! controller has been silent for the restart gap (its own late limit stops
 //! RSI first — the robot stops, it does not move). A first session after
 //! such a start costs only that: the robot must begin it after the gap of
@@ -105,6 +108,9 @@ pub enum Startup {
 pub enum FailStopReason {
     /// The state file exists but holds no consistent record.
     Corrupt,
+    /// The state file holds no record (new, emptied or recreated): a first
+    /// start cannot be told from a restart whose record was removed.
+    NoRecord,
     /// A fresh record of another config (or forcegate version).
     OtherConfig,
     /// A record older than the restart gap: its session may still be running
@@ -118,10 +124,33 @@ pub enum FailStopReason {
 }
 
 impl FailStopReason {
+    /// Why, in words (logs).
+    pub fn describe(self) -> &'static str {
+        match self {
+            FailStopReason::Corrupt => {
+                "the state file holds no consistent record (torn, damaged, from the future or beyond this config's limits)"
+            }
+            FailStopReason::NoRecord => {
+                "the state file holds no record: a first start cannot be told from a restart whose record was removed"
+            }
+            FailStopReason::OtherConfig => {
+                "its state record is of another config, listen address or forcegate version, or of a mode that is never resumed (relative or axis corrections)"
+            }
+            FailStopReason::Stale => "its state record is older than the restart gap",
+            FailStopReason::NotContinued => {
+                "the first telegram after the restart did not continue the recorded session (another source, a new RSI run or an IPOC that does not follow)"
+            }
+            FailStopReason::NoStateFile => {
+                "there is no usable state file (rsi.state_file) to resume from"
+            }
+        }
+    }
+
     /// A stable name (logs, metrics, recordings).
     pub fn name(self) -> &'static str {
         match self {
             FailStopReason::Corrupt => "corrupt_state",
+            FailStopReason::NoRecord => "no_record",
             FailStopReason::OtherConfig => "other_config",
             FailStopReason::Stale => "stale_state",
             FailStopReason::NotContinued => "not_continued",
@@ -134,7 +163,7 @@ impl FailStopReason {
 /// the current monotonic time, boot and config.
 pub fn judge(bytes: &[u8], now_ns: u64, boot_id: u64, config_hash: u64, gap_ns: u64) -> Startup {
     match read(bytes) {
-        Err(RecordError::Empty) => Startup::Normal,
+        Err(RecordError::Empty) => Startup::FailStop(FailStopReason::NoRecord),
         Err(RecordError::Foreign | RecordError::Corrupt) => {
             Startup::FailStop(FailStopReason::Corrupt)
         }
@@ -163,7 +192,7 @@ impl RecordWriter {
             .max()
             .unwrap_or(0);
         Self {
-            seq: newest.saturating_add(1) | 1,
+            seq: newest.wrapping_add(1) | 1,
         }
     }
 
@@ -177,9 +206,10 @@ impl RecordWriter {
             record[..8].copy_from_slice(MAGIC);
             record[8..12].copy_from_slice(&VERSION.to_le_bytes());
         }
-        // Odd while writing, the next even value when done.
+        // Odd while writing, the next even value when done (the counter is
+        // read from a file: it may be anything, so it wraps, never panics).
         let writing = self.seq | 1;
-        let done = writing + 1;
+        let done = writing.wrapping_add(1).max(2);
         let offset = SLOT_OFFSETS[((writing >> 1) & 1) as usize];
         let slot = &mut record[offset..offset + SLOT];
         slot[..8].copy_from_slice(&writing.to_le_bytes());
@@ -187,11 +217,11 @@ impl RecordWriter {
         let mut payload = [0u8; SLOT - SLOT_HEADER];
         let len = encode(snap, &mut payload);
         slot[SLOT_HEADER..SLOT_HEADER + len].copy_from_slice(&payload[..len]);
-        slot[8..12].copy_from_slice(&crc32fast::hash(&payload[..len]).to_le_bytes());
+        slot[8..12].copy_from_slice(&checksum(done, &payload[..len]).to_le_bytes());
         slot[12..16].copy_from_slice(&(len as u32).to_le_bytes());
         fence(Ordering::Release);
         slot[..8].copy_from_slice(&done.to_le_bytes());
-        self.seq = done + 1;
+        self.seq = done.wrapping_add(1);
     }
 }
 
@@ -219,7 +249,7 @@ pub fn read(bytes: &[u8]) -> Result<Snapshot, RecordError> {
             let crc = u32::from_le_bytes(slot[8..12].try_into().ok()?);
             let len = u32::from_le_bytes(slot[12..16].try_into().ok()?) as usize;
             let payload = slot.get(SLOT_HEADER..SLOT_HEADER.checked_add(len)?)?;
-            (crc32fast::hash(payload) == crc)
+            (checksum(seq, payload) == crc)
                 .then(|| decode(payload))
                 .flatten()
                 .map(|s| (seq, s))
@@ -227,6 +257,15 @@ pub fn read(bytes: &[u8]) -> Result<Snapshot, RecordError> {
         .max_by_key(|(seq, _)| *seq)
         .map(|(_, s)| s)
         .ok_or(RecordError::Corrupt)
+}
+
+/// CRC-32 over a slot's counter and payload: a counter changed on its own is
+/// as torn as a payload.
+fn checksum(seq: u64, payload: &[u8]) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(&seq.to_le_bytes());
+    h.update(payload);
+    h.finalize()
 }
 
 /// A slot's counter when it is complete (even, non-zero).
@@ -473,9 +512,16 @@ mod tests {
     }
 
     #[test]
-    fn empty_and_other_boot_records_start_normally_a_stale_one_is_fail_stop() {
+    fn other_boot_records_start_normally_empty_and_stale_ones_are_fail_stop() {
         let s = snap();
-        assert_eq!(judge(&[0u8; RECORD_LEN], 0, 9, 7, GAP), Startup::Normal);
+        assert_eq!(
+            judge(&[0u8; RECORD_LEN], 0, 9, 7, GAP),
+            Startup::FailStop(FailStopReason::NoRecord)
+        );
+        assert_eq!(
+            judge(&[], 0, 9, 7, GAP),
+            Startup::FailStop(FailStopReason::NoRecord)
+        );
         let stale = s.written_ns + GAP;
         assert_eq!(
             judge(&written(&s), stale, 9, 7, GAP),
@@ -514,6 +560,22 @@ mod tests {
             judge(&written(&s), s.written_ns - 1, 9, 7, GAP),
             Startup::FailStop(FailStopReason::Corrupt)
         );
+    }
+
+    #[test]
+    fn a_counter_changed_alone_or_at_its_limit_neither_resumes_nor_panics() {
+        let s = snap();
+        let mut buf = written(&s);
+        // Both slots' counters at the top of the range, checksums not matching.
+        for o in SLOT_OFFSETS {
+            buf[o..o + 8].copy_from_slice(&(u64::MAX - 1).to_le_bytes());
+        }
+        assert_eq!(read(&buf), Err(RecordError::Corrupt));
+        // A writer continuing after such a counter wraps, and its record reads.
+        let mut w = RecordWriter::after(&buf);
+        w.write(&mut buf, &s);
+        w.write(&mut buf, &s);
+        assert_eq!(read(&buf), Ok(s));
     }
 
     #[test]

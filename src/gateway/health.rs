@@ -84,6 +84,11 @@ pub fn evaluate(
             since_beat as f64 * 1e-9
         ));
     }
+    if snap.fail_stop {
+        reasons.push(
+            "fail-stop: an RSI session this process did not see begin may be running; nothing is answered until the controller is silent for the restart gap".to_string(),
+        );
+    }
     let stop = snap.latched_stop();
     if let Some(reason) = stop {
         reasons.push(format!(

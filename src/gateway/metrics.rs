@@ -188,6 +188,24 @@ impl TelemetryCollector {
         )?;
         counter(
             enc,
+            "rsi_fail_stop_telegrams",
+            "Telegrams left unanswered in fail-stop (a restarted gateway that could not resume a session it did not see begin).",
+            r.fail_stop,
+        )?;
+        counter(
+            enc,
+            "rsi_resumed",
+            "Sessions a restarted gateway resumed from its state record.",
+            r.resumed,
+        )?;
+        flag(
+            enc,
+            "rsi_fail_stop",
+            "1 while fail-stop: nothing is answered until the controller is silent for the restart gap.",
+            s.fail_stop,
+        )?;
+        counter(
+            enc,
             "rsi_sessions",
             "Controller sessions started (first, restarts, reconnects).",
             s.sessions,
@@ -388,6 +406,8 @@ mod tests {
             ("rsi_strangers", 6.0),
             ("rsi_invalid", 7.0),
             ("rsi_setpoints_refused", 8.0),
+            ("rsi_fail_stop_telegrams", 11.0),
+            ("rsi_resumed", 12.0),
             ("rsi_sessions", 1.0),
             ("sensor_samples", 100.0),
             ("sensor_lost", 2.0),

@@ -25,21 +25,11 @@ pub fn path_for(cfg: &GatewayConfig, protocol: Protocol, configured_port: u16) -
     if let Some(p) = &cfg.rsi.state_file {
         return (!p.as_os_str().is_empty()).then(|| p.clone());
     }
-    if configured_port == 0 {
-        return None;
-    }
-    let dir = std::env::var_os("RUNTIME_DIRECTORY")
-        .and_then(|v| {
-            v.to_str()
-                .and_then(|s| s.split(':').next().map(PathBuf::from))
-        })
-        .filter(|d| d.is_dir())
-        .or_else(|| Some(PathBuf::from("/dev/shm")).filter(|d| d.is_dir()))?;
     let proto = match protocol {
         Protocol::Udp => "udp",
         Protocol::Tcp => "tcp",
     };
-    Some(dir.join(format!("forcegate-{proto}-{configured_port}.state")))
+    crate::platform::state_file::default_path(proto, configured_port)
 }
 
 /// Opens the record, decides how `endpoint` starts and tells it. Returns the
@@ -53,11 +43,15 @@ pub fn start(
     let gap_ns = u64::try_from(cfg.rsi.cycle.as_nanos())
         .unwrap_or(u64::MAX)
         .saturating_mul(u64::from(cfg.rsi.restart_gap_cycles));
+    endpoint.bind_listen(configured);
     let path = path_for(cfg, protocol, configured.port());
     let opened = path.as_deref().map(|p| (p, StateFile::open(p, RECORD_LEN)));
     let now = now_ns();
     match opened {
         None if configured.port() == 0 => {
+            tracing::debug!(
+                "ephemeral listen port: no restart-state file (no controller can be talking to a port that did not exist)"
+            );
             endpoint.start(now, Startup::Normal);
             None
         }
@@ -92,8 +86,8 @@ pub fn start(
 
 fn log(path: &Path, startup: &Startup, bytes: &[u8], now: u64) {
     match startup {
-        Startup::Normal => tracing::debug!(
-            "restart-state file {}: no session recorded ({})",
+        Startup::Normal => tracing::info!(
+            "restart-state file {}: no session of this boot recorded ({})",
             path.display(),
             restart::read(bytes).map_or_else(|e| e.to_string(), |_| "another boot's".into())
         ),
@@ -106,9 +100,10 @@ fn log(path: &Path, startup: &Startup, bytes: &[u8], now: u64) {
             now.saturating_sub(s.written_ns) / 1_000_000
         ),
         Startup::FailStop(r) => tracing::warn!(
-            "restart-state file {}: {}: starting fail-stop (no telegram is answered until the controller has been silent for the restart gap)",
+            "restart-state file {}: {} ({}): starting fail-stop (no telegram is answered until the controller has been silent for the restart gap; a robot program starting RSI later than that is answered)",
             path.display(),
-            r.name()
+            r.name(),
+            r.describe()
         ),
     }
 }

@@ -75,6 +75,11 @@ pub struct RsiCounters {
     /// Telegrams whose run-time setpoint was outside the law's range (refused,
     /// the last valid one held).
     pub setpoints_refused: u64,
+    /// Telegrams left unanswered in fail-stop (after a restart that could not
+    /// resume a session this process did not see begin).
+    pub fail_stop: u64,
+    /// Sessions resumed from a predecessor's state record.
+    pub resumed: u64,
 }
 
 impl RsiCounters {
@@ -92,6 +97,8 @@ impl RsiCounters {
             strangers: endpoint.strangers,
             invalid: endpoint.invalid,
             setpoints_refused: endpoint.setpoints_refused,
+            fail_stop: endpoint.fail_stop,
+            resumed: endpoint.resumed,
         }
     }
 }
@@ -167,6 +174,9 @@ pub struct TelemetrySnapshot {
     pub law_enabled: bool,
     /// The latched safety stop, if any.
     pub safety_stop: Option<StopReason>,
+    /// Fail-stop: no telegram is answered until the controller has been
+    /// silent for the restart gap.
+    pub fail_stop: bool,
     /// The value of `sessions` when the current stop was latched.
     pub stop_session: u64,
     /// The pre-flight analysis called the law stable on the configured cell.
@@ -274,6 +284,9 @@ pub struct Telemetry {
     setpoint_bits: AtomicU64,
     correction_bits: AtomicU64,
     law_enabled: AtomicBool,
+    fail_stop_active: AtomicBool,
+    fail_stop: AtomicU64,
+    resumed: AtomicU64,
     safety_stop: AtomicU8,
     stop_session: AtomicU64,
     preflight_stable: AtomicBool,
@@ -315,6 +328,9 @@ impl Telemetry {
             setpoint_bits: AtomicU64::new(nan),
             correction_bits: AtomicU64::new(0.0f64.to_bits()),
             law_enabled: AtomicBool::new(true),
+            fail_stop_active: AtomicBool::new(false),
+            fail_stop: AtomicU64::new(0),
+            resumed: AtomicU64::new(0),
             safety_stop: AtomicU8::new(0),
             stop_session: AtomicU64::new(0),
             preflight_stable: AtomicBool::new(true),
@@ -352,6 +368,8 @@ impl Telemetry {
         self.strangers.store(c.strangers, Relaxed);
         self.invalid.store(c.invalid, Relaxed);
         self.setpoints_refused.store(c.setpoints_refused, Relaxed);
+        self.fail_stop.store(c.fail_stop, Relaxed);
+        self.resumed.store(c.resumed, Relaxed);
     }
 
     /// One reply's receive → send time.
@@ -429,6 +447,10 @@ impl Telemetry {
             EventKind::SafetyStop { reason, .. } => self.store_safety_stop(Some(reason)),
             EventKind::StopCleared { .. } => self.store_safety_stop(None),
             EventKind::LawEnabled { enabled, .. } => self.store_law_enabled(enabled),
+            EventKind::FailStop { .. } => self.fail_stop_active.store(true, Relaxed),
+            EventKind::FailStopEnded | EventKind::Resumed { .. } => {
+                self.fail_stop_active.store(false, Relaxed)
+            }
             _ => {}
         }
     }
@@ -456,6 +478,8 @@ impl Telemetry {
                 strangers: self.strangers.load(Relaxed),
                 invalid: self.invalid.load(Relaxed),
                 setpoints_refused: self.setpoints_refused.load(Relaxed),
+                fail_stop: self.fail_stop.load(Relaxed),
+                resumed: self.resumed.load(Relaxed),
             },
             sessions: self.sessions.load(Relaxed),
             session_active: self.session_active.load(Relaxed),
@@ -478,6 +502,7 @@ impl Telemetry {
                 correction_norm_mm: f64::from_bits(self.correction_bits.load(Relaxed)),
             },
             law_enabled: self.law_enabled.load(Relaxed),
+            fail_stop: self.fail_stop_active.load(Relaxed),
             safety_stop: stop_from_code(self.safety_stop.load(Relaxed)),
             stop_session: self.stop_session.load(Relaxed),
             preflight_stable: self.preflight_stable.load(Relaxed),
@@ -516,6 +541,8 @@ pub(crate) fn test_counters() -> RsiCounters {
         strangers: 6,
         invalid: 7,
         setpoints_refused: 8,
+        fail_stop: 11,
+        resumed: 12,
     }
 }
 

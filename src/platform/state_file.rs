@@ -20,20 +20,43 @@ pub struct StateFile {
 
 impl StateFile {
     /// Opens (or creates, mode 0600) `path` and maps `len` bytes of it. A
-    /// shorter file is extended with zeros (an empty record).
+    /// shorter file is extended with zeros (an empty record). Refused: a
+    /// symbolic link (never followed), anything but a regular file, a file of
+    /// another user or one others may write, and a file another process holds
+    /// (an exclusive `flock`, kept while this value lives: two gateways never
+    /// share one record).
     pub fn open(path: &Path, len: usize) -> io::Result<Self> {
+        use std::os::unix::fs::MetadataExt;
+        let invalid = |why: &str| io::Error::new(io::ErrorKind::InvalidInput, why.to_string());
         let file = OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
             .mode(0o600)
-            .open(path)?;
+            .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
+            .open(path)
+            .map_err(|e| {
+                if e.raw_os_error() == Some(libc::ELOOP) {
+                    invalid("a symbolic link (not followed)")
+                } else {
+                    e
+                }
+            })?;
         let meta = file.metadata()?;
         if !meta.is_file() {
+            return Err(invalid("not a regular file"));
+        }
+        if meta.uid() != super::sys::effective_uid() {
+            return Err(invalid("owned by another user"));
+        }
+        if meta.mode() & 0o022 != 0 {
+            return Err(invalid("writable by group or others (chmod 600 it)"));
+        }
+        if !super::sys::try_lock_exclusive(&file)? {
             return Err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                "not a regular file",
+                io::ErrorKind::WouldBlock,
+                "in use by another running gateway",
             ));
         }
         let want = len as u64;
@@ -60,6 +83,25 @@ impl StateFile {
     pub fn bytes_mut(&mut self) -> &mut [u8] {
         self.map.bytes_mut()
     }
+}
+
+/// Where the state file of a gateway on `protocol` (`"udp"`/`"tcp"`) port
+/// `port` goes when `rsi.state_file` is unset: systemd's
+/// `$RUNTIME_DIRECTORY` (its first entry), else `/dev/shm`, as
+/// `forcegate-<protocol>-<port>.state`; `None` for an ephemeral port or when
+/// neither directory exists.
+pub fn default_path(protocol: &str, port: u16) -> Option<PathBuf> {
+    if port == 0 {
+        return None;
+    }
+    let dir = std::env::var_os("RUNTIME_DIRECTORY")
+        .and_then(|v| {
+            v.to_str()
+                .and_then(|s| s.split(':').next().map(PathBuf::from))
+        })
+        .filter(|d| d.is_dir())
+        .or_else(|| Some(PathBuf::from("/dev/shm")).filter(|d| d.is_dir()))?;
+    Some(dir.join(format!("forcegate-{protocol}-{port}.state")))
 }
 
 /// This boot's identity (a hash of `/proc/sys/kernel/random/boot_id`; 0 where
