@@ -316,6 +316,20 @@ fn state_path(name: &str) -> PathBuf {
     path
 }
 
+/// SIGTERM, and wait for the clean exit.
+fn terminate(mut s: Served) -> Vec<String> {
+    let pid = s.child.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    s.child.wait().unwrap();
+    s.log.lock().unwrap().clone()
+}
+
 fn kill(mut s: Served) -> Vec<String> {
     s.child.kill().unwrap();
     s.child.wait().unwrap();
@@ -419,36 +433,64 @@ fn a_stalled_and_killed_process_restarts_fail_stop() {
     emu.stop();
 }
 
-/// `systemctl stop` removes the runtime directory (and the record in it); a
-/// start then finds no record — as a first start would — and must not answer
-/// a session that may still be running.
+/// SIGTERM (`systemctl stop`, `systemctl restart`) while the controller is
+/// still running RSI: the record stays, and the next start resumes.
 #[test]
-fn a_removed_record_makes_the_restart_fail_stop() {
+fn a_clean_stop_during_a_session_keeps_the_record_for_the_next_start() {
     let emu = common::Emu::start(DeviceConfig::default(), 4);
     let port = free_port();
-    let state = state_path("removed");
+    let state = state_path("sigterm");
     let state = state.to_str().unwrap();
     let first = serve_on(XML, port, emu.addr, state, GAP_CYCLES);
     let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
     robot.run(80);
     assert!(robot.applied.is_some_and(|z| z < -5.0));
-    let _ = kill(first);
-    std::fs::remove_file(state).unwrap();
+    let _ = terminate(first);
     let down_from = robot.cycle;
     robot.run(12);
     let second = serve_on(XML, port, emu.addr, state, GAP_CYCLES);
     robot.run(60);
     let log = kill(second);
-    let answered: Vec<_> = robot
+    let after = robot
         .replies
         .iter()
         .filter(|(k, _)| *k >= down_from)
-        .collect();
+        .count();
+    assert!(after > 30, "resumed after a clean stop: {after} {log:#?}");
     assert!(
-        answered.is_empty(),
-        "a start without a record answered the running session: {answered:?} {log:#?}"
+        log.iter()
+            .any(|l| l.contains("resumed the running RSI session")),
+        "{log:#?}"
     );
-    assert!(log.iter().any(|l| l.contains("no_record")), "{log:#?}");
+    let _ = std::fs::remove_dir_all(Path::new(state).parent().unwrap());
+    emu.stop();
+}
+
+/// A clean stop once the controller has stopped RSI (silent for the restart
+/// gap) clears the record: the next start is a normal one, and a robot program
+/// that starts RSI right away is answered (the loopback recipe of the README).
+#[test]
+fn a_clean_stop_after_the_session_ended_clears_the_record() {
+    let emu = common::Emu::start(DeviceConfig::default(), 5);
+    let port = free_port();
+    let state = state_path("cleared");
+    let state = state.to_str().unwrap();
+    let first = serve_on(XML, port, emu.addr, state, DEFAULT_GAP);
+    let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    robot.run(40);
+    assert!(robot.applied.is_some());
+    // RSI stopped; the gateway is stopped more than the gap (1.2 s) later.
+    std::thread::sleep(Duration::from_millis(1_500));
+    let _ = terminate(first);
+    assert!(
+        std::fs::read(state).unwrap().iter().all(|&b| b == 0),
+        "the record is cleared"
+    );
+    let second = serve_on(XML, port, emu.addr, state, DEFAULT_GAP);
+    let mut next = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
+    next.run(30);
+    let log = kill(second);
+    assert!(next.replies.len() >= 25, "{:?} {log:#?}", next.replies);
     let _ = std::fs::remove_dir_all(Path::new(state).parent().unwrap());
     emu.stop();
 }

@@ -1169,6 +1169,15 @@ impl RsiEndpoint {
         self.admission.peer().is_some() && !self.session.silent_for(now_ns, SESSION_IDLE_NS)
     }
 
+    /// Whether no session can be running: none began, or its controller has
+    /// been silent for the restart gap (a clean stop may then clear the
+    /// restart-state record). In fail-stop or while resuming: never.
+    pub fn controller_silent(&self, now_ns: u64) -> bool {
+        self.lifecycle == Lifecycle::Normal
+            && (self.admission.peer().is_none()
+                || self.session.silent_for(now_ns, self.timing.restart_gap_ns))
+    }
+
     /// The session's peer (IP and port), once a session began.
     pub fn peer(&self) -> Option<SocketAddr> {
         self.admission.peer()

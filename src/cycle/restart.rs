@@ -9,12 +9,11 @@
 //! (odd counter or bad CRC) and the other, one reply older, intact. The
 //! reader takes the newest consistent slot.
 //!
-//! What decides at start ([`judge`]): a record of another boot → a normal
-//! start (the tmpfs keeps none across a reboot; a file system that did is not
-//! trusted either way); a fresh record of the same config → resume from it;
-//! anything else — no record at all (a first start cannot be told from a
-//! restart whose record was removed, e.g. by `systemctl stop`), a record older
-//! than the restart gap (a watchdog kill after a stall: the controller may
+//! What decides at start ([`judge`]): no record (the first start after boot;
+//! a clean stop clears the record once the controller has been silent for the
+//! restart gap) or one of another boot → a normal start; a fresh record of the
+//! same config → resume from it; anything else — a record older than the
+//! restart gap (a crash or a watchdog kill after a stall: the controller may
 //! still be running if its late limit is long), of another config, or
 //! unreadable → **fail-stop**: answer nothing until the
 //! controller has been silent for the restart gap (its own late limit stops
@@ -108,9 +107,7 @@ pub enum Startup {
 pub enum FailStopReason {
     /// The state file exists but holds no consistent record.
     Corrupt,
-    /// The state file holds no record (new, emptied or recreated): a first
-    /// start cannot be told from a restart whose record was removed.
-    NoRecord,
+
     /// A fresh record of another config (or forcegate version).
     OtherConfig,
     /// A record older than the restart gap: its session may still be running
@@ -130,9 +127,6 @@ impl FailStopReason {
             FailStopReason::Corrupt => {
                 "the state file holds no consistent record (torn, damaged, from the future or beyond this config's limits)"
             }
-            FailStopReason::NoRecord => {
-                "the state file holds no record: a first start cannot be told from a restart whose record was removed"
-            }
             FailStopReason::OtherConfig => {
                 "its state record is of another config, listen address or forcegate version, or of a mode that is never resumed (relative or axis corrections)"
             }
@@ -150,7 +144,6 @@ impl FailStopReason {
     pub fn name(self) -> &'static str {
         match self {
             FailStopReason::Corrupt => "corrupt_state",
-            FailStopReason::NoRecord => "no_record",
             FailStopReason::OtherConfig => "other_config",
             FailStopReason::Stale => "stale_state",
             FailStopReason::NotContinued => "not_continued",
@@ -163,7 +156,7 @@ impl FailStopReason {
 /// the current monotonic time, boot and config.
 pub fn judge(bytes: &[u8], now_ns: u64, boot_id: u64, config_hash: u64, gap_ns: u64) -> Startup {
     match read(bytes) {
-        Err(RecordError::Empty) => Startup::FailStop(FailStopReason::NoRecord),
+        Err(RecordError::Empty) => Startup::Normal,
         Err(RecordError::Foreign | RecordError::Corrupt) => {
             Startup::FailStop(FailStopReason::Corrupt)
         }
@@ -512,16 +505,10 @@ mod tests {
     }
 
     #[test]
-    fn other_boot_records_start_normally_empty_and_stale_ones_are_fail_stop() {
+    fn empty_and_other_boot_records_start_normally_a_stale_one_is_fail_stop() {
         let s = snap();
-        assert_eq!(
-            judge(&[0u8; RECORD_LEN], 0, 9, 7, GAP),
-            Startup::FailStop(FailStopReason::NoRecord)
-        );
-        assert_eq!(
-            judge(&[], 0, 9, 7, GAP),
-            Startup::FailStop(FailStopReason::NoRecord)
-        );
+        assert_eq!(judge(&[0u8; RECORD_LEN], 0, 9, 7, GAP), Startup::Normal);
+        assert_eq!(judge(&[], 0, 9, 7, GAP), Startup::Normal);
         let stale = s.written_ns + GAP;
         assert_eq!(
             judge(&written(&s), stale, 9, 7, GAP),

@@ -139,6 +139,18 @@ impl Responder {
         }
     }
 
+    /// A clean stop: if no session can be running any more (the controller
+    /// has been silent for the restart gap), the record is cleared, so the next
+    /// start is a normal one; otherwise it stays for a successor to resume (or
+    /// to be fail-stop on, once stale).
+    pub fn close_state(&mut self, now_ns: u64) {
+        if let Some(rec) = self.state.as_mut()
+            && self.endpoint.controller_silent(now_ns)
+        {
+            rec.file.bytes_mut().fill(0);
+        }
+    }
+
     /// After each wake-up: the heartbeat advances and queued events move to
     /// the control plane's ring (drop and count when it is full, never block).
     pub fn tick(&mut self) {

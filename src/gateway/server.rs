@@ -383,6 +383,7 @@ fn cycle_thread(
     drop(runtime);
     served?;
     let mut r = r.borrow_mut();
+    r.close_state(now_ns());
     r.tick();
     let (state, out): (_, CycleOutput) = r.endpoint.last();
     let sensor = r.sensor.read(now_ns()).1;

@@ -17,7 +17,7 @@ use crate::analysis::metrics::{self, ExperimentMetrics, MetricsConfig, SegmentSp
 use crate::config::GatewayConfig;
 use crate::cycle::endpoint::{EndpointError, Handled, RsiEndpoint};
 use crate::cycle::record::{CycleRecord, RecordSink, lockstep_sample};
-use crate::cycle::restart::{self, RECORD_LEN, RecordWriter};
+use crate::cycle::restart::{self, FailStopReason, RECORD_LEN, RecordWriter, Startup};
 use crate::rsi::config::{ConfigError, RsiConfig};
 use crate::sim::link::{Addresses, Applied, Datagram, Link, LinkStats, Source};
 use crate::sim::mock_krc::{MockError, MockKrc, MockParams, MockStats, ReplyOutcome};
@@ -303,11 +303,12 @@ fn run_on_recorded(
             if until == Some(k) {
                 endpoint = RsiEndpoint::new(rsi, gw)?;
                 let now = k * cycle_ns;
-                // `cold`: the new process finds no record (as after a stop
-                // that removed the runtime directory, or a first start).
-                let found = if resume { &state[..] } else { &[][..] };
-                let startup =
-                    restart::judge(found, now, LOCKSTEP_BOOT, endpoint.config_hash(), gap_ns);
+                // `cold`: the new process has no state file (`rsi.state_file = ""`).
+                let startup = if resume {
+                    restart::judge(&state, now, LOCKSTEP_BOOT, endpoint.config_hash(), gap_ns)
+                } else {
+                    Startup::FailStop(FailStopReason::NoStateFile)
+                };
                 endpoint.start(now, startup);
                 writer = RecordWriter::after(&state);
                 down = false;

@@ -21,7 +21,7 @@
 //! | `stranger-port` | `±N` (0) | a copy (IPOC moved by N cycles) from another port of the robot's IP |
 //! | `stranger-ip` | `±N` (0) | the same from another IP |
 //! | `flood` | `N/S` (10/150) | N copies per cycle from another port of the robot's IP, IPOCs spread uniformly over ±S cycles |
-//! | `gateway-crash` | `resume` or `cold` (resume) | not the link: the gateway process dies at the window's start (telegrams go unanswered, the robot holds its correction) and a new one starts at its end — `resume`: it finds the dead one's state record, `cold`: it finds none (fail-stop) |
+//! | `gateway-crash` | `resume` or `cold` (resume) | not the link: the gateway process dies at the window's start (telegrams go unanswered, the robot holds its correction) and a new one starts at its end — `resume`: it finds the dead one's state record, `cold`: it has no state file (fail-stop) |
 //!
 //! A window without an end is open (from `time` on) for the per-telegram
 //! kinds (drop … corrupt) and a single cycle for the injecting kinds (replay,
