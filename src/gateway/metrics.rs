@@ -370,6 +370,55 @@ mod tests {
         line[series.len()..].trim().parse().unwrap()
     }
 
+    /// The series names of `tools/grafana/forcegate.json`'s queries (the
+    /// `forcegate_…` tokens), each of which `/metrics` must export.
+    #[test]
+    fn every_metric_the_dashboard_queries_is_exported() {
+        let dashboard: serde_json::Value =
+            serde_json::from_str(include_str!("../../tools/grafana/forcegate.json")).unwrap();
+        let mut exprs = Vec::new();
+        for panel in dashboard["panels"].as_array().unwrap() {
+            for t in panel["targets"].as_array().unwrap() {
+                exprs.push(t["expr"].as_str().unwrap().to_string());
+            }
+        }
+        exprs.push(
+            dashboard["templating"]["list"][1]["definition"]
+                .as_str()
+                .unwrap()
+                .to_string(),
+        );
+        let t = Arc::new(test_telemetry("damping", true));
+        t.store_rsi(&test_counters());
+        t.record_turnaround(15_000);
+        t.store_sensor(&test_sensor());
+        t.store_safety_stop(Some(StopReason::ForceLimit));
+        let text = Exporter::new(t, || 1).render().unwrap();
+        let exported: std::collections::BTreeSet<&str> = text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .filter_map(|l| l.split(['{', ' ']).next())
+            .collect();
+        let mut names = Vec::new();
+        for e in &exprs {
+            let mut rest = e.as_str();
+            while let Some(i) = rest.find("forcegate_") {
+                let tail = &rest[i..];
+                let end = tail
+                    .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                    .unwrap_or(tail.len());
+                names.push(tail[..end].to_string());
+                rest = &tail[end..];
+            }
+        }
+        assert!(names.len() > 15, "{names:?}");
+        let missing: Vec<_> = names
+            .iter()
+            .filter(|n| !exported.contains(n.as_str()))
+            .collect();
+        assert!(missing.is_empty(), "not exported: {missing:?}\n{text}");
+    }
+
     #[test]
     fn every_metric_is_exported_with_its_value() {
         let t = Arc::new(test_telemetry("damping", true));
