@@ -508,6 +508,18 @@ fn cases() -> Vec<Case> {
             expect: "--set: rsi.require_stop = true: the controller's RECEIVE list ({D}/nostop.xml) has no Stop element, so the gateway cannot stop RSI for control.law = damping (max_force, max_hold)",
             ..C
         },
+        // A limit that is no limit, and a configured setpoint beyond the
+        // range a telegram's must keep (the new-user review, issue 20).
+        Case {
+            sets: &["control.limits.max_rate=1e9"],
+            expect: "--set: control.limits.max_rate = 1e9: must be ≤ 1000 mm/s: a larger limit is no limit for a robot",
+            ..C
+        },
+        Case {
+            sets: &["control.damping.velocity=1e6"],
+            expect: "--set: control.damping.velocity = 1000000: must be within ±…",
+            ..C
+        },
     ]
 }
 

@@ -143,11 +143,57 @@ fn a_record_beyond_the_configs_limits_is_not_resumed() {
 }
 
 #[test]
-fn relative_corrections_are_never_recorded() {
+fn relative_corrections_are_recorded_but_never_resumed() {
     let cfg = config(&["rsi.correction=\"relative\""]);
     assert_eq!(cfg.rsi.correction, CorrectionMode::Relative);
-    let (ep, _, now) = session(&cfg, 50);
-    assert!(ep.snapshot(1, now).is_none());
+    let (ep, mut mock, now) = session(&cfg, 50);
+    // Recorded, so that a restart knows a session was running ...
+    let snap = ep.snapshot(1, now).expect("a running session is recorded");
+    // ... and is fail-stop, not a normal start: a robot with HOLDON re-applied
+    // the last increment while unanswered, so the record is not what it applies.
+    let mut next = restarted(&cfg, snap, now);
+    assert_eq!(
+        answered(&mut next, &mut mock, SIMULATED_CONTROLLER, now, 20),
+        0
+    );
+    assert_eq!(next.stats().resumed, 0);
+    assert!(next.stats().fail_stop > 0);
+}
+
+#[test]
+fn axis_corrections_are_recorded_but_never_resumed() {
+    let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ros_rsi_ethernet_ak.xml")).unwrap();
+    let cfg = config(&[]);
+    let mut ep = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    let mut mock = MockKrc::new(
+        &rsi,
+        MockParams {
+            max_late_consecutive: u32::MAX,
+            max_late_percent: 100.0,
+            ..MockParams::default()
+        },
+    )
+    .unwrap();
+    let (mut tx, mut out) = (Vec::new(), Vec::new());
+    let mut now = 0;
+    for k in 0..50 {
+        now = (k + 1) * CYCLE_NS;
+        mock.tick(&mut tx).unwrap();
+        if ep
+            .handle_datagram(now, SIMULATED_CONTROLLER, &tx, &SensorInput::NONE, &mut out)
+            .replied()
+        {
+            mock.on_reply(&out);
+        }
+    }
+    let snap = ep.snapshot(1, now).expect("a running session is recorded");
+    let mut next = RsiEndpoint::new(&rsi, &cfg).unwrap();
+    next.start(now, Startup::Resume(Box::new(snap)));
+    assert_eq!(
+        answered(&mut next, &mut mock, SIMULATED_CONTROLLER, now, 20),
+        0
+    );
+    assert!(next.stats().fail_stop > 0);
 }
 
 fn scratch(name: &str) -> std::path::PathBuf {

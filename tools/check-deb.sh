@@ -69,6 +69,10 @@ done
 for f in rsi_configs/krl/* rsi_configs/gateway/*.toml rsi_configs/scenarios/*.toml; do
   expect "/usr/share/forcegate/${f#rsi_configs/}" 644
 done
+expect /usr/share/doc/forcegate/README.md 644
+for f in docs/*.md; do
+  expect "/usr/share/doc/forcegate/$f" 644
+done
 cmp -s rsi_configs/deploy/cell.toml "$root/etc/forcegate/cell.toml" \
   || fail "/etc/forcegate/cell.toml differs from rsi_configs/deploy/cell.toml"
 for s in postinst prerm postrm; do

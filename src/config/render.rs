@@ -197,6 +197,12 @@ pub fn setpoint(c: &GatewayConfig) -> String {
     }
 }
 
+/// Whether the controller's RECEIVE list takes axis corrections (`AK`).
+fn axis_correction(s: &Serving) -> bool {
+    correction::resolve(&s.rsi.receive_layout(), &s.config.rsi.correction_element)
+        .is_ok_and(|k| k.kind == CorrectionKind::Axis)
+}
+
 /// What `serve` would do with `s`, in plain lines.
 pub fn plan(s: &Serving) -> String {
     let c: &GatewayConfig = &s.config;
@@ -233,6 +239,13 @@ pub fn plan(s: &Serving) -> String {
             out,
             "restart-state file: none (an ephemeral port: no controller can be talking to it before the start)"
         ),
+        (Some(p), _) if c.rsi.correction == CorrectionMode::Relative || axis_correction(s) => {
+            writeln!(
+                out,
+                "restart-state file: {} (relative or axis corrections are never resumed: a restart during a session is fail-stop until the controller is silent for the restart gap)",
+                p.display()
+            )
+        }
         (Some(p), _) => writeln!(
             out,
             "restart-state file: {} (a crash restarted within the restart gap resumes the session; otherwise a start is fail-stop until the controller is silent for the gap)",

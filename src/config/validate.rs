@@ -65,6 +65,7 @@ pub const CHECKS: &[Check] = &[
     serve_allow,
     serve_reachable,
     serve_force_limit,
+    serve_limit_bounds,
     serve_cycle,
     serve_preflight,
     serve_strict_xml,
@@ -703,6 +704,75 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
     }
 }
 
+/// What `serve` refuses as no limit at all (analysis and lockstep tests may
+/// lift the limits; a gateway facing a robot may not), and a configured
+/// setpoint outside the range a telegram's must keep.
+fn serve_limit_bounds(cx: &Context<'_>, f: &mut Findings) {
+    if !cx.serving {
+        return;
+    }
+    let c = &cx.config.control;
+    let l = &c.limits;
+    for (key, v, hi, unit) in [
+        (
+            "control.limits.max_correction",
+            l.max_correction,
+            500.0,
+            "mm",
+        ),
+        ("control.limits.max_rate", l.max_rate, 1000.0, "mm/s"),
+        ("control.limits.max_rotation", l.max_rotation, 90.0, "deg"),
+        (
+            "control.limits.max_rotation_rate",
+            l.max_rotation_rate,
+            360.0,
+            "deg/s",
+        ),
+        ("control.limits.max_force", l.max_force, 50_000.0, "N"),
+    ] {
+        if v > hi {
+            f.push(Finding::refuse(
+                key,
+                Some(crate::units::number(v)),
+                format!(
+                    "must be ≤ {} {unit}: a larger limit is no limit for a robot",
+                    crate::units::number(hi)
+                ),
+            ));
+        }
+    }
+    if c.law == LawKind::None {
+        return;
+    }
+    let (key, bound_key) = match c.law {
+        LawKind::Stiffness => (
+            "control.stiffness.position",
+            "control.limits.max_correction",
+        ),
+        LawKind::Damping => ("control.damping.velocity", "control.limits.max_rate"),
+        LawKind::Impedance => (
+            "control.impedance.position",
+            "control.limits.max_correction",
+        ),
+        LawKind::ExplicitP => ("control.explicit_p.force", "control.limits.max_force"),
+        LawKind::ExplicitI | LawKind::None => {
+            ("control.explicit_i.force", "control.limits.max_force")
+        }
+    };
+    let sp = c.default_setpoint();
+    let bound = c.setpoint_bound();
+    if sp.abs() > bound {
+        f.push(Finding::refuse(
+            key,
+            Some(crate::units::number(sp)),
+            format!(
+                "must be within ±{} ({bound_key}): the range a telegram's setpoint must keep",
+                crate::units::number(bound)
+            ),
+        ));
+    }
+}
+
 /// `rsi.state_file`: its directory must exist and be writable (the file is
 /// created at start); `""` is allowed and warned about (every start on a fixed
 /// port is then fail-stop).
@@ -726,15 +796,42 @@ fn serve_state_file(cx: &Context<'_>, f: &mut Findings) {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
+    use std::os::unix::fs::MetadataExt;
+    let existing = std::fs::symlink_metadata(path).ok();
     let why = if !dir.is_dir() {
         Some(format!("{} is not an existing directory", dir.display()))
-    } else if path.is_dir() {
-        Some(format!("{} is a directory", path.display()))
+    } else if existing
+        .as_ref()
+        .is_some_and(|m| m.file_type().is_symlink())
+    {
+        Some(format!(
+            "{} is a symbolic link (never followed)",
+            path.display()
+        ))
+    } else if existing.as_ref().is_some_and(|m| !m.is_file()) {
+        Some(format!("{} is not a regular file", path.display()))
+    } else if existing.as_ref().is_some_and(|m| m.mode() & 0o022 != 0) {
+        Some(format!(
+            "{} is writable by group or others (chmod 600 it)",
+            path.display()
+        ))
     } else {
         crate::platform::fs::probe_writable(dir)
             .err()
             .map(|e| format!("{}: {e}", dir.display()))
     };
+    let shared_dir =
+        std::fs::metadata(dir).is_ok_and(|m| m.mode() & 0o002 != 0 && m.mode() & 0o1000 == 0);
+    if why.is_none() && shared_dir {
+        f.push(Finding::warn(
+            "rsi.state_file",
+            value.clone(),
+            format!(
+                "{} is writable by everyone without the sticky bit: anyone could remove the record, and the next restart could not know a session was running",
+                dir.display()
+            ),
+        ));
+    }
     if let Some(why) = why {
         f.push(Finding::refuse(
             "rsi.state_file",
@@ -794,7 +891,9 @@ fn serve_sensor(cx: &Context<'_>, f: &mut Findings) {
     });
     if let (true, Some(sensor), Some(listen)) = (cx.serving, c.sensor.address, listen)
         && sensor.port() == listen.port()
-        && (sensor.ip() == listen.ip() || listen.ip().is_unspecified())
+        // A wildcard listen is ours on every address of this PC; a sensor on
+        // another host (its factory 192.168.1.1:49152) shares only the port number.
+        && (sensor.ip() == listen.ip() || (listen.ip().is_unspecified() && sensor.ip().is_loopback()))
     {
         f.push(Finding::refuse(
             "sensor.address",

@@ -229,6 +229,11 @@ impl Admission {
         }
     }
 
+    /// Whether `from` may talk at all (a port, and an IP in `rsi.allow`).
+    pub fn allows(&self, from: SocketAddr) -> bool {
+        from.port() != 0 && self.allowed(from.ip())
+    }
+
     fn allowed(&self, ip: IpAddr) -> bool {
         self.config.allow.is_empty() || self.config.allow.iter().any(|a| same_ip(*a, ip))
     }

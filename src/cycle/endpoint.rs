@@ -487,6 +487,27 @@ impl RsiEndpoint {
         }
     }
 
+    /// Whether a resume from a record is pending (its controller's next
+    /// telegram decides).
+    pub fn resuming(&self) -> bool {
+        matches!(self.lifecycle, Lifecycle::Resuming { .. })
+    }
+
+    /// Why the endpoint is fail-stop, if it is.
+    pub fn fail_stop_reason(&self) -> Option<FailStopReason> {
+        match self.lifecycle {
+            Lifecycle::Blind { reason, .. } => Some(reason),
+            _ => None,
+        }
+    }
+
+    /// Whether fail-stop holds at `now_ns`: telegrams are left unanswered
+    /// until no allowed source has sent for the restart gap.
+    pub fn fail_stop_active(&self, now_ns: u64) -> bool {
+        matches!(self.lifecycle, Lifecycle::Blind { last_heard_ns, .. }
+            if now_ns.saturating_sub(last_heard_ns) < self.timing.restart_gap_ns)
+    }
+
     /// The hash state records carry for this config.
     pub fn config_hash(&self) -> u64 {
         self.config_hash
@@ -503,8 +524,11 @@ impl RsiEndpoint {
 
     fn resume(&mut self, s: &Snapshot) {
         if self.axis.is_some() || !self.cycle.resumable() || self.mode != CorrectionMode::Absolute {
-            // Never recorded by such a config; a record claiming so is not trusted.
-            self.fail_stop(s.last_rx_ns, FailStopReason::OtherConfig);
+            // Relative corrections: while unanswered, a robot with HOLDON
+            // re-applies the last increment every cycle, so what it applies
+            // after an outage is not what the record says. Axis corrections and
+            // scripts: not resumed either.
+            self.fail_stop(s.last_rx_ns, FailStopReason::NotResumable);
             return;
         }
         if !self.guard.admits(&s.correction) {
@@ -554,14 +578,10 @@ impl RsiEndpoint {
     /// (no session, a provisional reply, fail-stop, axis corrections or a
     /// scripted correction). Plain values: no allocation.
     pub fn snapshot(&self, boot_id: u64, written_ns: u64) -> Option<Snapshot> {
-        // Relative corrections are not resumed: while unanswered, a robot
-        // with HOLDON re-applies the last increment every cycle, so what it
-        // applies after an outage is not what the record says.
-        if !self.snapshot_ready
-            || self.lifecycle != Lifecycle::Normal
-            || self.axis.is_some()
-            || self.mode != CorrectionMode::Absolute
-        {
+        // Written in every mode: a successor must know a session was running
+        // even where it will not resume it (relative and axis corrections,
+        // refused in `resume`), so that its start is fail-stop, not normal.
+        if !self.snapshot_ready || self.lifecycle != Lifecycle::Normal {
             return None;
         }
         Some(Snapshot {
@@ -618,6 +638,17 @@ impl RsiEndpoint {
     /// telegram; the best candidate of the batch is kept for [`answer`](Self::answer).
     pub fn offer(&mut self, now_ns: u64, from: SocketAddr, bytes: &[u8]) -> Offered {
         let source = self.admission.source(now_ns, from);
+        if source == Source::Stranger
+            && matches!(self.lifecycle, Lifecycle::Resuming { .. })
+            && self.admission.allows(from)
+        {
+            // An allowed source other than the recorded controller speaks
+            // first: the recorded session cannot be continued (fail-stop, not
+            // a silent drop that would leave the robot guessing).
+            self.fail_stop(now_ns, FailStopReason::NotContinued);
+            let _ = self.blind(now_ns);
+            return Offered::Ignored;
+        }
         if source == Source::Stranger {
             self.stats.strangers += 1;
             self.event(now_ns, EventKind::Stranger { from });

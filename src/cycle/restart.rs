@@ -113,6 +113,9 @@ pub enum FailStopReason {
     /// A record older than the restart gap: its session may still be running
     /// (a controller with a long late limit), and it cannot be resumed.
     Stale,
+    /// A fresh record of a session this config never resumes (relative or
+    /// axis corrections, a scripted correction).
+    NotResumable,
     /// A fresh record whose next telegram did not continue its IPOC.
     NotContinued,
     /// There is no state file on a fixed port: a restart cannot be told from
@@ -128,9 +131,12 @@ impl FailStopReason {
                 "the state file holds no consistent record (torn, damaged, from the future or beyond this config's limits)"
             }
             FailStopReason::OtherConfig => {
-                "its state record is of another config, listen address or forcegate version, or of a mode that is never resumed (relative or axis corrections)"
+                "its state record is of another config, listen address or forcegate version"
             }
             FailStopReason::Stale => "its state record is older than the restart gap",
+            FailStopReason::NotResumable => {
+                "a session was running that is never resumed (relative or axis corrections: a HOLDON robot re-applies the last increment while unanswered)"
+            }
             FailStopReason::NotContinued => {
                 "the first telegram after the restart did not continue the recorded session (another source, a new RSI run or an IPOC that does not follow)"
             }
@@ -146,6 +152,7 @@ impl FailStopReason {
             FailStopReason::Corrupt => "corrupt_state",
             FailStopReason::OtherConfig => "other_config",
             FailStopReason::Stale => "stale_state",
+            FailStopReason::NotResumable => "not_resumable",
             FailStopReason::NotContinued => "not_continued",
             FailStopReason::NoStateFile => "no_state_file",
         }

@@ -159,6 +159,12 @@ impl Responder {
             let now = now_ns();
             t.beat(now);
             t.store_session_active(self.endpoint.session_active(now));
+            t.store_fail_stop(self.endpoint.fail_stop_active(now));
+            // Also while nothing is sent (fail-stop counts unanswered telegrams).
+            t.store_rsi(&RsiCounters::from_stats(
+                &self.endpoint.session_stats(),
+                &self.endpoint.stats(),
+            ));
         }
         while let Some(ev) = self.endpoint.poll_event() {
             if let Some(t) = &self.telemetry {

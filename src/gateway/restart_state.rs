@@ -73,8 +73,13 @@ pub fn start(
         Some((p, Ok(file))) => {
             let boot = boot_id();
             let startup = restart::judge(file.bytes(), now, boot, endpoint.config_hash(), gap_ns);
-            log(p, &startup, file.bytes(), now);
-            endpoint.start(now, startup);
+            endpoint.start(now, startup.clone());
+            // What the endpoint made of it (it refuses records it cannot resume).
+            let decided = match (startup, endpoint.fail_stop_reason()) {
+                (Startup::Resume(_), Some(reason)) => Startup::FailStop(reason),
+                (s, _) => s,
+            };
+            log(p, &decided, file.bytes(), now);
             Some(StateRecord {
                 writer: RecordWriter::after(file.bytes()),
                 file,

@@ -288,7 +288,7 @@ impl Gateway {
         self.sensor.as_ref()
     }
 
-    /// The cycle thread's heartbeat: advances at least every [`HEARTBEAT`].
+    /// The cycle thread's heartbeat: advances at least every [`HEARTBEAT`](crate::gateway::stop::HEARTBEAT).
     pub fn heartbeat(&self) -> Arc<AtomicU64> {
         self.heartbeat.clone()
     }

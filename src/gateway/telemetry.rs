@@ -399,6 +399,11 @@ impl Telemetry {
             .store(c.correction_norm_mm.to_bits(), Relaxed);
     }
 
+    /// Whether fail-stop holds (refreshed on every wake-up of the cycle thread).
+    pub fn store_fail_stop(&self, active: bool) {
+        self.fail_stop_active.store(active, Relaxed);
+    }
+
     /// The robot program switched the law on or off.
     pub fn store_law_enabled(&self, enabled: bool) {
         self.law_enabled.store(enabled, Relaxed);
@@ -447,10 +452,6 @@ impl Telemetry {
             EventKind::SafetyStop { reason, .. } => self.store_safety_stop(Some(reason)),
             EventKind::StopCleared { .. } => self.store_safety_stop(None),
             EventKind::LawEnabled { enabled, .. } => self.store_law_enabled(enabled),
-            EventKind::FailStop { .. } => self.fail_stop_active.store(true, Relaxed),
-            EventKind::FailStopEnded | EventKind::Resumed { .. } => {
-                self.fail_stop_active.store(false, Relaxed)
-            }
             _ => {}
         }
     }
