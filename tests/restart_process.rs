@@ -337,10 +337,13 @@ fn kill(mut s: Served) -> Vec<String> {
 }
 
 fn resumes_after(outage: Duration, name: &str) {
-    resumes_on(XML, outage, name);
+    resumes_on(XML, outage, name, kill);
 }
 
-fn resumes_on(xml: &str, outage: Duration, name: &str) {
+/// A press, the first process ended by `stop`, the same command again after
+/// `outage`: every reply within the step bound (checked by `Robot::run`), and
+/// the session resumed.
+fn resumes_on(xml: &str, outage: Duration, name: &str, stop: fn(Served) -> Vec<String>) {
     let emu = common::Emu::start(DeviceConfig::default(), 1);
     let port = free_port();
     let state = state_path(name);
@@ -350,7 +353,7 @@ fn resumes_on(xml: &str, outage: Duration, name: &str) {
     robot.run(80);
     let before = robot.applied.expect("the first process answers");
     assert!(before < -5.0, "the set-up is wrong: RKorr.Z {before}");
-    let _ = kill(first);
+    let _ = stop(first);
     let down_from = robot.cycle;
     let cycles = (outage.as_millis() / CYCLE.as_millis()) as u64;
     robot.run(cycles);
@@ -387,7 +390,7 @@ fn sigkill_and_a_restart_after_600_ms_resume_the_correction_in_force() {
 
 #[test]
 fn over_tcp_the_reconnected_controller_resumes_the_correction_in_force() {
-    resumes_on(XML_TCP, Duration::from_millis(150), "tcp");
+    resumes_on(XML_TCP, Duration::from_millis(150), "tcp", kill);
 }
 
 /// A watchdog kill: the cycle thread stalls (SIGSTOP here) for longer than
@@ -437,33 +440,7 @@ fn a_stalled_and_killed_process_restarts_fail_stop() {
 /// still running RSI: the record stays, and the next start resumes.
 #[test]
 fn a_clean_stop_during_a_session_keeps_the_record_for_the_next_start() {
-    let emu = common::Emu::start(DeviceConfig::default(), 4);
-    let port = free_port();
-    let state = state_path("sigterm");
-    let state = state.to_str().unwrap();
-    let first = serve_on(XML, port, emu.addr, state, GAP_CYCLES);
-    let mut robot = Robot::new(SocketAddr::from(([127, 0, 0, 1], port)));
-    robot.run(80);
-    assert!(robot.applied.is_some_and(|z| z < -5.0));
-    let _ = terminate(first);
-    let down_from = robot.cycle;
-    robot.run(12);
-    let second = serve_on(XML, port, emu.addr, state, GAP_CYCLES);
-    robot.run(60);
-    let log = kill(second);
-    let after = robot
-        .replies
-        .iter()
-        .filter(|(k, _)| *k >= down_from)
-        .count();
-    assert!(after > 30, "resumed after a clean stop: {after} {log:#?}");
-    assert!(
-        log.iter()
-            .any(|l| l.contains("resumed the running RSI session")),
-        "{log:#?}"
-    );
-    let _ = std::fs::remove_dir_all(Path::new(state).parent().unwrap());
-    emu.stop();
+    resumes_on(XML, Duration::from_millis(150), "sigterm", terminate);
 }
 
 /// A clean stop once the controller has stopped RSI (silent for the restart

@@ -30,7 +30,12 @@ fn config(sets: &[&str]) -> GatewayConfig {
 /// A session of `n` telegrams on a fresh endpoint; the endpoint, the mock
 /// (to go on sending) and the time of the last telegram.
 fn session(cfg: &GatewayConfig, n: u64) -> (RsiEndpoint, MockKrc, u64) {
-    let rsi = rsi();
+    session_on(&rsi(), cfg, n)
+}
+
+/// [`session`] with the controller XML `rsi`.
+fn session_on(rsi: &RsiConfig, cfg: &GatewayConfig, n: u64) -> (RsiEndpoint, MockKrc, u64) {
+    let rsi = rsi.clone();
     let mut ep = RsiEndpoint::new(&rsi, cfg).unwrap();
     let mut mock = MockKrc::new(
         &rsi,
@@ -164,28 +169,7 @@ fn relative_corrections_are_recorded_but_never_resumed() {
 fn axis_corrections_are_recorded_but_never_resumed() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ros_rsi_ethernet_ak.xml")).unwrap();
     let cfg = config(&[]);
-    let mut ep = RsiEndpoint::new(&rsi, &cfg).unwrap();
-    let mut mock = MockKrc::new(
-        &rsi,
-        MockParams {
-            max_late_consecutive: u32::MAX,
-            max_late_percent: 100.0,
-            ..MockParams::default()
-        },
-    )
-    .unwrap();
-    let (mut tx, mut out) = (Vec::new(), Vec::new());
-    let mut now = 0;
-    for k in 0..50 {
-        now = (k + 1) * CYCLE_NS;
-        mock.tick(&mut tx).unwrap();
-        if ep
-            .handle_datagram(now, SIMULATED_CONTROLLER, &tx, &SensorInput::NONE, &mut out)
-            .replied()
-        {
-            mock.on_reply(&out);
-        }
-    }
+    let (ep, mut mock, now) = session_on(&rsi, &cfg, 50);
     let snap = ep.snapshot(1, now).expect("a running session is recorded");
     let mut next = RsiEndpoint::new(&rsi, &cfg).unwrap();
     next.start(now, Startup::Resume(Box::new(snap)));
