@@ -499,7 +499,7 @@ fn cases() -> Vec<Case> {
         },
         Case {
             rsi_config: Some("{D}/missing.xml"),
-            expect: "{D}/missing.xml: cannot read the RSI config: No such file or directory (os error 2)",
+            expect: "--rsi-config: rsi.ethernet_config = {D}/missing.xml: cannot read the controller's Ethernet config: No such file or directory (os error 2) (a relative path written in a config file is taken against its directory)",
             ..C
         },
         Case {

@@ -328,7 +328,7 @@ impl Layers {
     /// Reads `path` as the file layer; relative paths inside it resolve against its
     /// directory.
     pub fn file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = crate::platform::fs::read_text(path).map_err(|source| ConfigError::Read {
             path: path.display().to_string(),
             source,
         })?;

@@ -272,10 +272,24 @@ pub fn validate_serving(
                 f.source = Some(offline.provenance.attributed("rsi.ethernet_config"));
                 return Err(ConfigError::Invalid(Refusals(vec![f])));
             };
-            (
-                RsiConfig::load(path)?,
-                offline.provenance.source("rsi.ethernet_config"),
-            )
+            let rsi = match RsiConfig::load(path) {
+                Ok(rsi) => rsi,
+                Err(crate::rsi::config::ConfigError::Io { source, .. }) => {
+                    // Name the key and where it was written, not only the path
+                    // (a relative path resolves against the config file's directory).
+                    let mut f = Finding::refuse(
+                        "rsi.ethernet_config",
+                        Some(path.display().to_string()),
+                        format!(
+                            "cannot read the controller's Ethernet config: {source} (a relative path written in a config file is taken against its directory)"
+                        ),
+                    );
+                    f.source = Some(offline.provenance.attributed("rsi.ethernet_config"));
+                    return Err(ConfigError::Invalid(Refusals(vec![f])));
+                }
+                Err(e) => return Err(e.into()),
+            };
+            (rsi, offline.provenance.source("rsi.ethernet_config"))
         }
     };
     let cx = Context {

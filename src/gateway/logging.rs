@@ -47,15 +47,40 @@ pub enum LoggingError {
     },
 }
 
+/// The first comma-separated part of `directive` that is a bare word but no
+/// level and no `forcegate` target (a typo like `warnn`).
+fn bare_unknown(directive: &str) -> Option<&str> {
+    const LEVELS: [&str; 6] = ["error", "warn", "info", "debug", "trace", "off"];
+    directive.split(',').map(str::trim).find(|p| {
+        !p.is_empty()
+            && !p.contains('=')
+            && !p.contains('[')
+            && !LEVELS.contains(&p.to_ascii_lowercase().as_str())
+            && !p.starts_with("forcegate")
+    })
+}
+
 /// Installs the global subscriber: stderr lines filtered by `level`, and
 /// the [`ControlLogTap`] (warnings and errors, whatever `level` says). A
 /// second call (tests, in-process tools) is a no-op.
 pub fn init(level: Option<&str>, format: LogFormat) -> Result<(), LoggingError> {
     let filter = match level {
-        Some(directive) => EnvFilter::try_new(directive).map_err(|e| LoggingError::Filter {
-            directive: directive.to_string(),
-            reason: e.to_string(),
-        })?,
+        Some(directive) => {
+            if let Some(part) = bare_unknown(directive) {
+                // `bogus` parses as "everything of a target named bogus": every
+                // line, warnings and errors included, would be silenced.
+                return Err(LoggingError::Filter {
+                    directive: directive.to_string(),
+                    reason: format!(
+                        "{part:?} is neither a level (error, warn, info, debug, trace, off) nor a forcegate target; write TARGET=LEVEL for another target"
+                    ),
+                });
+            }
+            EnvFilter::try_new(directive).map_err(|e| LoggingError::Filter {
+                directive: directive.to_string(),
+                reason: e.to_string(),
+            })?
+        }
         None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
     };
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
@@ -86,6 +111,18 @@ pub fn init(level: Option<&str>, format: LogFormat) -> Result<(), LoggingError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bare_word_that_is_no_level_is_refused() {
+        let e = init(Some("warnn"), LogFormat::Text).unwrap_err();
+        assert!(
+            e.to_string().contains("\"warnn\" is neither a level"),
+            "{e}"
+        );
+        assert_eq!(bare_unknown("info,forcegate::gateway=debug"), None);
+        assert_eq!(bare_unknown("WARN"), None);
+        assert_eq!(bare_unknown("debug,bogus"), Some("bogus"));
+    }
 
     #[test]
     fn a_bad_directive_is_named() {

@@ -10,3 +10,38 @@ pub fn probe_writable(dir: &Path) -> std::io::Result<()> {
     std::fs::write(&probe, b"forcegate")?;
     std::fs::remove_file(&probe)
 }
+
+/// The largest config or controller XML read, bytes (the shipped ones are a
+/// few KiB).
+pub const MAX_TEXT_FILE: u64 = 1 << 20;
+
+/// Reads a config file as text: a regular file of at most
+/// [`MAX_TEXT_FILE`] bytes (a FIFO, a device like `/dev/zero` or a huge file
+/// is refused instead of read forever).
+pub fn read_text(path: &Path) -> std::io::Result<String> {
+    use std::io::{Error, ErrorKind, Read};
+    let file = std::fs::File::open(path)?;
+    let meta = file.metadata()?;
+    if !meta.is_file() {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            if meta.is_dir() {
+                "is a directory"
+            } else {
+                "not a regular file"
+            },
+        ));
+    }
+    if meta.len() > MAX_TEXT_FILE {
+        return Err(Error::new(
+            ErrorKind::InvalidData,
+            format!(
+                "{} bytes, larger than any config ({MAX_TEXT_FILE} at most)",
+                meta.len()
+            ),
+        ));
+    }
+    let mut text = String::new();
+    file.take(MAX_TEXT_FILE + 1).read_to_string(&mut text)?;
+    Ok(text)
+}

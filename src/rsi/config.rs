@@ -339,7 +339,7 @@ impl RsiConfig {
     /// Read and parse a file; the path is the origin in errors.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = crate::platform::fs::read_text(path).map_err(|source| ConfigError::Io {
             origin: origin.clone(),
             source,
         })?;
