@@ -954,6 +954,14 @@ fn serve_reachable(cx: &Context<'_>, f: &mut Findings) {
         .rsi
         .listen
         .unwrap_or_else(|| SocketAddr::new(IpAddr::V4(rsi.ip), rsi.port));
+    if !crate::platform::fs::is_local_ip(listen.ip()) {
+        // Not refused: check-config may run before the cell network is up.
+        f.push(Finding::warn(
+            "rsi.listen",
+            Some(listen.to_string()),
+            "is not an address of this PC (now): serve could not bind it; give this PC that address on the robot network, or listen on 0.0.0.0",
+        ));
+    }
     if !canonical(listen.ip()).is_loopback() {
         return;
     }

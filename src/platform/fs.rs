@@ -45,3 +45,35 @@ pub fn read_text(path: &Path) -> std::io::Result<String> {
     file.take(MAX_TEXT_FILE + 1).read_to_string(&mut text)?;
     Ok(text)
 }
+
+/// Whether `ip` is an address of this host (or the wildcard): a UDP socket
+/// can be bound to it on an ephemeral port. Nothing is sent.
+pub fn is_local_ip(ip: std::net::IpAddr) -> bool {
+    ip.is_unspecified() || std::net::UdpSocket::bind((ip, 0)).is_ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn local_addresses_are_told_from_foreign_ones_without_sending() {
+        assert!(is_local_ip("127.0.0.1".parse().unwrap()));
+        assert!(is_local_ip("0.0.0.0".parse().unwrap()));
+        // TEST-NET-3 (RFC 5737): documentation only, never a host's address.
+        assert!(!is_local_ip("203.0.113.77".parse().unwrap()));
+    }
+
+    #[test]
+    fn only_small_regular_files_are_read_as_text() {
+        assert!(read_text(Path::new("/dev/zero")).is_err());
+        assert!(read_text(Path::new("/")).is_err());
+        assert!(
+            read_text(Path::new(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/Cargo.toml"
+            )))
+            .is_ok()
+        );
+    }
+}
