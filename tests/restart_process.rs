@@ -47,6 +47,14 @@ struct Served {
     log: Arc<Mutex<Vec<String>>>,
 }
 
+/// A test that fails half-way leaves no gateway running.
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 /// The restart gap of the resume cases, cycles: 6 s, for a debug build whose
 /// start-up (validation, pre-flight analysis, sensor) takes most of a second
 /// on this shared machine — the restarted process must be answering within it.
