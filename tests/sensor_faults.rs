@@ -347,7 +347,13 @@ fn health(r: &ServeReport) -> HealthSnapshot {
     assert!(h.received > 0, "{h:?}");
     assert_eq!(h.malformed, 0, "{h:?}");
     assert_eq!(h.out_of_order, 0, "{h:?}");
-    assert_eq!(h.duplicates, 0, "{h:?}");
+    // A restart of the stream (the gateway asks for one when an RSI session
+    // begins) sets the device's rdt_sequence back to 1 while records of the
+    // old stream may still be in flight on loopback: one of them can then
+    // repeat a sequence number of the new stream — counted as a duplicate and
+    // not used. That race is the OS's timing, not a fault of the run (seen in
+    // about one full-suite run in six); anything beyond it is.
+    assert!(h.duplicates <= h.stream_restarts.saturating_sub(1), "{h:?}");
     assert_eq!(h.ft_backward, 0, "{h:?}");
     // The run ends on fresh, clean data (the final marker got through).
     assert!(!h.ft_stalled, "{h:?}");
