@@ -487,12 +487,6 @@ impl RsiEndpoint {
         }
     }
 
-    /// Whether a resume from a record is pending (its controller's next
-    /// telegram decides).
-    pub fn resuming(&self) -> bool {
-        matches!(self.lifecycle, Lifecycle::Resuming { .. })
-    }
-
     /// Why the endpoint is fail-stop, if it is.
     pub fn fail_stop_reason(&self) -> Option<FailStopReason> {
         match self.lifecycle {

@@ -3,8 +3,8 @@
 //! fixed-size byte record the cycle rewrites in place after every reply
 //! (`platform::state_file` maps it from a tmpfs; lockstep keeps it in a `Vec`).
 //!
-//! Layout: a 16-byte header (magic, version) and two slots written in turn,
-//! each a seqlock counter (odd while being written), the payload's CRC-32 and
+//! Layout: a header (magic, format version) and, at bytes 64 and 512, two slots written in turn,
+//! each a seqlock counter (odd while being written), a CRC-32 over counter and payload, and
 //! the payload. A process killed in the middle of a write leaves one torn slot
 //! (odd counter or bad CRC) and the other, one reply older, intact. The
 //! reader takes the newest consistent slot.
@@ -31,7 +31,6 @@ use crate::kin::Singularity;
 pub const RECORD_LEN: usize = 1024;
 const MAGIC: &[u8; 8] = b"FGSTATE\0";
 const VERSION: u32 = 1;
-const HEADER: usize = 16;
 const SLOT: usize = 448;
 const SLOT_OFFSETS: [usize; 2] = [64, 64 + SLOT];
 /// Slot header: seqlock counter (u64), payload CRC (u32), payload length (u32).
@@ -240,7 +239,6 @@ pub fn read(bytes: &[u8]) -> Result<Snapshot, RecordError> {
     if &record[..8] != MAGIC || record[8..12] != VERSION.to_le_bytes() {
         return Err(RecordError::Foreign);
     }
-    let _ = HEADER;
     SLOT_OFFSETS
         .iter()
         .filter_map(|&o| {
