@@ -45,7 +45,7 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     // The verdict itself was checked on the validation path (an unstable law
     // is refused there unless --allow-unstable); here it is published.
     let preflight_stable = super::preflight_stable(cfg);
-    let law = service::law_name(cfg.control.law);
+    let law = cfg.control.law.name();
     let protocol = rsi.protocol;
     let sentype = rsi.sentype.clone();
     let sensor = cfg

@@ -340,13 +340,6 @@ pub fn display_value(v: &toml::Value) -> String {
     }
 }
 
-fn law_name(law: LawKind) -> String {
-    toml::Value::try_from(law)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_else(|| format!("{law:?}"))
-}
-
 /// Why `ip` cannot be a controller's address in `rsi.allow` (no telegram comes
 /// from it, and as a wildcard it would read as "everyone").
 fn allow_entry_problem(ip: IpAddr) -> Option<&'static str> {
@@ -861,7 +854,7 @@ fn serve_controller(cx: &Context<'_>, f: &mut Findings) {
     };
     let c = cx.config;
     if force_law(c) && !rsi.receive.iter().any(|e| e.tag == "Stop") {
-        let law = law_name(c.control.law);
+        let law = c.control.law.name();
         let why = format!(
             "the controller's RECEIVE list ({}) has no Stop element, so the gateway cannot stop RSI for control.law = {law} (max_force, max_hold)",
             rsi.origin
@@ -893,7 +886,7 @@ fn serve_sensor(cx: &Context<'_>, f: &mut Findings) {
     if cx.serving && force_law(c) && c.sensor.address.is_none() {
         f.push(Finding::refuse(
             "control.law",
-            Some(law_name(c.control.law)),
+            Some(c.control.law.name().into()),
             "needs a force sensor: set sensor.address or pass --sensor",
         ));
     }
@@ -1015,7 +1008,7 @@ fn serve_force_limit(cx: &Context<'_>, f: &mut Findings) {
             Some("0".into()),
             format!(
                 "is off, and control.law = {} is a force law: set control.limits.max_force to the largest force (N) the tool, sensor and part may take — above it the gateway stops RSI (the shipped configs use 1000)",
-                law_name(c.control.law)
+                c.control.law.name()
             ),
         ));
     }

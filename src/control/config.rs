@@ -32,6 +32,21 @@ pub enum LawKind {
     ExplicitI,
 }
 
+impl LawKind {
+    /// The law's name as written in configs (`law = "explicit_p"`), in logs, reports,
+    /// file names and recordings: the one spelling (a unit test holds it equal to serde's).
+    pub fn name(self) -> &'static str {
+        match self {
+            LawKind::None => "none",
+            LawKind::Stiffness => "stiffness",
+            LawKind::Damping => "damping",
+            LawKind::Impedance => "impedance",
+            LawKind::ExplicitP => "explicit_p",
+            LawKind::ExplicitI => "explicit_i",
+        }
+    }
+}
+
 /// What a law's run-time setpoint (`control.setpoint_source`, `control.schedule`)
 /// means: the one place that names it and its unit. The check-config listing, the
 /// start-up line of `serve`, the XML comments and the KRL templates say the same.
@@ -952,6 +967,26 @@ impl ControlConfig {
             LawKind::Impedance => self.impedance.position,
             LawKind::ExplicitP => self.explicit_p.force,
             LawKind::ExplicitI => self.explicit_i.force,
+        }
+    }
+}
+
+#[cfg(test)]
+mod law_name_tests {
+    use super::LawKind;
+
+    #[test]
+    fn the_name_is_the_config_spelling() {
+        for law in [
+            LawKind::None,
+            LawKind::Stiffness,
+            LawKind::Damping,
+            LawKind::Impedance,
+            LawKind::ExplicitP,
+            LawKind::ExplicitI,
+        ] {
+            let serde = toml::Value::try_from(law).expect("a law serialises");
+            assert_eq!(serde.as_str(), Some(law.name()), "{law:?}");
         }
     }
 }

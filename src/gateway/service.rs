@@ -178,7 +178,7 @@ pub fn run_recording(
         .build()
         .map_err(ServiceError::Runtime)?;
     let law = if cfg.script.is_empty() {
-        law_name(cfg.control.law)
+        cfg.control.law.name().to_string()
     } else {
         "script".to_string()
     };
@@ -411,12 +411,4 @@ async fn recv(signal: &mut Option<tokio::signal::unix::Signal>) -> Option<()> {
         Some(s) => s.recv().await,
         None => std::future::pending().await,
     }
-}
-
-/// The law's name as written in configs.
-pub fn law_name(law: LawKind) -> String {
-    serde_json::to_value(law)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_else(|| format!("{law:?}").to_lowercase())
 }

@@ -51,31 +51,8 @@ pub struct Header {
     pub frame_id: String,
 }
 
-/// A Cartesian pose X Y Z (mm) A B C (deg), KUKA's order.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[allow(missing_docs)]
-pub struct Pose {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
-    pub a: f64,
-    pub b: f64,
-    pub c: f64,
-}
-
-impl Pose {
-    fn from(v: [f64; 6]) -> Option<Self> {
-        let [x, y, z, a, b, c] = v;
-        v.iter()
-            .all(|c| c.is_finite())
-            .then_some(Self { x, y, z, a, b, c })
-    }
-
-    /// As `[X, Y, Z, A, B, C]`.
-    pub fn to_array(self) -> [f64; 6] {
-        [self.x, self.y, self.z, self.a, self.b, self.c]
-    }
-}
+/// A Cartesian pose X Y Z (mm) A B C (deg), KUKA's order: the kinematics' own type.
+pub use crate::kin::pose::Pose;
 
 /// Axis angles A1..A6, deg.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -416,18 +393,6 @@ pub fn log_level(level: EventLevel) -> u8 {
     }
 }
 
-/// The law's name as in configs.
-pub fn law_name(law: LawKind) -> &'static str {
-    match law {
-        LawKind::None => "none",
-        LawKind::Stiffness => "stiffness",
-        LawKind::Damping => "damping",
-        LawKind::Impedance => "impedance",
-        LawKind::ExplicitP => "explicit_p",
-        LawKind::ExplicitI => "explicit_i",
-    }
-}
-
 fn reply_name(r: ReplyKind) -> &'static str {
     match r {
         ReplyKind::Law => "law",
@@ -574,8 +539,8 @@ impl MessageBuilder {
             ipoc: s.ipoc,
             cycle_index: s.cycle_index,
             t: fin(o.t),
-            actual: s.actual.and_then(Pose::from),
-            programmed: s.programmed.and_then(Pose::from),
+            actual: s.actual.and_then(Pose::from_array),
+            programmed: s.programmed.and_then(Pose::from_array),
             axes_actual: s.axes_actual.and_then(Axes::from),
             axes_programmed: s.axes_programmed.and_then(Axes::from),
             delay: s.delay.and_then(fin),
@@ -593,8 +558,8 @@ impl MessageBuilder {
             }
             .to_string(),
             reply: reply.clone(),
-            correction: Pose::from(o.correction),
-            absolute: Pose::from(o.absolute),
+            correction: Pose::from_array(o.correction),
+            absolute: Pose::from_array(o.absolute),
             stop: o.stop.is_some(),
             estr: o.stop.map_or("forcegate", |x| x.message()).to_string(),
             stop_reason: stop_reason.clone(),
@@ -611,7 +576,7 @@ impl MessageBuilder {
             header: header("base"),
             session: r.session,
             ipoc: s.ipoc,
-            law: law_name(r.law).to_string(),
+            law: r.law.name().to_string(),
             mode: if o.in_contact { "contact" } else { "free" }.to_string(),
             contact: o.in_contact,
             t: fin(o.t),

@@ -502,7 +502,7 @@ impl Sessions {
             ("schema_version".into(), SCHEMA_VERSION.to_string()),
             ("source".into(), m.source.clone()),
             ("host".into(), m.host.clone()),
-            ("law".into(), message::law_name(self.cfg.control.law).into()),
+            ("law".into(), self.cfg.control.law.name().into()),
             ("started".into(), file::rfc3339(m.started_unix_ns)),
             ("run_id".into(), m.started_unix_ns.to_string()),
             ("file_start".into(), file::rfc3339(start)),
@@ -550,9 +550,7 @@ impl Sessions {
             return;
         }
         let path = match &self.cfg.target {
-            Target::Dir(dir) => {
-                file::session_path(dir, log, message::law_name(self.cfg.control.law))
-            }
+            Target::Dir(dir) => file::session_path(dir, log, self.cfg.control.law.name()),
             Target::File(p) => p.clone(),
         };
         let meta = self.metadata(r.session, log);

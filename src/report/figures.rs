@@ -185,11 +185,7 @@ pub fn run_figure<'a>(tr: &RunTraces<'a>, refs: &'a References) -> Figure<'a> {
         });
     }
     Figure {
-        title: format!(
-            "{} — law {}",
-            tr.title,
-            crate::record::message::law_name(law)
-        ),
+        title: format!("{} — law {}", tr.title, law.name()),
         x_label: "robot time t / s".into(),
         x_range: None,
         panels: vec![force, position, correction],

@@ -131,14 +131,6 @@ pub trait Observer {
 
 impl Observer for () {}
 
-/// The law's name as in configs.
-pub fn law_name(s: &Scenario) -> String {
-    serde_json::to_value(s.control.law)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_else(|| format!("{:?}", s.control.law))
-}
-
 /// Runs a scenario in lockstep.
 pub fn run(s: &Scenario) -> Result<Outcome, ExperimentError> {
     run_with(s, &s.gateway_config(), s.mock_params(), &mut ())
@@ -166,7 +158,7 @@ pub fn own_gateway(s: &mut Scenario, mut gw: GatewayConfig) -> (GatewayConfig, V
     if s.control.law != gw.control.law {
         notes.push(format!(
             "the scenario's [control] (law {}) is replaced by the config's (law {})",
-            law_name(s),
+            s.control.law.name().to_string(),
             serde_json::to_value(gw.control.law)
                 .ok()
                 .and_then(|v| v.as_str().map(str::to_string))
@@ -401,7 +393,7 @@ fn run_on_recorded(
 pub fn metrics_of(s: &Scenario, rec: &Recorded) -> Result<ExperimentMetrics, String> {
     metrics::compute(
         &s.name,
-        &law_name(s),
+        s.control.law.name(),
         &Trace {
             t: &rec.t,
             force: &rec.true_force,
