@@ -142,9 +142,19 @@ impl Pose {
 
     /// True when all six values are finite.
     pub fn is_finite(&self) -> bool {
+        self.to_array().iter().all(|v| v.is_finite())
+    }
+
+    /// From `[X, Y, Z, A, B, C]` (KUKA's order, as in a telegram), if all are finite.
+    pub fn from_array(v: [f64; 6]) -> Option<Self> {
+        let [x, y, z, a, b, c] = v;
+        let p = Pose { x, y, z, a, b, c };
+        p.is_finite().then_some(p)
+    }
+
+    /// As `[X, Y, Z, A, B, C]`.
+    pub const fn to_array(self) -> [f64; 6] {
         [self.x, self.y, self.z, self.a, self.b, self.c]
-            .iter()
-            .all(|v| v.is_finite())
     }
 }
 
