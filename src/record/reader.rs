@@ -222,25 +222,8 @@ pub enum Cut {
 /// What reading a file found.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct FileInfo {
-    /// The file.
-    pub path: PathBuf,
-    /// Its size.
-    pub len: u64,
-    /// The footer and the closing magic were read: the file was closed cleanly.
-    pub complete: bool,
-    /// The data section's end (its DataEnd record) was read: every message
-    /// the writer wrote is there, even if the summary or footer after it is cut.
-    pub data_complete: bool,
-    /// Bytes up to the end of the last complete record read.
-    pub recovered_bytes: u64,
-    /// When the file is not complete: where it is cut — the offset of the
-    /// first record (or of the closing magic) it cuts off, or its length
-    /// when it ends between records.
-    pub incomplete_at: Option<u64>,
-    /// When the file is not complete: what the cut falls in.
-    pub cut: Option<Cut>,
-    /// Chunks read.
-    pub chunks: u64,
+    /// The file's structure: how much of it was read, and where it is cut.
+    pub file: FileHealth,
     /// Messages read, per topic.
     pub messages: BTreeMap<String, u64>,
     /// MCAP metadata records (`forcegate`, `config`, `controller`, `preflight`, `recorder`).
@@ -249,6 +232,75 @@ pub struct FileInfo {
     pub library: String,
     /// What was skipped and why (newer schema versions, unknown forcegate topics).
     pub warnings: Vec<String>,
+}
+
+/// A recorded file's structure, as the reader found it (`report` lists one per file).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct FileHealth {
+    /// The file.
+    pub path: PathBuf,
+    /// Its size, bytes.
+    pub bytes: u64,
+    /// Closed cleanly (summary, footer and closing magic present).
+    pub complete: bool,
+    /// The data section ended cleanly (only the summary or footer is cut, if anything).
+    pub data_complete: bool,
+    /// Bytes read up to the last complete record.
+    pub recovered_bytes: u64,
+    /// Where the file is cut (a crash, or a partial copy), if it is: the first
+    /// record (or the closing magic) cut off, or the file's length when it
+    /// ends between records.
+    pub incomplete_at: Option<u64>,
+    /// What the cut falls in, if the file is cut.
+    pub cut: Option<Cut>,
+    /// Chunks read.
+    pub chunks: u64,
+    /// Messages read, all topics.
+    pub messages: u64,
+}
+
+impl FileHealth {
+    /// One line on what was recovered from a file cut short (`None` when it is complete).
+    pub fn recovery_note(&self) -> Option<String> {
+        if self.complete {
+            return None;
+        }
+        let at = self.incomplete_at.unwrap_or(self.recovered_bytes);
+        let what = if self.data_complete {
+            "truncated in its summary or footer (all data records are whole)"
+        } else {
+            "no summary (the writer did not finish: crash or power loss)"
+        };
+        let cut = match self.cut {
+            Some(Cut::ClosingMagic) => format!("the closing magic at byte {at} is incomplete"),
+            Some(Cut::BetweenRecords) => {
+                format!("the file ends at byte {at}, where the next record would start")
+            }
+            Some(Cut::Record) | None => format!("the record at byte {at} is incomplete"),
+        };
+        Some(format!(
+            "{}: {what}; recovered {} messages in {} chunks, {} of {} bytes; {cut}",
+            self.path.display(),
+            self.messages,
+            self.chunks,
+            self.recovered_bytes,
+            self.bytes
+        ))
+    }
+
+    /// A few words for the file's state: `complete` or what was recovered.
+    pub fn state(&self) -> String {
+        if self.complete {
+            "complete".into()
+        } else if self.data_complete {
+            "truncated after the data: all messages recovered".into()
+        } else {
+            format!(
+                "truncated: recovered {} of {} bytes, no summary",
+                self.recovered_bytes, self.bytes
+            )
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -294,8 +346,11 @@ pub fn read_file(path: &Path, visitor: &mut impl Visitor) -> Result<FileInfo, Re
     let mut walker = Walker {
         path: path.to_path_buf(),
         info: FileInfo {
-            path: path.to_path_buf(),
-            len,
+            file: FileHealth {
+                path: path.to_path_buf(),
+                bytes: len,
+                ..FileHealth::default()
+            },
             ..FileInfo::default()
         },
         schemas: BTreeMap::new(),
@@ -354,7 +409,7 @@ impl<V: Visitor> Walker<'_, V> {
         };
         let mut offset = 8u64;
         let mut first = true;
-        self.info.recovered_bytes = offset;
+        self.info.file.recovered_bytes = offset;
         loop {
             let left = len - offset;
             if left < 9 {
@@ -394,7 +449,7 @@ impl<V: Visitor> Walker<'_, V> {
             let wanted = matches!(
                 opcode,
                 op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::CHUNK | op::METADATA
-            ) && !self.info.data_complete;
+            ) && !self.info.file.data_complete;
             if wanted {
                 let size = usize::try_from(body_len).map_err(|_| ReadError::Chunk {
                     path: path.clone(),
@@ -410,9 +465,9 @@ impl<V: Visitor> Walker<'_, V> {
             }
             first = false;
             offset = next;
-            self.info.recovered_bytes = offset;
+            self.info.file.recovered_bytes = offset;
             match opcode {
-                op::DATA_END => self.info.data_complete = true,
+                op::DATA_END => self.info.file.data_complete = true,
                 op::FOOTER => return self.closing_magic(r, offset, len),
                 _ => {}
             }
@@ -422,8 +477,8 @@ impl<V: Visitor> Walker<'_, V> {
 
     /// The end of the file cuts off what starts at `offset`.
     fn cut_at(&mut self, offset: u64, cut: Cut) {
-        self.info.incomplete_at = Some(offset);
-        self.info.cut = Some(cut);
+        self.info.file.incomplete_at = Some(offset);
+        self.info.file.cut = Some(cut);
     }
 
     /// After the footer (ending at `offset`) only the closing magic may follow.
@@ -439,8 +494,8 @@ impl<V: Visitor> Walker<'_, V> {
         let rest = rest.get_mut(..n).unwrap_or_default();
         r.read_exact(rest).map_err(self.io(offset))?;
         if left == 8 && *rest == MAGIC {
-            self.info.complete = true;
-            self.info.recovered_bytes = len;
+            self.info.file.complete = true;
+            self.info.file.recovered_bytes = len;
             return Ok(());
         }
         if left < 8 && MAGIC.starts_with(rest) {
@@ -666,7 +721,7 @@ impl<V: Visitor> Walker<'_, V> {
             self.inner(opcode, Cow::Borrowed(inner), offset, &mut messages)?;
             rest = rest.get(9 + body_len..).unwrap_or_default();
         }
-        self.info.chunks += 1;
+        self.info.file.chunks += 1;
         self.dispatch(messages, offset)
     }
 
@@ -695,6 +750,7 @@ impl<V: Visitor> Walker<'_, V> {
                 .messages
                 .entry(topic.topic.to_string())
                 .or_default() += 1;
+            self.info.file.messages += 1;
         }
         Ok(())
     }

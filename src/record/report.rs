@@ -18,7 +18,7 @@ use super::message::{
     ControlState, Dropped, Identification, Log, RsiCorrection, RsiState, Timing, WrenchStamped,
 };
 pub use super::reader::Cut;
-use super::reader::{self, FileInfo, Message, ReadError, Visitor};
+use super::reader::{self, FileHealth, FileInfo, Message, ReadError, Visitor};
 use super::schema::{
     CONTROL_STATE, FT_WRENCH, GATEWAY_LOG, GATEWAY_TIMING, RSI_CORRECTION, RSI_STATE,
 };
@@ -88,75 +88,6 @@ pub struct SensorHealth {
     pub cycles_without_force: u64,
     /// Episodes of unusable force (`sensor_unusable` events).
     pub outages: u64,
-}
-
-/// A recorded file, as `report` read it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct FileHealth {
-    /// The file.
-    pub path: PathBuf,
-    /// Its size, bytes.
-    pub bytes: u64,
-    /// Closed cleanly (summary, footer and closing magic present).
-    pub complete: bool,
-    /// The data section ended cleanly (only the summary or footer is cut, if anything).
-    pub data_complete: bool,
-    /// Bytes read up to the last complete record.
-    pub recovered_bytes: u64,
-    /// Where the file is cut (a crash, or a partial copy), if it is: the first
-    /// record (or the closing magic) cut off, or the file's length when it
-    /// ends between records.
-    pub incomplete_at: Option<u64>,
-    /// What the cut falls in, if the file is cut.
-    pub cut: Option<Cut>,
-    /// Chunks read.
-    pub chunks: u64,
-    /// Messages read.
-    pub messages: u64,
-}
-
-impl FileHealth {
-    /// One line on what was recovered from a file cut short (`None` when it is complete).
-    pub fn recovery_note(&self) -> Option<String> {
-        if self.complete {
-            return None;
-        }
-        let at = self.incomplete_at.unwrap_or(self.recovered_bytes);
-        let what = if self.data_complete {
-            "truncated in its summary or footer (all data records are whole)"
-        } else {
-            "no summary (the writer did not finish: crash or power loss)"
-        };
-        let cut = match self.cut {
-            Some(Cut::ClosingMagic) => format!("the closing magic at byte {at} is incomplete"),
-            Some(Cut::BetweenRecords) => {
-                format!("the file ends at byte {at}, where the next record would start")
-            }
-            Some(Cut::Record) | None => format!("the record at byte {at} is incomplete"),
-        };
-        Some(format!(
-            "{}: {what}; recovered {} messages in {} chunks, {} of {} bytes; {cut}",
-            self.path.display(),
-            self.messages,
-            self.chunks,
-            self.recovered_bytes,
-            self.bytes
-        ))
-    }
-
-    /// A few words for the file's state: `complete` or what was recovered.
-    pub fn state(&self) -> String {
-        if self.complete {
-            "complete".into()
-        } else if self.data_complete {
-            "truncated after the data: all messages recovered".into()
-        } else {
-            format!(
-                "truncated: recovered {} of {} bytes, no summary",
-                self.recovered_bytes, self.bytes
-            )
-        }
-    }
 }
 
 /// The run's health.
@@ -494,17 +425,7 @@ pub fn read(paths: &[PathBuf]) -> Result<Report, ReadError> {
                 super::schema::SCHEMA_VERSION
             ));
         }
-        let health = FileHealth {
-            path: path.clone(),
-            bytes: info.len,
-            complete: info.complete,
-            data_complete: info.data_complete,
-            recovered_bytes: info.recovered_bytes,
-            incomplete_at: info.incomplete_at,
-            cut: info.cut,
-            chunks: info.chunks,
-            messages: info.messages.values().sum(),
-        };
+        let health = info.file.clone();
         if v.sessions.is_empty() {
             v.sessions.insert(default_session, Acc::default());
         }

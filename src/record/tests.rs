@@ -510,10 +510,10 @@ fn damaged_recordings_never_panic_the_reader() {
                 if !flip {
                     prop_assert!(n.0 <= all.0);
                     if let Ok(info) = r {
-                        prop_assert!(info.recovered_bytes <= cut as u64);
+                        prop_assert!(info.file.recovered_bytes <= cut as u64);
                         // Only the whole file, closing magic included, is complete.
-                        prop_assert!(!info.complete, "cut at {cut} of {len}");
-                        prop_assert_eq!(info.incomplete_at.is_some(), !info.complete);
+                        prop_assert!(!info.file.complete, "cut at {cut} of {len}");
+                        prop_assert_eq!(info.file.incomplete_at.is_some(), !info.file.complete);
                     }
                 }
                 Ok(())
@@ -524,8 +524,11 @@ fn damaged_recordings_never_panic_the_reader() {
     for cut in len - 64..len {
         std::fs::write(&damaged, &good[..cut]).unwrap();
         let info = super::reader::read_file(&damaged, &mut Count(0)).unwrap();
-        assert!(!info.complete, "cut at {cut} of {len}");
-        assert!(info.data_complete, "cut at {cut} of {len}: after the data");
+        assert!(!info.file.complete, "cut at {cut} of {len}");
+        assert!(
+            info.file.data_complete,
+            "cut at {cut} of {len}: after the data"
+        );
         assert_eq!(info.messages.values().sum::<u64>(), all.0, "cut at {cut}");
     }
     let _ = std::fs::remove_dir_all(&dir);
