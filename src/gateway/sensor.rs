@@ -208,6 +208,9 @@ struct Progress {
     tare_got: u32,
     received: u64,
     requests: u32,
+    /// The stream's counters as the task ended (after its last record): what a
+    /// run's report gives, so it counts every record the recorder was handed.
+    final_health: Option<HealthSnapshot>,
     /// The task is gone.
     ended: bool,
 }
@@ -419,8 +422,11 @@ impl Task {
                 Wake::Datagram(first) => self.receive(first, &mut buf).await,
             }
         }
-        self.publish(now_ns());
-        self.signals.update(|p| p.ended = true);
+        let last = self.publish(now_ns());
+        self.signals.update(|p| {
+            p.final_health = Some(last);
+            p.ended = true;
+        });
         let _ = self.done.try_send(());
     }
 
@@ -483,7 +489,8 @@ impl Task {
         }
     }
 
-    fn publish(&mut self, now: u64) {
+    /// Hands the stream's state to the cycle thread; returns its counters.
+    fn publish(&mut self, now: u64) -> HealthSnapshot {
         let mut p = self.client.published(now);
         p.health.recorder_dropped = self.recorder_dropped;
         self.log_transitions(&p);
@@ -507,6 +514,7 @@ impl Task {
             });
             self.ready = self.signals.progress().ready();
         }
+        p.health
     }
 
     /// One line per state change, never per record.
@@ -712,11 +720,13 @@ impl SensorClient {
     }
 
     /// Sends Stop to the sensor and ends the task; waits (bounded) until it has. Blocks
-    /// the calling thread: call it from outside the runtime's worker threads.
-    pub fn stop(self) -> Result<(), SensorError> {
+    /// the calling thread: call it from outside the runtime's worker threads. Returns
+    /// the stream's final counters (every record up to the end, which a snapshot the
+    /// cycle thread took earlier misses).
+    pub fn stop(self) -> Result<Option<HealthSnapshot>, SensorError> {
         self.signal_shutdown();
         match self.done.recv_timeout(STOP_TIMEOUT) {
-            Ok(()) => Ok(()),
+            Ok(()) => Ok(self.signals.progress().final_health),
             Err(RecvTimeoutError::Disconnected) => {
                 // Ended without its goodbye: the runtime dropped it, or it panicked.
                 Err(SensorError::TaskEnded { addr: self.address })

@@ -323,12 +323,19 @@ impl Gateway {
 
     /// Waits for the cycle thread to end (after a stop was asked for).
     pub fn join(&mut self) -> Result<ServeReport, ServeError> {
-        let report = match self.thread.take() {
+        let mut report = match self.thread.take() {
             Some(t) => t.join().map_err(|_| ServeError::Panicked)?,
             None => Ok(ServeReport::default()),
         };
         if let Some(client) = self.sensor.take() {
-            client.stop()?;
+            // The sensor outlives the cycle thread by a few records (which the
+            // recorder gets): the report counts them too.
+            let last = client.stop()?;
+            if let (Ok(r), Some(last)) = (report.as_mut(), last)
+                && r.sensor.is_some()
+            {
+                r.sensor = Some(last);
+            }
         }
         report
     }
