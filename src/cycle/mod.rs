@@ -25,6 +25,7 @@ pub mod guard;
 pub mod record;
 pub mod record_estimator;
 pub mod restart;
+pub mod turnaround;
 
 use thiserror::Error;
 

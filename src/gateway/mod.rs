@@ -24,4 +24,3 @@ pub mod service;
 pub mod stop;
 pub mod systemd;
 pub mod telemetry;
-pub mod turnaround;

@@ -10,9 +10,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use crate::cycle::endpoint::{Answer, Offered, RsiEndpoint};
 use crate::cycle::event_ring::EventSink;
 use crate::cycle::record::CycleRecord;
+use crate::cycle::turnaround::Turnaround;
 use crate::gateway::sensor_source::SensorSource;
 use crate::gateway::telemetry::{ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry};
-use crate::gateway::turnaround::Turnaround;
 use crate::platform::clock::now_ns;
 
 /// The cycle thread's state, shared by the UDP and TCP tasks.

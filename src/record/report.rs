@@ -23,6 +23,7 @@ use super::schema::{
     CONTROL_STATE, FT_WRENCH, GATEWAY_LOG, GATEWAY_TIMING, RSI_CORRECTION, RSI_STATE,
 };
 use crate::analysis::metrics::{self, ExperimentMetrics, MetricsConfig, Trace};
+use crate::cycle::turnaround::Turnaround;
 
 /// One cycle as the plots and metrics need it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -58,18 +59,8 @@ pub struct SafetyStop {
     pub reason: String,
 }
 
-/// Turnaround statistics, µs.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
-pub struct TurnaroundStats {
-    /// Replies sent.
-    pub count: u64,
-    /// Median.
-    pub p50_us: f64,
-    /// 99th percentile.
-    pub p99_us: f64,
-    /// Worst.
-    pub max_us: f64,
-}
+/// Turnaround statistics, µs: the same summary (and histogram) as the gateway's own.
+pub use crate::cycle::turnaround::TurnaroundSummary as TurnaroundStats;
 
 /// The sensor stream as recorded.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
@@ -258,7 +249,7 @@ struct Acc {
     replies: BTreeMap<String, u64>,
     send_errors: u64,
     late: u64,
-    turnaround: Vec<u64>,
+    turnaround: Turnaround,
     dropped: Dropped,
     samples: u64,
     prev_rdt: Option<u32>,
@@ -351,7 +342,7 @@ impl Visitor for FileVisitor {
                 a.saw(t);
                 a.late += u64::from(m.late);
                 if m.sent {
-                    a.turnaround.push(m.turnaround_ns);
+                    a.turnaround.record(m.turnaround_ns);
                 }
                 let d = m.recorder_dropped;
                 a.dropped = Dropped {
@@ -388,14 +379,6 @@ impl Visitor for FileVisitor {
         }
         Ok(())
     }
-}
-
-fn percentile(sorted: &[u64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted.get(i).copied().unwrap_or(0) as f64 * 1e-3
 }
 
 /// Reads every file and groups their content into runs.
@@ -483,7 +466,7 @@ fn merge(a: &mut Acc, b: Acc) {
     }
     a.send_errors += b.send_errors;
     a.late += b.late;
-    a.turnaround.extend(b.turnaround);
+    a.turnaround.merge(&b.turnaround);
     a.dropped = Dropped {
         cycles: a.dropped.cycles.max(b.dropped.cycles),
         samples: a.dropped.samples.max(b.dropped.samples),
@@ -557,13 +540,7 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
         })
         .filter(|r| r.t.is_finite())
         .collect();
-    a.turnaround.sort_unstable();
-    let turnaround = TurnaroundStats {
-        count: a.turnaround.len() as u64,
-        p50_us: percentile(&a.turnaround, 0.5),
-        p99_us: percentile(&a.turnaround, 0.99),
-        max_us: a.turnaround.last().copied().unwrap_or(0) as f64 * 1e-3,
-    };
+    let turnaround = a.turnaround.summary();
     let mut warnings = a.warnings;
     warnings.dedup();
     let metrics = metrics_of(&a.name, &a.law, &rows)
