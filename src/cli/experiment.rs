@@ -10,7 +10,6 @@ use std::time::Duration;
 use forcegate::analysis::metrics::{ExperimentMetrics, SegmentMetrics};
 use forcegate::config::GatewayConfig;
 use forcegate::platform::clock::unix_ns;
-use forcegate::record::message::target_force;
 use forcegate::record::{LockstepRecorder, Metadata, RecorderConfig};
 use forcegate::report::figures::{Variant, sweep_figure};
 use forcegate::report::plot;
@@ -316,7 +315,7 @@ fn run_sweep(
                 .trace
                 .setpoint
                 .iter()
-                .map(|sp| target_force(&s.control, *sp).unwrap_or(f64::NAN))
+                .map(|sp| s.control.target_force(*sp).unwrap_or(f64::NAN))
                 .collect();
             traces.push((v, outcome.trace, target));
         }

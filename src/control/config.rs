@@ -376,6 +376,18 @@ pub struct AxisOverride {
 pub const AXIS_NAMES: [&str; 6] = ["X", "Y", "Z", "A", "B", "C"];
 
 impl ControlConfig {
+    /// The force the law drives to at `setpoint`, where it defines one: damping
+    /// `d·Ẋ_d` (eq. 8), explicit P / I `F_d`; none for stiffness and impedance (it
+    /// depends on the surface) or a setpoint that gives no finite force.
+    pub fn target_force(&self, setpoint: f64) -> Option<f64> {
+        let f = match self.law {
+            LawKind::Damping => self.damping.d * setpoint,
+            LawKind::ExplicitP | LawKind::ExplicitI => setpoint,
+            LawKind::None | LawKind::Stiffness | LawKind::Impedance => return None,
+        };
+        f.is_finite().then_some(f)
+    }
+
     /// The configuration axis `k` runs with: the common one with that axis's
     /// overrides applied, and whether it has its own setpoint.
     pub fn for_axis(&self, k: usize) -> (ControlConfig, bool) {

@@ -453,22 +453,6 @@ impl LawInfo {
             )),
         }
     }
-
-    /// The force the law drives to at `setpoint`, where it defines one.
-    pub fn target_force(&self, setpoint: f64) -> Option<f64> {
-        target_force(&self.control, setpoint)
-    }
-}
-
-/// The force a law drives to at `setpoint`: damping `d·Ẋ_d` (eq. 8), explicit
-/// P / I `F_d`; none for stiffness and impedance (it depends on the surface).
-pub fn target_force(control: &ControlConfig, setpoint: f64) -> Option<f64> {
-    let f = match control.law {
-        LawKind::Damping => control.damping.d * setpoint,
-        LawKind::ExplicitP | LawKind::ExplicitI => setpoint,
-        LawKind::None | LawKind::Stiffness | LawKind::Impedance => return None,
-    };
-    fin(f)
 }
 
 /// Builds the messages of one session; keeps the session's first pose for
@@ -565,7 +549,7 @@ impl MessageBuilder {
             stop_reason: stop_reason.clone(),
             sent: r.sent,
         };
-        let target = self.law.target_force(o.setpoint);
+        let target = self.law.control.target_force(o.setpoint);
         let force = fin(o.force);
         let gain = self.law.gain(o.in_contact);
         let rb = o.reaction_base;

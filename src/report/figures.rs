@@ -4,7 +4,6 @@
 //! instant and safety stops marked; and the step-response overlay of a sweep.
 
 use crate::control::{ControlConfig, LawKind};
-use crate::record::message::target_force;
 use crate::report::plot::{COLORS, CONTACT, Figure, Line, Marker, Panel, REFERENCE, STOP, Stroke};
 
 /// One run's traces, sampled per cycle.
@@ -66,7 +65,7 @@ impl References {
             target: tr
                 .setpoint
                 .iter()
-                .map(|s| target_force(tr.control, *s).unwrap_or(f64::NAN))
+                .map(|s| tr.control.target_force(*s).unwrap_or(f64::NAN))
                 .collect(),
             lag: tr
                 .correction
