@@ -29,8 +29,6 @@ pub struct Finding {
     pub rule: String,
     /// Refuse or warn.
     pub severity: Severity,
-    /// The key whose source is reported, when it is not `key` itself.
-    pub blame: Option<String>,
     /// Where the value came from (attributed by the validation path).
     pub source: Option<Source>,
 }
@@ -55,7 +53,6 @@ impl Finding {
             value,
             rule: rule.into(),
             severity: Severity::Refuse,
-            blame: None,
             source: None,
         }
     }
@@ -66,12 +63,6 @@ impl Finding {
             severity: Severity::Warn,
             ..Self::refuse(key, value, rule)
         }
-    }
-
-    /// Reports the source of `key` instead of this finding's own key.
-    pub fn blaming(mut self, key: impl Into<String>) -> Self {
-        self.blame = Some(key.into());
-        self
     }
 
     /// Sets the source explicitly (a finding about the controller XML).
@@ -167,7 +158,7 @@ impl Findings {
                 f.value = value_of(&f.key);
             }
             if f.source.is_none() {
-                f.source = Some(p.attributed(f.blame.as_deref().unwrap_or(&f.key)));
+                f.source = Some(p.attributed(&f.key));
             }
         }
     }

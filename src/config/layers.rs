@@ -131,11 +131,6 @@ impl Provenance {
         }
     }
 
-    /// Whether any layer wrote `key` (or a key below it).
-    pub fn is_written(&self, key: &str) -> bool {
-        self.source(key) != Source::Default
-    }
-
     /// The file (or embedded text) the first layer came from.
     pub fn origin(&self) -> &str {
         &self.origin

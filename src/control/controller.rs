@@ -530,21 +530,6 @@ impl Controller {
         self.last_external
     }
 
-    /// The approach phase of the first force-controlled axis (`None`: approach off).
-    pub fn approach_phase(&self) -> Option<super::approach::Phase> {
-        self.first_channel()
-            .and_then(|ch| ch.approach.as_ref())
-            .map(Approach::phase)
-    }
-
-    /// The surface `(c_E N/mm, X_E mm)` the last landing of the first axis found.
-    pub fn landing_surface(&self) -> Option<(f64, f64)> {
-        self.first_channel()
-            .and_then(|ch| ch.approach.as_ref())
-            .filter(|a| a.landings() > 0)
-            .map(Approach::surface)
-    }
-
     fn first_channel(&self) -> Option<&Channel> {
         match self.space {
             TaskSpace::Contact(_) => self.channels.first(),

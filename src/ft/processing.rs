@@ -295,11 +295,6 @@ impl WrenchProcessor {
         Ok(())
     }
 
-    /// Forget the filter history; the next sample initialises it.
-    pub fn reset_filter(&mut self) {
-        self.low_pass.reset();
-    }
-
     /// The unit contact direction `n` in the base frame.
     pub fn contact_direction(&self) -> Vector3<f64> {
         self.contact_direction.into_inner()

@@ -305,11 +305,6 @@ impl Gateway {
         self.thread.as_ref().is_none_or(|t| t.is_finished())
     }
 
-    /// The stop flag (set it to stop the gateway within one heartbeat).
-    pub fn stop_flag(&self) -> Arc<AtomicBool> {
-        self.stop.flag()
-    }
-
     /// Asks the cycle thread to stop, at once.
     pub fn request_stop(&self) {
         self.stop.stop();

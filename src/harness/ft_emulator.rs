@@ -161,12 +161,6 @@ impl FtEmulator {
         Arc::clone(&self.wrench)
     }
 
-    /// Measure a wrench shared with a simulated world instead.
-    pub fn with_wrench(mut self, wrench: Arc<SharedWrench>) -> Self {
-        self.wrench = wrench;
-        self
-    }
-
     /// A handle to inject faults while running.
     pub fn control(&self) -> EmulatorControl {
         self.control.clone()

@@ -286,11 +286,6 @@ impl Robot {
         self.model
     }
 
-    /// Its OPW parameters (mm, deg).
-    pub fn opw_params(&self) -> &OpwParams {
-        &self.params
-    }
-
     /// Software limits `[min, max]` per axis, deg.
     pub fn joint_limits(&self) -> &[[f64; 2]; 6] {
         &self.limits

@@ -43,21 +43,6 @@ pub fn poll_readable(fds: &[RawFd], timeout_ms: i32) -> io::Result<u64> {
     Ok(mask)
 }
 
-/// Waits until `fd` is writable or the timeout passes.
-pub fn poll_writable(fd: RawFd, timeout_ms: i32) -> io::Result<bool> {
-    let mut p = libc::pollfd {
-        fd,
-        events: libc::POLLOUT,
-        revents: 0,
-    };
-    // SAFETY: one valid pollfd on the stack for the duration of the call.
-    let rc = unsafe { libc::poll(&mut p, 1, timeout_ms) };
-    if rc < 0 {
-        return Err(io::Error::last_os_error());
-    }
-    Ok(p.revents & libc::POLLOUT != 0)
-}
-
 /// Switches the calling thread to SCHED_FIFO at `priority`.
 pub fn set_fifo(priority: u8) -> io::Result<()> {
     let param = libc::sched_param {

@@ -34,11 +34,6 @@ impl Time {
             nsec: (ns % 1_000_000_000) as u32,
         }
     }
-
-    /// Back to Unix-epoch nanoseconds.
-    pub fn to_ns(self) -> u64 {
-        u64::from(self.sec) * 1_000_000_000 + u64::from(self.nsec)
-    }
 }
 
 /// `header {stamp, frame_id}`.

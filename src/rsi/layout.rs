@@ -138,11 +138,6 @@ impl Layout {
         self.fields.len()
     }
 
-    /// Number of wire elements (IPOC not included).
-    pub fn element_count(&self) -> usize {
-        self.elements.len()
-    }
-
     /// Every value in slot order.
     pub fn fields(&self) -> impl Iterator<Item = FieldRef<'_>> {
         (0..self.fields.len()).filter_map(|s| self.field(s))

@@ -244,12 +244,6 @@ impl Session {
         self.stats
     }
 
-    /// Mutable counters, for the endpoint's bookkeeping of telegrams it
-    /// decides about before the session sees them.
-    pub fn stats_mut(&mut self) -> &mut SessionStats {
-        &mut self.stats
-    }
-
     /// Last IPOC that continued the run.
     pub fn last_ipoc(&self) -> Option<u64> {
         self.last_ipoc

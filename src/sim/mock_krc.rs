@@ -480,13 +480,6 @@ impl MockKrc {
         self.awaiting
     }
 
-    /// Sets a user SEND field (e.g. a `Tech.C11` setpoint the KRL program writes).
-    pub fn set_field(&mut self, slot: usize, value: f64) {
-        if let Some(v) = self.values.get_mut(slot) {
-            *v = value;
-        }
-    }
-
     /// One interpolation cycle: settle the previous reply, move the robot,
     /// write the next telegram into `out`. Returns its IPOC, or `None` once
     /// RSI has stopped.
