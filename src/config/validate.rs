@@ -461,21 +461,26 @@ fn sensor_section(cx: &Context<'_>, f: &mut Findings) {
 }
 
 fn processing_section(cx: &Context<'_>, f: &mut Findings) {
-    match cx.config.sensor.processing.validate() {
-        Ok(()) => {}
-        Err(ProcessingError::InvalidConfig { key, reason }) => {
+    for e in cx.config.sensor.processing.problems() {
+        processing_finding(e, f);
+    }
+}
+
+fn processing_finding(e: ProcessingError, f: &mut Findings) {
+    match e {
+        ProcessingError::InvalidConfig { key, reason } => {
             let key = match key {
                 "contact_direction" => "control.contact_direction".to_string(),
                 k => format!("sensor.processing.{k}"),
             };
             f.push(Finding::refuse(key, None, reason));
         }
-        Err(ProcessingError::ConflictingKeys { first, second }) => f.push(Finding::refuse(
+        ProcessingError::ConflictingKeys { first, second } => f.push(Finding::refuse(
             format!("sensor.processing.{first}"),
             None,
             format!("conflicts with sensor.processing.{second}: give at most one"),
         )),
-        Err(e) => f.push(Finding::refuse("sensor.processing", None, e.to_string())),
+        e => f.push(Finding::refuse("sensor.processing", None, e.to_string())),
     }
 }
 
@@ -510,7 +515,7 @@ pub fn control_finding(e: &ControlError) -> Finding {
 }
 
 fn control_section(cx: &Context<'_>, f: &mut Findings) {
-    if let Err(e) = cx.config.control.validate() {
+    for e in cx.config.control.problems() {
         f.push(control_finding(&e));
     }
 }

@@ -646,6 +646,22 @@ impl Default for LimitsConfig {
     }
 }
 
+/// The problems found so far (every check runs; none stops the others).
+#[derive(Default)]
+struct Problems(Vec<ControlError>);
+
+impl Problems {
+    fn add(&mut self, r: Result<(), ControlError>) {
+        if let Err(e) = r {
+            self.0.push(e);
+        }
+    }
+
+    fn push(&mut self, e: ControlError) {
+        self.0.push(e);
+    }
+}
+
 fn positive(key: &'static str, v: f64) -> Result<(), ControlError> {
     require(key, v, v > 0.0, "must be > 0")
 }
@@ -659,57 +675,70 @@ fn opt_positive(key: &'static str, v: Option<f64>) -> Result<(), ControlError> {
 impl ControlConfig {
     /// Checks every value; only the active law's section is checked strictly, so a file may
     /// carry parameters of other laws. Errors name the key, e.g.
-    /// `control.damping.d = -1: must be > 0`.
+    /// `control.damping.d = -1: must be > 0`. The first of [`problems`](Self::problems).
     pub fn validate(&self) -> Result<(), ControlError> {
-        let n = self.contact_direction;
-        for v in n {
-            require(
-                "control.contact_direction",
-                v,
-                true,
-                "components must be finite",
-            )?;
+        match self.problems().into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(()),
         }
-        let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        require(
-            "control.contact_direction",
-            norm,
-            (norm - 1.0).abs() < 1e-3,
-            "must be a unit vector (this is its length)",
-        )?;
+    }
+
+    /// Every problem of the section at once, in the order of the keys (check-config
+    /// and serve print them all, not one per run).
+    pub fn problems(&self) -> Vec<ControlError> {
+        let mut out = Problems::default();
+        let n = self.contact_direction;
+        if let Some(bad) = n.iter().find(|v| !v.is_finite()) {
+            out.add(require(
+                "control.contact_direction",
+                *bad,
+                false,
+                "components must be finite",
+            ));
+        } else {
+            let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            out.add(require(
+                "control.contact_direction",
+                norm,
+                (norm - 1.0).abs() < 1e-3,
+                "must be a unit vector (this is its length)",
+            ));
+        }
         if let Some(axes) = self.axes
             && !axes.iter().any(|a| *a)
         {
-            return Err(ControlError::Structure {
+            out.push(ControlError::Structure {
                 key: "control.axes",
                 why: "select at least one axis",
             });
         }
         if !self.per_axis.is_empty() {
             if self.axes.is_none() {
-                return Err(ControlError::Structure {
+                out.push(ControlError::Structure {
                     key: "control.per_axis",
                     why: "per-axis parameters need per-axis mode (set control.axes)",
                 });
-            }
-            if self
+            } else if self
                 .per_axis
                 .keys()
                 .any(|k| !AXIS_NAMES.contains(&k.as_str()))
             {
-                return Err(ControlError::Structure {
+                out.push(ControlError::Structure {
                     key: "control.per_axis",
                     why: "axis names are X, Y, Z, A, B, C",
                 });
-            }
-            for (k, axis) in AXIS_NAMES.iter().enumerate() {
-                if self.per_axis.contains_key(*axis) {
-                    let (mut c, _) = self.for_axis(k);
-                    c.per_axis.clear();
-                    c.validate().map_err(|e| ControlError::PerAxis {
-                        axis,
-                        error: Box::new(e),
-                    })?;
+            } else {
+                for (k, axis) in AXIS_NAMES.iter().enumerate() {
+                    if self.per_axis.contains_key(*axis) {
+                        let (mut c, _) = self.for_axis(k);
+                        c.per_axis.clear();
+                        for e in c.problems() {
+                            out.push(ControlError::PerAxis {
+                                axis,
+                                error: Box::new(e),
+                            });
+                        }
+                    }
                 }
             }
         }
@@ -717,52 +746,55 @@ impl ControlConfig {
             LawKind::None => {}
             LawKind::Stiffness => {
                 let s = &self.stiffness;
-                positive("control.stiffness.c", s.c)?;
-                require(
+                out.add(positive("control.stiffness.c", s.c));
+                out.add(require(
                     "control.stiffness.position",
                     s.position,
                     true,
                     "must be finite",
-                )?;
-                opt_positive("control.stiffness.filter_f1", s.filter_f1)?;
-                opt_positive("control.stiffness.filter_f2", s.filter_f2)?;
-                opt_positive("control.stiffness.filter_f3", s.filter_f3)?;
+                ));
+                out.add(opt_positive("control.stiffness.filter_f1", s.filter_f1));
+                out.add(opt_positive("control.stiffness.filter_f2", s.filter_f2));
+                out.add(opt_positive("control.stiffness.filter_f3", s.filter_f3));
                 if let Some(t) = s.trajectory {
-                    positive("control.stiffness.trajectory.max_velocity", t.max_velocity)?;
-                    positive(
+                    out.add(positive(
+                        "control.stiffness.trajectory.max_velocity",
+                        t.max_velocity,
+                    ));
+                    out.add(positive(
                         "control.stiffness.trajectory.max_acceleration",
                         t.max_acceleration,
-                    )?;
+                    ));
                 }
             }
             LawKind::Damping => {
                 let d = &self.damping;
-                positive("control.damping.d", d.d)?;
-                require(
+                out.add(positive("control.damping.d", d.d));
+                out.add(require(
                     "control.damping.velocity",
                     d.velocity,
                     true,
                     "must be finite",
-                )?;
-                opt_positive("control.damping.d_free", d.d_free)?;
-                opt_positive("control.damping.d_contact", d.d_contact)?;
+                ));
+                out.add(opt_positive("control.damping.d_free", d.d_free));
+                out.add(opt_positive("control.damping.d_contact", d.d_contact));
             }
             LawKind::Impedance => {
                 let i = &self.impedance;
-                non_negative("control.impedance.m", i.m)?;
-                non_negative("control.impedance.d", i.d)?;
-                non_negative("control.impedance.c", i.c)?;
-                require(
+                out.add(non_negative("control.impedance.m", i.m));
+                out.add(non_negative("control.impedance.d", i.d));
+                out.add(non_negative("control.impedance.c", i.c));
+                out.add(require(
                     "control.impedance.position",
                     i.position,
                     true,
                     "must be finite",
-                )?;
+                ));
                 if i.m == 0.0 && i.d == 0.0 {
-                    positive("control.impedance.c", i.c)?;
+                    out.add(positive("control.impedance.c", i.c));
                 }
                 if i.m > 0.0 && i.d == 0.0 && i.c == 0.0 {
-                    return Err(ControlError::Structure {
+                    out.push(ControlError::Structure {
                         key: "control.impedance",
                         why: "m > 0 with d = 0 and c = 0 is a free double integrator: set d or c",
                     });
@@ -770,34 +802,50 @@ impl ControlConfig {
             }
             LawKind::ExplicitP => {
                 let p = &self.explicit_p;
-                positive("control.explicit_p.kp", p.kp)?;
-                require("control.explicit_p.force", p.force, true, "must be finite")?;
-                opt_positive("control.explicit_p.kp_free", p.kp_free)?;
-                opt_positive("control.explicit_p.kp_contact", p.kp_contact)?;
+                out.add(positive("control.explicit_p.kp", p.kp));
+                out.add(require(
+                    "control.explicit_p.force",
+                    p.force,
+                    true,
+                    "must be finite",
+                ));
+                out.add(opt_positive("control.explicit_p.kp_free", p.kp_free));
+                out.add(opt_positive("control.explicit_p.kp_contact", p.kp_contact));
             }
             LawKind::ExplicitI => {
                 let i = &self.explicit_i;
-                positive("control.explicit_i.ki", i.ki)?;
-                require("control.explicit_i.force", i.force, true, "must be finite")?;
-                opt_positive("control.explicit_i.ki_free", i.ki_free)?;
-                opt_positive("control.explicit_i.ki_contact", i.ki_contact)?;
-                non_negative("control.explicit_i.kp", i.kp)?;
-                opt_positive("control.explicit_i.integral_limit", i.integral_limit)?;
+                out.add(positive("control.explicit_i.ki", i.ki));
+                out.add(require(
+                    "control.explicit_i.force",
+                    i.force,
+                    true,
+                    "must be finite",
+                ));
+                out.add(opt_positive("control.explicit_i.ki_free", i.ki_free));
+                out.add(opt_positive("control.explicit_i.ki_contact", i.ki_contact));
+                out.add(non_negative("control.explicit_i.kp", i.kp));
+                out.add(opt_positive(
+                    "control.explicit_i.integral_limit",
+                    i.integral_limit,
+                ));
             }
         }
         let g = &self.gain_switching;
-        non_negative("control.gain_switching.force_off", g.force_off)?;
-        require(
+        out.add(non_negative(
+            "control.gain_switching.force_off",
+            g.force_off,
+        ));
+        out.add(require(
             "control.gain_switching.force_on",
             g.force_on,
             g.force_on > g.force_off,
             "must be > control.gain_switching.force_off",
-        )?;
-        positive("control.gain_switching.blend", g.blend)?;
+        ));
+        out.add(positive("control.gain_switching.blend", g.blend));
         let mut prev = 0.0;
         for (index, p) in self.schedule.iter().enumerate() {
             if !(p.at.is_finite() && p.at >= prev) {
-                return Err(ControlError::Schedule {
+                out.push(ControlError::Schedule {
                     index,
                     field: "at",
                     value: p.at,
@@ -805,151 +853,158 @@ impl ControlConfig {
                 });
             }
             if !p.setpoint.is_finite() {
-                return Err(ControlError::Schedule {
+                out.push(ControlError::Schedule {
                     index,
                     field: "setpoint",
                     value: p.setpoint,
                     why: "must be finite",
                 });
             }
-            prev = p.at;
+            if p.at.is_finite() && p.at >= prev {
+                prev = p.at;
+            }
         }
         let l = &self.limits;
-        positive("control.limits.max_correction", l.max_correction)?;
-        positive("control.limits.max_rate", l.max_rate)?;
-        positive("control.limits.max_rotation", l.max_rotation)?;
-        positive("control.limits.max_rotation_rate", l.max_rotation_rate)?;
-        require(
+        out.add(positive("control.limits.max_correction", l.max_correction));
+        out.add(positive("control.limits.max_rate", l.max_rate));
+        out.add(positive("control.limits.max_rotation", l.max_rotation));
+        out.add(positive(
+            "control.limits.max_rotation_rate",
+            l.max_rotation_rate,
+        ));
+        out.add(require(
             "control.limits.max_force",
             l.max_force,
             l.max_force >= 0.0,
             "must be ≥ 0 (0 = off)",
-        )?;
-        self.validate_approach()?;
-        self.validate_adaptation()
+        ));
+        self.approach_problems(&mut out);
+        self.adaptation_problems(&mut out);
+        out.0
     }
 
-    fn validate_approach(&self) -> Result<(), ControlError> {
+    fn approach_problems(&self, out: &mut Problems) {
         let a = &self.approach;
         let cycles = |key, v: u32, lo: u32, hi: u32, why| {
             require(key, f64::from(v), (lo..=hi).contains(&v), why)
         };
-        cycles(
+        out.add(cycles(
             "control.approach.confirm_cycles",
             a.confirm_cycles,
             2,
             50,
             "must be 2..=50",
-        )?;
-        cycles(
+        ));
+        out.add(cycles(
             "control.approach.release_cycles",
             a.release_cycles,
             1,
             100_000,
             "must be 1..=100000",
-        )?;
-        non_negative("control.approach.rate_on", a.rate_on)?;
-        opt_positive("control.approach.max_step", a.max_step)?;
-        require(
+        ));
+        out.add(non_negative("control.approach.rate_on", a.rate_on));
+        out.add(opt_positive("control.approach.max_step", a.max_step));
+        out.add(require(
             "control.approach.hold_max",
             a.hold_max,
             a.hold_max > 0.0 && a.hold_max <= 60.0,
             "must be > 0 and ≤ 60 s",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.approach.settle_band",
             a.settle_band,
             a.settle_band > 0.0 && a.settle_band <= 1.0,
             "must be in (0, 1]",
-        )?;
+        ));
         if let Some(x) = a.expected_surface_mm {
-            require(
+            out.add(require(
                 "control.approach.expected_surface_mm",
                 x,
                 true,
                 "must be finite",
-            )?;
+            ));
         }
-        non_negative("control.approach.slow_band_mm", a.slow_band_mm)?;
-        positive("control.approach.slow_velocity", a.slow_velocity)?;
-        Ok(())
+        out.add(non_negative(
+            "control.approach.slow_band_mm",
+            a.slow_band_mm,
+        ));
+        out.add(positive("control.approach.slow_velocity", a.slow_velocity));
     }
 
-    fn validate_adaptation(&self) -> Result<(), ControlError> {
+    fn adaptation_problems(&self, out: &mut Problems) {
         let a = &self.adaptation;
-        require(
+        out.add(require(
             "control.adaptation.phase_margin",
             a.phase_margin,
             (20.0..=80.0).contains(&a.phase_margin),
             "must be 20..=80 degrees",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.adaptation.threshold",
             a.threshold,
             (0.01..=1.0).contains(&a.threshold),
             "must be 0.01..=1",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.adaptation.time_constant",
             a.time_constant,
             a.time_constant > 0.0 && a.time_constant <= 60.0,
             "must be > 0 and ≤ 60 s",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.adaptation.max_ratio",
             a.max_ratio,
             (1.0..=1000.0).contains(&a.max_ratio),
             "must be 1..=1000",
-        )?;
+        ));
         let i = &self.identification;
-        require(
+        out.add(require(
             "control.identification.amplitude",
             i.amplitude,
             i.amplitude != 0.0 && i.amplitude.abs() <= 50.0,
             "must be non-zero and within ±50 mm (and within ±control.limits.max_correction to be used)",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.identification.duration",
             i.duration,
             i.duration >= 0.5 && i.duration <= 600.0,
             "must be 0.5 s ..= 10 min",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.identification.max_dead_time",
             i.max_dead_time,
             i.max_dead_time > 0.0 && i.max_dead_time <= 1.0,
             "must be > 0 and ≤ 1 s (and at most 40 cycles)",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.identification.window",
             i.window,
             i.window >= 0.1 && i.window <= 3600.0,
             "must be 0.1 s ..= 1 h",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.identification.stiffness_window",
             i.stiffness_window,
             i.stiffness_window >= 0.05 && i.stiffness_window <= 3600.0,
             "must be 50 ms ..= 1 h",
-        )?;
-        require(
+        ));
+        out.add(require(
             "control.identification.position_resolution",
             i.position_resolution,
             (0.0..=0.1).contains(&i.position_resolution),
             "must be 0 ..= 0.1 mm (the step of RIst: 0.0001 for 4 decimals)",
-        )?;
+        ));
         if self.adaptive
             && !matches!(
                 self.law,
                 LawKind::Damping | LawKind::ExplicitI | LawKind::Stiffness
             )
         {
-            return Err(ControlError::Structure {
+            out.push(ControlError::Structure {
                 key: "control.adaptive",
                 why: "adapts damping (d_contact), explicit I (ki_contact) and stiffness (c, eq. 13) only",
             });
         }
-        Ok(())
     }
 
     /// The largest magnitude a run-time setpoint from the telegram
@@ -984,8 +1039,37 @@ impl ControlConfig {
 }
 
 #[cfg(test)]
-mod law_name_tests {
-    use super::LawKind;
+mod tests {
+    use super::{ControlConfig, ControlError, LawKind};
+
+    #[test]
+    fn every_problem_is_reported_at_once() {
+        let mut c = ControlConfig {
+            law: LawKind::Damping,
+            ..ControlConfig::default()
+        };
+        c.damping.d = -1.0;
+        c.limits.max_rate = 0.0;
+        c.approach.confirm_cycles = 1;
+        let keys: Vec<&str> = c
+            .problems()
+            .iter()
+            .map(|e| match e {
+                ControlError::Invalid { key, .. } | ControlError::Structure { key, .. } => *key,
+                other => panic!("unexpected {other:?}"),
+            })
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                "control.damping.d",
+                "control.limits.max_rate",
+                "control.approach.confirm_cycles"
+            ]
+        );
+        let first = c.validate().unwrap_err();
+        assert!(first.to_string().contains("control.damping.d"), "{first}");
+    }
 
     #[test]
     fn the_name_is_the_config_spelling() {

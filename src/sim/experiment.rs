@@ -158,7 +158,7 @@ pub fn own_gateway(s: &mut Scenario, mut gw: GatewayConfig) -> (GatewayConfig, V
     if s.control.law != gw.control.law {
         notes.push(format!(
             "the scenario's [control] (law {}) is replaced by the config's (law {})",
-            s.control.law.name().to_string(),
+            s.control.law.name(),
             serde_json::to_value(gw.control.law)
                 .ok()
                 .and_then(|v| v.as_str().map(str::to_string))

@@ -19,16 +19,21 @@ use crate::sim::noise::Gaussian;
 /// Errors of the device model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DeviceError {
-    /// A configuration value is out of range.
-    #[error("ft device config `{key}` = {value} is out of range ({expected})")]
-    BadConfig {
-        /// Parameter name.
-        key: &'static str,
-        /// The rejected value.
-        value: f64,
-        /// What is allowed.
-        expected: &'static str,
-    },
+    /// Configuration values are out of range: every one of them, in key order.
+    #[error("ft device config: {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    BadConfig(Vec<OutOfRange>),
+}
+
+/// One configuration value out of its range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("`{key}` = {value} is out of range ({expected})")]
+pub struct OutOfRange {
+    /// Parameter name.
+    pub key: &'static str,
+    /// The rejected value.
+    pub value: f64,
+    /// What is allowed.
+    pub expected: &'static str,
 }
 
 /// Emulated device settings.
@@ -75,23 +80,24 @@ impl Default for DeviceConfig {
 }
 
 impl DeviceConfig {
-    /// Checks every range.
+    /// Checks every range; the error lists every value out of its range.
     pub fn validate(&self) -> Result<(), DeviceError> {
-        let bad = |key, value: f64, expected| {
-            Err(DeviceError::BadConfig {
+        let mut found = Vec::new();
+        let mut bad = |key, value: f64, expected| {
+            found.push(OutOfRange {
                 key,
                 value,
                 expected,
             })
         };
         if !(1..=7000).contains(&self.output_rate_hz) {
-            return bad("output_rate_hz", self.output_rate_hz.into(), "1..=7000");
+            bad("output_rate_hz", self.output_rate_hz.into(), "1..=7000");
         }
         if self.internal_rate_hz == 0 {
-            return bad("internal_rate_hz", 0.0, "> 0");
+            bad("internal_rate_hz", 0.0, "> 0");
         }
         if !(1..=MAX_RECORDS_PER_DATAGRAM as u32).contains(&self.records_per_packet) {
-            return bad(
+            bad(
                 "records_per_packet",
                 self.records_per_packet.into(),
                 "1..=40",
@@ -102,7 +108,7 @@ impl DeviceConfig {
             ("noise_torque_nm", self.noise_torque_nm),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return bad(key, v, "finite, >= 0");
+                bad(key, v, "finite, >= 0");
             }
         }
         if Calibration::new(
@@ -111,7 +117,7 @@ impl DeviceConfig {
         )
         .is_err()
         {
-            return bad(
+            bad(
                 "calibration",
                 self.calibration
                     .counts_per_force
@@ -120,12 +126,16 @@ impl DeviceConfig {
             );
         }
         if !self.offset.is_finite() {
-            return bad("offset", f64::NAN, "finite");
+            bad("offset", f64::NAN, "finite");
         }
         if self.count_limit <= 0 {
-            return bad("count_limit", self.count_limit.into(), "> 0");
+            bad("count_limit", self.count_limit.into(), "> 0");
         }
-        Ok(())
+        if found.is_empty() {
+            Ok(())
+        } else {
+            Err(DeviceError::BadConfig(found))
+        }
     }
 }
 

@@ -186,28 +186,43 @@ pub struct DeadbandConfig {
 }
 
 impl ProcessingConfig {
-    /// Checks every key; the first problem found is returned with its key.
+    /// Checks every key; the first problem found, with its key ([`problems`](Self::problems)
+    /// gives them all).
     pub fn validate(&self) -> Result<(), ProcessingError> {
-        finite3("gravity", &self.gravity)?;
-        finite3(
-            "sensor_to_tool.translation",
-            &self.sensor_to_tool.translation,
-        )?;
-        finite3("sensor_to_tool.abc", &self.sensor_to_tool.abc)?;
-        non_negative("tool_load.mass", self.tool_load.mass)?;
-        finite3("tool_load.cog", &self.tool_load.cog)?;
-        finite3("fixed_abc", &self.fixed_abc)?;
-        if !self.tare.bias.iter().all(|v| v.is_finite()) {
-            return Err(invalid("tare.bias", "every component must be finite"));
+        match self.problems().into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(()),
         }
-        if self.tare.samples == 0 {
-            return Err(invalid("tare.samples", "must be at least 1"));
-        }
-        self.low_pass.time_constant_s()?;
-        non_negative("deadband.force", self.deadband.force)?;
-        non_negative("deadband.torque", self.deadband.torque)?;
-        self.unit_contact_direction()?;
-        Ok(())
+    }
+
+    /// Every problem at once, in the order of the keys.
+    pub fn problems(&self) -> Vec<ProcessingError> {
+        let checks = [
+            finite3("gravity", &self.gravity),
+            finite3(
+                "sensor_to_tool.translation",
+                &self.sensor_to_tool.translation,
+            ),
+            finite3("sensor_to_tool.abc", &self.sensor_to_tool.abc),
+            non_negative("tool_load.mass", self.tool_load.mass),
+            finite3("tool_load.cog", &self.tool_load.cog),
+            finite3("fixed_abc", &self.fixed_abc),
+            if self.tare.bias.iter().all(|v| v.is_finite()) {
+                Ok(())
+            } else {
+                Err(invalid("tare.bias", "every component must be finite"))
+            },
+            if self.tare.samples == 0 {
+                Err(invalid("tare.samples", "must be at least 1"))
+            } else {
+                Ok(())
+            },
+            self.low_pass.time_constant_s().map(|_| ()),
+            non_negative("deadband.force", self.deadband.force),
+            non_negative("deadband.torque", self.deadband.torque),
+            self.unit_contact_direction().map(|_| ()),
+        ];
+        checks.into_iter().filter_map(Result::err).collect()
     }
 
     /// `contact_direction` scaled to unit length.
