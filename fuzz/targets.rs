@@ -28,7 +28,7 @@ use forcegate::config::GatewayConfig;
 use forcegate::cycle::SensorInput;
 use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
 use forcegate::ft::Wrench;
-use forcegate::ft::health::{Health, HealthConfig};
+use forcegate::ft::health::{HealthConfig, StreamHealth};
 use forcegate::ft::rdt::{self, Record};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::rsi::framing::Framer;
@@ -155,7 +155,7 @@ pub fn rdt_health(data: &[u8]) {
     if let Ok(r) = rdt::Request::decode(head) {
         assert_eq!(r.encode().as_slice(), head);
     }
-    let mut health = Health::new(HealthConfig::default());
+    let mut health = StreamHealth::new(HealthConfig::default());
     let mut now = 0u64;
     let mut decoded = 0u64;
     let mut malformed = 0u64;

@@ -6,7 +6,7 @@
 //!   start command, re-sends of it while the sensor is silent (exponential backoff,
 //!   capped well below `sensor.max_hold`), stop.
 //! - [`RdtClient::handle_datagram`] decodes a datagram, classifies every record
-//!   ([`Health`]), keeps the newest accepted sample, the running sums the cycle's mean is
+//!   ([`StreamHealth`]), keeps the newest accepted sample, the running sums the cycle's mean is
 //!   taken from, and the software tare.
 //! - [`RdtClient::poll_timeout`] says when the I/O loop must call `poll_transmit` again.
 //!
@@ -20,7 +20,7 @@
 //!   [`DEFAULT_RESTART_AFTER_REJECTED`]) means the expected sequence itself is wrong: the
 //!   tracking is reset and the stream restarted;
 //! - [`RdtClient::restart_stream`] re-sends the start command at once (a new RSI session).
-use super::health::{Health, HealthConfig, HealthSnapshot, SequenceStep};
+use super::health::{HealthConfig, HealthSnapshot, SequenceStep, StreamHealth};
 use super::rdt::{Calibration, Command, RdtError, Record, Request, decode_datagram};
 use super::{Sample, Wrench};
 
@@ -176,7 +176,7 @@ enum Phase {
 #[derive(Debug, Clone)]
 pub struct RdtClient {
     config: ClientConfig,
-    health: Health,
+    health: StreamHealth,
     phase: Phase,
     pending_bias: bool,
     pending_start: bool,
@@ -205,7 +205,7 @@ impl RdtClient {
     pub fn new(config: ClientConfig) -> RdtClient {
         RdtClient {
             config,
-            health: Health::new(config.health),
+            health: StreamHealth::new(config.health),
             phase: Phase::Running,
             pending_bias: config.set_bias_first,
             pending_start: true,
@@ -493,7 +493,7 @@ impl RdtClient {
     }
 
     /// The stream health tracker.
-    pub fn health(&self) -> &Health {
+    pub fn health(&self) -> &StreamHealth {
         &self.health
     }
 

@@ -249,7 +249,7 @@ pub fn usable(sample: &Sample, _ft_stalled: bool, policy: &UsabilityPolicy, now_
     age <= policy.stale_after_ns && policy.status_ok(sample.status) && sample.wrench.is_finite()
 }
 
-/// Health tracker settings.
+/// Stream health tracker settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HealthConfig {
     /// Usability rule (model, staleness).
@@ -358,7 +358,7 @@ pub const NEW_STREAM_WINDOW: u32 = 4096;
 
 /// The tracker. Feed it every decoded record and every malformed datagram.
 #[derive(Debug, Clone)]
-pub struct Health {
+pub struct StreamHealth {
     config: HealthConfig,
     snap: HealthSnapshot,
     prev_rdt: Option<u32>,
@@ -372,10 +372,10 @@ pub struct Health {
     window_count: u64,
 }
 
-impl Health {
+impl StreamHealth {
     /// A tracker with no history.
-    pub fn new(config: HealthConfig) -> Health {
-        Health {
+    pub fn new(config: HealthConfig) -> StreamHealth {
+        StreamHealth {
             config,
             snap: HealthSnapshot::default(),
             prev_rdt: None,
@@ -601,7 +601,7 @@ mod tests {
         }
     }
 
-    fn feed(h: &mut Health, pairs: &[(u32, u32)]) -> Vec<Verdict> {
+    fn feed(h: &mut StreamHealth, pairs: &[(u32, u32)]) -> Vec<Verdict> {
         pairs
             .iter()
             .enumerate()
@@ -631,7 +631,7 @@ mod tests {
 
     #[test]
     fn gap_dup_out_of_order() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         let v = feed(
             &mut h,
@@ -648,7 +648,7 @@ mod tests {
 
     #[test]
     fn new_stream_counts_missing_first_records() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         feed(&mut h, &[(3, 100)]);
         assert_eq!(h.snapshot(0).lost, 2);
@@ -656,7 +656,7 @@ mod tests {
 
     #[test]
     fn out_of_order_across_wrap() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         // join a stream in progress right before the wrap
         let v = feed(
             &mut h,
@@ -676,7 +676,7 @@ mod tests {
 
     #[test]
     fn restart_resets_expectation_and_late_old_record() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         feed(&mut h, &[(1, 10), (2, 11), (3, 12)]);
         h.on_stream_restart();
@@ -692,7 +692,7 @@ mod tests {
     fn two_start_commands_in_flight_give_two_new_streams() {
         // A re-send left before the stream the first command started was seen: the device
         // streams 1, 2, 3 and then, for the second command, 1, 2, 3 again.
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         feed(&mut h, &[(1, 10), (2, 11), (3, 12)]);
         h.on_stream_restart();
@@ -708,7 +708,7 @@ mod tests {
 
     #[test]
     fn outage_with_lost_restart_commands_counts_the_real_gap() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         feed(&mut h, &[(1, 10), (50, 59)]);
         h.on_stream_restart(); // re-sent during the outage, never arrived
@@ -724,7 +724,7 @@ mod tests {
 
     #[test]
     fn restart_command_lost_old_stream_continues() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         feed(&mut h, &[(5000, 10), (5001, 11)]);
         h.on_stream_restart();
@@ -734,7 +734,7 @@ mod tests {
 
     #[test]
     fn an_implausible_forward_jump_is_suspect_and_does_not_move_the_expectation() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         // 1 kHz; one record claims rdt_sequence 2^30 one millisecond after record 10.
         let t = |i: u64| i * 1_000_000;
@@ -761,7 +761,7 @@ mod tests {
     #[test]
     fn a_long_gap_after_a_long_silence_is_plausible() {
         let cfg = HealthConfig::default();
-        let mut h = Health::new(cfg);
+        let mut h = StreamHealth::new(cfg);
         h.on_stream_restart();
         h.on_record(&rec(1, 1), 0);
         // 1.2 s of silence at 1 kHz: 1,200 records lost, well inside 1.2 s × 8 kHz.
@@ -774,7 +774,7 @@ mod tests {
             cfg.max_plausible_step(1_000_000_000),
             8000 + u64::from(DEFAULT_SUSPECT_MARGIN)
         );
-        let mut h = Health::new(cfg);
+        let mut h = StreamHealth::new(cfg);
         h.on_record(&rec(1, 1), 0);
         let limit = cfg.max_plausible_step(1_000_000) as u32;
         assert!(
@@ -789,7 +789,7 @@ mod tests {
 
     #[test]
     fn reset_sequence_takes_the_next_record_as_a_stream_start() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         feed(&mut h, &[(1, 1), (2, 2), (900, 3)]); // 900: inside the margin, accepted
         assert!(
@@ -805,7 +805,7 @@ mod tests {
 
     #[test]
     fn ft_stall_backward_and_device_restart() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         let v = feed(
             &mut h,
@@ -829,7 +829,7 @@ mod tests {
 
     #[test]
     fn ft_wrap_is_not_backward() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         let v = feed(&mut h, &[(1, u32::MAX), (2, 0), (3, 1)]);
         assert!(v.iter().all(|v| v.new_measurement));
         let s = h.snapshot(0);
@@ -870,7 +870,7 @@ mod tests {
 
     #[test]
     fn age_and_rate() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         assert_eq!(h.snapshot(5).age_ns, None);
         // 1 kHz for 0.5 s
         for i in 0..=500u32 {
@@ -926,7 +926,7 @@ mod tests {
 
     #[test]
     fn malformed_and_status_counters() {
-        let mut h = Health::new(HealthConfig::default());
+        let mut h = StreamHealth::new(HealthConfig::default());
         h.on_malformed();
         h.on_record(
             &Record {
@@ -948,7 +948,7 @@ mod tests {
         fn arbitrary_streams_keep_accounts(
             recs in proptest::collection::vec((proptest::num::u32::ANY, proptest::num::u32::ANY, 0u8..8), 0..200)
         ) {
-            let mut h = Health::new(HealthConfig::default());
+            let mut h = StreamHealth::new(HealthConfig::default());
             let mut accepted = 0u64;
             for (i, &(rdt, ft, op)) in recs.iter().enumerate() {
                 match op {

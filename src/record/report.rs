@@ -83,7 +83,7 @@ pub struct SensorHealth {
 
 /// The run's health.
 #[derive(Debug, Clone, PartialEq, Default, Serialize)]
-pub struct Health {
+pub struct RunHealth {
     /// What wrote it (`serve`, `demo`, `sim`, `experiment`).
     pub source: String,
     /// Session number in its gateway process (1 for the first).
@@ -136,7 +136,7 @@ pub struct RunReport {
     #[serde(flatten)]
     pub metrics: Option<ExperimentMetrics>,
     /// Health.
-    pub health: Health,
+    pub health: RunHealth,
     /// The online identification as the run's last `/control/state` recorded it
     /// (absent: the run did not identify).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -554,7 +554,7 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
             warnings.push(format!("no metrics: {e}"));
         });
     let reply = |k: &str| a.replies.get(k).copied().unwrap_or(0);
-    let health = Health {
+    let health = RunHealth {
         source: a.source,
         session,
         restarts: session.saturating_sub(1),
