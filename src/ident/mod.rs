@@ -11,6 +11,7 @@
 
 pub mod direction;
 pub mod lag;
+pub mod payload;
 pub mod stiffness;
 
 pub use lag::{LagEstimate, LagEstimator};
