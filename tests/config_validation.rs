@@ -520,6 +520,16 @@ fn cases() -> Vec<Case> {
             expect: "--set: control.damping.velocity = 1000000: must be within ±…",
             ..C
         },
+        Case {
+            edit: Some((0, "\n[live]\nlisten = \"0.0.0.0:8765\"\n")),
+            expect: "{F}:…",
+            ..C
+        },
+        Case {
+            sets: &["live.listen=\"192.0.2.7:8765\""],
+            expect: "--set: live.listen = 192.0.2.7:8765: must be a loopback address (127.0.0.1:8765, [::1]:8765): the live view has no authentication; set live.allow_remote = true to serve it on another address",
+            ..C
+        },
     ]
 }
 

@@ -42,6 +42,10 @@ pub struct DemoArgs {
     /// Let --record replace an existing FILE (without it an existing file is refused).
     #[arg(long, requires = "record")]
     pub force: bool,
+    /// Live view (Foxglove WebSocket, read-only) on this loopback address, e.g.
+    /// 127.0.0.1:8765 (live.listen): the recording's topics while the demo runs.
+    #[arg(long, value_name = "ADDR")]
+    pub live: Option<std::net::SocketAddr>,
     #[command(flatten)]
     pub log: LogArgs,
 }
@@ -81,15 +85,24 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         "sensor.address",
         Value::String(sensor.local_addr().to_string()),
     )?;
+    let served = match a.live {
+        Some(addr) => served.flag("--live", "live.listen", Value::String(addr.to_string()))?,
+        None => served,
+    };
     let serving = validate_serving(GatewayConfig::layered(served)?, Ethernet::Given(&rsi))?;
     for w in &serving.warnings {
         tracing::warn!("{w}");
     }
     let cfg = &serving.config;
-    // The recorder as `serve` runs it: its own thread, fed by the rings.
-    let (recorder, attach) = match &a.record {
-        Some(path) => {
-            let rc = RecorderConfig::to_file(path.clone(), cfg).overwriting(a.force);
+    let live = super::start_live(cfg.live.listen)?;
+    // The recorder as `serve` runs it: its own thread, fed by the rings (for
+    // the live view alone without --record).
+    let target = match &a.record {
+        Some(path) => Some(RecorderConfig::to_file(path.clone(), cfg).overwriting(a.force)),
+        None => live.as_ref().map(|_| RecorderConfig::live_view(cfg)),
+    };
+    let (recorder, attach) = match target {
+        Some(rc) => {
             // Validated on serve's path: an unstable law was refused above.
             let verdict = if super::preflight_stable(cfg) {
                 "stable"
@@ -97,7 +110,8 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
                 "unstable"
             };
             let meta = Metadata::new("demo", cfg, ETHERNET).with_preflight(verdict);
-            let (recorder, taps) = Recorder::start(rc, meta)?;
+            let feed = live.as_ref().map(forcegate::record::LiveServer::feed);
+            let (recorder, taps) = Recorder::start_with_live(rc, meta, feed)?;
             let attach = Attachments {
                 cycle_records: Some(taps.cycle_records),
                 sensor_records: Some(taps.sensor_records),
@@ -138,20 +152,24 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
             recorder.set_sensor_dropped(h.recorder_dropped);
         }
         let stats = recorder.stop()?;
-        if let Some(why) = &stats.failed {
-            tracing::error!("demo: recording failed: {why}");
+        super::stop_live(live, "demo");
+        // Without --record the recorder ran for the live view alone.
+        if a.record.is_some() {
+            if let Some(why) = &stats.failed {
+                tracing::error!("demo: recording failed: {why}");
+            }
+            tracing::info!(
+                "demo: recorded {} telegrams, {} sensor samples, {} events ({} bytes) to {}",
+                stats.cycles,
+                stats.samples,
+                stats.events,
+                stats.bytes,
+                stats
+                    .files
+                    .first()
+                    .map_or_else(String::new, |p| p.display().to_string())
+            );
         }
-        tracing::info!(
-            "demo: recorded {} telegrams, {} sensor samples, {} events ({} bytes) to {}",
-            stats.cycles,
-            stats.samples,
-            stats.events,
-            stats.bytes,
-            stats
-                .files
-                .first()
-                .map_or_else(String::new, |p| p.display().to_string())
-        );
     }
     let m = &cell.metrics;
     let t = &report.turnaround;

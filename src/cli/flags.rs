@@ -65,6 +65,10 @@ pub struct ServeFlags {
     /// Serve a law the pre-flight analysis calls unstable (warns; the metric says so).
     #[arg(long)]
     pub allow_unstable: bool,
+    /// Live view (Foxglove WebSocket, read-only) on this address, e.g. 127.0.0.1:8765;
+    /// writes live.listen. In Foxglove: Open connection → Foxglove WebSocket → ws://ADDR.
+    #[arg(long, value_name = "ADDR")]
+    pub live: Option<SocketAddr>,
     #[command(flatten)]
     pub set: SetArgs,
 }
@@ -83,6 +87,7 @@ impl ServeFlags {
             latch_first: self.latch_first,
             metrics: self.metrics,
             allow_unstable: self.allow_unstable,
+            live: self.live,
         }
     }
 

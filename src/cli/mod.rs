@@ -48,6 +48,27 @@ pub fn preflight_stable(cfg: &forcegate::config::GatewayConfig) -> bool {
             .is_ok_and(|p| p.stable_discrete)
 }
 
+/// Starts the live view (`--live`) on `addr`, with the start-up line.
+pub fn start_live(
+    addr: Option<std::net::SocketAddr>,
+) -> Result<Option<forcegate::record::LiveServer>> {
+    let Some(addr) = addr else { return Ok(None) };
+    let server = forcegate::record::LiveServer::start(addr)?;
+    tracing::info!(
+        "live view on ws://{} (Foxglove: Open connection → Foxglove WebSocket; read-only)",
+        server.local_addr()
+    );
+    Ok(Some(server))
+}
+
+/// Stops the live view with a line of what it published.
+pub fn stop_live(live: Option<forcegate::record::LiveServer>, what: &str) {
+    if let Some(l) = live {
+        let s = l.stop();
+        tracing::info!("{what}: the live view published {} messages", s.published);
+    }
+}
+
 /// How an error is shown: one line (or one block), the chain once, each cause once.
 pub fn error_line(e: &anyhow::Error) -> String {
     format!("forcegate: error: {e:#}")

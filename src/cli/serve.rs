@@ -72,6 +72,7 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
         metrics: cfg.metrics.listen,
         preflight_stable,
         sensor_wait: cfg.sensor.startup_wait,
+        live: cfg.live.listen,
     };
     let recording = match RecorderConfig::from_gateway(cfg) {
         Some(config) => {

@@ -160,6 +160,15 @@ pub fn table(r: &ServeReport) -> String {
         }
         None => row("recording", "off (no record.dir)".into()),
     }
+    if let Some(l) = &r.live {
+        row(
+            "live view",
+            format!(
+                "{} messages published, {} lost to full rings",
+                l.published, l.ring_dropped
+            ),
+        );
+    }
     if r.events_dropped > 0 {
         row("events dropped", r.events_dropped.to_string());
     }

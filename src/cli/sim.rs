@@ -48,6 +48,10 @@ pub struct SimArgs {
     /// Let --record replace an existing FILE (without it an existing file is refused).
     #[arg(long, requires = "record")]
     pub force: bool,
+    /// Live view (Foxglove WebSocket, read-only) of the robot side on this loopback
+    /// address, e.g. 127.0.0.1:8766 (the gateway's own `--live` shows its side).
+    #[arg(long, value_name = "ADDR")]
+    pub live: Option<SocketAddr>,
     #[command(flatten)]
     pub set: SetArgs,
     #[command(flatten)]
@@ -84,12 +88,25 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         (s.robot.cycle * 1000.0).round(),
         sensor.local_addr()
     );
+    if let Some(addr) = a.live.filter(|l| !l.ip().is_loopback()) {
+        anyhow::bail!(
+            "--live {addr}: must be a loopback address (127.0.0.1:8766, [::1]:8766): the live view has no authentication"
+        );
+    }
+    let live = super::start_live(a.live)?;
     let mut recorder = None;
     let mut taps = None;
-    if let Some(path) = &a.record {
-        let cycle = std::time::Duration::from_secs_f64(s.robot.cycle);
-        let cfg =
-            RecorderConfig::for_simulation(path.clone(), &s.control, cycle).overwriting(a.force);
+    let cycle = std::time::Duration::from_secs_f64(s.robot.cycle);
+    let target = match &a.record {
+        Some(path) => Some(
+            RecorderConfig::for_simulation(path.clone(), &s.control, cycle).overwriting(a.force),
+        ),
+        // The recorder thread for the live view alone.
+        None => live
+            .as_ref()
+            .map(|_| RecorderConfig::for_simulation(PathBuf::new(), &s.control, cycle).live_only()),
+    };
+    if let Some(cfg) = target {
         let meta = Metadata {
             source: "sim".into(),
             config_toml: toml::to_string(&s).unwrap_or_default(),
@@ -97,7 +114,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
             scenario: Some(s.name.clone()),
             ..Metadata::new("sim", &forcegate::config::GatewayConfig::default(), "")
         };
-        let (r, t) = Recorder::start(cfg, meta)?;
+        let feed = live.as_ref().map(forcegate::record::LiveServer::feed);
+        let (r, t) = Recorder::start_with_live(cfg, meta, feed)?;
         recorder = Some(r);
         taps = Some(t);
     }
@@ -106,16 +124,17 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
     report.metrics.law = GATEWAY_LAW.into();
     if let Some(r) = recorder {
         let stats = r.stop()?;
+        super::stop_live(live, "sim");
         if let Some(why) = &stats.failed {
             tracing::error!("sim: recording failed: {why}");
         }
-        tracing::info!(
-            "sim: recorded {} exchanges (robot side) to {}",
-            stats.cycles,
-            a.record
-                .as_ref()
-                .map_or_else(String::new, |p| p.display().to_string())
-        );
+        if let Some(path) = &a.record {
+            tracing::info!(
+                "sim: recorded {} exchanges (robot side) to {}",
+                stats.cycles,
+                path.display()
+            );
+        }
     }
     for m in &report.invalid_replies {
         tracing::warn!("sim: invalid reply: {m}");

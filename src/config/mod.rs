@@ -253,6 +253,19 @@ pub struct MetricsSection {
     pub listen: Option<SocketAddr>,
 }
 
+/// `[live]`: the live view (`serve --live`), a Foxglove WebSocket server of the
+/// recording's topics (`record::live`). Off unless `listen` is set.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct LiveSection {
+    /// Address to serve on, e.g. `"127.0.0.1:8765"` (`--live` overrides); absent =
+    /// no live view. A non-loopback address is refused unless `allow_remote`.
+    pub listen: Option<SocketAddr>,
+    /// Serve `listen` although it is not a loopback address: anyone who reaches
+    /// the port sees the live data (read-only, no authentication).
+    pub allow_remote: bool,
+}
+
 pub use crate::ft::health::SensorModel;
 
 /// `[sensor]`: the force/torque sensor and the wrench processing.
@@ -324,6 +337,8 @@ pub struct GatewayConfig {
     pub record: RecordSection,
     /// Metrics and health endpoint.
     pub metrics: MetricsSection,
+    /// The live view (Foxglove WebSocket).
+    pub live: LiveSection,
     /// What `serve` does with the pre-flight verdict.
     pub preflight: PreflightSection,
 }

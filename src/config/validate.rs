@@ -54,6 +54,7 @@ pub const CHECKS: &[Check] = &[
     control_section,
     cell_section,
     record_section,
+    live_section,
     script_section,
     robot_section,
     serve_controller,
@@ -134,6 +135,8 @@ pub struct ServeInputs {
     pub metrics: Option<SocketAddr>,
     /// `--allow-unstable` → `preflight.allow_unstable`.
     pub allow_unstable: bool,
+    /// `--live ADDR` → `live.listen`.
+    pub live: Option<SocketAddr>,
 }
 
 impl ServeInputs {
@@ -170,6 +173,9 @@ impl ServeInputs {
         }
         if let Some(a) = self.metrics {
             l = l.flag("--metrics", "metrics.listen", text(a.to_string()))?;
+        }
+        if let Some(a) = self.live {
+            l = l.flag("--live", "live.listen", text(a.to_string()))?;
         }
         if self.allow_unstable {
             let yes = toml::Value::Boolean(true);
@@ -547,6 +553,20 @@ fn record_section(cx: &Context<'_>, f: &mut Findings) {
         SECOND,
         Duration::from_secs(7 * 24 * 3600),
     );
+}
+
+/// `[live]`: loopback unless the operator opted in to exposing it.
+fn live_section(cx: &Context<'_>, f: &mut Findings) {
+    let l = &cx.config.live;
+    if let Some(addr) = l.listen {
+        f.require(
+            "live.listen",
+            addr,
+            l.allow_remote || canonical(addr.ip()).is_loopback(),
+            "must be a loopback address (127.0.0.1:8765, [::1]:8765): the live view has no \
+             authentication; set live.allow_remote = true to serve it on another address",
+        );
+    }
 }
 
 fn script_section(cx: &Context<'_>, f: &mut Findings) {

@@ -329,6 +329,25 @@ impl TelemetryCollector {
             "Records or events the recorder had to drop.",
             s.recorder_drops,
         )?;
+        gauge(
+            enc,
+            "live_clients",
+            "Live-view (Foxglove WebSocket) clients connected.",
+            None,
+            s.live.clients as f64,
+        )?;
+        counter(
+            enc,
+            "live_messages",
+            "Messages the live view handed to its subscribed clients' queues.",
+            s.live.published,
+        )?;
+        counter(
+            enc,
+            "live_ring_drops",
+            "Records or events the live view lost because the recorder's rings were full.",
+            s.live.ring_dropped,
+        )?;
         counter(
             enc,
             "cycle_heartbeats",
@@ -463,6 +482,8 @@ mod tests {
             ("sensor_stale", 3.0),
             ("event_queue_drops", 4.0),
             ("recorder_drops", 0.0),
+            ("live_messages", 0.0),
+            ("live_ring_drops", 0.0),
             ("cycle_heartbeats", 1.0),
         ] {
             assert_eq!(

@@ -104,6 +104,8 @@ pub struct ServeReport {
     pub preflight_stable: Option<bool>,
     /// What the flight recorder wrote (`serve` with `[record] dir`).
     pub recording: Option<crate::record::RecorderStats>,
+    /// What the live view (`--live`) published.
+    pub live: Option<crate::record::LiveStats>,
     /// The cell the online identification learnt (T_Rob, T_d, c_E with their
     /// uncertainty), when it runs (approach compensation or adaptive gains).
     pub cell_estimate: Option<crate::ident::CellEstimate>,
@@ -403,6 +405,7 @@ fn cycle_thread(
         events_dropped: r.events_dropped(),
         preflight_stable: None,
         recording: None,
+        live: None,
         cell_estimate: r.endpoint.cell_estimate(),
     })
 }

@@ -33,7 +33,9 @@ use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
 use crate::gateway::systemd::{Notifier, SystemdError};
 use crate::gateway::telemetry::{Telemetry, TelemetryInfo};
-use crate::record::{Metadata, RecordError, Recorder, RecorderConfig};
+use crate::record::{
+    LiveError, LiveServer, LiveStats, Metadata, RecordError, Recorder, RecorderConfig, Target,
+};
 use crate::rsi::config::RsiConfig;
 
 /// How often the start-up wait for the sensor says it is still waiting.
@@ -51,6 +53,8 @@ pub struct ServiceOptions {
     /// How long start-up waits for a force law's sensor to stream
     /// (`sensor.startup_wait`).
     pub sensor_wait: Duration,
+    /// The live view's address (`[live] listen` or `--live`).
+    pub live: Option<SocketAddr>,
 }
 
 /// Taps a flight recorder plugs in (all optional), when the caller runs its
@@ -91,6 +95,9 @@ pub enum ServiceError {
     /// The recorder could not start (e.g. the directory is not writable).
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The live view could not start (READY is not sent).
+    #[error(transparent)]
+    Live(#[from] LiveError),
     /// The sensor did not stream in time (READY is not sent).
     #[error("the force law needs a streaming sensor within sensor.startup_wait")]
     Sensor(#[source] SensorError),
@@ -159,9 +166,33 @@ pub fn run_recording(
     recording: Option<Recording>,
     hooks: ServiceHooks,
 ) -> Result<ServiceOutcome, ServiceError> {
+    // The live view binds before anything runs: a bad address ends the start.
+    let live = match options.live {
+        Some(addr) => {
+            let server = LiveServer::start(addr)?;
+            tracing::info!(
+                "live view on ws://{} (Foxglove: Open connection → Foxglove WebSocket; read-only)",
+                server.local_addr()
+            );
+            Some(server)
+        }
+        None => None,
+    };
+    // Without a recording the same recorder thread runs for the live view alone.
+    let recording = match recording {
+        None if live.is_some() && taps.cycle_records.is_none() => Some(Recording {
+            config: RecorderConfig::live_view(cfg),
+            metadata: Metadata::new("serve", cfg, ""),
+        }),
+        r => r,
+    };
+    let to_disk = recording
+        .as_ref()
+        .is_some_and(|r| r.config.target != Target::LiveOnly);
     let recorder = match recording {
         Some(r) => {
-            let (recorder, t) = Recorder::start(r.config, r.metadata)?;
+            let feed = live.as_ref().map(LiveServer::feed);
+            let (recorder, t) = Recorder::start_with_live(r.config, r.metadata, feed)?;
             taps = RecorderTaps {
                 cycle_records: Some(t.cycle_records),
                 sensor_records: Some(t.sensor_records),
@@ -210,7 +241,11 @@ pub fn run_recording(
         telemetry,
         source,
         taps.events,
-        recorder.as_ref(),
+        Feeds {
+            recorder: recorder.as_ref(),
+            to_disk,
+            live: live.as_ref(),
+        },
         options,
         hooks,
     ));
@@ -233,11 +268,40 @@ pub fn run_recording(
         }
         None => None,
     };
+    // After the recorder: everything it drained was published.
+    let live = live.map(|l| LiveStats {
+        ring_dropped: recording.as_ref().map_or(0, |s| s.dropped.total()),
+        ..l.stop()
+    });
     let metrics = result?;
     let mut report = report?;
     report.preflight_stable = Some(options_stable);
-    report.recording = recording;
+    report.recording = recording.filter(|_| to_disk);
+    report.live = live;
     Ok(ServiceOutcome { report, metrics })
+}
+
+/// What the recorder thread feeds: the files (`to_disk`) and the live view.
+struct Feeds<'a> {
+    recorder: Option<&'a Recorder>,
+    to_disk: bool,
+    live: Option<&'a LiveServer>,
+}
+
+impl Feeds<'_> {
+    /// Their drops and the live view's clients into the telemetry (1 Hz).
+    fn publish(&self, telemetry: &Telemetry) {
+        let dropped = self.recorder.map_or(0, |r| r.stats().dropped.total());
+        if self.to_disk {
+            telemetry.store_recorder_drops(dropped);
+        }
+        if let Some(l) = self.live {
+            telemetry.store_live(&LiveStats {
+                ring_dropped: dropped,
+                ..l.stats()
+            });
+        }
+    }
 }
 
 async fn serve_control_plane(
@@ -245,7 +309,7 @@ async fn serve_control_plane(
     telemetry: Arc<Telemetry>,
     events: crate::cycle::event_ring::EventSource,
     recorder_events: Option<EventSink>,
-    recorder: Option<&Recorder>,
+    feeds: Feeds<'_>,
     options: ServiceOptions,
     hooks: ServiceHooks,
 ) -> Result<Option<SocketAddr>, ServiceError> {
@@ -317,10 +381,7 @@ async fn serve_control_plane(
     let notifier = tokio::spawn(notifier.run(shutdown(shutdown_rx.clone())));
     (hooks.on_ready)(gateway.local_addr(), metrics_addr);
     let ended = wait_for_stop(gateway, &hooks.stop, &mut signals, || {
-        if let Some(r) = recorder {
-            let d = r.stats().dropped;
-            telemetry.store_recorder_drops(d.cycles + d.samples + d.events);
-        }
+        feeds.publish(&telemetry);
     })
     .await?;
     // STOPPING=1 and the last log lines, then the cycle thread (in `run`).

@@ -185,6 +185,8 @@ pub struct TelemetrySnapshot {
     pub event_drops: u64,
     /// Records or events the recorder had to drop.
     pub recorder_drops: u64,
+    /// The live view: clients connected, messages published, ring drops.
+    pub live: LiveTelemetry,
     /// Cycle-thread wake-ups counted so far.
     pub heartbeat: u64,
     /// Monotonic time of the latest wake-up (`platform::clock::now_ns`), ns.
@@ -256,6 +258,17 @@ fn stop_from_code(code: u8) -> Option<StopReason> {
 /// No sample yet (`age_ns`).
 const NO_AGE: u64 = u64::MAX;
 
+/// The live view's counters (`record::live`), stored at 1 Hz by the control plane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LiveTelemetry {
+    /// Clients connected.
+    pub clients: u64,
+    /// Messages handed to the server for subscribed clients.
+    pub published: u64,
+    /// Records and events the feed lost to full recorder rings.
+    pub ring_dropped: u64,
+}
+
 /// The published state; share it as `Arc<Telemetry>`.
 #[derive(Debug)]
 pub struct Telemetry {
@@ -292,6 +305,9 @@ pub struct Telemetry {
     preflight_stable: AtomicBool,
     event_drops: AtomicU64,
     recorder_drops: AtomicU64,
+    live_clients: AtomicU64,
+    live_published: AtomicU64,
+    live_ring_dropped: AtomicU64,
     heartbeat: AtomicU64,
     heartbeat_ns: AtomicU64,
 }
@@ -336,6 +352,9 @@ impl Telemetry {
             preflight_stable: AtomicBool::new(true),
             event_drops: AtomicU64::new(0),
             recorder_drops: AtomicU64::new(0),
+            live_clients: AtomicU64::new(0),
+            live_published: AtomicU64::new(0),
+            live_ring_dropped: AtomicU64::new(0),
             heartbeat: AtomicU64::new(0),
             heartbeat_ns: AtomicU64::new(0),
         }
@@ -443,6 +462,13 @@ impl Telemetry {
         self.recorder_drops.store(dropped, Relaxed);
     }
 
+    /// The live view's clients and cumulative counts.
+    pub fn store_live(&self, live: &crate::record::LiveStats) {
+        self.live_clients.store(live.clients, Relaxed);
+        self.live_published.store(live.published, Relaxed);
+        self.live_ring_dropped.store(live.ring_dropped, Relaxed);
+    }
+
     /// Updates the state an event announces: sessions, the safety stop and the
     /// law switch. Call it for every event the cycle emits (whether or not the
     /// ring had room for it); the counters come from [`store_rsi`](Self::store_rsi).
@@ -509,6 +535,11 @@ impl Telemetry {
             preflight_stable: self.preflight_stable.load(Relaxed),
             event_drops: self.event_drops.load(Relaxed),
             recorder_drops: self.recorder_drops.load(Relaxed),
+            live: LiveTelemetry {
+                clients: self.live_clients.load(Relaxed),
+                published: self.live_published.load(Relaxed),
+                ring_dropped: self.live_ring_dropped.load(Relaxed),
+            },
             heartbeat: self.heartbeat.load(Relaxed),
             heartbeat_ns: self.heartbeat_ns.load(Relaxed),
         }

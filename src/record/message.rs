@@ -344,6 +344,15 @@ pub struct Dropped {
     pub events: u64,
 }
 
+impl Dropped {
+    /// All of them.
+    pub fn total(&self) -> u64 {
+        self.cycles
+            .saturating_add(self.samples)
+            .saturating_add(self.events)
+    }
+}
+
 /// `/gateway/timing`: receive → send of one reply.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Timing {

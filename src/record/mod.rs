@@ -14,6 +14,8 @@
 //!   names the file and the byte offset; a torn last chunk is reported as
 //!   recovered data, never as a panic.
 //! - [`report`](mod@report): a recording's runs, metrics and health.
+//! - [`live`]: the live view (`--live`), a Foxglove WebSocket server the
+//!   recorder thread feeds the same messages (with or without a file).
 //!
 //! Time: `log_time` is the acquisition time in Unix-epoch ns — the monotonic
 //! stamps of the records plus one offset measured when the recorder starts —
@@ -23,6 +25,7 @@
 
 pub mod control_log;
 pub mod file;
+pub mod live;
 pub mod message;
 pub mod reader;
 mod recorder;
@@ -37,6 +40,7 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
+pub use live::{LiveError, LiveFeed, LiveServer, LiveStats};
 pub use recorder::{
     LockstepRecorder, Recorder, RecorderTaps, check_dir, check_target, probe_writable,
 };

@@ -60,6 +60,7 @@ pub use crate::platform::fs::probe_writable;
 pub fn check_target(target: &Target, overwrite: bool) -> Result<(), RecordError> {
     match target {
         Target::Dir(dir) => check_dir(dir),
+        Target::LiveOnly => Ok(()),
         Target::File(path) => {
             let bad = |source| RecordError::Create {
                 path: path.clone(),
@@ -141,6 +142,17 @@ impl Recorder {
         cfg: RecorderConfig,
         metadata: Metadata,
     ) -> Result<(Recorder, RecorderTaps), RecordError> {
+        Self::start_with_live(cfg, metadata, None)
+    }
+
+    /// [`start`](Self::start), every message also published to `live` (the
+    /// live view); with `cfg.target` [`Target::LiveOnly`] nothing is written
+    /// to disk.
+    pub fn start_with_live(
+        cfg: RecorderConfig,
+        metadata: Metadata,
+        live: Option<super::LiveFeed>,
+    ) -> Result<(Recorder, RecorderTaps), RecordError> {
         check_target(&cfg.target, cfg.overwrite)?;
         let (cycle_tx, cycles) = rtrb::RingBuffer::new(CYCLE_RING);
         let (sample_tx, samples) = rtrb::RingBuffer::new(SAMPLE_RING);
@@ -148,7 +160,7 @@ impl Recorder {
         let cycle_dropped = Arc::new(AtomicU64::new(0));
         let shared = Arc::new(Shared::new(cycle_dropped.clone(), event_tx.drop_counter()));
         let offset = i128::from(unix_ns()) - i128::from(now_ns());
-        let mut sessions = Sessions::new(cfg, metadata, offset, shared.clone());
+        let mut sessions = Sessions::new(cfg, metadata, offset, shared.clone()).with_live(live);
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         let mut feeds = Feeds {

@@ -12,6 +12,7 @@ use std::time::Duration;
 use serde::Serialize;
 
 use super::file::{self, McapFile};
+use super::live::LiveFeed;
 use super::message::{self, Dropped, MessageBuilder};
 use super::schema::{SCHEMA_VERSION, TOPICS};
 use super::{FLUSH_PERIOD, RecordError};
@@ -46,6 +47,8 @@ pub enum Target {
     Dir(PathBuf),
     /// `demo`/`sim`/`experiment --record FILE`: everything into one file.
     File(PathBuf),
+    /// No file: the messages go to the live view only (`--live` without a recording).
+    LiveOnly,
 }
 
 /// What and where to record.
@@ -98,6 +101,11 @@ impl RecorderConfig {
         }
     }
 
+    /// The messages of `cfg`'s runs without a file: the live view alone.
+    pub fn live_view(cfg: &GatewayConfig) -> Self {
+        Self::new(Target::LiveOnly, cfg)
+    }
+
     fn new(target: Target, cfg: &GatewayConfig) -> Self {
         Self {
             target,
@@ -109,6 +117,12 @@ impl RecorderConfig {
             cycle: cfg.rsi.cycle,
             overwrite: false,
         }
+    }
+
+    /// The same messages without a file: for the live view alone.
+    pub fn live_only(mut self) -> Self {
+        self.target = Target::LiveOnly;
+        self
     }
 
     /// Lets a file target replace an existing file (`--force`).
@@ -278,6 +292,11 @@ pub(crate) struct Sessions {
     /// Bytes of the files already finished.
     closed_bytes: u64,
     buf: Vec<u8>,
+    /// The live view's channels: every message built here goes to them too,
+    /// as the same JSON bytes the file gets.
+    live: Option<LiveFeed>,
+    /// Writing what was kept before the file opened: the live view saw it then.
+    replaying: bool,
 }
 
 impl Sessions {
@@ -304,7 +323,20 @@ impl Sessions {
             shared,
             closed_bytes: 0,
             buf: Vec::with_capacity(2048),
+            live: None,
+            replaying: false,
         }
+    }
+
+    /// Every message also goes to `live` (the same bytes, the same log time).
+    pub fn with_live(mut self, live: Option<LiveFeed>) -> Self {
+        self.live = live;
+        self
+    }
+
+    /// Records kept for a file not open yet (not for the live view alone).
+    fn keeps_pending(&self) -> bool {
+        !matches!(self.cfg.target, Target::LiveOnly) && !self.failed()
     }
 
     fn unix(&self, mono_ns: u64) -> u64 {
@@ -323,11 +355,15 @@ impl Sessions {
     pub fn on_cycle(&mut self, r: &CycleRecord) {
         if self.failed() {
             self.shared.update(|s| s.discarded += 1);
-            return;
+            if self.live.is_none() {
+                return;
+            }
         }
         let log = self.unix(r.rx_ns);
         let new_session = self.session != Some(r.session);
         match &self.cfg.target {
+            _ if self.failed() => {}
+            Target::LiveOnly => {}
             Target::Dir(_) => {
                 if self.file.is_none() || new_session {
                     self.part = 1;
@@ -346,7 +382,11 @@ impl Sessions {
                 }
             }
         }
-        if self.file.is_none() {
+        if self.session != Some(r.session) {
+            // No file opened it (live view alone, or recording failed).
+            self.start_session(r, log);
+        }
+        if self.file.is_none() && self.live.is_none() {
             return;
         }
         if let Some(s) = self.latest_sample.take() {
@@ -362,7 +402,7 @@ impl Sessions {
         self.write_json(CONTROL, log, publish, &control);
         self.write_json(TIMING, log, publish, &timing);
         self.last_cycle_ns = Some(r.rx_ns);
-        if !self.failed() {
+        if self.file.is_some() {
             self.shared.update(|s| s.cycles += 1);
         }
     }
@@ -371,20 +411,23 @@ impl Sessions {
     pub fn on_sample(&mut self, s: &SampleRecord) {
         if self.failed() {
             self.shared.update(|st| st.discarded += 1);
-            return;
         }
         if self.file.is_none() {
-            if self.pending_samples.len() >= PENDING_SAMPLES {
-                self.pending_samples.pop_front();
-                self.shared.update(|st| st.samples_before_session += 1);
+            if self.keeps_pending() {
+                if self.pending_samples.len() >= PENDING_SAMPLES {
+                    self.pending_samples.pop_front();
+                    self.shared.update(|st| st.samples_before_session += 1);
+                }
+                self.pending_samples.push_back(*s);
             }
-            self.pending_samples.push_back(*s);
-            return;
+            if self.live.is_none() {
+                return;
+            }
         }
         match self.cfg.wrench {
             WrenchRecording::All => self.write_sample(s),
             WrenchRecording::PerCycle => {
-                if self.latest_sample.replace(*s).is_some() {
+                if self.latest_sample.replace(*s).is_some() && self.file.is_some() {
                     self.shared.update(|st| st.samples_decimated += 1);
                 }
             }
@@ -395,14 +438,17 @@ impl Sessions {
     pub fn on_event(&mut self, e: &GatewayEvent) {
         if self.failed() {
             self.shared.update(|st| st.discarded += 1);
-            return;
         }
         if self.file.is_none() {
-            if self.pending_events.len() >= PENDING_EVENTS {
-                self.pending_events.pop_front();
+            if self.keeps_pending() {
+                if self.pending_events.len() >= PENDING_EVENTS {
+                    self.pending_events.pop_front();
+                }
+                self.pending_events.push_back(*e);
             }
-            self.pending_events.push_back(*e);
-            return;
+            if self.live.is_none() {
+                return;
+            }
         }
         self.write_event(e);
     }
@@ -412,14 +458,18 @@ impl Sessions {
     pub fn on_control_log(&mut self, l: ControlLog) {
         if self.failed() {
             self.shared.update(|st| st.discarded += 1);
-            return;
         }
         if self.file.is_none() {
-            if self.pending_logs.len() >= PENDING_EVENTS {
-                self.pending_logs.pop_front();
-                self.shared.update(|st| st.control_logs_dropped += 1);
+            if self.live.is_some() {
+                self.write_control_log(&l);
             }
-            self.pending_logs.push_back(l);
+            if self.keeps_pending() {
+                if self.pending_logs.len() >= PENDING_EVENTS {
+                    self.pending_logs.pop_front();
+                    self.shared.update(|st| st.control_logs_dropped += 1);
+                }
+                self.pending_logs.push_back(l);
+            }
             return;
         }
         self.write_control_log(&l);
@@ -554,6 +604,7 @@ impl Sessions {
                 file::session_path(dir, log, message::law_name(self.cfg.control.law))
             }
             Target::File(p) => p.clone(),
+            Target::LiveOnly => return,
         };
         let meta = self.metadata(r.session, log);
         match McapFile::create(&path, log, &meta) {
@@ -582,6 +633,8 @@ impl Sessions {
             );
             self.write_json(LOG, log, log, &message::recorder_log(2, text, log));
         }
+        // The live view saw these when they came.
+        self.replaying = true;
         let events: Vec<GatewayEvent> = self.pending_events.drain(..).collect();
         for e in &events {
             self.write_event(e);
@@ -599,6 +652,7 @@ impl Sessions {
                 before += 1;
             }
         }
+        self.replaying = false;
         self.shared.update(|st| st.samples_before_session += before);
         self.retain(Some(&path));
     }
@@ -677,7 +731,7 @@ impl Sessions {
         let log = self.unix(s.t_ns);
         let msg = message::wrench(s, log);
         self.write_json(WRENCH, log, log, &msg);
-        if !self.failed() {
+        if self.file.is_some() {
             self.shared.update(|st| st.samples += 1);
         }
     }
@@ -686,7 +740,7 @@ impl Sessions {
         let log = self.unix(e.at_ns);
         let msg = message::event_log(e, log);
         self.write_json(LOG, log, log, &msg);
-        if !self.failed() {
+        if self.file.is_some() {
             self.shared.update(|st| st.events += 1);
         }
     }
@@ -695,20 +749,29 @@ impl Sessions {
         let msg = message::control_log(l);
         let log = l.unix_ns;
         self.write_json(LOG, log, log, &msg);
-        if !self.failed() {
+        if self.file.is_some() {
             self.shared.update(|st| st.control_logs += 1);
         }
     }
 
+    /// One message, serialised once: into the open file and to the live view.
     fn write_json(&mut self, topic: usize, log: u64, publish: u64, value: &impl Serialize) {
-        if self.failed() {
+        let live = self.live.as_ref().filter(|_| !self.replaying);
+        let to_file = !self.failed() && self.file.is_some();
+        if !to_file && live.is_none() {
             return;
         }
-        let Some(f) = self.file.as_mut() else { return };
         self.buf.clear();
         if serde_json::to_writer(&mut self.buf, value).is_err() {
             return;
         }
+        if let Some(live) = live {
+            live.publish(topic, log, &self.buf);
+        }
+        if !to_file {
+            return;
+        }
+        let Some(f) = self.file.as_mut() else { return };
         let r = f.write(topic, log, publish, &self.buf);
         if r.is_ok() {
             let name = TOPICS.get(topic).map_or("", |t| t.topic);
