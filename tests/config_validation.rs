@@ -522,7 +522,7 @@ fn cases() -> Vec<Case> {
         },
         Case {
             edit: Some((0, "\n[live]\nlisten = \"0.0.0.0:8765\"\n")),
-            expect: "{F}:…",
+            expect: "{F}:21: live.listen = 0.0.0.0:8765: must be a loopback address …",
             ..C
         },
         Case {
@@ -1285,4 +1285,40 @@ fn strip_ansi(s: &str) -> String {
         }
     }
     out
+}
+
+/// `[live]`: loopback by default; another address only with `live.allow_remote`;
+/// `--live` writes `live.listen` and is named as its source.
+#[test]
+fn the_live_view_binds_loopback_unless_allowed_remote() {
+    let e = env("live");
+    let s = ServeInputs {
+        live: Some("127.0.0.1:8765".parse().expect("addr")),
+        ..served()
+    }
+    .serving(&e.gw)
+    .expect("loopback is fine");
+    assert_eq!(
+        s.config.live.listen,
+        Some("127.0.0.1:8765".parse().expect("addr"))
+    );
+    let err = ServeInputs {
+        live: Some("0.0.0.0:8765".parse().expect("addr")),
+        ..served()
+    }
+    .serving(&e.gw)
+    .expect_err("not loopback")
+    .to_string();
+    assert!(
+        err.contains("--live: live.listen = 0.0.0.0:8765: must be a loopback address"),
+        "{err}"
+    );
+    let s = ServeInputs {
+        live: Some("0.0.0.0:8765".parse().expect("addr")),
+        sets: vec!["live.allow_remote=true".into()],
+        ..served()
+    }
+    .serving(&e.gw)
+    .expect("allowed explicitly");
+    assert!(s.config.live.allow_remote);
 }

@@ -82,6 +82,35 @@ impl std::fmt::Debug for LiveFeed {
 }
 
 impl LiveFeed {
+    /// One channel per recorded topic in `ctx`, with the recording's schema:
+    /// whatever sink `ctx` has (the WebSocket server) gets what is published.
+    pub fn in_context(ctx: &Arc<Context>) -> Result<Self, LiveError> {
+        let version = SCHEMA_VERSION.to_string();
+        let mut channels = Vec::with_capacity(TOPICS.len());
+        for topic in TOPICS {
+            let text = schema::schema_text(topic);
+            let ch = ctx
+                .channel_builder(topic.topic)
+                .message_encoding("json")
+                .schema(Schema::new(topic.schema, "jsonschema", text.into_bytes()))
+                .add_metadata("schema_version", &version)
+                .build_raw()
+                .map_err(|source| LiveError::Channel {
+                    topic: topic.topic,
+                    source,
+                })?;
+            channels.push(ch);
+        }
+        let channels: [Arc<RawChannel>; TOPICS.len()] = match channels.try_into() {
+            Ok(c) => c,
+            Err(_) => unreachable!("one channel per topic"),
+        };
+        Ok(Self {
+            channels: Arc::new(channels),
+            published: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
     /// One message of topic `topic` (index in [`TOPICS`]) with its `log_time`
     /// (Unix ns): queued for every subscribed client, never waiting. Nothing
     /// happens while nobody subscribed to the topic.
@@ -143,26 +172,7 @@ impl LiveServer {
             .map_err(LiveError::Runtime)?;
         // A context of its own: nothing else in the process logs into it.
         let ctx = Context::new();
-        let version = SCHEMA_VERSION.to_string();
-        let mut channels = Vec::with_capacity(TOPICS.len());
-        for topic in TOPICS {
-            let text = schema::schema_text(topic);
-            let ch = ctx
-                .channel_builder(topic.topic)
-                .message_encoding("json")
-                .schema(Schema::new(topic.schema, "jsonschema", text.into_bytes()))
-                .add_metadata("schema_version", &version)
-                .build_raw()
-                .map_err(|source| LiveError::Channel {
-                    topic: topic.topic,
-                    source,
-                })?;
-            channels.push(ch);
-        }
-        let channels: [Arc<RawChannel>; TOPICS.len()] = match channels.try_into() {
-            Ok(c) => c,
-            Err(_) => unreachable!("one channel per topic"),
-        };
+        let feed = LiveFeed::in_context(&ctx)?;
         let handle = WebSocketServer::new()
             .name(format!("forcegate {}", env!("CARGO_PKG_VERSION")))
             .bind(listen.ip().to_string(), listen.port())
@@ -179,10 +189,7 @@ impl LiveServer {
         Ok(Self {
             handle: Some(handle),
             addr,
-            feed: LiveFeed {
-                channels: Arc::new(channels),
-                published: Arc::new(AtomicU64::new(0)),
-            },
+            feed,
             _context: ctx,
             runtime: Some(runtime),
         })

@@ -576,3 +576,129 @@ fn a_file_target_that_cannot_be_created_is_refused_naming_the_file() {
     assert_eq!(std::fs::read(&plain).unwrap(), b"x");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A foxglove sink that keeps what the live feed published: (topic, log time, bytes).
+struct LiveSeen {
+    id: foxglove::SinkId,
+    got: std::sync::Mutex<Vec<(String, u64, Vec<u8>)>>,
+}
+
+impl foxglove::Sink for LiveSeen {
+    fn id(&self) -> foxglove::SinkId {
+        self.id
+    }
+
+    fn log(
+        &self,
+        channel: &foxglove::RawChannel,
+        msg: &[u8],
+        metadata: &foxglove::Metadata,
+    ) -> Result<(), foxglove::FoxgloveError> {
+        self.got.lock().unwrap().push((
+            channel.topic().to_string(),
+            metadata.log_time,
+            msg.to_vec(),
+        ));
+        Ok(())
+    }
+}
+
+fn live_feed() -> (super::LiveFeed, Arc<LiveSeen>, Arc<foxglove::Context>) {
+    let ctx = foxglove::Context::new();
+    let feed = super::LiveFeed::in_context(&ctx).unwrap();
+    let seen = Arc::new(LiveSeen {
+        id: foxglove::SinkId::next(),
+        got: std::sync::Mutex::new(Vec::new()),
+    });
+    ctx.add_sink(seen.clone());
+    (feed, seen, ctx)
+}
+
+/// Each message once, live and in the file alike: what came before the
+/// session's file opened (kept, then written) is not published twice.
+#[test]
+fn the_live_feed_gets_each_message_once_with_the_file_s_bytes() {
+    let dir = temp_dir("live");
+    let (feed, seen, _ctx) = live_feed();
+    let (s, _) = sessions(config(Target::Dir(dir.clone())));
+    let mut s = s.with_live(Some(feed));
+    // 3 samples and an event before the first telegram, then 5 cycles with a
+    // sample each. The samples before the session are live (they came then)
+    // but not in the file (not the session's, `samples_before_session`).
+    for i in 0..3 {
+        s.on_sample(&sample(i, i as u32 + 1));
+    }
+    s.on_event(&GatewayEvent {
+        at_ns: 1,
+        kind: EventKind::SessionStarted {
+            peer: "127.0.0.1:1".parse().unwrap(),
+            ipoc: 1000,
+            restart: false,
+        },
+    });
+    for k in 1..=5 {
+        s.on_cycle(&record(1, k));
+        s.on_sample(&sample(k * CYCLE_NS + 1, 10 + k as u32));
+    }
+    let stats = s.finish();
+    let got = seen.got.lock().unwrap().clone();
+    let count = |t: &str| got.iter().filter(|(topic, _, _)| topic == t).count() as u64;
+    for t in TOPICS {
+        assert_eq!(
+            count(t.topic),
+            stats.messages.get(t.topic).copied().unwrap_or(0)
+                + if t.topic == "/ft/wrench" { 3 } else { 0 },
+            "{}: live vs file {:?}",
+            t.topic,
+            stats.messages
+        );
+    }
+    assert_eq!(count("/rsi/state"), 5);
+    // The file and the live view carry the same bytes for a cycle.
+    let files = files_in(&dir);
+    let mut file_states = Vec::new();
+    let bytes = std::fs::read(&files[0]).unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/rsi/state" {
+            file_states.push((m.log_time, m.data.to_vec()));
+        }
+    }
+    let live_states: Vec<(u64, Vec<u8>)> = got
+        .iter()
+        .filter(|(t, _, _)| t == "/rsi/state")
+        .map(|(_, l, b)| (*l, b.clone()))
+        .collect();
+    assert_eq!(live_states, file_states);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without a file (the live view alone) everything is published, nothing is
+/// kept for a file and nothing is written.
+#[test]
+fn the_live_view_alone_writes_no_file_and_keeps_nothing() {
+    let (feed, seen, _ctx) = live_feed();
+    let (s, _) = sessions(config(Target::LiveOnly));
+    let mut s = s.with_live(Some(feed));
+    for i in 0..3 {
+        s.on_sample(&sample(i, i as u32 + 1));
+    }
+    for k in 1..=4 {
+        s.on_cycle(&record(1, k));
+        s.tick(k * CYCLE_NS);
+    }
+    let stats = s.finish();
+    assert!(stats.files.is_empty(), "{stats:?}");
+    assert_eq!(
+        (stats.cycles, stats.samples, stats.samples_before_session),
+        (0, 0, 0)
+    );
+    let got = seen.got.lock().unwrap();
+    let count = |t: &str| got.iter().filter(|(topic, _, _)| topic == t).count();
+    assert_eq!(count("/ft/wrench"), 3);
+    assert_eq!(count("/rsi/state"), 4);
+    assert_eq!(count("/control/state"), 4);
+    // log time = the record's monotonic stamp + the offset, as in a file.
+    let first = got.iter().find(|(t, _, _)| t == "/rsi/state").unwrap();
+    assert_eq!(first.1, START + CYCLE_NS);
+}
