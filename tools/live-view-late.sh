@@ -32,6 +32,12 @@ run() {  # run NAME [serve flags...]
         --set rsi.realtime.fifo_priority=0 --set rsi.realtime.lock_memory=false "$@" \
         >"$tmp/$name.json" 2>"$tmp/$name.log" &
     local serve=$!
+    # The RSI socket is bound once serve waits for the sensor (which sim emulates).
+    for _ in $(seq 300); do
+        grep -q 'waiting up to' "$tmp/$name.log" && break
+        sleep 0.1
+    done
+    grep -q 'waiting up to' "$tmp/$name.log" || { cat "$tmp/$name.log" >&2; exit 1; }
     local live=""
     if [[ " $* " == *" --live "* ]]; then
         for _ in $(seq 100); do
@@ -46,7 +52,8 @@ run() {  # run NAME [serve flags...]
     fi
     "$bin" sim --scenario rsi_configs/scenarios/fig12_damping_free_space.toml \
         --set "duration=\"${secs}s\"" --gateway "127.0.0.1:$rsi" \
-        --sensor-listen "127.0.0.1:$sensor" --json >"$tmp/$name.sim" 2>>"$tmp/$name.log"
+        --sensor-listen "127.0.0.1:$sensor" --json >"$tmp/$name.sim" 2>>"$tmp/$name.log" \
+        || { echo "sim failed:" >&2; tail -5 "$tmp/$name.log" >&2; }
     kill -TERM "$serve"; wait "$serve" || true
     python3 - "$tmp/$name.json" "$name" <<'PY'
 import json, sys

@@ -19,8 +19,14 @@ use tracing_subscriber::layer::Context;
 pub const TAP_CAPACITY: usize = 256;
 
 /// Targets whose lines are recorded by other means: the cycle's events (from
-/// their ring) and the recorder's own notes.
-const NOT_TAPPED: [&str; 2] = ["forcegate::gateway::events", "forcegate::record"];
+/// their ring) and the recorder's own notes; and the live view's server
+/// (`foxglove`), whose errors are its clients' (a client that resets its
+/// connection logs one): a viewer must not be able to fill `/gateway/log`.
+const NOT_TAPPED: [&str; 3] = [
+    "forcegate::gateway::events",
+    "forcegate::record",
+    "foxglove",
+];
 
 /// One control-plane warning or error, as the tap kept it.
 #[derive(Debug, Clone, PartialEq, Eq)]
