@@ -3,6 +3,8 @@
 //!
 //! Order of start-up, so a supervisor's `READY=1` means "serving safely":
 //! the config is validated and the pre-flight decided by the caller; then the
+//! live view binds (`--live`; a bind failure ends the start) and the recorder
+//! thread starts (with a recording, or for the live view alone); the
 //! RSI socket is bound and the cycle thread started (its real-time set-up is
 //! reported at once); a force law waits (bounded) until the sensor streams;
 //! the `/metrics` + `/health` server binds (a bind failure ends the start
@@ -184,6 +186,12 @@ pub fn run_recording(
             config: RecorderConfig::live_view(cfg),
             metadata: Metadata::new("serve", cfg, ""),
         }),
+        None if live.is_some() => {
+            tracing::warn!(
+                "live view: the caller's own recorder taps are attached, so the live view gets no messages"
+            );
+            None
+        }
         r => r,
     };
     let to_disk = recording
