@@ -1,7 +1,7 @@
 //! The live view: a Foxglove WebSocket server (protocol `foxglove.sdk.v1`,
 //! the `foxglove` crate's own server) publishing the recording's topics with
 //! the recording's JSON Schemas — the very bytes the MCAP writer gets, built
-//! once by the recorder thread ([`Sessions`](super::session)), never on the
+//! once by the recorder thread (`record::session::Sessions`), never on the
 //! cycle thread.
 //!
 //! Why nothing on the cycle path can wait on it: the cycle thread only pushes
