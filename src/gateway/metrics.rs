@@ -454,6 +454,11 @@ mod tests {
         });
         t.store_safety_stop(Some(StopReason::ForceLimit));
         t.store_event_drops(4);
+        t.store_live(&crate::record::LiveStats {
+            clients: 2,
+            published: 1234,
+            ring_dropped: 3,
+        });
         t.beat(1_000_000_000);
         let text = Exporter::new(t, || 1_250_000_000).render().unwrap();
 
@@ -482,8 +487,8 @@ mod tests {
             ("sensor_stale", 3.0),
             ("event_queue_drops", 4.0),
             ("recorder_drops", 0.0),
-            ("live_messages", 0.0),
-            ("live_ring_drops", 0.0),
+            ("live_messages", 1234.0),
+            ("live_ring_drops", 3.0),
             ("cycle_heartbeats", 1.0),
         ] {
             assert_eq!(
@@ -494,6 +499,7 @@ mod tests {
             assert!(text.contains(&format!("# TYPE forcegate_{name}_total counter")));
         }
         assert_eq!(value(&text, "forcegate_rsi_session_active"), 1.0);
+        assert_eq!(value(&text, "forcegate_live_clients"), 2.0);
         assert_eq!(value(&text, "forcegate_sensor_sample_age_seconds"), 0.0015);
         assert_eq!(value(&text, "forcegate_sensor_fresh"), 1.0);
         assert_eq!(value(&text, "forcegate_force_newtons"), 49.8);
