@@ -702,3 +702,26 @@ fn the_live_view_alone_writes_no_file_and_keeps_nothing() {
     let first = got.iter().find(|(t, _, _)| t == "/rsi/state").unwrap();
     assert_eq!(first.1, START + CYCLE_NS);
 }
+
+/// The live channels are the recording's: one per topic the layout and the
+/// file use, JSON with the same JSON Schema text and schema version.
+#[test]
+fn the_live_channels_are_the_recording_s_topics_and_schemas() {
+    let (_feed, _seen, ctx) = live_feed();
+    for t in TOPICS {
+        let ch = ctx
+            .get_channel_by_topic(t.topic)
+            .unwrap_or_else(|| panic!("{}: no live channel", t.topic));
+        assert_eq!(ch.message_encoding(), "json");
+        let s = ch.schema().expect("a schema");
+        assert_eq!(
+            (s.name.as_str(), s.encoding.as_str()),
+            (t.schema, "jsonschema")
+        );
+        assert_eq!(&s.data[..], schema::schema_text(t).as_bytes());
+        assert_eq!(
+            ch.metadata().get("schema_version").map(String::as_str),
+            Some(super::schema::SCHEMA_VERSION.to_string().as_str())
+        );
+    }
+}
