@@ -116,6 +116,7 @@ fn metrics_move_and_health_follows_the_sensor_during_a_served_law() {
         metrics: Some("127.0.0.1:0".parse().unwrap()),
         preflight_stable: true,
         sensor_wait: Duration::from_secs(5),
+        config_file: None,
     };
     let rsi2 = rsi.clone();
     let service = std::thread::spawn(move || {
@@ -246,6 +247,7 @@ fn a_metrics_port_in_use_is_an_error_naming_it_before_ready() {
         metrics: Some(addr),
         preflight_stable: true,
         sensor_wait: Duration::from_secs(1),
+        config_file: None,
     };
     let err = service::run(&cfg, &rsi, options, RecorderTaps::default(), hooks)
         .expect_err("a taken port is refused");
@@ -292,6 +294,7 @@ fn serve_records_its_session_through_the_service() {
         metrics: None,
         preflight_stable: true,
         sensor_wait: Duration::from_secs(1),
+        config_file: None,
     };
     let (c, r2) = (cfg.clone(), rsi.clone());
     let service = std::thread::spawn(move || {

@@ -217,6 +217,7 @@ fn run_recording(
         config_toml: toml::to_string(s).unwrap_or_default(),
         ethernet_xml: experiment::ETHERNET_CONFIG.into(),
         scenario: Some(s.name.clone()),
+        sensor: "simulated".into(),
         ..Metadata::new("experiment", &GatewayConfig::default(), "")
     }
     // The analysis serve runs on the config that serves the scenario's law (its

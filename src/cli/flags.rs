@@ -46,6 +46,13 @@ pub struct ServeFlags {
     /// Force/torque sensor address (ATI Net F/T RDT); writes sensor.address.
     #[arg(long)]
     pub sensor: Option<SocketAddr>,
+    /// Commission against a virtual surface: no F/T sensor, every cycle's wrench is
+    /// computed from the telegram's RIst against FILE's [environment] (as in
+    /// rsi_configs/scenarios/*.toml; the wall's `surface` is measured along
+    /// control.contact_direction from the session's start pose). Writes
+    /// sensor.virtual_environment; refused together with a sensor address.
+    #[arg(long, value_name = "FILE")]
+    pub virtual_environment: Option<PathBuf>,
     /// Directory for MCAP recordings; writes record.dir.
     #[arg(long, conflicts_with = "no_record")]
     pub record: Option<PathBuf>,
@@ -77,6 +84,7 @@ impl ServeFlags {
             listen: self.listen,
             rsi_config: self.rsi_config.clone(),
             sensor: self.sensor,
+            virtual_environment: self.virtual_environment.clone(),
             record: self.record.clone(),
             no_record: self.no_record,
             allow: self.allow.clone(),
@@ -86,9 +94,14 @@ impl ServeFlags {
         }
     }
 
-    /// The one validation path `serve` and `check-config` share.
+    /// The one validation path `serve` and `check-config` share; a virtual
+    /// environment file (`sensor.virtual_environment`) is read and validated too.
     pub fn serving(&self, file: &Path) -> Result<Serving, ConfigError> {
-        self.inputs().serving(file)
+        let serving = self.inputs().serving(file)?;
+        if let Some(p) = &serving.config.sensor.virtual_environment {
+            forcegate::sim::virtual_env::VirtualEnvironment::load(p)?;
+        }
+        Ok(serving)
     }
 }
 

@@ -12,7 +12,7 @@ use anyhow::Result;
 use forcegate::config::CorrectionMode;
 use forcegate::config::GatewayConfig;
 use forcegate::gateway::service::{self, RecorderTaps, Recording, ServiceHooks, ServiceOptions};
-use forcegate::record::{Metadata, RecorderConfig};
+use forcegate::record::{Metadata, RecorderConfig, VirtualEnvironmentInfo};
 
 use super::flags::{LogArgs, ServeFlags};
 
@@ -48,10 +48,25 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     let law = service::law_name(cfg.control.law);
     let protocol = rsi.protocol;
     let sentype = rsi.sentype.clone();
-    let sensor = cfg
-        .sensor
-        .address
-        .map_or("none".to_string(), |a| a.to_string());
+    // A virtual environment was read and validated on the serving path above.
+    let virtual_env = match &cfg.sensor.virtual_environment {
+        Some(p) => {
+            let env = forcegate::sim::virtual_env::VirtualEnvironment::load(p)?;
+            let text = std::fs::read_to_string(p).unwrap_or_default();
+            Some((p.display().to_string(), text, env.describe()))
+        }
+        None => None,
+    };
+    if let Some((file, _, what)) = &virtual_env {
+        tracing::warn!(
+            "VIRTUAL ENVIRONMENT {file}: no F/T sensor; every cycle's wrench is computed from the telegram's RIst against {what}. The law moves the real robot: nothing is touched, but keep T1 and the limits of a first run"
+        );
+    }
+    let sensor = match (&virtual_env, cfg.sensor.address) {
+        (Some((file, ..)), _) => format!("virtual environment {file}"),
+        (None, Some(a)) => a.to_string(),
+        (None, None) => "none".to_string(),
+    };
     let mode = match cfg.rsi.correction {
         CorrectionMode::Absolute => "absolute",
         CorrectionMode::Relative => "relative",
@@ -72,6 +87,7 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
         metrics: cfg.metrics.listen,
         preflight_stable,
         sensor_wait: cfg.sensor.startup_wait,
+        config_file: Some(a.config.display().to_string()),
     };
     let recording = match RecorderConfig::from_gateway(cfg) {
         Some(config) => {
@@ -86,7 +102,14 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
             } else {
                 "unstable (--allow-unstable)"
             };
-            let metadata = Metadata::new("serve", cfg, &xml).with_preflight(verdict);
+            let mut metadata = Metadata::new("serve", cfg, &xml).with_preflight(verdict);
+            if let Some((file, toml, description)) = &virtual_env {
+                metadata = metadata.with_virtual_environment(VirtualEnvironmentInfo {
+                    file: file.clone(),
+                    toml: toml.clone(),
+                    description: description.clone(),
+                });
+            }
             tracing::info!("recording every RSI session into {}", config_dir(cfg));
             Some(Recording { config, metadata })
         }

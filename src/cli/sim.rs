@@ -95,6 +95,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
             config_toml: toml::to_string(&s).unwrap_or_default(),
             ethernet_xml: String::new(),
             scenario: Some(s.name.clone()),
+            sensor: "simulated".into(),
             ..Metadata::new("sim", &forcegate::config::GatewayConfig::default(), "")
         };
         let (r, t) = Recorder::start(cfg, meta)?;

@@ -261,6 +261,10 @@ pub use crate::ft::health::SensorModel;
 pub struct SensorSection {
     /// RDT address of the sensor (`--sensor` overrides); none = no sensor.
     pub address: Option<SocketAddr>,
+    /// A virtual environment file (`--virtual-environment FILE`; `[environment]` as in
+    /// a scenario): no sensor, the wrench is computed every cycle from the telegram's
+    /// `RIst` (`sim::virtual_env`). Excludes `address`. Relative to this file.
+    pub virtual_environment: Option<PathBuf>,
     /// Status-word bit map.
     pub model: SensorModel,
     /// Counts per N (the sensor's calibration; `cfgcpf` on its web page).
@@ -290,6 +294,7 @@ impl Default for SensorSection {
     fn default() -> Self {
         Self {
             address: None,
+            virtual_environment: None,
             model: SensorModel::NetFt,
             counts_per_force: 1_000_000.0,
             counts_per_torque: 1_000_000.0,

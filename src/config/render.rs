@@ -303,13 +303,18 @@ pub fn plan(s: &Serving) -> String {
     };
     let _ = writeln!(out, "law: {law}");
     let _ = writeln!(out, "{}", setpoint(c));
-    let _ = match c.sensor.address {
-        Some(a) => writeln!(
+    let _ = match (c.sensor.address, &c.sensor.virtual_environment) {
+        (None, Some(v)) => writeln!(
+            out,
+            "sensor: none — virtual environment {} (the wrench is computed from each telegram's RIst)",
+            v.display()
+        ),
+        (Some(a), _) => writeln!(
             out,
             "sensor: {a} (RDT, {} counts/N, {} counts/N·m)",
             c.sensor.counts_per_force, c.sensor.counts_per_torque
         ),
-        None => writeln!(out, "sensor: none"),
+        (None, None) => writeln!(out, "sensor: none"),
     };
     let stop = rsi.receive.iter().any(|e| e.tag == "Stop");
     let _ = writeln!(

@@ -122,6 +122,8 @@ pub struct ServeInputs {
     pub rsi_config: Option<PathBuf>,
     /// `--sensor` → `sensor.address`.
     pub sensor: Option<SocketAddr>,
+    /// `--virtual-environment FILE` → `sensor.virtual_environment`.
+    pub virtual_environment: Option<PathBuf>,
     /// `--record` → `record.dir`.
     pub record: Option<PathBuf>,
     /// `--no-record` removes `record.dir`.
@@ -150,6 +152,10 @@ impl ServeInputs {
         }
         if let Some(a) = self.sensor {
             l = l.flag("--sensor", "sensor.address", text(a.to_string()))?;
+        }
+        if let Some(p) = &self.virtual_environment {
+            let p = text(p.display().to_string());
+            l = l.flag("--virtual-environment", "sensor.virtual_environment", p)?;
         }
         if let Some(d) = &self.record {
             l = l.flag("--record", "record.dir", text(d.display().to_string()))?;
@@ -890,11 +896,35 @@ fn serve_controller(cx: &Context<'_>, f: &mut Findings) {
 
 fn serve_sensor(cx: &Context<'_>, f: &mut Findings) {
     let c = cx.config;
-    if cx.serving && force_law(c) && c.sensor.address.is_none() {
+    if cx.serving
+        && force_law(c)
+        && c.sensor.address.is_none()
+        && c.sensor.virtual_environment.is_none()
+    {
         f.push(Finding::refuse(
             "control.law",
             Some(law_name(c.control.law)),
-            "needs a force sensor: set sensor.address or pass --sensor",
+            "needs a force sensor: set sensor.address or pass --sensor (or commission against a virtual surface: --virtual-environment FILE)",
+        ));
+    }
+    if let (Some(v), Some(a)) = (&c.sensor.virtual_environment, c.sensor.address) {
+        f.push(Finding::refuse(
+            "sensor.virtual_environment",
+            Some(v.display().to_string()),
+            format!(
+                "cannot be used together with sensor.address = {a} (the config's [sensor] address or --sensor): the virtual environment replaces the F/T sensor; remove one of them"
+            ),
+        ));
+    }
+    if c.sensor
+        .virtual_environment
+        .as_ref()
+        .is_some_and(|p| p.as_os_str().is_empty())
+    {
+        f.push(Finding::refuse(
+            "sensor.virtual_environment",
+            Some("\"\"".into()),
+            "must name a file with an [environment] table (or be left out)",
         ));
     }
     // The sensor is a device of its own: its address cannot be ours.
@@ -1181,5 +1211,10 @@ pub(super) fn resolve_paths(loaded: &mut Loaded<GatewayConfig>) {
         loaded.resolve("rsi.state_file", p);
     }
     loaded.value.rsi.state_file = st;
+    let mut v: Option<PathBuf> = loaded.value.sensor.virtual_environment.take();
+    if let Some(p) = v.as_mut().filter(|p| !p.as_os_str().is_empty()) {
+        loaded.resolve("sensor.virtual_environment", p);
+    }
+    loaded.value.sensor.virtual_environment = v;
     loaded.value.sensor.processing.contact_direction = loaded.value.control.contact_direction;
 }

@@ -861,6 +861,18 @@ impl RsiEndpoint {
         );
     }
 
+    /// The robot state of the telegram the next [`answer`](Self::answer) runs the
+    /// cycle on (or holds on), and the session's start pose the correction is
+    /// measured from (`None`: the session has none yet, so this telegram's `RIst`
+    /// becomes it). `None` when nothing is to be answered or the reply is a
+    /// provisional zero. For a wrench computed from the robot's own pose in the
+    /// same cycle (`serve --virtual-environment`). Allocation-free.
+    pub fn pending(&self) -> Option<(RobotState, Option<[f64; 6]>)> {
+        self.chosen
+            .filter(|c| c.epoch == self.epoch && c.reply != Reply::Provisional)
+            .map(|c| (c.state, self.cycle.start_pose()))
+    }
+
     /// Runs the cycle on the batch's chosen telegram with the sensor's latest
     /// contribution and encodes the reply into `out`. `None`: nothing to send.
     pub fn answer(

@@ -20,7 +20,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::gateway::telemetry::{TelemetryInfo, TelemetrySnapshot, stop_reason_label};
+use crate::gateway::telemetry::{Identity, TelemetryInfo, TelemetrySnapshot, stop_reason_label};
 
 /// Thresholds of the rules.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,11 +53,23 @@ pub struct Health {
     pub safety_stop: Option<&'static str>,
     /// The law being served.
     pub law: String,
+    /// Where the wrench comes from: `"ati"`, `"virtual"` or `"none"`.
+    pub sensor: &'static str,
+    /// The wrench is computed from a virtual environment (`--virtual-environment`),
+    /// not measured: the gateway is being commissioned, nothing is touched.
+    pub virtual_environment: bool,
     /// Why it is unavailable (empty when ok).
     pub reasons: Vec<String>,
 }
 
 impl Health {
+    /// With the gateway's wrench source (`sensor`, `virtual_environment`).
+    pub fn with_identity(mut self, id: &Identity) -> Self {
+        self.sensor = id.sensor;
+        self.virtual_environment = id.sensor == "virtual";
+        self
+    }
+
     /// Whether the verdict is 200.
     pub fn is_ok(&self) -> bool {
         self.reasons.is_empty()
@@ -116,6 +128,8 @@ pub fn evaluate(
         sensor_fresh: snap.sensor.fresh,
         safety_stop: stop.map(stop_reason_label),
         law: info.law.clone(),
+        sensor: "none",
+        virtual_environment: false,
         reasons,
     }
 }

@@ -341,7 +341,8 @@ impl State {
             &self.telemetry.snapshot(),
             (self.config.now_ns)(),
             &self.config.health,
-        );
+        )
+        .with_identity(self.telemetry.identity());
         let status = if h.is_ok() {
             StatusCode::OK
         } else {

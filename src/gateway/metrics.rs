@@ -55,8 +55,16 @@ impl Exporter {
     /// scrape; `now_ns` is the clock the heartbeat is stamped with
     /// (`platform::clock::now_ns`).
     pub fn new(telemetry: Arc<Telemetry>, now_ns: fn() -> u64) -> Self {
-        let mut registry = Registry::with_prefix("forcegate");
-        registry.register_collector(Box::new(TelemetryCollector { telemetry, now_ns }));
+        // The root has no prefix, so the info metric is `forcegate_info` (the
+        // Prometheus convention: `<namespace>_info`); everything else is
+        // `forcegate_<name>` from the prefixed sub-registry.
+        let mut registry = Registry::default();
+        registry.register_collector(Box::new(InfoCollector {
+            telemetry: telemetry.clone(),
+        }));
+        registry
+            .sub_registry_with_prefix("forcegate")
+            .register_collector(Box::new(TelemetryCollector { telemetry, now_ns }));
         Self { registry }
     }
 
@@ -66,6 +74,37 @@ impl Exporter {
         prometheus_client::encoding::prometheus_text::encode(&mut out, &self.registry)
             .map_err(MetricsError::Encode)?;
         Ok(out)
+    }
+}
+
+/// `forcegate_info{version, law, robot_model, config_file, sensor} 1`.
+struct InfoCollector {
+    telemetry: Arc<Telemetry>,
+}
+
+impl fmt::Debug for InfoCollector {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("InfoCollector").finish_non_exhaustive()
+    }
+}
+
+impl Collector for InfoCollector {
+    fn encode(&self, mut enc: DescriptorEncoder) -> Result<(), fmt::Error> {
+        let info = self.telemetry.info();
+        let id = self.telemetry.identity();
+        let i = Info::new(vec![
+            ("version", env!("CARGO_PKG_VERSION")),
+            ("law", info.law.as_str()),
+            ("robot_model", id.robot_model.as_str()),
+            ("config_file", id.config_file.as_str()),
+            ("sensor", id.sensor),
+        ]);
+        i.encode(enc.encode_descriptor(
+            "forcegate",
+            "What this gateway is: version, law, robot model, config file and wrench source (sensor = ati | virtual | none).",
+            None,
+            i.metric_type(),
+        )?)
     }
 }
 

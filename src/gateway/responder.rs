@@ -38,6 +38,8 @@ pub struct Responder {
     pub state: Option<StateRecord>,
     /// Cycles whose sensor reading was not usable (for telemetry).
     sensor_unusable: u64,
+    /// Samples a virtual environment delivered (for telemetry).
+    virtual_samples: u64,
 }
 
 /// The memory-mapped restart-state record and its writer.
@@ -64,6 +66,7 @@ impl Responder {
             records_dropped: Arc::new(AtomicU64::new(0)),
             state: None,
             sensor_unusable: 0,
+            virtual_samples: 0,
         }
     }
 
@@ -74,7 +77,8 @@ impl Responder {
 
     /// The batch's reply into `out`, if any (the sensor is read only then).
     pub fn answer(&mut self, t_rx: u64, out: &mut Vec<u8>) -> Option<Answer> {
-        let (input, health) = self.sensor.read(t_rx);
+        // A virtual environment is evaluated on this very telegram's RIst.
+        let (input, health) = self.sensor.read_for(t_rx, self.endpoint.pending());
         let answer = self.endpoint.answer(t_rx, &input, out);
         if answer.is_some_and(|a| a.new_session) {
             self.sensor.request_restart();
@@ -106,6 +110,16 @@ impl Responder {
                         lost: h.lost,
                         stale: self.sensor_unusable,
                         age_ns: h.age_ns,
+                        fresh: input.usable,
+                    });
+                } else if let SensorSource::Virtual(_) = self.sensor {
+                    // Computed from this telegram: never lost, never old.
+                    self.virtual_samples += u64::from(input.samples);
+                    t.store_sensor(&SensorTelemetry {
+                        samples: self.virtual_samples,
+                        lost: 0,
+                        stale: self.sensor_unusable,
+                        age_ns: Some(0),
                         fresh: input.usable,
                     });
                 }

@@ -1,11 +1,13 @@
-//! Where the cycle thread gets its wrench: nothing (law `none`), or the RDT
-//! sensor client's lock-free hand-over. Reading never blocks or allocates.
+//! Where the cycle thread gets its wrench: nothing (law `none`), the RDT
+//! sensor client's lock-free hand-over, or a virtual environment evaluated on
+//! the answered telegram's own `RIst` (`serve --virtual-environment`,
+//! `sim::virtual_env`). Reading never blocks or allocates.
 
 use std::net::SocketAddr;
 use std::time::Duration;
 
 use crate::config::SensorSection;
-use crate::cycle::SensorInput;
+use crate::cycle::{RobotState, SensorInput};
 use crate::ft::SampleRecord;
 use crate::ft::health::{HealthConfig, HealthSnapshot, UsabilityPolicy};
 use crate::ft::rdt::Calibration;
@@ -17,14 +19,17 @@ pub enum SensorSource {
     None,
     /// An ATI RDT sensor behind the client thread.
     Rdt(SensorHandle),
+    /// No sensor: the wrench of a virtual environment at the telegram's pose.
+    Virtual(Box<crate::sim::virtual_env::VirtualSensor>),
 }
 
 impl SensorSource {
     /// This cycle's contribution: the mean of the samples since the previous
     /// cycle (or the newest sample when none arrived), with its usability.
+    /// A virtual environment has no reading without a telegram: see [`read_for`](Self::read_for).
     pub fn read(&mut self, now_ns: u64) -> (SensorInput, Option<HealthSnapshot>) {
         match self {
-            SensorSource::None => (SensorInput::NONE, None),
+            SensorSource::None | SensorSource::Virtual(_) => (SensorInput::NONE, None),
             SensorSource::Rdt(h) => {
                 let r = h.read(now_ns);
                 let wrench = r.mean.or(r.latest.map(|s| s.wrench));
@@ -37,6 +42,30 @@ impl SensorSource {
                     Some(r.health),
                 )
             }
+        }
+    }
+
+    /// This cycle's contribution for the telegram about to be answered
+    /// (`pending`: its state and the session's start pose, from
+    /// `RsiEndpoint::pending`): the virtual environment is evaluated on that
+    /// telegram's `RIst`; the other sources read as [`read`](Self::read).
+    pub fn read_for(
+        &mut self,
+        now_ns: u64,
+        pending: Option<(RobotState, Option<[f64; 6]>)>,
+    ) -> (SensorInput, Option<HealthSnapshot>) {
+        match (self, pending) {
+            (SensorSource::Virtual(v), Some((state, start))) => (v.sense(&state, start), None),
+            (s, _) => s.read(now_ns),
+        }
+    }
+
+    /// `"ati"`, `"virtual"` or `"none"` (the info metric's and `/health`'s `sensor`).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            SensorSource::None => "none",
+            SensorSource::Rdt(_) => "ati",
+            SensorSource::Virtual(_) => "virtual",
         }
     }
 

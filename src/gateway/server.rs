@@ -67,6 +67,22 @@ pub enum ServeError {
     /// The sensor client could not start.
     #[error(transparent)]
     Sensor(#[from] crate::gateway::sensor::SensorError),
+    /// The virtual environment file (`sensor.virtual_environment`) is unusable.
+    #[error("sensor.virtual_environment")]
+    VirtualEnvironment(#[source] crate::config::ConfigError),
+    /// The virtual environment's sensor model does not fit `[sensor.processing]`.
+    #[error("sensor.virtual_environment: the sensor model")]
+    VirtualSensor(#[source] crate::ft::processing::ProcessingError),
+    /// A virtual environment and a sensor address are exclusive.
+    #[error(
+        "sensor.virtual_environment = {file} cannot be used together with sensor.address = {address}: remove one of them"
+    )]
+    VirtualAndSensor {
+        /// The virtual environment file.
+        file: String,
+        /// The sensor's address.
+        address: SocketAddr,
+    },
     /// The cycle thread panicked (a bug; reported, never silent).
     #[error("the RSI cycle thread panicked")]
     Panicked,
@@ -199,8 +215,21 @@ impl Gateway {
         };
         let endpoint = RsiEndpoint::new(rsi, cfg)?;
         let mut sensor_runtime = None;
-        let (client, sensor) = match cfg.sensor.address {
-            Some(addr) => {
+        let (client, sensor) = match (cfg.sensor.address, &cfg.sensor.virtual_environment) {
+            (Some(address), Some(file)) => {
+                return Err(ServeError::VirtualAndSensor {
+                    file: file.display().to_string(),
+                    address,
+                });
+            }
+            (None, Some(file)) => {
+                let env = crate::sim::virtual_env::VirtualEnvironment::load(file)
+                    .map_err(ServeError::VirtualEnvironment)?;
+                let v = crate::sim::virtual_env::VirtualSensor::new(&env, cfg)
+                    .map_err(ServeError::VirtualSensor)?;
+                (None, SensorSource::Virtual(Box::new(v)))
+            }
+            (Some(addr), None) => {
                 let handle = match attach.runtime {
                     Some(h) => h,
                     None => {
@@ -219,12 +248,12 @@ impl Gateway {
                     sensor_source::start(addr, &cfg.sensor, &handle, attach.sensor_records)?;
                 (Some(client), SensorSource::Rdt(reader))
             }
-            None if cfg.control.law != LawKind::None && cfg.script.is_empty() => {
+            (None, None) if cfg.control.law != LawKind::None && cfg.script.is_empty() => {
                 return Err(ServeError::NoSensor {
                     law: format!("{:?}", cfg.control.law).to_lowercase(),
                 });
             }
-            None => (None, SensorSource::None),
+            (None, None) => (None, SensorSource::None),
         };
         let (sink, source) = match attach.events {
             Some(sink) => (sink, None),

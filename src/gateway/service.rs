@@ -32,7 +32,7 @@ use crate::gateway::http::{HttpConfig, HttpError, HttpServer, serve_http};
 use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
 use crate::gateway::systemd::{Notifier, SystemdError};
-use crate::gateway::telemetry::{Telemetry, TelemetryInfo};
+use crate::gateway::telemetry::{Identity, Telemetry, TelemetryInfo};
 use crate::record::{Metadata, RecordError, Recorder, RecorderConfig};
 use crate::rsi::config::RsiConfig;
 
@@ -51,6 +51,9 @@ pub struct ServiceOptions {
     /// How long start-up waits for a force law's sensor to stream
     /// (`sensor.startup_wait`).
     pub sensor_wait: Duration,
+    /// The config file the service was started with (the info metric's
+    /// `config_file`; `None`: not from a file).
+    pub config_file: Option<String>,
 }
 
 /// Taps a flight recorder plugs in (all optional), when the caller runs its
@@ -183,11 +186,14 @@ pub fn run_recording(
         "script".to_string()
     };
     let force_law = cfg.control.law != LawKind::None && cfg.script.is_empty();
-    let telemetry = Arc::new(Telemetry::new(TelemetryInfo {
-        law,
-        rsi_cycle: cfg.rsi.cycle,
-        sensor_required: force_law,
-    }));
+    let telemetry = Arc::new(
+        Telemetry::new(TelemetryInfo {
+            law,
+            rsi_cycle: cfg.rsi.cycle,
+            sensor_required: force_law,
+        })
+        .with_identity(identity(cfg, options.config_file.clone())),
+    );
     telemetry.store_preflight_stable(options.preflight_stable);
     let options_stable = options.preflight_stable;
     let (sink, source) = event_ring(EVENT_RING_CAPACITY);
@@ -410,6 +416,25 @@ async fn recv(signal: &mut Option<tokio::signal::unix::Signal>) -> Option<()> {
     match signal {
         Some(s) => s.recv().await,
         None => std::future::pending().await,
+    }
+}
+
+/// What the info metric and `/health` say about this gateway.
+pub fn identity(cfg: &GatewayConfig, config_file: Option<String>) -> Identity {
+    let (sensor, virtual_environment) = match (&cfg.sensor.virtual_environment, cfg.sensor.address)
+    {
+        (Some(file), _) => ("virtual", Some(file.display().to_string())),
+        (None, Some(_)) => ("ati", None),
+        (None, None) => ("none", None),
+    };
+    Identity {
+        robot_model: serde_json::to_value(cfg.robot.model)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_else(|| format!("{:?}", cfg.robot.model).to_lowercase()),
+        config_file: config_file.unwrap_or_default(),
+        sensor,
+        virtual_environment,
     }
 }
 

@@ -49,6 +49,22 @@ pub struct TelemetryInfo {
     pub sensor_required: bool,
 }
 
+/// What `forcegate_info` and `/health` say this gateway is (fixed at start; set
+/// with [`Telemetry::with_identity`]). Tools that do not set it export empty
+/// labels and `sensor = "none"`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Identity {
+    /// `robot.model` as written in configs (`kr16_2`, …).
+    pub robot_model: String,
+    /// The config file `serve` was started with, as given.
+    pub config_file: String,
+    /// Where the wrench comes from: `"ati"` (an RDT sensor), `"virtual"`
+    /// (`sensor.virtual_environment`) or `"none"`.
+    pub sensor: &'static str,
+    /// The virtual environment file, when `sensor` is `"virtual"`.
+    pub virtual_environment: Option<String>,
+}
+
 /// The endpoint's cumulative telegram counters (process totals, never reset).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct RsiCounters {
@@ -260,6 +276,7 @@ const NO_AGE: u64 = u64::MAX;
 #[derive(Debug)]
 pub struct Telemetry {
     info: TelemetryInfo,
+    identity: Identity,
     telegrams: AtomicU64,
     answered: AtomicU64,
     late: AtomicU64,
@@ -304,6 +321,10 @@ impl Telemetry {
         let nan = f64::NAN.to_bits();
         Self {
             info,
+            identity: Identity {
+                sensor: "none",
+                ..Identity::default()
+            },
             telegrams: AtomicU64::new(0),
             answered: AtomicU64::new(0),
             late: AtomicU64::new(0),
@@ -344,6 +365,17 @@ impl Telemetry {
     /// The facts fixed at start.
     pub fn info(&self) -> &TelemetryInfo {
         &self.info
+    }
+
+    /// With what `forcegate_info` and `/health` report about the gateway.
+    pub fn with_identity(mut self, identity: Identity) -> Self {
+        self.identity = identity;
+        self
+    }
+
+    /// What the gateway is (robot, config file, wrench source).
+    pub fn identity(&self) -> &Identity {
+        &self.identity
     }
 
     // ---- cycle side: stores and increments only -------------------------

@@ -40,7 +40,7 @@ use thiserror::Error;
 pub use recorder::{
     LockstepRecorder, Recorder, RecorderTaps, check_dir, check_target, probe_writable,
 };
-pub use session::{Metadata, RecorderConfig, RecorderStats, Target};
+pub use session::{Metadata, RecorderConfig, RecorderStats, Target, VirtualEnvironmentInfo};
 
 /// The longest a message waits in an open chunk before it is flushed to the file.
 pub const FLUSH_PERIOD: std::time::Duration = std::time::Duration::from_millis(500);

@@ -138,6 +138,23 @@ pub struct Metadata {
     pub scenario: Option<String>,
     /// When the process started recording, Unix ns.
     pub started_unix_ns: u64,
+    /// Where the wrench came from: `"ati"`, `"virtual"` or `"none"`.
+    pub sensor: String,
+    /// The virtual environment (`serve --virtual-environment`): its file, its
+    /// text and a one-line description; recorded as the `virtual_environment`
+    /// metadata record.
+    pub virtual_environment: Option<VirtualEnvironmentInfo>,
+}
+
+/// The `virtual_environment` metadata record of a recording.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct VirtualEnvironmentInfo {
+    /// The file as configured.
+    pub file: String,
+    /// Its TOML text as read at start.
+    pub toml: String,
+    /// What it models, in one line.
+    pub description: String,
 }
 
 impl Metadata {
@@ -152,7 +169,22 @@ impl Metadata {
             version: env!("CARGO_PKG_VERSION").to_string(),
             scenario: None,
             started_unix_ns: crate::platform::clock::unix_ns(),
+            sensor: if config.sensor.virtual_environment.is_some() {
+                "virtual"
+            } else if config.sensor.address.is_some() {
+                "ati"
+            } else {
+                "none"
+            }
+            .to_string(),
+            virtual_environment: None,
         }
+    }
+
+    /// With the virtual environment the wrench was computed from.
+    pub fn with_virtual_environment(mut self, v: VirtualEnvironmentInfo) -> Self {
+        self.virtual_environment = Some(v);
+        self
     }
 
     /// With the pre-flight verdict.
@@ -521,6 +553,9 @@ impl Sessions {
         if let Some(s) = &m.scenario {
             info.insert("scenario".into(), s.clone());
         }
+        if !m.sensor.is_empty() {
+            info.insert("sensor".into(), m.sensor.clone());
+        }
         let mut out = BTreeMap::from([("forcegate".to_string(), info)]);
         if !m.config_toml.is_empty() {
             out.insert(
@@ -532,6 +567,16 @@ impl Sessions {
             out.insert(
                 "controller".into(),
                 BTreeMap::from([("ethernet_xml".to_string(), m.ethernet_xml.clone())]),
+            );
+        }
+        if let Some(v) = &m.virtual_environment {
+            out.insert(
+                "virtual_environment".into(),
+                BTreeMap::from([
+                    ("file".to_string(), v.file.clone()),
+                    ("toml".to_string(), v.toml.clone()),
+                    ("description".to_string(), v.description.clone()),
+                ]),
             );
         }
         if let Some(v) = &m.preflight {

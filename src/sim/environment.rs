@@ -66,6 +66,18 @@ impl Environment {
         self.n
     }
 
+    /// Measures from `start` (X Y Z, mm) from now on (a new session's start
+    /// pose); the damper forgets the previous position.
+    pub fn rebase(&mut self, start: [f64; 3]) {
+        self.start = start;
+        self.prev_x = None;
+    }
+
+    /// The pose positions are measured from (X Y Z, mm).
+    pub fn start(&self) -> [f64; 3] {
+        self.start
+    }
+
     /// Pressing force F ≥ 0 at the tool position `xyz` after a step of `dt`.
     pub fn force(&mut self, xyz: [f64; 3], dt: f64) -> f64 {
         let x = self.position(xyz);

@@ -13,4 +13,5 @@ pub mod mock_krc;
 pub mod noise;
 pub mod plant;
 pub mod scenario;
+pub mod virtual_env;
 pub mod world;

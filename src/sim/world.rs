@@ -86,6 +86,18 @@ impl World {
         self.last_force
     }
 
+    /// Measures the environment from `start_pose` from now on (see
+    /// [`Environment::rebase`]); allocation-free.
+    pub fn rebase(&mut self, start_pose: [f64; 6]) {
+        self.env
+            .rebase([start_pose[0], start_pose[1], start_pose[2]]);
+    }
+
+    /// The pose the environment is measured from (X Y Z, mm).
+    pub fn start(&self) -> [f64; 3] {
+        self.env.start()
+    }
+
     /// Tool position along n from the start pose, mm.
     pub fn position(&self, pose: [f64; 6]) -> f64 {
         self.env.position([pose[0], pose[1], pose[2]])
