@@ -549,6 +549,36 @@ mod tests {
     }
 
     #[test]
+    fn the_info_metric_names_version_law_robot_config_and_sensor() {
+        use crate::gateway::telemetry::Identity;
+        let t = test_telemetry("damping", true).with_identity(Identity {
+            robot_model: "kr16_2".into(),
+            config_file: "/etc/forcegate/robot1.toml".into(),
+            sensor: "virtual",
+            virtual_environment: Some("wall.toml".into()),
+        });
+        let text = Exporter::new(Arc::new(t), || 1).render().unwrap();
+        let want = format!(
+            "forcegate_info{{version=\"{}\",law=\"damping\",robot_model=\"kr16_2\",config_file=\"/etc/forcegate/robot1.toml\",sensor=\"virtual\"}} 1",
+            env!("CARGO_PKG_VERSION")
+        );
+        assert!(text.lines().any(|l| l == want), "{want}\n{text}");
+        // Every other series keeps its prefix.
+        assert!(
+            text.contains("\nforcegate_rsi_telegrams_total 0\n"),
+            "{text}"
+        );
+        // A tool's telemetry without an identity: empty labels, sensor none.
+        let text = Exporter::new(Arc::new(test_telemetry("none", false)), || 1)
+            .render()
+            .unwrap();
+        assert!(
+            text.contains("robot_model=\"\",config_file=\"\",sensor=\"none\"} 1"),
+            "{text}"
+        );
+    }
+
+    #[test]
     fn fresh_telemetry_exports_nan_for_unknowns() {
         let t = Arc::new(test_telemetry("none", false));
         let text = Exporter::new(t, || 0).render().unwrap();

@@ -126,7 +126,33 @@ pub fn run_recorded(
     gateway: SocketAddr,
     sensor: &Sensor,
     stop: &AtomicBool,
+    recorder: Option<&mut RecorderTaps>,
+) -> Result<CellReport, SimError> {
+    run_cell(s, rsi, gateway, sensor, stop, recorder, false)
+}
+
+/// Like [`run`], but the mock sends the next telegram as soon as the reply is
+/// in (faster than real time: serve the gateway with `rsi.clock_check = false`).
+/// The emulator still streams in real time at its rate, so the gateway reads
+/// the newest sample it has, as it would from a real sensor.
+pub fn run_lockstep(
+    s: &Scenario,
+    rsi: &RsiConfig,
+    gateway: SocketAddr,
+    sensor: &Sensor,
+    stop: &AtomicBool,
+) -> Result<CellReport, SimError> {
+    run_cell(s, rsi, gateway, sensor, stop, None, true)
+}
+
+fn run_cell(
+    s: &Scenario,
+    rsi: &RsiConfig,
+    gateway: SocketAddr,
+    sensor: &Sensor,
+    stop: &AtomicBool,
     mut recorder: Option<&mut RecorderTaps>,
+    lockstep: bool,
 ) -> Result<CellReport, SimError> {
     let mut mock = MockKrc::new(rsi, s.mock_params())?;
     let mut world = s.world()?;
@@ -137,7 +163,7 @@ pub fn run_recorded(
     let run = MockRun {
         gateway,
         protocol: rsi.protocol,
-        lockstep: false,
+        lockstep,
         cycle: Duration::from_secs_f64(s.robot.cycle),
         cycles: Some((s.duration / s.robot.cycle).round() as u64),
         reply_timeout: Duration::from_secs(1),
