@@ -26,6 +26,8 @@ enum Command {
     /// (default 5min; a line every 10 s; e.g. --set sensor.startup_wait=30s), so the
     /// sensor or `forcegate ft-emulator` may be started after `serve`; past it, exit 2.
     /// At exit the session report is printed as a table on stdout (--json: JSON).
+    /// With --virtual-environment FILE there is no sensor (and no wait): every cycle's
+    /// force is computed from the telegram's RIst against FILE's [environment].
     ///
     /// Crash and restart: on a fixed port the session state is kept in a
     /// memory-mapped file (`rsi.state_file`; default $RUNTIME_DIRECTORY or /dev/shm

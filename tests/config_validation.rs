@@ -478,12 +478,17 @@ fn cases() -> Vec<Case> {
         // What serve refuses before it binds.
         Case {
             edit: Some((7, "")),
-            expect: "{F}:11: control.law = damping: needs a force sensor: set sensor.address or pass --sensor",
+            expect: "{F}:11: control.law = damping: needs a force sensor: set sensor.address or pass --sensor (or commission against a virtual surface: --virtual-environment FILE)",
             ..C
         },
         Case {
             edit: Some((2, "")),
             expect: "{F} (default): rsi.ethernet_config: not set: set it to the controller's Ethernet config (KUKA XML) or pass --rsi-config",
+            ..C
+        },
+        Case {
+            sets: &["sensor.virtual_environment=\"/nonexistent/wall.toml\""],
+            expect: "--set: sensor.virtual_environment = /nonexistent/wall.toml: cannot be used together with sensor.address = 192.168.1.1:49152 (the config's [sensor] address or --sensor): the virtual environment replaces the F/T sensor; remove one of them",
             ..C
         },
         Case {

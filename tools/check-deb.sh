@@ -66,7 +66,7 @@ expect /etc/forcegate/cell.toml 644
 for f in rsi_configs/krc2/*.xml rsi_configs/krc4/*.xml; do
   expect "/usr/share/forcegate/${f#rsi_configs/}" 644
 done
-for f in rsi_configs/krl/* rsi_configs/gateway/*.toml rsi_configs/scenarios/*.toml; do
+for f in rsi_configs/krl/* rsi_configs/gateway/*.toml rsi_configs/scenarios/*.toml rsi_configs/virtual/*.toml; do
   expect "/usr/share/forcegate/${f#rsi_configs/}" 644
 done
 expect /usr/share/doc/forcegate/README.md 644

@@ -59,7 +59,9 @@ pub enum ServeError {
     #[error(transparent)]
     Endpoint(#[from] EndpointError),
     /// The law needs a sensor but none is configured.
-    #[error("control.law = {law} needs a force sensor: set sensor.address or pass --sensor")]
+    #[error(
+        "control.law = {law} needs a force sensor: set sensor.address or pass --sensor (or --virtual-environment FILE)"
+    )]
     NoSensor {
         /// The configured law.
         law: String,
