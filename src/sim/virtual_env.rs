@@ -217,9 +217,13 @@ mod tests {
         let pressed = v.sense(&state(794.5, 2), start);
         assert!((v.true_force() - 41.0).abs() < 1e-9, "{}", v.true_force());
         // What the gateway's processing makes of it: the same 41 N.
-        let mut p = WrenchProcessor::new(&cfg.sensor.processing).unwrap();
+        // (The config loader aligns the processing's n with control's; so does this.)
+        let mut processing = cfg.sensor.processing.clone();
+        processing.contact_direction = cfg.control.contact_direction;
+        let mut p = WrenchProcessor::new(&processing).unwrap();
+        let abc = processing.tool_abc(Some([0.0, 0.0, 180.0]));
         let f = p
-            .process(pressed.wrench.unwrap(), [0.0, 0.0, 180.0], 0.012)
+            .process(pressed.wrench.unwrap(), abc, 0.012)
             .unwrap()
             .contact_force;
         assert!((f - 41.0).abs() < 1e-9, "{f}");
