@@ -3,8 +3,9 @@
 # forcegate@robot2 as the systemd template runs them (`serve --config X.toml`),
 # each against its own `forcegate sim` cell (mock KR C2 at the real 12 ms cycle
 # + RDT emulator sharing one simulated world), side by side. Prints, per robot,
-# telegrams / answered / late (the gateway's count and the mock controller's),
-# the turnaround p50 / p99 / max and the final force.
+# telegrams / answered / skipped (found queued behind a newer telegram) / late
+# (the gateway's count, from its recv, and the mock controller's, from its
+# send), the turnaround p50 / p99 / max and the final force.
 #
 # "0 late each" is a timing goal, so it is measured here, not asserted in a
 # test (tests/fleet.rs checks the same set-up for counts and physics only).
@@ -16,8 +17,9 @@
 #   FORCEGATE=target/release/forcegate tools/fleet.sh
 #
 # Environment: FORCEGATE (binary), DURATION (robot time per cell, default 20s),
-# PIN (1: robot1's cycle thread and process on CPU 0, robot2's on CPU 1 —
-# rsi.realtime.cpu plus taskset, as CPUAffinity= does under systemd; 0: off),
+# PIN (1: robot1's gateway — its cycle thread and the process — on CPU 0,
+# robot2's on CPU 1: rsi.realtime.cpu plus taskset, as CPUAffinity= does under
+# systemd; the sim cells stay unpinned; 0: off),
 # BASE_PORT (default 50100: robot N uses BASE_PORT+10N .. +2 on 127.0.0.1).
 # Only loopback addresses are used; every process is stopped at the end.
 set -euo pipefail
@@ -80,7 +82,8 @@ for n in 1 2; do
         kill -0 "${SERVE[$n]}" 2>/dev/null || { cat "$DIR/serve$n.log" >&2; exit 1; }
         sleep 0.1
     done
-    "${run[@]}" "$BIN" sim --scenario "$SCENARIO" --set "duration=$DURATION" \
+    # The cells play the controllers and sensors, other machines on a cell: not pinned.
+    "$BIN" sim --scenario "$SCENARIO" --set "duration=$DURATION" \
         --gateway "127.0.0.1:$p" --sensor-listen "127.0.0.1:$((p + 1))" --json \
         > "$DIR/sim$n.json" 2> "$DIR/sim$n.log" &
     PIDS+=($!)
@@ -100,13 +103,15 @@ python3 - "$DIR" "$BIN" "$DURATION" "$PIN" <<'EOF'
 import json, sys
 d, binary, duration, pin = sys.argv[1:]
 print(f"forcegate fleet: 2 gateways side by side, {duration} of robot time each, {binary}, pinning {'on' if pin == '1' else 'off'}")
-print(f"{'robot':8} {'telegrams':>9} {'answered':>8} {'late(gw)':>8} {'late(krc)':>9} {'p50 µs':>8} {'p99 µs':>8} {'max µs':>8} {'final N':>8}  stopped")
+print(f"{'robot':8} {'telegrams':>9} {'answered':>8} {'skipped':>7} {'late(gw)':>8} {'late(krc)':>9} {'p50 µs':>8} {'p99 µs':>8} {'max µs':>8} {'final N':>8}  stopped")
 for n in (1, 2):
     s = json.load(open(f"{d}/serve{n}.json"))
     m = json.load(open(f"{d}/sim{n}.json"))
     t = s["turnaround"]
-    print(f"robot{n:<3} {s['session']['telegrams']:>9} {s['session']['answered']:>8} {s['session']['late']:>8} "
+    print(f"robot{n:<3} {s['session']['telegrams']:>9} {s['session']['answered']:>8} {s['session'].get('backlog_skipped', 0):>7} {s['session']['late']:>8} "
           f"{m['mock']['late']:>9} {t['p50_us']:>8.0f} {t['p99_us']:>8.0f} {t['max_us']:>8.0f} "
           f"{m['metrics']['final_force_n']:>8.1f}  {m['stopped'] or '-'}")
+print("skipped: telegrams the gateway found queued behind a newer one when it woke (answered only the newest);")
+print("late(gw) is measured from the gateway's recv, late(krc) by the mock controller from its send.")
 print(f"files: {d}")
 EOF
