@@ -555,7 +555,6 @@ mod tests {
             robot_model: "kr16_2".into(),
             config_file: "/etc/forcegate/robot1.toml".into(),
             sensor: "virtual",
-            virtual_environment: Some("wall.toml".into()),
         });
         let text = Exporter::new(Arc::new(t), || 1).render().unwrap();
         let want = format!(

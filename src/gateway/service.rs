@@ -421,11 +421,10 @@ async fn recv(signal: &mut Option<tokio::signal::unix::Signal>) -> Option<()> {
 
 /// What the info metric and `/health` say about this gateway.
 pub fn identity(cfg: &GatewayConfig, config_file: Option<String>) -> Identity {
-    let (sensor, virtual_environment) = match (&cfg.sensor.virtual_environment, cfg.sensor.address)
-    {
-        (Some(file), _) => ("virtual", Some(file.display().to_string())),
-        (None, Some(_)) => ("ati", None),
-        (None, None) => ("none", None),
+    let sensor = match (&cfg.sensor.virtual_environment, cfg.sensor.address) {
+        (Some(_), _) => "virtual",
+        (None, Some(_)) => "ati",
+        (None, None) => "none",
     };
     Identity {
         robot_model: serde_json::to_value(cfg.robot.model)
@@ -434,7 +433,6 @@ pub fn identity(cfg: &GatewayConfig, config_file: Option<String>) -> Identity {
             .unwrap_or_else(|| format!("{:?}", cfg.robot.model).to_lowercase()),
         config_file: config_file.unwrap_or_default(),
         sensor,
-        virtual_environment,
     }
 }
 

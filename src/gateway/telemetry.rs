@@ -61,8 +61,6 @@ pub struct Identity {
     /// Where the wrench comes from: `"ati"` (an RDT sensor), `"virtual"`
     /// (`sensor.virtual_environment`) or `"none"`.
     pub sensor: &'static str,
-    /// The virtual environment file, when `sensor` is `"virtual"`.
-    pub virtual_environment: Option<String>,
 }
 
 /// The endpoint's cumulative telegram counters (process totals, never reset).
