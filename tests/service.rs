@@ -117,6 +117,7 @@ fn metrics_move_and_health_follows_the_sensor_during_a_served_law() {
         preflight_stable: true,
         sensor_wait: Duration::from_secs(5),
         live: None,
+        config_file: None,
     };
     let rsi2 = rsi.clone();
     let service = std::thread::spawn(move || {
@@ -248,6 +249,7 @@ fn a_metrics_port_in_use_is_an_error_naming_it_before_ready() {
         preflight_stable: true,
         sensor_wait: Duration::from_secs(1),
         live: None,
+        config_file: None,
     };
     let err = service::run(&cfg, &rsi, options, RecorderTaps::default(), hooks)
         .expect_err("a taken port is refused");
@@ -295,6 +297,7 @@ fn serve_records_its_session_through_the_service() {
         preflight_stable: true,
         sensor_wait: Duration::from_secs(1),
         live: None,
+        config_file: None,
     };
     let (c, r2) = (cfg.clone(), rsi.clone());
     let service = std::thread::spawn(move || {

@@ -112,6 +112,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
             config_toml: toml::to_string(&s).unwrap_or_default(),
             ethernet_xml: String::new(),
             scenario: Some(s.name.clone()),
+            sensor: "simulated".into(),
             ..Metadata::new("sim", &forcegate::config::GatewayConfig::default(), "")
         };
         let feed = live.as_ref().map(forcegate::record::LiveServer::feed);

@@ -55,8 +55,16 @@ impl Exporter {
     /// scrape; `now_ns` is the clock the heartbeat is stamped with
     /// (`platform::clock::now_ns`).
     pub fn new(telemetry: Arc<Telemetry>, now_ns: fn() -> u64) -> Self {
-        let mut registry = Registry::with_prefix("forcegate");
-        registry.register_collector(Box::new(TelemetryCollector { telemetry, now_ns }));
+        // The root has no prefix, so the info metric is `forcegate_info` (the
+        // Prometheus convention: `<namespace>_info`); everything else is
+        // `forcegate_<name>` from the prefixed sub-registry.
+        let mut registry = Registry::default();
+        registry.register_collector(Box::new(InfoCollector {
+            telemetry: telemetry.clone(),
+        }));
+        registry
+            .sub_registry_with_prefix("forcegate")
+            .register_collector(Box::new(TelemetryCollector { telemetry, now_ns }));
         Self { registry }
     }
 
@@ -66,6 +74,37 @@ impl Exporter {
         prometheus_client::encoding::prometheus_text::encode(&mut out, &self.registry)
             .map_err(MetricsError::Encode)?;
         Ok(out)
+    }
+}
+
+/// `forcegate_info{version, law, robot_model, config_file, sensor} 1`.
+struct InfoCollector {
+    telemetry: Arc<Telemetry>,
+}
+
+impl fmt::Debug for InfoCollector {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("InfoCollector").finish_non_exhaustive()
+    }
+}
+
+impl Collector for InfoCollector {
+    fn encode(&self, mut enc: DescriptorEncoder) -> Result<(), fmt::Error> {
+        let info = self.telemetry.info();
+        let id = self.telemetry.identity();
+        let i = Info::new(vec![
+            ("version", env!("CARGO_PKG_VERSION")),
+            ("law", info.law.as_str()),
+            ("robot_model", id.robot_model.as_str()),
+            ("config_file", id.config_file.as_str()),
+            ("sensor", id.sensor),
+        ]);
+        i.encode(enc.encode_descriptor(
+            "forcegate",
+            "What this gateway is: version, law, robot model, config file and wrench source (sensor = ati | virtual | none).",
+            None,
+            i.metric_type(),
+        )?)
     }
 }
 
@@ -534,6 +573,35 @@ mod tests {
         assert_eq!(value(&text, "forcegate_rsi_turnaround_seconds_count"), 3.0);
         assert!((value(&text, "forcegate_rsi_turnaround_seconds_sum") - 0.071015).abs() < 1e-12);
         assert!(!text.contains("_total_total"));
+    }
+
+    #[test]
+    fn the_info_metric_names_version_law_robot_config_and_sensor() {
+        use crate::gateway::telemetry::Identity;
+        let t = test_telemetry("damping", true).with_identity(Identity {
+            robot_model: "kr16_2".into(),
+            config_file: "/etc/forcegate/robot1.toml".into(),
+            sensor: "virtual",
+        });
+        let text = Exporter::new(Arc::new(t), || 1).render().unwrap();
+        let want = format!(
+            "forcegate_info{{version=\"{}\",law=\"damping\",robot_model=\"kr16_2\",config_file=\"/etc/forcegate/robot1.toml\",sensor=\"virtual\"}} 1",
+            env!("CARGO_PKG_VERSION")
+        );
+        assert!(text.lines().any(|l| l == want), "{want}\n{text}");
+        // Every other series keeps its prefix.
+        assert!(
+            text.contains("\nforcegate_rsi_telegrams_total 0\n"),
+            "{text}"
+        );
+        // A tool's telemetry without an identity: empty labels, sensor none.
+        let text = Exporter::new(Arc::new(test_telemetry("none", false)), || 1)
+            .render()
+            .unwrap();
+        assert!(
+            text.contains("robot_model=\"\",config_file=\"\",sensor=\"none\"} 1"),
+            "{text}"
+        );
     }
 
     #[test]
