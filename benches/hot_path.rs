@@ -1,5 +1,5 @@
 //! Micro-benchmarks of the per-telegram path (divan): parse, encode, the
-//! endpoint's `handle_datagram` (law none, and damping with a synthetic
+//! endpoint's `exchange` (law none, and damping with a synthetic
 //! sensor reading) and `Cycle::step`.
 //!
 //!     cargo bench --bench hot_path
@@ -132,7 +132,7 @@ fn pressing() -> SensorInput {
 fn handle_datagram(b: Bencher, law: &str) {
     let cfg = gateway_config(law);
     let mut endpoint = RsiEndpoint::new(&rsi(), &cfg).expect("endpoint");
-    let sensor = if law == "none" {
+    let mut sensor = if law == "none" {
         SensorInput::NONE
     } else {
         pressing()
@@ -144,15 +144,15 @@ fn handle_datagram(b: Bencher, law: &str) {
     // Session confirmed, tare done: the steady state.
     for _ in 0..200 {
         now += CYCLE_NS;
-        endpoint.handle_datagram(now, from, stream.next(), &sensor, &mut out);
+        endpoint.exchange(now, from, stream.next(), &mut sensor, &mut out);
     }
-    let handled = endpoint.handle_datagram(now + CYCLE_NS, from, stream.next(), &sensor, &mut out);
+    let handled = endpoint.exchange(now + CYCLE_NS, from, stream.next(), &mut sensor, &mut out);
     assert_eq!(handled, Handled::Reply, "steady state answers with the law");
     now += CYCLE_NS;
     b.bench_local(|| {
         now += CYCLE_NS;
         let bytes = stream.next();
-        black_box(endpoint.handle_datagram(now, from, black_box(bytes), &sensor, &mut out))
+        black_box(endpoint.exchange(now, from, black_box(bytes), &mut sensor, &mut out))
     });
 }
 
@@ -161,29 +161,44 @@ fn handle_datagram(b: Bencher, law: &str) {
 /// Compare with `handle_datagram` of the same law in the same run.
 #[divan::bench(args = ["damping"])]
 fn handle_datagram_with_state_record(b: Bencher, law: &str) {
-    use forcegate::cycle::restart::{RECORD_LEN, RecordWriter};
+    use forcegate::cycle::restart::{RECORD_LEN, RecordWriter, Snapshot};
+    /// `serve`'s state record: written by the endpoint's flow before each reply.
+    struct StateRecord {
+        sensor: SensorInput,
+        state: Vec<u8>,
+        writer: RecordWriter,
+    }
+    impl forcegate::cycle::endpoint::CycleIo for StateRecord {
+        fn sensor(&mut self, _now_ns: u64) -> SensorInput {
+            self.sensor
+        }
+        fn state_boot(&self) -> Option<u64> {
+            Some(1)
+        }
+        fn persist(&mut self, snapshot: &Snapshot) {
+            self.writer.write(&mut self.state, snapshot);
+        }
+    }
     let cfg = gateway_config(law);
     let mut endpoint = RsiEndpoint::new(&rsi(), &cfg).expect("endpoint");
-    let sensor = pressing();
+    let mut io = StateRecord {
+        sensor: pressing(),
+        state: vec![0u8; RECORD_LEN],
+        writer: RecordWriter::default(),
+    };
     let from: SocketAddr = SIMULATED_CONTROLLER;
     let mut stream = Stream::new();
     let mut out = Vec::with_capacity(4096);
-    let mut state = vec![0u8; RECORD_LEN];
-    let mut writer = RecordWriter::default();
     let mut now = 0u64;
     for _ in 0..201 {
         now += CYCLE_NS;
-        endpoint.handle_datagram(now, from, stream.next(), &sensor, &mut out);
+        endpoint.exchange(now, from, stream.next(), &mut io, &mut out);
     }
     assert!(endpoint.snapshot(1, now).is_some(), "a session to record");
     b.bench_local(|| {
         now += CYCLE_NS;
         let bytes = stream.next();
-        let h = endpoint.handle_datagram(now, from, black_box(bytes), &sensor, &mut out);
-        if let Some(snap) = endpoint.snapshot(1, now) {
-            writer.write(&mut state, &snap);
-        }
-        black_box(h)
+        black_box(endpoint.exchange(now, from, black_box(bytes), &mut io, &mut out))
     });
 }
 

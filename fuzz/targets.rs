@@ -492,8 +492,9 @@ impl AnswerCheck {
             last,
         } = self;
         let (law, rounding) = (*law, *rounding);
-        let handled = ep.handle_datagram(now, from, datagram, sensor, reply);
-        while let Some(ev) = ep.poll_event() {
+        let mut inbox = forcegate::cycle::endpoint::Inbox::new(*sensor);
+        let handled = ep.exchange(now, from, datagram, &mut inbox, reply);
+        while let Some(ev) = inbox.poll_event() {
             if let forcegate::cycle::event::EventKind::SessionStarted { peer, .. } = ev.kind {
                 last.retain(|(a, _)| *a != peer);
             }

@@ -16,7 +16,7 @@ const KRC2: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
 #[test]
 fn approach_identification_and_adaptation_do_not_allocate() {
     use forcegate::config::GatewayConfig;
-    use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
+    use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
     use forcegate::rsi::RsiConfig;
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
     let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
@@ -44,11 +44,17 @@ fn approach_identification_and_adaptation_do_not_allocate() {
         let mut gains = Vec::with_capacity(2000);
         for k in 0..1500u64 {
             mock.tick(&mut telegram).unwrap();
-            let input = world.sense(mock.actual_pose(), 0.012);
+            let mut input = world.sense(mock.actual_pose(), 0.012);
             max_force = max_force.max(world.true_force());
             let measure = k >= 20;
             let (handled, gain) = alloc::counted(measure, || {
-                let handled = endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply);
+                let handled = endpoint.exchange(
+                    k * 12_000_000,
+                    SIMULATED_CONTROLLER,
+                    &telegram,
+                    &mut input,
+                    &mut reply,
+                );
                 (handled, endpoint.last().1.gain)
             });
             counted += u64::from(measure);

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use forcegate::config::{Ethernet, GatewayConfig, Layers, validate_serving};
 use forcegate::cycle::SensorInput;
-use forcegate::cycle::endpoint::RsiEndpoint;
+use forcegate::cycle::endpoint::{Inbox, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::cycle::event::EventKind;
 use forcegate::ft::Wrench;
 use forcegate::kin::{Robot, RobotConfig};
@@ -73,7 +73,7 @@ fn a_correction_towards_a_software_limit_is_held_and_stops_rsi_with_the_reason()
         if mock.tick(&mut tel).is_none() {
             break;
         }
-        e.handle(&tel, &FREE, 0, &mut out);
+        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut { FREE }, &mut out);
         replies.push(String::from_utf8(out.clone()).unwrap());
         assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
     }
@@ -101,13 +101,14 @@ fn without_a_stop_element_the_stop_is_logged_as_a_hold_and_the_sensor_is_not_bla
     let (mut e, mut mock, ..) = a3_nearly_at_its_limit(&rsi);
     let (mut tel, mut out) = (Vec::new(), Vec::new());
     let mut events = Vec::new();
+    let mut inbox = Inbox::new(FREE);
     for _ in 0..400u64 {
         if mock.tick(&mut tel).is_none() {
             break;
         }
-        e.handle(&tel, &FREE, 0, &mut out);
+        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut inbox, &mut out);
         assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
-        while let Some(ev) = e.poll_event() {
+        while let Some(ev) = inbox.poll_event() {
             events.push(ev.kind);
         }
     }
@@ -158,7 +159,7 @@ fn the_mock_stops_at_its_software_limit_like_the_controller() {
         if mock.tick(&mut tel).is_none() {
             break;
         }
-        e.handle(&tel, &FREE, 0, &mut out);
+        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut { FREE }, &mut out);
         mock.on_reply(&out);
     }
     let reason = mock
@@ -286,7 +287,13 @@ fn the_cartesian_reply_guard_still_bounds_each_ak_step() {
     let mut steps = 0;
     for _ in 0..20 {
         mock.tick(&mut tel).unwrap();
-        e.handle(&tel, &SensorInput::NONE, 0, &mut out);
+        e.exchange(
+            0,
+            SIMULATED_CONTROLLER,
+            &tel,
+            &mut { SensorInput::NONE },
+            &mut out,
+        );
         assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
         // The reply is applied at the next tick; compare commanded poses there.
         let p = mock.commanded_pose();

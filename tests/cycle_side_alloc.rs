@@ -91,15 +91,13 @@ fn publishing_cycle_state_never_allocates() {
 #[test]
 fn the_recorder_hand_off_never_allocates() {
     use forcegate::config::GatewayConfig;
-    use forcegate::cycle::SensorInput;
-    use forcegate::cycle::endpoint::RsiEndpoint;
+    use forcegate::cycle::endpoint::{RsiEndpoint, SIMULATED_CONTROLLER};
     use forcegate::cycle::record::CycleRecord;
     use forcegate::ft::client::RecordFate;
     use forcegate::ft::{SampleRecord, Wrench};
     use forcegate::record::{Metadata, Recorder, RecorderConfig};
     use forcegate::rsi::config::RsiConfig;
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
-    use std::sync::atomic::Ordering;
 
     let rsi =
         RsiConfig::parse(include_str!("../rsi_configs/krc2/ethernet_udp.xml"), "krc2").unwrap();
@@ -124,34 +122,33 @@ fn the_recorder_hand_off_never_allocates() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("alloc.mcap");
-    let (recorder, mut taps) = Recorder::start(
+    let (recorder, taps) = Recorder::start(
         RecorderConfig::to_file(path, &gw),
         Metadata::new("test", &gw, ""),
     )
     .unwrap();
     // A ring nobody drains: full after 4, then every push drops and counts.
-    let (mut full, _keep) = rtrb::RingBuffer::<CycleRecord>::new(4);
-    let mut full_dropped = 0u64;
-    let mut reply = Vec::with_capacity(4096);
-    // The restart-state record, rewritten after every reply (issue 16).
-    let mut state = vec![0u8; forcegate::cycle::restart::RECORD_LEN];
-    let mut writer = forcegate::cycle::restart::RecordWriter::default();
-    let mut step = |i: usize, counted: &mut u64| {
+    let (full, _keep) = rtrb::RingBuffer::<CycleRecord>::new(4);
+    let forcegate::record::RecorderTaps {
+        cycle_records,
+        mut sensor_records,
+        events,
+    } = taps;
+    // The endpoint's flow hands this the restart-state record (issue 16),
+    // the cycle records and the events.
+    let mut io = HandOff {
+        state: vec![0u8; forcegate::cycle::restart::RECORD_LEN],
+        writer: forcegate::cycle::restart::RecordWriter::default(),
+        ring: cycle_records,
+        full,
+        full_dropped: 0,
+        counted: 0,
+        events,
+    };
+    let mut step = |i: usize, io: &mut HandOff| {
         let now = i as u64 * 12_000_000;
-        endpoint.handle(&telegrams[i], &SensorInput::NONE, now, &mut reply);
-        if let Some(snap) = endpoint.snapshot(1, now) {
-            writer.write(&mut state, &snap);
-        }
-        endpoint.replied(now + 30_000);
-        if let Some(record) = endpoint.take_record() {
-            *counted += 1;
-            let (ring, dropped) = &mut taps.cycle_records;
-            if ring.push(record).is_err() {
-                dropped.fetch_add(1, Ordering::Relaxed);
-            }
-            if full.push(record).is_err() {
-                full_dropped += 1;
-            }
+        if let Ok(reply) = endpoint.handle(now, SIMULATED_CONTROLLER, &telegrams[i], io) {
+            reply.sent(now + 30_000);
         }
         for s in 0..4u32 {
             let sample = SampleRecord {
@@ -163,26 +160,62 @@ fn the_recorder_hand_off_never_allocates() {
                 fate: RecordFate::Accepted,
                 usable: true,
             };
-            let _ = taps.sensor_records.push(sample);
-        }
-        while let Some(ev) = endpoint.poll_event() {
-            taps.events.emit(ev);
+            let _ = sensor_records.push(sample);
         }
     };
-    let mut answered = 0;
     for i in 0..100 {
-        step(i, &mut answered);
+        step(i, &mut io);
     }
     alloc::set_counting(true);
     for i in 100..1_100 {
-        step(i, &mut answered);
+        step(i, &mut io);
     }
     alloc::set_counting(false);
     assert_eq!(alloc::allocations(), 0, "the hand-off allocated");
+    let answered = io.counted;
     assert!(answered >= 1_000);
-    assert_eq!(full_dropped, answered - 4);
+    assert_eq!(io.full_dropped, answered - 4);
     let stats = recorder.stop().unwrap();
     assert_eq!(stats.failed, None);
     assert_eq!(stats.cycles + stats.dropped.cycles, answered);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The recorder's side of the endpoint's flow in `serve`, by hand.
+struct HandOff {
+    state: Vec<u8>,
+    writer: forcegate::cycle::restart::RecordWriter,
+    ring: (
+        rtrb::Producer<forcegate::cycle::record::CycleRecord>,
+        std::sync::Arc<std::sync::atomic::AtomicU64>,
+    ),
+    full: rtrb::Producer<forcegate::cycle::record::CycleRecord>,
+    full_dropped: u64,
+    counted: u64,
+    events: forcegate::cycle::event_ring::EventSink,
+}
+
+impl forcegate::cycle::endpoint::CycleIo for HandOff {
+    fn sensor(&mut self, _now_ns: u64) -> forcegate::cycle::SensorInput {
+        forcegate::cycle::SensorInput::NONE
+    }
+    fn state_boot(&self) -> Option<u64> {
+        Some(1)
+    }
+    fn persist(&mut self, snapshot: &forcegate::cycle::restart::Snapshot) {
+        self.writer.write(&mut self.state, snapshot);
+    }
+    fn record(&mut self, record: &forcegate::cycle::record::CycleRecord) {
+        self.counted += 1;
+        let (ring, dropped) = &mut self.ring;
+        if ring.push(*record).is_err() {
+            dropped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        if self.full.push(*record).is_err() {
+            self.full_dropped += 1;
+        }
+    }
+    fn event(&mut self, event: GatewayEvent) {
+        self.events.emit(event);
+    }
 }

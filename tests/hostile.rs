@@ -12,7 +12,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use forcegate::cycle::endpoint::RsiEndpoint;
-use forcegate::gateway::responder::Responder;
+use forcegate::gateway::cycle_io::{CycleSide, GatewayIo};
 use forcegate::gateway::rsi_udp;
 use forcegate::gateway::sensor_source::SensorSource;
 use forcegate::gateway::server::Gateway;
@@ -173,10 +173,13 @@ fn udp_backlog_answers_only_the_newest() {
     robot.send_to(telegram(1_012).as_bytes(), addr).unwrap();
     let stop = StopSignal::new(Arc::new(AtomicBool::new(false)));
     let flag = stop.clone();
-    let r = Responder::new(RsiEndpoint::new(&rsi, &cfg).unwrap(), SensorSource::None);
+    let mut side = CycleSide {
+        endpoint: RsiEndpoint::new(&rsi, &cfg).unwrap(),
+        io: GatewayIo::new(SensorSource::None),
+    };
     let server = std::thread::spawn(move || {
-        let r = rsi_udp::serve_blocking(socket, r, flag).unwrap();
-        r.endpoint.session_stats()
+        rsi_udp::serve_blocking(socket, &mut side, flag).unwrap();
+        side.endpoint.session_stats()
     });
     assert_eq!(
         ipoc_of(&recv(&robot)),

@@ -171,7 +171,7 @@ fn krc4_udp_lockstep() {
 #[test]
 fn a_stray_ipoc_plus_one_does_not_speed_up_the_law() {
     use forcegate::cycle::SensorInput;
-    use forcegate::cycle::endpoint::RsiEndpoint;
+    use forcegate::cycle::endpoint::{RsiEndpoint, SIMULATED_CONTROLLER};
     use forcegate::ft::Wrench;
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
     let cfg = GatewayConfig::load(
@@ -184,7 +184,7 @@ fn a_stray_ipoc_plus_one_does_not_speed_up_the_law() {
     )
     .unwrap();
     let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
-    let free = SensorInput {
+    let mut free = SensorInput {
         wrench: Some(Wrench::ZERO),
         samples: 10,
         usable: true,
@@ -199,7 +199,13 @@ fn a_stray_ipoc_plus_one_does_not_speed_up_the_law() {
     ipocs.insert(10, 10_000 + 12 * 9 + 1);
     let mut z = Vec::new();
     for ipoc in ipocs {
-        e.handle(tel(ipoc).as_bytes(), &free, 0, &mut out);
+        e.exchange(
+            0,
+            SIMULATED_CONTROLLER,
+            tel(ipoc).as_bytes(),
+            &mut free,
+            &mut out,
+        );
         z.push(e.last().1.absolute[2]);
     }
     // Free-space damping approaches at Ẋ_d·d/d_free = 10 mm/s: 0.12 mm per cycle.

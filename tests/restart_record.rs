@@ -51,7 +51,13 @@ fn session_on(rsi: &RsiConfig, cfg: &GatewayConfig, n: u64) -> (RsiEndpoint, Moc
     for k in 0..n {
         now = (k + 1) * CYCLE_NS;
         mock.tick(&mut tx).unwrap();
-        let h = ep.handle_datagram(now, SIMULATED_CONTROLLER, &tx, &SensorInput::NONE, &mut out);
+        let h = ep.exchange(
+            now,
+            SIMULATED_CONTROLLER,
+            &tx,
+            &mut { SensorInput::NONE },
+            &mut out,
+        );
         if h.replied() {
             mock.on_reply(&out);
         }
@@ -71,8 +77,14 @@ fn answered(ep: &mut RsiEndpoint, mock: &mut MockKrc, from: SocketAddr, now: u64
     (1..=n)
         .filter(|k| {
             mock.tick(&mut tx).unwrap();
-            ep.handle_datagram(now + k * CYCLE_NS, from, &tx, &SensorInput::NONE, &mut out)
-                .replied()
+            ep.exchange(
+                now + k * CYCLE_NS,
+                from,
+                &tx,
+                &mut { SensorInput::NONE },
+                &mut out,
+            )
+            .replied()
         })
         .count() as u64
 }
@@ -121,11 +133,11 @@ fn a_new_rsi_run_of_the_recorded_controller_is_fail_stop() {
     let ipoc = snap.last_ipoc + 12 * 10;
     let first = format!("<Rob TYPE=\"KUKA\"><IPOC>{ipoc}</IPOC></Rob>");
     let mut out = Vec::new();
-    let h = next.handle_datagram(
+    let h = next.exchange(
         now + 10 * CYCLE_NS,
         SIMULATED_CONTROLLER,
         first.as_bytes(),
-        &SensorInput::NONE,
+        &mut { SensorInput::NONE },
         &mut out,
     );
     assert_eq!(h, Handled::Ignored);

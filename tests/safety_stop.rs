@@ -6,7 +6,7 @@ use std::path::Path;
 
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::SensorInput;
-use forcegate::cycle::endpoint::RsiEndpoint;
+use forcegate::cycle::endpoint::{RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::ft::Wrench;
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams, ReplyOutcome, StopReason};
@@ -28,7 +28,7 @@ fn run(sets: &[&str], sensor: impl Fn(u64) -> SensorInput) -> (MockKrc, Vec<Stri
         if mock.tick(&mut tel).is_none() {
             break;
         }
-        e.handle(&tel, &sensor(k), 0, &mut out);
+        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut sensor(k), &mut out);
         replies.push(String::from_utf8(out.clone()).unwrap());
         assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
     }

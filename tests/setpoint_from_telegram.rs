@@ -6,7 +6,7 @@ use std::path::Path;
 
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::SensorInput;
-use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
+use forcegate::cycle::endpoint::{Handled, Inbox, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::ft::Wrench;
 use forcegate::rsi::config::RsiConfig;
 
@@ -32,14 +32,20 @@ fn explicit_i_takes_its_force_setpoint_from_tech_c11() {
     .unwrap();
     let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
     let mut out = Vec::new();
-    let free = SensorInput {
+    let mut free = SensorInput {
         wrench: Some(Wrench::ZERO),
         samples: 10,
         usable: true,
     };
     for (k, f) in [(0u64, 30.0), (1, 30.0), (2, 12.5)] {
         assert_eq!(
-            e.handle(telegram(1_000 + 12 * k, f).as_bytes(), &free, 0, &mut out),
+            e.exchange(
+                0,
+                SIMULATED_CONTROLLER,
+                telegram(1_000 + 12 * k, f).as_bytes(),
+                &mut free,
+                &mut out
+            ),
             Handled::Reply
         );
         assert_eq!(e.last().1.setpoint, f, "cycle {k}");
@@ -76,7 +82,7 @@ fn the_robot_program_switches_the_law_off_and_on_with_tech_c12() {
     .unwrap();
     let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
     let mut out = Vec::new();
-    let free = SensorInput {
+    let mut free = SensorInput {
         wrench: Some(Wrench::ZERO),
         samples: 10,
         usable: true,
@@ -89,10 +95,11 @@ fn the_robot_program_switches_the_law_off_and_on_with_tech_c12() {
     };
     let mut z = Vec::new();
     for (k, on) in [1u8, 1, 0, 0, 1].iter().enumerate() {
-        e.handle(
-            tel(1_000 + 12 * k as u64, *on).as_bytes(),
-            &free,
+        e.exchange(
             0,
+            SIMULATED_CONTROLLER,
+            tel(1_000 + 12 * k as u64, *on).as_bytes(),
+            &mut free,
             &mut out,
         );
         z.push(e.last().1.absolute[2]);
@@ -133,16 +140,20 @@ fn an_out_of_range_setpoint_is_held_counted_and_announced_once() {
     // 75, -75 and a corrupted 1e308 are beyond max_rate = 50 mm/s.
     let sent = [8.0, 15.0, 75.0, -75.0, 1e308, 12.0, 75.0];
     let held = [8.0, 15.0, 15.0, 15.0, 15.0, 12.0, 12.0];
+    let mut inbox = Inbox::new(free);
     for (k, (&v, &want)) in sent.iter().zip(&held).enumerate() {
         let t = telegram(1_000 + 12 * k as u64, v);
-        assert_eq!(e.handle(t.as_bytes(), &free, 0, &mut out), Handled::Reply);
+        assert_eq!(
+            e.exchange(0, SIMULATED_CONTROLLER, t.as_bytes(), &mut inbox, &mut out),
+            Handled::Reply
+        );
         assert_eq!(e.last().1.setpoint, want, "telegram {k} ({v})");
         assert_eq!(e.last().1.setpoint_refused, v.abs() > bound, "{k}");
     }
     assert_eq!(e.stats().setpoints_refused, 4);
     let mut refused = Vec::new();
     let mut accepted = Vec::new();
-    while let Some(ev) = e.poll_event() {
+    while let Some(ev) = inbox.poll_event() {
         match ev.kind {
             EventKind::SetpointRefused {
                 ipoc,

@@ -103,7 +103,7 @@ fn the_counter_counts() {
 #[test]
 fn the_whole_cycle_does_not_allocate_for_any_law() {
     use forcegate::config::GatewayConfig;
-    use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
+    use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
     let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
     for law in LAWS {
@@ -121,10 +121,16 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
         let mut counted = 0u64;
         for k in 0..1500u64 {
             mock.tick(&mut telegram).unwrap();
-            let input = world.sense(mock.actual_pose(), 0.012);
+            let mut input = world.sense(mock.actual_pose(), 0.012);
             let measure = k >= 500;
             let handled = alloc::counted(measure, || {
-                endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply)
+                endpoint.exchange(
+                    k * 12_000_000,
+                    SIMULATED_CONTROLLER,
+                    &telegram,
+                    &mut input,
+                    &mut reply,
+                )
             });
             counted += u64::from(measure);
             assert_eq!(handled, Handled::Reply, "{law}: cycle {k}");
@@ -144,7 +150,7 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
 #[test]
 fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
     use forcegate::config::{CorrectionMode, GatewayConfig};
-    use forcegate::cycle::endpoint::{Handled, RsiEndpoint};
+    use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
     let rsi = RsiConfig::parse(
         include_str!("../rsi_configs/krc2/ros_rsi_ethernet_ak.xml"),
@@ -176,9 +182,15 @@ fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
             let mut moved = false;
             for k in 0..1500u64 {
                 mock.tick(&mut telegram).unwrap();
-                let input = world.sense(mock.actual_pose(), 0.012);
+                let mut input = world.sense(mock.actual_pose(), 0.012);
                 let handled = alloc::counted(k >= 500, || {
-                    endpoint.handle(&telegram, &input, k * 12_000_000, &mut reply)
+                    endpoint.exchange(
+                        k * 12_000_000,
+                        SIMULATED_CONTROLLER,
+                        &telegram,
+                        &mut input,
+                        &mut reply,
+                    )
                 });
                 assert_eq!(handled, Handled::Reply, "{law} {mode:?}: cycle {k}");
                 mock.on_reply(&reply);

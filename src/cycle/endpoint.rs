@@ -8,8 +8,16 @@
 //! ([`Session`]), the bounded step of every reply ([`ReplyGuard`]). A
 //! transport offers everything it drained from its socket with
 //! [`RsiEndpoint::offer`] — each telegram is parsed exactly once — then asks
-//! for the one reply with [`RsiEndpoint::answer`]. Buffers are built once; the
-//! steady state allocates nothing.
+//! for the one reply with [`RsiEndpoint::answer`] (one datagram on its own:
+//! [`RsiEndpoint::handle`]). The reply is a value, [`Reply`]: its address
+//! and bytes, and the one way on — [`Reply::sent`] or [`Reply::failed`],
+//! which consume it (dropped unreported, it counts as not sent). While it
+//! lives the endpoint is borrowed, so nothing can be offered or answered in
+//! between. What the transport side supplies and receives around a reply —
+//! the sensor reading, the sensor restart, the restart-state record, the
+//! cycle record, the events — goes through [`CycleIo`], in the order the
+//! endpoint calls it. Buffers are built once; the steady state allocates
+//! nothing.
 //!
 //! [`admission`]: crate::cycle::admission
 
@@ -50,7 +58,7 @@ pub const SESSION_IDLE_NS: u64 = 250_000_000;
 pub const SIMULATED_CONTROLLER: SocketAddr =
     SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 49_152);
 
-/// What happened to one datagram handled on its own ([`RsiEndpoint::handle_datagram`]).
+/// What happened to one datagram handled on its own ([`RsiEndpoint::exchange`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Handled {
     /// The law's reply is in the output buffer.
@@ -67,12 +75,177 @@ pub enum Handled {
 }
 
 impl Handled {
-    /// Whether a reply is in the output buffer.
+    /// Whether a reply was made.
     pub fn replied(&self) -> bool {
         matches!(
             self,
             Handled::Reply | Handled::Repeated(_) | Handled::Provisional
         )
+    }
+}
+
+impl From<ReplyKind> for Handled {
+    fn from(kind: ReplyKind) -> Self {
+        match kind {
+            ReplyKind::Law => Handled::Reply,
+            ReplyKind::Duplicate => Handled::Repeated(Verdict::Duplicate),
+            ReplyKind::Stale => Handled::Repeated(Verdict::Stale),
+            ReplyKind::Provisional => Handled::Provisional,
+        }
+    }
+}
+
+/// Why a datagram handled on its own ([`RsiEndpoint::handle`]) gets no reply.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Silent {
+    /// From an address that may not talk now.
+    Stranger,
+    /// Too large, or not a valid telegram.
+    Invalid,
+    /// Valid but not answered (suspect IPOC, unconfirmed restart, fail-stop).
+    Ignored,
+}
+
+impl From<Silent> for Handled {
+    fn from(s: Silent) -> Self {
+        match s {
+            Silent::Stranger | Silent::Ignored => Handled::Ignored,
+            Silent::Invalid => Handled::Invalid,
+        }
+    }
+}
+
+/// The transport side of one reply, called by the endpoint in this order:
+/// [`sensor`](Self::sensor) (only when a reply is made),
+/// [`session_started`](Self::session_started), [`persist`](Self::persist)
+/// (before the reply leaves), then, once the send's outcome is reported,
+/// [`record`](Self::record) and the queued [`event`](Self::event)s. `serve`
+/// implements it once for UDP and TCP (`gateway::cycle_io`), lockstep once
+/// (`sim::lockstep`). Nothing here may allocate, block or log.
+pub trait CycleIo {
+    /// The sensor's latest contribution for the reply made at `now_ns`.
+    fn sensor(&mut self, now_ns: u64) -> SensorInput;
+    /// A new session begins with this reply: the sensor stream should be restarted.
+    fn session_started(&mut self) {}
+    /// The boot identity restart-state records carry; `None`: no record is kept.
+    fn state_boot(&self) -> Option<u64> {
+        None
+    }
+    /// This reply's restart-state record, before the reply leaves (a process
+    /// killed before the send leaves a record one step ahead of what the robot
+    /// applies, which the successor's first reply, a hold, and the reply
+    /// guard absorb).
+    fn persist(&mut self, _snapshot: &Snapshot) {}
+    /// The reply's cycle record, with its send outcome.
+    fn record(&mut self, _record: &CycleRecord) {}
+    /// One event, in order (also those of telegrams that got no reply).
+    fn event(&mut self, _event: GatewayEvent) {}
+}
+
+/// A fixed sensor reading; records and events are dropped.
+impl CycleIo for SensorInput {
+    fn sensor(&mut self, _now_ns: u64) -> SensorInput {
+        *self
+    }
+}
+
+/// A [`CycleIo`] for tools and tests: a sensor reading set by the caller,
+/// the events queued (at most the endpoint's queue length, the rest
+/// counted) and the last record kept.
+#[derive(Debug)]
+pub struct Inbox {
+    /// What [`CycleIo::sensor`] returns.
+    pub sensor: SensorInput,
+    /// The last reply's record.
+    pub record: Option<CycleRecord>,
+    events: VecDeque<GatewayEvent>,
+    /// Events that did not fit.
+    pub dropped: u64,
+}
+
+impl Inbox {
+    /// An inbox reading `sensor`.
+    pub fn new(sensor: SensorInput) -> Self {
+        Self {
+            sensor,
+            record: None,
+            events: VecDeque::with_capacity(EVENT_QUEUE),
+            dropped: 0,
+        }
+    }
+
+    /// The oldest queued event.
+    pub fn poll_event(&mut self) -> Option<GatewayEvent> {
+        self.events.pop_front()
+    }
+}
+
+impl CycleIo for Inbox {
+    fn sensor(&mut self, _now_ns: u64) -> SensorInput {
+        self.sensor
+    }
+    fn record(&mut self, record: &CycleRecord) {
+        self.record = Some(*record);
+    }
+    fn event(&mut self, event: GatewayEvent) {
+        if self.events.len() < EVENT_QUEUE {
+            self.events.push_back(event);
+        } else {
+            self.dropped += 1;
+        }
+    }
+}
+
+/// The reply to a batch: where it goes and its bytes. Send it, then report
+/// the outcome with [`sent`](Self::sent) or [`failed`](Self::failed), which
+/// consume it; dropped without either, it counts as not sent. The endpoint
+/// stays borrowed while it lives: nothing can be offered or answered before
+/// the outcome is in.
+#[must_use = "send `bytes()` to `to()`, then report the outcome with `sent` or `failed`"]
+pub struct Reply<'a, I: CycleIo + ?Sized> {
+    endpoint: &'a mut RsiEndpoint,
+    io: &'a mut I,
+    to: SocketAddr,
+    kind: ReplyKind,
+    done: bool,
+}
+
+impl<I: CycleIo + ?Sized> Reply<'_, I> {
+    /// Where to send it (the answered telegram's source; over TCP its connection).
+    pub fn to(&self) -> SocketAddr {
+        self.to
+    }
+
+    /// The encoded telegram.
+    pub fn bytes(&self) -> &[u8] {
+        &self.endpoint.out
+    }
+
+    /// How the telegram is answered.
+    pub fn kind(&self) -> ReplyKind {
+        self.kind
+    }
+
+    /// The reply left at `now_ns` (monotonic): turnaround and lateness; the
+    /// cycle record and the events go to the [`CycleIo`].
+    pub fn sent(mut self, now_ns: u64) {
+        self.done = true;
+        self.endpoint.finish(Some(now_ns), self.io);
+    }
+
+    /// The OS refused the reply (the peer's problem, never fatal): counted,
+    /// the record goes out marked unsent.
+    pub fn failed(mut self) {
+        self.done = true;
+        self.endpoint.finish(None, self.io);
+    }
+}
+
+impl<I: CycleIo + ?Sized> Drop for Reply<'_, I> {
+    fn drop(&mut self) {
+        if !self.done {
+            self.endpoint.finish(None, self.io);
+        }
     }
 }
 
@@ -87,15 +260,6 @@ pub enum Offered {
     Ignored,
     /// Valid and a candidate for this batch's reply.
     Answerable,
-}
-
-/// The reply [`RsiEndpoint::answer`] put in the output buffer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Answer {
-    /// Where to send it (the telegram's source).
-    pub to: SocketAddr,
-    /// A new session began in this batch: the sensor stream should be restarted.
-    pub new_session: bool,
 }
 
 /// Counters beyond the session's.
@@ -246,7 +410,7 @@ impl IpocText {
 
 /// How the batch's chosen telegram is answered.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Reply {
+enum Plan {
     /// Run the law (first or fresh telegram of the session).
     Advance,
     /// The decided correction again (duplicate, stale), limits evaluated.
@@ -255,12 +419,12 @@ enum Reply {
     Provisional,
 }
 
-impl Reply {
+impl Plan {
     fn rank(self) -> u8 {
         match self {
-            Reply::Advance => 3,
-            Reply::Repeat(_) => 2,
-            Reply::Provisional => 1,
+            Plan::Advance => 3,
+            Plan::Repeat(_) => 2,
+            Plan::Provisional => 1,
         }
     }
 }
@@ -270,7 +434,7 @@ impl Reply {
 struct Chosen {
     from: SocketAddr,
     rx_ns: u64,
-    reply: Reply,
+    reply: Plan,
     state: RobotState,
     ipoc: IpocText,
     ipoc_only: bool,
@@ -288,6 +452,8 @@ pub struct RsiEndpoint {
     cycle: Cycle,
     guard: ReplyGuard,
     values: Vec<f64>,
+    /// The encoded reply ([`Reply::bytes`]).
+    out: Vec<u8>,
     estr: Option<usize>,
     stop_slot: Option<usize>,
     stop_sent: Option<StopReason>,
@@ -436,6 +602,7 @@ impl RsiEndpoint {
         Ok(Self {
             parser: TelegramParser::new(send, "Rob"),
             values: vec![0.0; recv.slots()],
+            out: Vec::with_capacity(MAX_TELEGRAM_LEN),
             encoder,
             fields,
             session: Session::new(timing),
@@ -533,7 +700,6 @@ impl RsiEndpoint {
         self.admission.resume(s.peer, s.last_rx_ns);
         self.session = Session::resumed(self.timing, s.last_ipoc, s.step, s.last_rx_ns);
         self.cycle.resume(s);
-        self.guard.resume(s.correction);
         self.cycle_index = s.cycle_index;
         self.epoch = self.epoch.wrapping_add(1);
         self.last_output = CycleOutput {
@@ -558,7 +724,6 @@ impl RsiEndpoint {
             self.session.carry(carried);
             self.admission.forget();
             self.cycle.new_session();
-            self.guard.new_session();
         }
         self.lifecycle = Lifecycle::Blind {
             reason,
@@ -588,7 +753,7 @@ impl RsiEndpoint {
             last_ipoc: self.session.last_ipoc()?,
             step: self.session.step(),
             cycle_index: self.cycle_index,
-            correction: self.guard.last(),
+            correction: self.cycle.in_force(),
             start_pose: self.cycle.start_pose(),
             bias: self.cycle.bias(),
             stop: self.cycle.stop(),
@@ -737,7 +902,7 @@ impl RsiEndpoint {
     }
 
     /// A valid telegram of the session's peer: how it is to be answered, if at all.
-    fn peer_telegram(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Option<Reply> {
+    fn peer_telegram(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Option<Plan> {
         let last_ipoc = self.session.last_ipoc().unwrap_or(0);
         let verdict = self.session.on_telegram(ipoc, now_ns);
         if let Lifecycle::Resuming { .. } = self.lifecycle {
@@ -765,7 +930,7 @@ impl RsiEndpoint {
             Verdict::First => {
                 self.admission.peer_continued(now_ns);
                 self.cycle_index = 0;
-                Some(Reply::Advance)
+                Some(Plan::Advance)
             }
             Verdict::Fresh { missed } => {
                 self.admission.peer_continued(now_ns);
@@ -773,15 +938,15 @@ impl RsiEndpoint {
                 if missed > 0 {
                     self.event(now_ns, EventKind::Gap { ipoc, missed });
                 }
-                Some(Reply::Advance)
+                Some(Plan::Advance)
             }
             v @ Verdict::Duplicate => {
                 self.event(now_ns, EventKind::Duplicate { ipoc });
-                Some(Reply::Repeat(v))
+                Some(Plan::Repeat(v))
             }
             v @ Verdict::Stale => {
                 self.event(now_ns, EventKind::Stale { ipoc });
-                Some(Reply::Repeat(v))
+                Some(Plan::Repeat(v))
             }
             Verdict::Suspect => {
                 self.event(
@@ -807,7 +972,7 @@ impl RsiEndpoint {
                 match self.admission.restart_candidate(now_ns, ipoc) {
                     Progress::Confirmed => {
                         self.begin_session(now_ns, from, ipoc);
-                        Some(Reply::Advance)
+                        Some(Plan::Advance)
                     }
                     Progress::Pending(_) => None,
                 }
@@ -816,15 +981,15 @@ impl RsiEndpoint {
     }
 
     /// A valid telegram from a source that may become the session's peer.
-    fn newcomer_telegram(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Option<Reply> {
+    fn newcomer_telegram(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Option<Plan> {
         match self.admission.newcomer(now_ns, from, ipoc) {
             Progress::Confirmed => {
                 self.begin_session(now_ns, from, ipoc);
-                Some(Reply::Advance)
+                Some(Plan::Advance)
             }
             Progress::Pending(_) => {
                 self.stats.provisional += 1;
-                Some(Reply::Provisional)
+                Some(Plan::Provisional)
             }
         }
     }
@@ -837,7 +1002,6 @@ impl RsiEndpoint {
             self.session = Session::new(self.timing);
             self.session.carry(carried);
             self.cycle.new_session();
-            self.guard.new_session();
             if let Some(m) = self.axis.as_mut() {
                 m.new_session();
             }
@@ -862,13 +1026,127 @@ impl RsiEndpoint {
     }
 
     /// Runs the cycle on the batch's chosen telegram with the sensor's latest
-    /// contribution and encodes the reply into `out`. `None`: nothing to send.
-    pub fn answer(
+    /// contribution (read from `io` only now) and encodes the reply. `None`:
+    /// nothing to send (the batch's events have gone to `io`).
+    pub fn answer<'a, I: CycleIo + ?Sized>(
+        &'a mut self,
+        now_ns: u64,
+        io: &'a mut I,
+    ) -> Option<Reply<'a, I>> {
+        let Some((to, kind)) = self.decide(now_ns, io) else {
+            self.flush(io);
+            return None;
+        };
+        if let Some(boot) = io.state_boot()
+            && let Some(snapshot) = self.snapshot(boot, now_ns)
+        {
+            io.persist(&snapshot);
+        }
+        Some(Reply {
+            endpoint: self,
+            io,
+            to,
+            kind,
+            done: false,
+        })
+    }
+
+    /// One datagram on its own: [`offer`](Self::offer), then [`answer`](Self::answer).
+    pub fn handle<'a, I: CycleIo + ?Sized>(
+        &'a mut self,
+        now_ns: u64,
+        from: SocketAddr,
+        bytes: &[u8],
+        io: &'a mut I,
+    ) -> Result<Reply<'a, I>, Silent> {
+        let silent = match self.offer(now_ns, from, bytes) {
+            Offered::Answerable => None,
+            Offered::Stranger => Some(Silent::Stranger),
+            Offered::Invalid => Some(Silent::Invalid),
+            Offered::Ignored => Some(Silent::Ignored),
+        };
+        if let Some(silent) = silent {
+            self.chosen = None;
+            self.batch_answerable = 0;
+            self.flush(io);
+            return Err(silent);
+        }
+        self.answer(now_ns, io).ok_or(Silent::Ignored)
+    }
+
+    /// Lockstep (and tests): [`handle`](Self::handle), the reply copied into
+    /// `out` and on the wire at `now_ns`, the moment it was made.
+    pub fn exchange<I: CycleIo + ?Sized>(
         &mut self,
         now_ns: u64,
-        sensor: &SensorInput,
+        from: SocketAddr,
+        bytes: &[u8],
+        io: &mut I,
         out: &mut Vec<u8>,
-    ) -> Option<Answer> {
+    ) -> Handled {
+        match self.handle(now_ns, from, bytes, io) {
+            Ok(reply) => {
+                out.clear();
+                out.extend_from_slice(reply.bytes());
+                let handled = reply.kind().into();
+                reply.sent(now_ns);
+                handled
+            }
+            Err(silent) => silent.into(),
+        }
+    }
+
+    /// The send's outcome ([`Reply::sent`] at `sent_ns`, or not sent): the
+    /// turnaround, the record and the events go to `io`.
+    fn finish<I: CycleIo + ?Sized>(&mut self, sent_ns: Option<u64>, io: &mut I) {
+        if let Some(mut record) = self.record.take() {
+            match sent_ns {
+                Some(now_ns) => {
+                    let (turnaround_ns, late) = self.session.on_reply(now_ns);
+                    record.turnaround_ns = turnaround_ns;
+                    record.late = late;
+                    record.sent = true;
+                    if late {
+                        let ipoc = self.last_state.ipoc;
+                        self.event(
+                            now_ns,
+                            EventKind::LateReply {
+                                ipoc,
+                                turnaround_ns,
+                            },
+                        );
+                    }
+                }
+                None => self.stats.send_errors += 1,
+            }
+            io.record(&record);
+        }
+        self.flush(io);
+    }
+
+    /// Hands the queued events to `io`.
+    fn flush<I: CycleIo + ?Sized>(&mut self, io: &mut I) {
+        while let Some(event) = self.events.pop_front() {
+            io.event(event);
+        }
+    }
+
+    /// The relative/absolute conversion, the one place: what goes on the wire
+    /// for the Cartesian correction `absolute` when `previous` was in force.
+    fn wire(&self, previous: [f64; 6], absolute: [f64; 6]) -> [f64; 6] {
+        match self.mode {
+            CorrectionMode::Absolute => absolute,
+            CorrectionMode::Relative => std::array::from_fn(|i| absolute[i] - previous[i]),
+        }
+    }
+
+    /// The reply to the batch's chosen telegram, encoded into `out`, its
+    /// record pending; `None`: nothing to send.
+    fn decide<I: CycleIo + ?Sized>(
+        &mut self,
+        now_ns: u64,
+        io: &mut I,
+    ) -> Option<(SocketAddr, ReplyKind)> {
         let answerable = std::mem::take(&mut self.batch_answerable);
         let new_session = std::mem::take(&mut self.new_session);
         let chosen = self.chosen.take().filter(|c| c.epoch == self.epoch)?;
@@ -881,24 +1159,25 @@ impl RsiEndpoint {
         if chosen.ipoc_only {
             self.session.note_ipoc_only();
         }
+        // The sensor-read point: the one reading this reply is computed from.
+        let sensor = io.sensor(now_ns);
+        if new_session {
+            io.session_started();
+        }
         let state = chosen.state;
-        let (output, sent) = match chosen.reply {
-            Reply::Advance => {
-                let output = self.cycle.step(&state, sensor, now_ns);
+        let previous = self.cycle.in_force();
+        let output = match chosen.reply {
+            Plan::Advance => {
+                let output = self.cycle.step(&state, &sensor, now_ns);
                 self.note_setpoint(now_ns, &state, output.setpoint_refused);
-                let previous = self.guard.last();
-                let (absolute, clipped) = self.guard.bound(output.absolute);
+                let (absolute, clipped) = self.guard.bound(previous, output.absolute);
+                self.cycle.commit(absolute);
                 if clipped {
                     self.stats.step_limited += 1;
                     self.event(now_ns, EventKind::StepLimited { ipoc: state.ipoc });
                 }
-                let sent = match self.axis.as_mut() {
-                    None => match self.mode {
-                        CorrectionMode::Absolute => absolute,
-                        CorrectionMode::Relative => {
-                            std::array::from_fn(|i| absolute[i] - previous[i])
-                        }
-                    },
+                let correction = match self.axis.as_mut() {
+                    None => self.wire(previous, absolute),
                     Some(m) => {
                         if output.stop_cleared {
                             m.clear_stop();
@@ -914,41 +1193,34 @@ impl RsiEndpoint {
                         step.sent
                     }
                 };
-                (
-                    CycleOutput {
-                        correction: sent,
-                        absolute,
-                        ..output
-                    },
-                    sent,
-                )
+                CycleOutput {
+                    correction,
+                    absolute,
+                    ..output
+                }
             }
-            Reply::Repeat(_) => {
-                let output = self.cycle.hold(&state, sensor, now_ns);
-                let absolute = self.guard.last();
-                let sent = match (&self.axis, self.mode) {
-                    (Some(m), _) => m.hold(),
-                    (None, CorrectionMode::Absolute) => absolute,
-                    (None, CorrectionMode::Relative) => [0.0; 6],
+            Plan::Repeat(_) => {
+                // The correction in force again (a hold does not move it).
+                let output = self.cycle.hold(&state, &sensor, now_ns);
+                let correction = match &self.axis {
+                    Some(m) => m.hold(),
+                    None => self.wire(previous, previous),
                 };
-                (
-                    CycleOutput {
-                        correction: sent,
-                        absolute,
-                        ..output
-                    },
-                    sent,
-                )
+                CycleOutput {
+                    correction,
+                    absolute: previous,
+                    ..output
+                }
             }
-            Reply::Provisional => (CycleOutput::default(), [0.0; 6]),
+            Plan::Provisional => CycleOutput::default(),
         };
         for (i, &slot) in self.corr.iter().enumerate() {
             if let Some(v) = self.values.get_mut(slot) {
-                *v = sent[i];
+                *v = output.correction[i];
             }
         }
         let stop = match chosen.reply {
-            Reply::Provisional => None,
+            Plan::Provisional => None,
             _ => output
                 .stop
                 .or_else(|| self.axis.as_ref().and_then(AxisMapper::stop)),
@@ -966,35 +1238,33 @@ impl RsiEndpoint {
             self.stop_sent = stop;
         }
         self.encoder
-            .encode(chosen.ipoc.as_bytes(), &self.values, out);
-        self.snapshot_ready = chosen.reply != Reply::Provisional;
-        if chosen.reply != Reply::Provisional {
+            .encode(chosen.ipoc.as_bytes(), &self.values, &mut self.out);
+        self.snapshot_ready = chosen.reply != Plan::Provisional;
+        if chosen.reply != Plan::Provisional {
             self.note_transitions(now_ns, &state, &output);
             self.last_output = output;
             self.last_state = state;
         }
+        let kind = match chosen.reply {
+            Plan::Advance => ReplyKind::Law,
+            Plan::Repeat(Verdict::Duplicate) => ReplyKind::Duplicate,
+            Plan::Repeat(_) => ReplyKind::Stale,
+            Plan::Provisional => ReplyKind::Provisional,
+        };
         self.record = Some(CycleRecord {
             rx_ns: chosen.rx_ns,
             turnaround_ns: 0,
             late: false,
             sent: false,
             session: self.epoch,
-            reply: match chosen.reply {
-                Reply::Advance => ReplyKind::Law,
-                Reply::Repeat(Verdict::Duplicate) => ReplyKind::Duplicate,
-                Reply::Repeat(_) => ReplyKind::Stale,
-                Reply::Provisional => ReplyKind::Provisional,
-            },
+            reply: kind,
             state,
             output: CycleOutput { stop, ..output },
             law: self.law,
             mode: self.mode,
             samples: sensor.samples,
         });
-        Some(Answer {
-            to: chosen.from,
-            new_session,
-        })
+        Some((chosen.from, kind))
     }
 
     /// Counts a refused run-time setpoint; an event when refusals begin or end.
@@ -1070,104 +1340,27 @@ impl RsiEndpoint {
         }
     }
 
-    /// Handles one datagram on its own: [`offer`](Self::offer) then
-    /// [`answer`](Self::answer). A reply for `from` goes into `out`.
-    pub fn handle_datagram(
-        &mut self,
-        now_ns: u64,
-        from: SocketAddr,
-        bytes: &[u8],
-        sensor: &SensorInput,
-        out: &mut Vec<u8>,
-    ) -> Handled {
-        let offered = self.offer(now_ns, from, bytes);
-        let reply = self.chosen.map(|c| c.reply);
-        match offered {
-            Offered::Stranger | Offered::Ignored => {
-                self.chosen = None;
-                self.batch_answerable = 0;
-                Handled::Ignored
-            }
-            Offered::Invalid => {
-                self.chosen = None;
-                self.batch_answerable = 0;
-                Handled::Invalid
-            }
-            Offered::Answerable => match (self.answer(now_ns, sensor, out), reply) {
-                (Some(_), Some(Reply::Advance)) => Handled::Reply,
-                (Some(_), Some(Reply::Repeat(v))) => Handled::Repeated(v),
-                (Some(_), Some(Reply::Provisional)) => Handled::Provisional,
-                _ => Handled::Ignored,
-            },
-        }
-    }
-
-    /// Lockstep drivers with one simulated controller: [`handle_datagram`]
-    /// from [`SIMULATED_CONTROLLER`].
-    ///
-    /// [`handle_datagram`]: Self::handle_datagram
-    pub fn handle(
-        &mut self,
-        bytes: &[u8],
-        sensor: &SensorInput,
-        now_ns: u64,
-        out: &mut Vec<u8>,
-    ) -> Handled {
-        self.handle_datagram(now_ns, SIMULATED_CONTROLLER, bytes, sensor, out)
-    }
-
-    /// Call right after the reply has been sent: turnaround and lateness.
-    pub fn replied(&mut self, now_ns: u64) -> (u64, bool) {
-        let (turnaround_ns, late) = self.session.on_reply(now_ns);
-        if let Some(r) = self.record.as_mut() {
-            r.turnaround_ns = turnaround_ns;
-            r.late = late;
-            r.sent = true;
-        }
-        if late {
-            let ipoc = self.last_state.ipoc;
-            self.event(
-                now_ns,
-                EventKind::LateReply {
-                    ipoc,
-                    turnaround_ns,
-                },
-            );
-        }
-        (turnaround_ns, late)
-    }
-
     /// The TCP connection from `from` ended (or was replaced).
     pub fn connection_closed(&mut self, from: SocketAddr) {
         self.admission.closed(from);
     }
 
-    /// Counts a reply that could not be sent (the peer's problem, never fatal).
-    pub fn note_send_error(&mut self) {
-        self.stats.send_errors += 1;
-    }
-
-    /// The record of the last answered telegram, once (for the recorder):
-    /// call after [`replied`](Self::replied) or [`note_send_error`](Self::note_send_error).
-    pub fn take_record(&mut self) -> Option<CycleRecord> {
-        self.record.take()
-    }
-
     /// Counts a stranger the transport refused before offering anything
     /// (e.g. a TCP connection from an address that may not talk).
-    pub fn note_stranger(&mut self, now_ns: u64, from: SocketAddr) {
+    pub fn note_stranger<I: CycleIo + ?Sized>(
+        &mut self,
+        now_ns: u64,
+        from: SocketAddr,
+        io: &mut I,
+    ) {
         self.stats.strangers += 1;
         self.event(now_ns, EventKind::Stranger { from });
+        self.flush(io);
     }
 
     /// Whether a connection from `from` may be accepted now (TCP).
     pub fn admits(&self, now_ns: u64, from: SocketAddr) -> bool {
         self.admission.source(now_ns, from) != Source::Stranger
-    }
-
-    /// The next queued event for the control plane (logs, metrics, recording).
-    pub fn poll_event(&mut self) -> Option<GatewayEvent> {
-        self.events.pop_front()
     }
 
     fn event(&mut self, at_ns: u64, kind: EventKind) {

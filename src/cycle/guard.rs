@@ -22,7 +22,6 @@ use crate::cycle::DT_CAP_CYCLES;
 pub struct ReplyGuard {
     max_step: [f64; 6],
     max_abs: [f64; 6],
-    last: [f64; 6],
 }
 
 impl ReplyGuard {
@@ -35,18 +34,12 @@ impl ReplyGuard {
         Self {
             max_step: [t, t, t, r, r, r],
             max_abs: [ct, ct, ct, cr, cr, cr],
-            last: [0.0; 6],
         }
     }
 
     /// The largest change per reply, per axis X Y Z A B C.
     pub fn max_step(&self) -> [f64; 6] {
         self.max_step
-    }
-
-    /// A new session: its first reply starts from zero (the RSI start pose).
-    pub fn new_session(&mut self) {
-        self.last = [0.0; 6];
     }
 
     /// Whether `correction` is finite and within `max_correction` /
@@ -58,24 +51,14 @@ impl ReplyGuard {
             .all(|(c, m)| c.is_finite() && c.abs() <= *m + 1e-9)
     }
 
-    /// A resumed session (`cycle::restart`): the correction in force is the
-    /// one every next reply is bounded against.
-    pub fn resume(&mut self, correction: [f64; 6]) {
-        self.last = correction;
-    }
-
-    /// The last absolute correction that passed the guard.
-    pub fn last(&self) -> [f64; 6] {
-        self.last
-    }
-
-    /// Bounds `desired` (absolute, mm / deg) against the previous reply;
-    /// returns what may be sent and whether anything was clipped. A
-    /// non-finite value keeps the previous one.
-    pub fn bound(&mut self, desired: [f64; 6]) -> ([f64; 6], bool) {
+    /// Bounds `desired` (absolute, mm / deg) against `previous`, the
+    /// correction in force (`Cycle::in_force`: the last reply of the session,
+    /// zero at its start); returns what may be sent and whether anything was
+    /// clipped. A non-finite value keeps the previous one.
+    pub fn bound(&self, previous: [f64; 6], desired: [f64; 6]) -> ([f64; 6], bool) {
         let mut clipped = false;
         let out = std::array::from_fn(|i| {
-            let prev = self.last[i];
+            let prev = previous[i];
             let want = if desired[i].is_finite() {
                 desired[i]
             } else {
@@ -87,7 +70,6 @@ impl ReplyGuard {
             clipped |= v != desired[i];
             v
         });
-        self.last = out;
         (out, clipped)
     }
 }
@@ -190,33 +172,33 @@ mod tests {
 
     #[test]
     fn a_jump_is_cut_to_three_cycles_of_max_rate() {
-        let mut g = guard();
-        let (v, clipped) = g.bound([0.0, 0.0, -11.88, 0.0, 0.0, 0.0]);
+        let g = guard();
+        let (v, clipped) = g.bound([0.0; 6], [0.0, 0.0, -11.88, 0.0, 0.0, 0.0]);
         assert!(clipped);
         assert!((v[2] + 1.8).abs() < 1e-12, "{v:?}");
         // From there, the next reply may go another 1.8 mm at most.
-        let (v, _) = g.bound([0.0, 0.0, -11.88, 0.0, 0.0, 0.0]);
+        let (v, _) = g.bound(v, [0.0, 0.0, -11.88, 0.0, 0.0, 0.0]);
         assert!((v[2] + 3.6).abs() < 1e-12, "{v:?}");
     }
 
     #[test]
     fn small_steps_pass_untouched_and_nan_holds() {
-        let mut g = guard();
-        assert!(!g.bound([0.1, 0.0, -0.12, 0.01, 0.0, 0.0]).1);
-        let (v, clipped) = g.bound([f64::NAN, 0.0, -0.24, 0.01, 0.0, 0.0]);
+        let g = guard();
+        let (first, clipped) = g.bound([0.0; 6], [0.1, 0.0, -0.12, 0.01, 0.0, 0.0]);
+        assert!(!clipped);
+        let (v, clipped) = g.bound(first, [f64::NAN, 0.0, -0.24, 0.01, 0.0, 0.0]);
         assert!(clipped);
         assert_eq!(v[0], 0.1);
-        g.new_session();
-        assert_eq!(g.last(), [0.0; 6]);
     }
 
     #[test]
     fn magnitude_is_capped() {
-        let mut g = guard();
+        let g = guard();
+        let mut last = [0.0; 6];
         for _ in 0..100 {
-            g.bound([0.0, 0.0, -80.0, 0.0, 0.0, 9.0]);
+            last = g.bound(last, [0.0, 0.0, -80.0, 0.0, 0.0, 9.0]).0;
         }
-        assert_eq!(g.last()[2], -50.0);
-        assert_eq!(g.last()[5], 5.0);
+        assert_eq!(last[2], -50.0);
+        assert_eq!(last[5], 5.0);
     }
 }

@@ -30,7 +30,7 @@ use thiserror::Error;
 
 use crate::analysis::CellModel;
 use crate::analysis::adaptive::{Adapter, CellUncertainty};
-use crate::config::{CorrectionMode, GatewayConfig};
+use crate::config::GatewayConfig;
 use crate::control::{ControlError, ControlInput, Controller, LawKind};
 use crate::ft::Wrench;
 use crate::ft::processing::{ProcessingError, TareAccumulator, WrenchProcessor};
@@ -96,7 +96,8 @@ impl SensorInput {
 /// What one step decided.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CycleOutput {
-    /// Values for the correction element X Y Z A B C, in the configured mode.
+    /// Values for the correction element X Y Z A B C, in the configured mode
+    /// (set by the endpoint, the one place that converts to relative).
     pub correction: [f64; 6],
     /// Total correction from the start pose (absolute), mm / deg.
     pub absolute: [f64; 6],
@@ -324,7 +325,6 @@ enum Source {
 
 /// The per-session cycle state.
 pub struct Cycle {
-    mode: CorrectionMode,
     source: Source,
     cycle_ns: u64,
     cycle_s: f64,
@@ -339,7 +339,9 @@ pub struct Cycle {
     /// RSI start means, so it is left out.
     tare_fresh: bool,
     tare_cycles: u32,
-    sent_total: [f64; 6],
+    /// The correction in force (absolute, from the start pose): what the
+    /// endpoint last sent ([`Cycle::commit`]); a step decides, a hold keeps it.
+    in_force: [f64; 6],
     start_pose: Option<[f64; 6]>,
     last_index: Option<u64>,
     law: LawKind,
@@ -395,7 +397,6 @@ impl Cycle {
         // The approach's landing predicts with the expected cell until it is identified.
         controller.set_cell(cfg.cell.t_rob, cfg.cell.t_d, cfg.cell.c_e);
         Ok(Self {
-            mode: cfg.rsi.correction,
             source,
             cycle_ns: cfg.rsi.cycle.as_nanos() as u64,
             cycle_s,
@@ -411,7 +412,7 @@ impl Cycle {
             tared: false,
             tare_fresh: false,
             tare_cycles: 0,
-            sent_total: [0.0; 6],
+            in_force: [0.0; 6],
             start_pose: None,
             last_index: None,
             law: cfg.control.law,
@@ -449,7 +450,7 @@ impl Cycle {
         self.stop_from_earlier_session = self.stop.is_some();
         self.unusable_for_s = 0.0;
         self.last_usable_ns = None;
-        self.sent_total = [0.0; 6];
+        self.in_force = [0.0; 6];
         self.start_pose = None;
         self.last_index = None;
         self.reset_held = 0;
@@ -487,7 +488,7 @@ impl Cycle {
         self.new_session();
         self.stop = s.stop;
         self.stop_from_earlier_session = false;
-        self.sent_total = s.correction;
+        self.in_force = s.correction;
         self.start_pose = s.start_pose;
         self.last_index = Some(s.cycle_index);
         if let Some([fx, fy, fz, tx, ty, tz]) = s.bias {
@@ -566,13 +567,22 @@ impl Cycle {
                 .map_or([0.0; 6], |(_, c)| *c),
             Source::Law => self.run_law(state, sensor, t, dt, now_ns, &mut out),
         };
-        out.correction = match self.mode {
-            CorrectionMode::Absolute => absolute,
-            CorrectionMode::Relative => std::array::from_fn(|i| absolute[i] - self.sent_total[i]),
-        };
-        self.sent_total = absolute;
+        // Standalone (no endpoint) what is decided is in force; the endpoint
+        // commits what its guard let through instead.
+        self.in_force = absolute;
         out.absolute = absolute;
         out
+    }
+
+    /// The correction in force (absolute): the one a hold repeats and the
+    /// reply guard bounds the next step against.
+    pub fn in_force(&self) -> [f64; 6] {
+        self.in_force
+    }
+
+    /// What was actually sent (after the reply guard) becomes the correction in force.
+    pub fn commit(&mut self, absolute: [f64; 6]) {
+        self.in_force = absolute;
     }
 
     /// A telegram that must not advance the law (a duplicate or stale IPOC):
@@ -583,11 +593,7 @@ impl Cycle {
         let mut out = CycleOutput {
             t: state.cycle_index.saturating_mul(self.cycle_ns) as f64 * 1e-9,
             enabled: state.enabled != Some(false),
-            absolute: self.sent_total,
-            correction: match self.mode {
-                CorrectionMode::Absolute => self.sent_total,
-                CorrectionMode::Relative => [0.0; 6],
-            },
+            absolute: self.in_force,
             ..CycleOutput::default()
         };
         if matches!(self.source, Source::Law) && self.law != LawKind::None && self.tared {
@@ -656,16 +662,16 @@ impl Cycle {
                 out.stop_cleared = true;
             } else {
                 out.stop = Some(reason);
-                return self.sent_total;
+                return self.in_force;
             }
         }
         if state.enabled == Some(false) {
             // The robot program switched the law off: hold, integrate nothing.
             out.force_usable = false;
-            return self.sent_total;
+            return self.in_force;
         }
         if raw.is_none() && self.note_unusable(dt, now_ns, out) {
-            return self.sent_total;
+            return self.in_force;
         }
         if !self.tared {
             if self.tare_samples == 0 {
@@ -687,7 +693,7 @@ impl Cycle {
                 }
                 if !self.tared {
                     out.taring = true;
-                    return self.sent_total;
+                    return self.in_force;
                 }
             }
         }
@@ -704,10 +710,10 @@ impl Cycle {
                 self.stop = Some(StopReason::ForceLimit);
                 out.stop = self.stop;
                 out.force = force;
-                return self.sent_total;
+                return self.in_force;
             }
         } else if raw.is_some() && self.note_unusable(dt, now_ns, out) {
-            return self.sent_total;
+            return self.in_force;
         }
         let offset = match (state.actual, self.start_pose) {
             (Some(a), Some(s)) => std::array::from_fn(|i| a[i] - s[i]),
@@ -831,9 +837,7 @@ impl Cycle {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ScriptStep;
     use std::path::Path;
-    use std::time::Duration;
 
     fn cfg(text: &str) -> GatewayConfig {
         GatewayConfig::parse(text, "t", Path::new("."), &[]).unwrap()
@@ -844,45 +848,9 @@ mod tests {
         let mut c = Cycle::new(&cfg("")).unwrap();
         assert_eq!(
             c.step(&RobotState::default(), &SensorInput::NONE, 5)
-                .correction,
+                .absolute,
             [0.0; 6]
         );
-    }
-
-    #[test]
-    fn script_absolute_and_relative() {
-        let mut base = cfg("");
-        base.script = vec![
-            ScriptStep {
-                at: Duration::from_millis(100),
-                correction: [0.0, 0.0, -1.0, 0.0, 0.0, 0.0],
-            },
-            ScriptStep {
-                at: Duration::from_millis(200),
-                correction: [0.0, 0.0, -3.0, 0.0, 0.0, 0.0],
-            },
-        ];
-        let mut rel_cfg = base.clone();
-        rel_cfg.rsi.correction = CorrectionMode::Relative;
-        let mut abs = Cycle::new(&base).unwrap();
-        let mut rel = Cycle::new(&rel_cfg).unwrap();
-        let mut rel_sum = 0.0;
-        for k in 0..30u64 {
-            let st = RobotState {
-                cycle_index: k,
-                ..RobotState::default()
-            };
-            let a = abs.step(&st, &SensorInput::NONE, 0);
-            let r = rel.step(&st, &SensorInput::NONE, 0);
-            rel_sum += r.correction[2];
-            assert_eq!(a.absolute, r.absolute);
-            assert!((rel_sum - a.correction[2]).abs() < 1e-12);
-        }
-        let late = RobotState {
-            cycle_index: 40,
-            ..RobotState::default()
-        };
-        assert_eq!(abs.step(&late, &SensorInput::NONE, 0).correction[2], -3.0);
     }
 
     #[test]

@@ -7,13 +7,13 @@
 //! `metrics` + `health` + `http` (`/metrics`, `/health`), `systemd`
 //! (`READY`, `STATUS`, the heartbeat-gated watchdog, `STOPPING`).
 
+pub mod cycle_io;
 pub mod events;
 pub mod health;
 pub mod http;
 pub mod logging;
 pub mod metrics;
 pub mod realtime;
-pub mod responder;
 pub mod restart_state;
 pub mod rsi_tcp;
 pub mod rsi_udp;

@@ -2,8 +2,11 @@
 //! current-thread runtime: the robot connects to us, the stream is framed by
 //! complete `<Rob>…</Rob>` documents, Nagle is off.
 //!
-//! One task accepts; each connection is a task of its own with its own framer
-//! and buffers. Which connection is the controller's is the endpoint's
+//! One task owns the endpoint, the listener and every connection (each with
+//! its own framer): it waits for whichever is ready, offers a readable
+//! connection's documents, answers and writes the reply on that connection
+//! before it looks at anything else — no other connection can offer or
+//! answer while a reply is on its way. Which connection is the controller's is the endpoint's
 //! decision (the same admission rules as UDP, a connection being the peer): a
 //! connection that has not produced a confirmed session does not block the
 //! controller's; a connection whose telegrams the endpoint calls strangers is
@@ -14,18 +17,16 @@
 //! at most [`MAX_CONNECTIONS`] are open, the oldest one that is not the
 //! session's making room for a new one.
 
-use std::cell::RefCell;
 use std::io;
 use std::net::SocketAddr;
-use std::rc::Rc;
+use std::task::Poll;
 use std::time::Duration;
 
 use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpListener, TcpStream};
-use tokio::task::AbortHandle;
 
 use crate::cycle::endpoint::Offered;
-use crate::gateway::responder::Responder;
+use crate::gateway::cycle_io::CycleSide;
 use crate::gateway::stop::{StopSignal, heartbeat};
 use crate::platform::clock::now_ns;
 use crate::rsi::framing::Framer;
@@ -68,146 +69,186 @@ pub struct TcpStats {
     pub disconnects: u64,
 }
 
+/// One open connection.
+struct Conn {
+    stream: TcpStream,
+    peer: SocketAddr,
+    framer: Framer,
+    /// Bytes that were not a valid telegram, over the connection's lifetime.
+    garbage: u64,
+    /// The framer's discarded count already added to `garbage`.
+    discarded: u64,
+}
+
+/// What woke the task.
+enum Wake {
+    Accepted(io::Result<(TcpStream, SocketAddr)>),
+    Readable(usize),
+    Beat,
+}
+
+/// The first connection that is readable (or failed: the read says which).
+async fn readable(conns: &[Conn]) -> usize {
+    std::future::poll_fn(|cx| {
+        for (i, c) in conns.iter().enumerate() {
+            if c.stream.poll_read_ready(cx).is_ready() {
+                return Poll::Ready(i);
+            }
+        }
+        Poll::Pending
+    })
+    .await
+}
+
 /// Serves the robot's connections until `stop`.
 pub async fn serve(
     listener: TcpListener,
-    r: Rc<RefCell<Responder>>,
+    side: &mut CycleSide,
     stop: StopSignal,
-    stats: Rc<RefCell<TcpStats>>,
+    stats: &mut TcpStats,
 ) -> io::Result<()> {
-    let mut open: Vec<(SocketAddr, AbortHandle)> = Vec::with_capacity(MAX_CONNECTIONS + 1);
+    let mut conns: Vec<Conn> = Vec::with_capacity(MAX_CONNECTIONS + 1);
+    let mut rx = vec![0u8; 16 * 1024];
+    let mut doc = Vec::with_capacity(64 * 1024);
     let mut beat = heartbeat();
     loop {
-        let accepted = tokio::select! {
+        let wake = tokio::select! {
             biased;
             () = stop.stopped() => break,
-            a = listener.accept() => a,
-            _ = beat.tick() => {
+            a = listener.accept() => Wake::Accepted(a),
+            i = readable(&conns) => Wake::Readable(i),
+            _ = beat.tick() => Wake::Beat,
+        };
+        match wake {
+            Wake::Beat => {
                 if stop.is_stopped() {
                     break;
                 }
-                r.borrow_mut().tick();
-                continue;
+                side.tick();
             }
-        };
-        let (stream, peer) = match accepted {
-            Ok(a) => a,
-            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-            // Descriptor exhaustion or a reset before accept: try again later.
-            Err(e)
-                if !matches!(
-                    e.raw_os_error(),
-                    Some(libc::EBADF | libc::ENOTSOCK | libc::EINVAL)
-                ) =>
-            {
-                tokio::time::sleep(Duration::from_millis(5)).await;
-                continue;
+            Wake::Accepted(accepted) => {
+                let (stream, peer) = match accepted {
+                    Ok(a) => a,
+                    Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                    // Descriptor exhaustion or a reset before accept: try again later.
+                    Err(e)
+                        if !matches!(
+                            e.raw_os_error(),
+                            Some(libc::EBADF | libc::ENOTSOCK | libc::EINVAL)
+                        ) =>
+                    {
+                        tokio::time::sleep(Duration::from_millis(5)).await;
+                        continue;
+                    }
+                    Err(e) => return Err(e),
+                };
+                accept(side, stats, &mut conns, stream, peer);
             }
-            Err(e) => return Err(e),
-        };
-        let now = now_ns();
-        if !r.borrow().endpoint.admits(now, peer) || stream.set_nodelay(true).is_err() {
-            stats.borrow_mut().refused += 1;
-            r.borrow_mut().endpoint.note_stranger(now, peer);
-            continue;
-        }
-        open.retain(|(_, h)| !h.is_finished());
-        if open.len() >= MAX_CONNECTIONS {
-            let session = r.borrow().endpoint.peer();
-            if let Some(i) = open.iter().position(|(a, _)| Some(*a) != session) {
-                let (addr, handle) = open.remove(i);
-                handle.abort();
-                r.borrow_mut().endpoint.connection_closed(addr);
-                stats.borrow_mut().disconnects += 1;
+            Wake::Readable(i) => {
+                if !serve_one(side, stats, &mut conns, i, &mut rx, &mut doc).await {
+                    let c = conns.remove(i);
+                    stats.disconnects += 1;
+                    side.endpoint.connection_closed(c.peer);
+                }
+                side.tick();
             }
         }
-        stats.borrow_mut().connections += 1;
-        let task = tokio::task::spawn_local(connection(
-            stream,
-            peer,
-            r.clone(),
-            stop.clone(),
-            stats.clone(),
-        ));
-        open.push((peer, task.abort_handle()));
     }
-    for (_, h) in open {
-        h.abort();
+    for c in conns {
+        stats.disconnects += 1;
+        side.endpoint.connection_closed(c.peer);
     }
     Ok(())
 }
 
-/// One connection: read, frame, offer, answer, write, until EOF, an error,
-/// a stranger verdict or `stop`.
-async fn connection(
+/// A new connection: refused if its address may not talk now; room made by
+/// closing the oldest one that is not the session's.
+fn accept(
+    side: &mut CycleSide,
+    stats: &mut TcpStats,
+    conns: &mut Vec<Conn>,
     stream: TcpStream,
     peer: SocketAddr,
-    r: Rc<RefCell<Responder>>,
-    stop: StopSignal,
-    stats: Rc<RefCell<TcpStats>>,
 ) {
-    let mut stream = stream;
-    let mut framer = Framer::new("Rob");
-    let mut rx = vec![0u8; 16 * 1024];
-    let mut doc = Vec::with_capacity(64 * 1024);
-    let mut out = Vec::with_capacity(64 * 1024);
+    let now = now_ns();
+    if !side.endpoint.admits(now, peer) || stream.set_nodelay(true).is_err() {
+        stats.refused += 1;
+        side.endpoint.note_stranger(now, peer, &mut side.io);
+        return;
+    }
+    if conns.len() >= MAX_CONNECTIONS {
+        let session = side.endpoint.peer();
+        if let Some(i) = conns.iter().position(|c| Some(c.peer) != session) {
+            let c = conns.remove(i);
+            side.endpoint.connection_closed(c.peer);
+            stats.disconnects += 1;
+        }
+    }
+    stats.connections += 1;
+    conns.push(Conn {
+        stream,
+        peer,
+        framer: Framer::new("Rob"),
+        garbage: 0,
+        discarded: 0,
+    });
+}
+
+/// Connection `i` is readable: read, frame, offer, answer, write. `false`:
+/// the connection is to be closed (EOF, an error, a stranger verdict, too
+/// much garbage, a reply that could not be written).
+async fn serve_one(
+    side: &mut CycleSide,
+    stats: &mut TcpStats,
+    conns: &mut [Conn],
+    i: usize,
+    rx: &mut [u8],
+    doc: &mut Vec<u8>,
+) -> bool {
+    let Some(c) = conns.get_mut(i) else {
+        return true;
+    };
+    let t_rx = now_ns();
     let mut open = true;
-    // Bytes that were not a valid telegram, over the connection's lifetime.
-    let mut garbage: u64 = 0;
-    let mut discarded = 0u64;
-    while open {
-        tokio::select! {
-            biased;
-            () = stop.stopped() => break,
-            ready = stream.readable() => if ready.is_err() { break },
-        }
-        let t_rx = now_ns();
-        loop {
-            match stream.try_read(&mut rx) {
-                Ok(0) => {
-                    open = false;
-                    break;
-                }
-                Ok(n) => framer.push(rx.get(..n).unwrap_or(&[])),
-                Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(_) => {
-                    open = false;
-                    break;
-                }
-            }
-        }
-        let answer = {
-            let mut rr = r.borrow_mut();
-            let mut stranger = false;
-            while framer.next_document(&mut doc) {
-                match rr.offer(t_rx, peer, &doc) {
-                    Offered::Stranger => stranger = true,
-                    Offered::Invalid => garbage += doc.len() as u64,
-                    Offered::Ignored | Offered::Answerable => {}
-                }
-            }
-            garbage += framer.discarded() - discarded;
-            discarded = framer.discarded();
-            if stranger || garbage > GARBAGE_LIMIT {
-                stats.borrow_mut().refused += 1;
+    loop {
+        match c.stream.try_read(rx) {
+            Ok(0) => {
                 open = false;
+                break;
             }
-            rr.answer(t_rx, &mut out)
-        };
-        if let Some(a) = answer {
-            // Documents of this connection are answered on it.
-            debug_assert_eq!(a.to, peer);
-            let written = tokio::time::timeout(WRITE_TIMEOUT, stream.write_all(&out)).await;
-            let ok = matches!(written, Ok(Ok(())));
-            let mut rr = r.borrow_mut();
-            rr.sent(ok);
-            rr.tick();
-            if !ok {
+            Ok(n) => c.framer.push(rx.get(..n).unwrap_or(&[])),
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(_) => {
                 open = false;
+                break;
             }
         }
     }
-    stats.borrow_mut().disconnects += 1;
-    r.borrow_mut().endpoint.connection_closed(peer);
+    let mut stranger = false;
+    while c.framer.next_document(doc) {
+        match side.endpoint.offer(t_rx, c.peer, doc) {
+            Offered::Stranger => stranger = true,
+            Offered::Invalid => c.garbage += doc.len() as u64,
+            Offered::Ignored | Offered::Answerable => {}
+        }
+    }
+    c.garbage += c.framer.discarded() - c.discarded;
+    c.discarded = c.framer.discarded();
+    if stranger || c.garbage > GARBAGE_LIMIT {
+        stats.refused += 1;
+        open = false;
+    }
+    if let Some(reply) = side.endpoint.answer(t_rx, &mut side.io) {
+        // Documents of this connection are answered on it.
+        debug_assert_eq!(reply.to(), c.peer);
+        let written = tokio::time::timeout(WRITE_TIMEOUT, c.stream.write_all(reply.bytes())).await;
+        if matches!(written, Ok(Ok(()))) {
+            reply.sent(now_ns());
+        } else {
+            reply.failed();
+            open = false;
+        }
+    }
+    open
 }

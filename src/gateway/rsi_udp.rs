@@ -9,14 +9,12 @@
 //! of the controller). Per telegram that is one `epoll_wait`, two
 //! `recvfrom` (the second says the queue is empty) and one `sendto`.
 
-use std::cell::RefCell;
 use std::io;
 use std::net::SocketAddr;
-use std::rc::Rc;
 
 use tokio::net::UdpSocket;
 
-use crate::gateway::responder::Responder;
+use crate::gateway::cycle_io::CycleSide;
 use crate::gateway::stop::{HEARTBEAT, StopSignal};
 use crate::platform::clock::now_ns;
 
@@ -52,14 +50,9 @@ pub fn bind(addr: SocketAddr) -> io::Result<std::net::UdpSocket> {
 /// nothing (one extra `epoll_wait` per telegram, measured). Replies are a
 /// non-blocking `send_to`: a datagram socket whose send buffer is full drops
 /// the reply (counted), as `try_send_to` did.
-pub async fn serve(
-    socket: UdpSocket,
-    r: Rc<RefCell<Responder>>,
-    stop: StopSignal,
-) -> io::Result<()> {
+pub async fn serve(socket: UdpSocket, side: &mut CycleSide, stop: StopSignal) -> io::Result<()> {
     let socket = crate::platform::sys::register_readable(socket.into_std()?)?;
     let mut rx = vec![0u8; RX_BUF];
-    let mut out = Vec::with_capacity(64 * 1024);
     // The heartbeat is for silence: while telegrams arrive they prove the
     // thread alive. The timer is re-armed after every wake-up, as a new
     // `Sleep` (dropping the old one takes it off the wheel; `reset` to a later
@@ -73,17 +66,16 @@ pub async fn serve(
             () = stop.stopped() => return Ok(()),
             ready = socket.readable() => ready?,
             () = &mut beat => {
-                r.borrow_mut().tick();
+                side.tick();
                 beat.set(tokio::time::sleep(HEARTBEAT));
                 continue;
             }
         };
         let t_rx = now_ns();
-        let mut r = r.borrow_mut();
         for _ in 0..MAX_DRAIN {
             match socket.get_ref().recv_from(&mut rx) {
                 Ok((n, src)) => {
-                    r.offer(t_rx, src, rx.get(..n).unwrap_or(&[]));
+                    side.endpoint.offer(t_rx, src, rx.get(..n).unwrap_or(&[]));
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
                     ready.clear_ready();
@@ -101,15 +93,14 @@ pub async fn serve(
             }
         }
         drop(ready);
-        if let Some(answer) = r.answer(t_rx, &mut out) {
-            match socket.get_ref().send_to(&out, answer.to) {
-                Ok(_) => r.sent(true),
+        if let Some(reply) = side.endpoint.answer(t_rx, &mut side.io) {
+            match socket.get_ref().send_to(reply.bytes(), reply.to()) {
+                Ok(_) => reply.sent(now_ns()),
                 Err(e) if fatal(&e) => return Err(e),
-                Err(_) => r.sent(false),
+                Err(_) => reply.failed(),
             }
         }
-        r.tick();
-        drop(r);
+        side.tick();
         beat.set(tokio::time::sleep(HEARTBEAT));
     }
 }
@@ -123,25 +114,19 @@ pub fn fatal(e: &io::Error) -> bool {
     )
 }
 
-/// Serves `socket` with `responder` on a current-thread runtime owned by the
-/// calling thread until `stop`, and hands the responder back (tests, tools).
+/// Serves `socket` with `side` on a current-thread runtime owned by the
+/// calling thread until `stop` (tests, tools).
 pub fn serve_blocking(
     socket: std::net::UdpSocket,
-    responder: Responder,
+    side: &mut CycleSide,
     stop: StopSignal,
-) -> io::Result<Responder> {
+) -> io::Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_io()
         .enable_time()
         .build()?;
-    let r = Rc::new(RefCell::new(responder));
-    let local = tokio::task::LocalSet::new();
-    local.block_on(&runtime, async {
+    runtime.block_on(async {
         let socket = UdpSocket::from_std(socket)?;
-        serve(socket, r.clone(), stop).await
-    })?;
-    drop(local);
-    Rc::try_unwrap(r)
-        .map(RefCell::into_inner)
-        .map_err(|_| io::Error::other("responder still shared after the UDP task ended"))
+        serve(socket, side, stop).await
+    })
 }

@@ -9,10 +9,8 @@
 //! cycle. The only timer is the ≤ 50 ms heartbeat wake-up that proves the
 //! cycle thread alive to the systemd watchdog when no telegrams arrive.
 
-use std::cell::RefCell;
 use std::io;
 use std::net::{IpAddr, SocketAddr};
-use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::thread::JoinHandle;
@@ -26,8 +24,8 @@ use crate::cycle::endpoint::{EndpointError, EndpointStats, RsiEndpoint};
 use crate::cycle::event_ring::{EVENT_RING_CAPACITY, EventSink, EventSource, event_ring};
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
+use crate::gateway::cycle_io::{CycleSide, GatewayIo};
 use crate::gateway::realtime;
-use crate::gateway::responder::Responder;
 use crate::gateway::rsi_tcp::{self, TcpStats};
 use crate::gateway::rsi_udp;
 use crate::gateway::sensor_source::{self, SensorSource};
@@ -235,15 +233,16 @@ impl Gateway {
         };
         let mut endpoint = endpoint;
         let state = crate::gateway::restart_state::start(cfg, rsi.protocol, addr, &mut endpoint);
-        let mut responder = Responder::new(endpoint, sensor);
-        responder.state = state;
-        responder.events = Some(sink);
-        responder.telemetry = attach.telemetry;
+        let mut io = GatewayIo::new(sensor);
+        io.state = state;
+        io.events = Some(sink);
+        io.telemetry = attach.telemetry;
         if let Some((ring, dropped)) = attach.cycle_records {
-            responder.records = Some(ring);
-            responder.records_dropped = dropped;
+            io.records = Some(ring);
+            io.records_dropped = dropped;
         }
-        let heartbeat = responder.heartbeat.clone();
+        let heartbeat = io.heartbeat.clone();
+        let side = CycleSide { endpoint, io };
         let rt = cfg.rsi.realtime.clone();
         let stop = StopSignal::new(stop);
         let signal = stop.clone();
@@ -253,7 +252,7 @@ impl Gateway {
             .spawn(move || {
                 let warnings = realtime::apply(&rt);
                 let _ = ready_tx.send(warnings.clone());
-                cycle_thread(transport, responder, signal, warnings)
+                cycle_thread(transport, side, signal, warnings)
             })?;
         // The real-time set-up happens on the cycle thread itself; its
         // refusals are reported now, once, not at shutdown.
@@ -354,7 +353,7 @@ impl Drop for Gateway {
 /// tasks, and the report when they end.
 fn cycle_thread(
     transport: Transport,
-    responder: Responder,
+    mut side: CycleSide,
     stop: StopSignal,
     warnings: Vec<String>,
 ) -> Result<ServeReport, ServeError> {
@@ -362,47 +361,46 @@ fn cycle_thread(
         .enable_io()
         .enable_time()
         .build()?;
-    let local = tokio::task::LocalSet::new();
-    let r = Rc::new(RefCell::new(responder));
-    let tcp = Rc::new(RefCell::new(TcpStats::default()));
+    let mut tcp = TcpStats::default();
     let is_tcp = matches!(transport, Transport::Tcp(_));
-    let served: io::Result<()> = local.block_on(&runtime, async {
+    let served: io::Result<()> = runtime.block_on(async {
         match transport {
             Transport::Udp(s) => {
                 let socket = tokio::net::UdpSocket::from_std(s)?;
-                rsi_udp::serve(socket, r.clone(), stop).await
+                rsi_udp::serve(socket, &mut side, stop).await
             }
             Transport::Tcp(l) => {
                 let listener = tokio::net::TcpListener::from_std(l)?;
-                rsi_tcp::serve(listener, r.clone(), stop, tcp.clone()).await
+                rsi_tcp::serve(listener, &mut side, stop, &mut tcp).await
             }
         }
     });
-    // Connection tasks end with the runtime; the state they shared is ours again.
-    drop(local);
     drop(runtime);
     served?;
-    let mut r = r.borrow_mut();
-    r.close_state(now_ns());
-    r.tick();
-    let (state, out): (_, CycleOutput) = r.endpoint.last();
+    side.io.close_state(&side.endpoint, now_ns());
+    side.tick();
+    let CycleSide {
+        endpoint: e,
+        io: mut r,
+    } = side;
+    let (state, out): (_, CycleOutput) = e.last();
     let sensor = r.sensor.read(now_ns()).1;
-    let peer = r.endpoint.peer();
+    let peer = e.peer();
     Ok(ServeReport {
-        session: r.endpoint.session_stats(),
-        endpoint: r.endpoint.stats(),
-        tcp: is_tcp.then(|| *tcp.borrow()),
+        session: e.session_stats(),
+        endpoint: e.stats(),
+        tcp: is_tcp.then_some(tcp),
         turnaround: r.turnaround.summary(),
         controller: peer.map(|p| p.ip()),
         peer,
         last_correction: out.absolute,
         last_pose: state.actual,
-        last_error: r.endpoint.last_error().map(|e| e.to_string()),
+        last_error: e.last_error().map(|e| e.to_string()),
         warnings,
         sensor,
         events_dropped: r.events_dropped(),
         preflight_stable: None,
         recording: None,
-        cell_estimate: r.endpoint.cell_estimate(),
+        cell_estimate: e.cell_estimate(),
     })
 }

@@ -7,47 +7,22 @@
 //! Between the two sits the scenario's `[link]` (`sim::link`): with no faults
 //! every telegram reaches the endpoint once, from the robot's address, in its
 //! cycle; with faults the endpoint gets exactly the datagrams the link
-//! decides, each through `RsiEndpoint::handle_datagram` with its source
-//! address, and the mock gets the replies the link lets through.
+//! decides, each with its source address, and the mock gets the replies the
+//! link lets through. The loop is the one lockstep driver, `sim::lockstep`.
 
 use serde::Serialize;
-use thiserror::Error;
 
 use crate::analysis::metrics::{self, ExperimentMetrics, MetricsConfig, SegmentSpec, Trace};
 use crate::config::GatewayConfig;
-use crate::cycle::endpoint::{EndpointError, Handled, RsiEndpoint};
+use crate::cycle::SensorInput;
+use crate::cycle::event::GatewayEvent;
 use crate::cycle::record::{CycleRecord, RecordSink, lockstep_sample};
-use crate::cycle::restart::{self, FailStopReason, RECORD_LEN, RecordWriter, Startup};
-use crate::rsi::config::{ConfigError, RsiConfig};
-use crate::sim::link::{Addresses, Applied, Datagram, Link, LinkStats, Source};
-use crate::sim::mock_krc::{MockError, MockKrc, MockParams, MockStats, ReplyOutcome};
+use crate::rsi::config::RsiConfig;
+use crate::sim::link::LinkStats;
+use crate::sim::lockstep::Lockstep;
+pub use crate::sim::lockstep::{Delivered, ETHERNET_CONFIG, Exchange, ExperimentError, Observer};
+use crate::sim::mock_krc::{MockParams, MockStats};
 use crate::sim::scenario::Scenario;
-
-/// The boot identity lockstep state records carry (one simulated boot).
-const LOCKSTEP_BOOT: u64 = 1;
-
-/// The KR C2 UDP Ethernet config the experiments speak (telegram layout).
-pub const ETHERNET_CONFIG: &str = include_str!("../../rsi_configs/krc2/ethernet_udp.xml");
-
-/// Why an experiment could not run.
-#[derive(Debug, Error)]
-pub enum ExperimentError {
-    /// The embedded Ethernet config is broken (a build defect).
-    #[error(transparent)]
-    Ethernet(#[from] ConfigError),
-    /// Gateway and Ethernet config do not fit.
-    #[error(transparent)]
-    Endpoint(#[from] EndpointError),
-    /// The robot model rejected its parameters.
-    #[error(transparent)]
-    Mock(#[from] MockError),
-    /// The sensor model rejected its parameters.
-    #[error("sensor model")]
-    Sensor(#[from] crate::ft::processing::ProcessingError),
-    /// The metrics could not be computed.
-    #[error("metrics: {0}")]
-    Metrics(String),
-}
 
 /// One sample per cycle.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -83,53 +58,6 @@ pub struct Outcome {
     #[serde(skip)]
     pub trace: Recorded,
 }
-
-/// One datagram the endpoint handled in a lockstep run, as an observer sees it.
-#[derive(Debug)]
-pub struct Exchange<'a> {
-    /// Robot cycle (0-based).
-    pub cycle: u64,
-    /// Robot time of the cycle, s.
-    pub t: f64,
-    /// Who sent the datagram.
-    pub source: Source,
-    /// The address the endpoint saw.
-    pub from: std::net::SocketAddr,
-    /// What the link did to it (`None`: the robot's telegram as sent).
-    pub fault: Option<Applied>,
-    /// The datagram.
-    pub telegram: &'a [u8],
-    /// The endpoint's verdict.
-    pub handled: &'a Handled,
-    /// The reply it sent to `from`, if any.
-    pub reply: Option<&'a [u8]>,
-    /// True contact force of the world in this cycle, N.
-    pub true_force: f64,
-}
-
-/// What the mock controller made of one reply that reached it.
-#[derive(Debug)]
-pub struct Delivered<'a> {
-    /// Robot cycle.
-    pub cycle: u64,
-    /// The reply as it arrived.
-    pub reply: &'a [u8],
-    /// The mock's verdict.
-    pub outcome: &'a ReplyOutcome,
-}
-
-/// Observers of a lockstep run (`run_with`).
-pub trait Observer {
-    /// What the gateway's sensor path delivers in `cycle`; a test may change
-    /// it (blind the sensor, say) before the endpoint sees it.
-    fn sense(&mut self, _cycle: u64, _input: &mut crate::cycle::SensorInput) {}
-    /// Every datagram the endpoint handled, in order.
-    fn exchange(&mut self, _x: &Exchange<'_>) {}
-    /// Every reply that reached the mock controller, in order.
-    fn delivered(&mut self, _d: &Delivered<'_>) {}
-}
-
-impl Observer for () {}
 
 /// The law's name as in configs.
 pub fn law_name(s: &Scenario) -> String {
@@ -259,17 +187,52 @@ pub fn run_on(
     run_on_recorded(s, rsi, gw, robot, observer, None)
 }
 
+/// The observer of a run and the recorder, as one observer: every reading
+/// (as a sample at the cycle's time), record and event also to the recorder.
+struct Recording<'a, 'b> {
+    observer: &'a mut dyn Observer,
+    recorder: Option<&'b mut dyn RecordSink>,
+    cycle_ns: u64,
+}
+
+impl Observer for Recording<'_, '_> {
+    fn sense(&mut self, cycle: u64, input: &mut SensorInput) {
+        self.observer.sense(cycle, input);
+        if let Some(r) = self.recorder.as_deref_mut()
+            && let Some(x) = lockstep_sample(input, cycle, cycle * self.cycle_ns)
+        {
+            r.sample(&x);
+        }
+    }
+    fn exchange(&mut self, x: &Exchange<'_>) {
+        self.observer.exchange(x);
+    }
+    fn delivered(&mut self, d: &Delivered<'_>) {
+        self.observer.delivered(d);
+    }
+    fn record(&mut self, record: &CycleRecord) {
+        self.observer.record(record);
+        if let Some(r) = self.recorder.as_deref_mut() {
+            r.cycle(record);
+        }
+    }
+    fn event(&mut self, event: &GatewayEvent) {
+        self.observer.event(event);
+        if let Some(r) = self.recorder.as_deref_mut() {
+            r.event(event);
+        }
+    }
+}
+
 fn run_on_recorded(
     s: &Scenario,
     rsi: &RsiConfig,
     gw: &GatewayConfig,
     robot: MockParams,
     observer: &mut dyn Observer,
-    mut recorder: Option<&mut dyn RecordSink>,
+    recorder: Option<&mut dyn RecordSink>,
 ) -> Result<Outcome, ExperimentError> {
-    let mut endpoint = RsiEndpoint::new(rsi, gw)?;
-    let mut mock = MockKrc::new(rsi, robot)?;
-    let mut world = s.world()?;
+    let mut run = Lockstep::new(s, rsi, gw, robot)?;
     let n = s.control.contact_direction;
     let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
         .sqrt()
@@ -277,122 +240,38 @@ fn run_on_recorded(
     let cycles = (s.duration / s.robot.cycle).round() as u64;
     // As the gateway counts it (`gateway_config`), so robot time below is
     // bit-identical to the endpoint's in a run without faults.
-    let cycle_ns = std::time::Duration::from_secs_f64(s.robot.cycle).as_nanos() as u64;
-    let addresses = Addresses::default();
-    let mut link = Link::new(&s.link.faults, cycle_ns);
-    let mut telegram = Vec::with_capacity(4096);
-    let mut reply = Vec::with_capacity(4096);
-    let mut arriving: Vec<Datagram> = Vec::new();
-    let mut back: Vec<Vec<u8>> = Vec::new();
+    let cycle_ns = run.cycle_ns();
+    let mut observer = Recording {
+        observer,
+        recorder,
+        cycle_ns,
+    };
     let mut rec = Recorded::default();
-    // `gateway-crash` faults: the process dies and a new one starts, with
-    // the dead one's state record (kept here as the tmpfs would keep it).
-    let crashes = s.link.faults.gateway_crashes(cycle_ns);
-    let mut state = vec![0u8; if crashes.is_empty() { 0 } else { RECORD_LEN }];
-    let mut writer = RecordWriter::default();
-    let gap_ns = cycle_ns.saturating_mul(u64::from(gw.rsi.restart_gap_cycles));
-    let mut down = false;
     for k in 0..cycles {
-        if mock.tick(&mut telegram).is_none() {
+        let Some(pose) = run.step(k, &mut observer)? else {
             break;
-        }
-        for &(from, until, resume) in &crashes {
-            if k == from {
-                down = true;
-            }
-            if until == Some(k) {
-                endpoint = RsiEndpoint::new(rsi, gw)?;
-                let now = k * cycle_ns;
-                // `cold`: the new process has no state file (`rsi.state_file = ""`).
-                let startup = if resume {
-                    restart::judge(&state, now, LOCKSTEP_BOOT, endpoint.config_hash(), gap_ns)
-                } else {
-                    Startup::FailStop(FailStopReason::NoStateFile)
-                };
-                endpoint.start(now, startup);
-                writer = RecordWriter::after(&state);
-                down = false;
-            }
-        }
-        let pose = mock.actual_pose();
-        let mut sensor = world.sense(pose, s.robot.cycle);
-        observer.sense(k, &mut sensor);
-        if let Some(r) = recorder.as_deref_mut()
-            && let Some(x) = lockstep_sample(&sensor, k, k * cycle_ns)
-        {
-            r.sample(&x);
-        }
-        let true_force = world.true_force();
-        arriving.clear();
-        link.transmit(k * cycle_ns, &telegram, &mut arriving);
-        for d in &arriving {
-            let from = addresses.of(d.source);
-            let handled = if down {
-                Handled::Ignored
-            } else {
-                endpoint.handle_datagram(d.at_ns, from, &d.bytes, &sensor, &mut reply)
-            };
-            let answered = handled.replied();
-            if answered
-                && !crashes.is_empty()
-                && let Some(snap) = endpoint.snapshot(LOCKSTEP_BOOT, d.at_ns)
-            {
-                writer.write(&mut state, &snap);
-            }
-            if let Some(r) = recorder.as_deref_mut() {
-                if let Some(c) = endpoint.take_record() {
-                    // Lockstep delivers every reply at once.
-                    r.cycle(&CycleRecord { sent: true, ..c });
-                }
-                while let Some(e) = endpoint.poll_event() {
-                    r.event(&e);
-                }
-            }
-            if answered {
-                // The endpoint answers the datagram's source address.
-                link.reply(d.source, &reply);
-            }
-            observer.exchange(&Exchange {
-                cycle: k,
-                t: (k * cycle_ns) as f64 * 1e-9,
-                source: d.source,
-                from,
-                fault: d.fault,
-                telegram: &d.bytes,
-                handled: &handled,
-                reply: answered.then_some(reply.as_slice()),
-                true_force,
-            });
-        }
-        back.clear();
-        link.take_replies(&mut back);
-        for r in &back {
-            let outcome = mock.on_reply(r);
-            observer.delivered(&Delivered {
-                cycle: k,
-                reply: r,
-                outcome: &outcome,
-            });
-        }
-        let (_, out) = endpoint.last();
+        };
+        let true_force = run.world.true_force();
+        let (_, out) = run.endpoint.last();
         let along = |v: [f64; 6]| (v[0] * n[0] + v[1] * n[1] + v[2] * n[2]) / norm;
         // Robot time, not the endpoint's (which restarts with a session).
         rec.t.push((k * cycle_ns) as f64 * 1e-9);
         rec.force.push(out.force);
         rec.true_force.push(true_force);
         rec.setpoint.push(out.setpoint);
-        rec.position.push(world.position(pose));
+        rec.position.push(run.world.position(pose));
         rec.correction.push(along(out.absolute));
         rec.in_contact.push(out.in_contact);
     }
     let metrics = metrics_of(s, &rec).map_err(ExperimentError::Metrics)?;
     Ok(Outcome {
         metrics,
-        mock: mock.stats(),
-        stopped: mock
+        mock: run.mock.stats(),
+        stopped: run
+            .mock
             .stop_reason()
             .map(|r| r.controller_messages().join(" / ")),
-        link: link.stats(),
+        link: run.link_stats(),
         trace: rec,
     })
 }

@@ -9,6 +9,7 @@ pub mod environment;
 pub mod experiment;
 pub mod ft_device;
 pub mod link;
+pub mod lockstep;
 pub mod mock_krc;
 pub mod noise;
 pub mod plant;

@@ -1,16 +1,17 @@
-//! Lockstep runs of a scenario for the approach / identification tests: the loop of
-//! `sim::experiment::run` (mock KR C2 → telegram → the real endpoint → reply), with
-//! the endpoint's cycle records fed to the served estimator as `serve` would.
+//! Lockstep runs of a scenario for the approach / identification tests: the one
+//! lockstep driver (`sim::lockstep`: mock KR C2 → link → the real endpoint → reply),
+//! with the endpoint's cycle records fed to the served estimator as `serve` would.
 #![allow(dead_code)]
 
 use std::path::Path;
 
 use forcegate::analysis::metrics::ExperimentMetrics;
 use forcegate::config::GatewayConfig;
+use forcegate::cycle::record_estimator::RecordEstimator;
 use forcegate::ident::CellEstimate;
 use forcegate::rsi::config::RsiConfig;
-use forcegate::sim::commissioning::ServedLockstep;
 use forcegate::sim::experiment::{self, ETHERNET_CONFIG, Recorded};
+use forcegate::sim::lockstep::Lockstep;
 use forcegate::sim::scenario::Scenario;
 
 /// One run.
@@ -73,14 +74,15 @@ pub fn run(s: &Scenario) -> Run {
     gw.cell = s.cell;
     gw.sensor.processing = s.sensor.processing.clone();
     gw.sensor.processing.contact_direction = s.control.contact_direction;
-    let mut served = ServedLockstep::new(&rsi, &gw, s).unwrap();
+    let mut served = Lockstep::new(s, &rsi, &gw, s.mock_params()).unwrap();
+    let mut est = RecordEstimator::new(&gw.control, s.robot.cycle);
     let n = s.control.contact_direction;
     let cycles = (s.duration / s.robot.cycle).round() as u64;
     let mut rec = Recorded::default();
     let (mut estimates, mut gain) = (Vec::new(), Vec::new());
     let mut cycle_estimates = Vec::new();
     for k in 0..cycles {
-        let Some(pose) = served.step(k) else {
+        let Some(pose) = served.step(k, &mut est).unwrap() else {
             break;
         };
         let (_, out) = served.endpoint.last();
@@ -92,7 +94,7 @@ pub fn run(s: &Scenario) -> Run {
         rec.position.push(served.world.position(pose));
         rec.correction.push(along(out.absolute));
         rec.in_contact.push(out.in_contact);
-        estimates.push(served.est.estimate());
+        estimates.push(est.estimate());
         cycle_estimates.push(served.endpoint.cell_estimate());
         gain.push(out.gain);
     }

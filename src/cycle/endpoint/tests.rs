@@ -55,11 +55,11 @@ fn z_of(reply: &[u8]) -> f64 {
 fn run_robot(e: &mut RsiEndpoint, from: u64, cycles: u64, f: f64, out: &mut Vec<u8>) -> Vec<f64> {
     (from..from + cycles)
         .map(|k| {
-            let h = e.handle_datagram(
+            let h = e.exchange(
                 k * 12 * MS,
                 robot(),
                 &telegram(10_000 + 12 * k),
-                &force(f),
+                &mut force(f),
                 out,
             );
             assert!(h.replied(), "cycle {k}: {h:?}");
@@ -74,11 +74,11 @@ fn a_forged_jump_ahead_is_not_answered_and_moves_nothing() {
     let mut out = Vec::new();
     let z = run_robot(&mut e, 0, 50, 0.0, &mut out);
     // IPOC + 99 cycles, 1 ms after the last telegram, from the robot's own address.
-    let h = e.handle_datagram(
+    let h = e.exchange(
         49 * 12 * MS + MS,
         robot(),
         &telegram(10_000 + 12 * 148),
-        &force(0.0),
+        &mut force(0.0),
         &mut out,
     );
     assert_eq!(h, Handled::Ignored);
@@ -95,30 +95,30 @@ fn a_replay_from_far_back_neither_restarts_nor_clears_a_stop() {
     let mut out = Vec::new();
     run_robot(&mut e, 0, 30, 0.0, &mut out);
     // Over the force limit: the stop latches.
-    let h = e.handle_datagram(
+    let h = e.exchange(
         30 * 12 * MS,
         robot(),
         &telegram(10_000 + 360),
-        &force(500.0),
+        &mut force(500.0),
         &mut out,
     );
     assert_eq!(h, Handled::Reply);
     assert!(String::from_utf8_lossy(&out).contains("<Stop>1</Stop>"));
     // A replayed telegram from an old run, then the robot goes on.
-    let h = e.handle_datagram(
+    let h = e.exchange(
         30 * 12 * MS + MS,
         robot(),
         &telegram(12),
-        &force(0.0),
+        &mut force(0.0),
         &mut out,
     );
     assert_eq!(h, Handled::Ignored);
     for k in 31..40u64 {
-        e.handle_datagram(
+        e.exchange(
             k * 12 * MS,
             robot(),
             &telegram(10_000 + 12 * k),
-            &force(0.0),
+            &mut force(0.0),
             &mut out,
         );
         assert!(
@@ -137,11 +137,11 @@ fn stale_and_duplicate_telegrams_still_evaluate_the_force_limit() {
     // The robot's next telegrams arrive as duplicates of the last one while
     // the force rises past the limit: the stop must come on a repeated reply.
     let last = 10_000 + 12 * 19;
-    let h = e.handle_datagram(
+    let h = e.exchange(
         20 * 12 * MS,
         robot(),
         &telegram(last),
-        &force(450.0),
+        &mut force(450.0),
         &mut out,
     );
     assert_eq!(h, Handled::Repeated(Verdict::Duplicate));
@@ -171,11 +171,11 @@ fn another_port_is_a_stranger_once_the_session_is_confirmed() {
     let mut out = Vec::new();
     run_robot(&mut e, 0, 5, 0.0, &mut out);
     let other: SocketAddr = "10.0.0.5:40002".parse().unwrap();
-    let h = e.handle_datagram(
+    let h = e.exchange(
         5 * 12 * MS,
         other,
         &telegram(10_000 + 60),
-        &force(0.0),
+        &mut force(0.0),
         &mut out,
     );
     assert_eq!(h, Handled::Ignored);
@@ -191,17 +191,17 @@ fn one_datagram_before_the_robot_does_not_lock_it_out() {
     let mut out = Vec::new();
     let squatter: SocketAddr = "10.0.0.9:5555".parse().unwrap();
     assert_eq!(
-        e.handle_datagram(0, squatter, &telegram(777), &force(0.0), &mut out),
+        e.exchange(0, squatter, &telegram(777), &mut force(0.0), &mut out),
         Handled::Reply
     );
     // The robot's first telegrams are answered with zeros, then it takes over.
     let mut handled = Vec::new();
     for k in 1..6u64 {
-        handled.push(e.handle_datagram(
+        handled.push(e.exchange(
             k * 12 * MS,
             robot(),
             &telegram(10_000 + 12 * k),
-            &force(0.0),
+            &mut force(0.0),
             &mut out,
         ));
         assert_eq!(z_of(&out), if k < 3 { 0.0 } else { z_of(&out) });
@@ -211,7 +211,13 @@ fn one_datagram_before_the_robot_does_not_lock_it_out() {
     assert_eq!(e.peer(), Some(robot()));
     // And now the squatter is the stranger.
     assert_eq!(
-        e.handle_datagram(6 * 12 * MS, squatter, &telegram(800), &force(0.0), &mut out),
+        e.exchange(
+            6 * 12 * MS,
+            squatter,
+            &telegram(800),
+            &mut force(0.0),
+            &mut out
+        ),
         Handled::Ignored
     );
 }
@@ -221,11 +227,11 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
     let mut e = damping("");
     let mut out = Vec::new();
     run_robot(&mut e, 0, 10, 0.0, &mut out);
-    e.handle_datagram(
+    e.exchange(
         10 * 12 * MS,
         robot(),
         &telegram(10_120),
-        &force(500.0),
+        &mut force(500.0),
         &mut out,
     );
     assert!(String::from_utf8_lossy(&out).contains("<Stop>1</Stop>"));
@@ -234,11 +240,11 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
     let t0 = 10 * 12 * MS + 5_000 * MS;
     let mut hs = Vec::new();
     for k in 0..3u64 {
-        hs.push(e.handle_datagram(
+        hs.push(e.exchange(
             t0 + k * 12 * MS,
             robot(),
             &telegram(10_120 + 5_000 + 12 * k),
-            &force(500.0),
+            &mut force(500.0),
             &mut out,
         ));
     }
@@ -250,11 +256,11 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
     // The controller rebooted (its IPOC clock starts again), the force is gone: cleared.
     let t1 = t0 + 5_000 * MS;
     for k in 0..3u64 {
-        e.handle_datagram(
+        e.exchange(
             t1 + k * 12 * MS,
             robot(),
             &telegram(12 + 12 * k),
-            &force(0.0),
+            &mut force(0.0),
             &mut out,
         );
     }
@@ -263,10 +269,21 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
     assert!(z_of(&out).abs() <= 0.12 + 1e-9, "{}", z_of(&out));
 }
 
+/// Tells whether a session start was announced.
+struct Started(bool);
+
+impl CycleIo for Started {
+    fn sensor(&mut self, _now_ns: u64) -> SensorInput {
+        force(0.0)
+    }
+    fn session_started(&mut self) {
+        self.0 = true;
+    }
+}
+
 #[test]
 fn a_batch_answers_the_newest_fresh_telegram_of_the_peer() {
     let mut e = damping("");
-    let mut out = Vec::new();
     // Queued while the gateway was busy: read at once, 48 ms after the first.
     assert_eq!(e.offer(0, robot(), &telegram(1_000)), Offered::Answerable);
     for k in 1..5u64 {
@@ -280,12 +297,14 @@ fn a_batch_answers_the_newest_fresh_telegram_of_the_peer() {
         e.offer(48 * MS, robot(), &telegram(1_012)),
         Offered::Answerable
     );
-    let a = e.answer(48 * MS, &force(0.0), &mut out).unwrap();
-    assert_eq!(a.to, robot());
-    assert!(a.new_session);
-    assert!(String::from_utf8_lossy(&out).contains("<IPOC>1048</IPOC>"));
+    let mut io = Started(false);
+    let a = e.answer(48 * MS, &mut io).unwrap();
+    assert_eq!(a.to(), robot());
+    assert!(String::from_utf8_lossy(a.bytes()).contains("<IPOC>1048</IPOC>"));
+    a.sent(48 * MS);
+    assert!(io.0, "a new session restarts the sensor stream");
     assert_eq!(e.session_stats().backlog_skipped, 5);
-    assert!(e.answer(0, &force(0.0), &mut out).is_none());
+    assert!(e.answer(0, &mut io).is_none());
 }
 
 #[test]
@@ -294,7 +313,7 @@ fn oversize_datagrams_are_dropped_unparsed() {
     let mut out = Vec::new();
     let big = vec![b' '; e.max_datagram() + 1];
     assert_eq!(
-        e.handle_datagram(0, robot(), &big, &force(0.0), &mut out),
+        e.exchange(0, robot(), &big, &mut force(0.0), &mut out),
         Handled::Invalid
     );
     assert_eq!(e.stats().oversize, 1);
@@ -304,9 +323,59 @@ fn oversize_datagrams_are_dropped_unparsed() {
 fn events_tell_what_happened() {
     let mut e = damping("");
     let mut out = Vec::new();
-    run_robot(&mut e, 0, 3, 0.0, &mut out);
-    let kinds: Vec<&str> = std::iter::from_fn(|| e.poll_event())
+    let mut io = Inbox::new(force(0.0));
+    for k in 0..3u64 {
+        let h = e.exchange(
+            k * 12 * MS,
+            robot(),
+            &telegram(10_000 + 12 * k),
+            &mut io,
+            &mut out,
+        );
+        assert!(h.replied(), "cycle {k}: {h:?}");
+    }
+    let kinds: Vec<&str> = std::iter::from_fn(|| io.poll_event())
         .map(|ev| ev.kind.name())
         .collect();
     assert_eq!(kinds.first(), Some(&"session_started"), "{kinds:?}");
+}
+
+#[test]
+fn script_absolute_and_relative() {
+    // The relative conversion is the endpoint's, in one place (it was the
+    // cycle's, then overwritten here): the same script in both modes.
+    let text = "[control.limits]\nmax_rate = 200.0\n\
+                [[script]]\nat = \"100ms\"\ncorrection = [0.0, 0.0, -1.0, 0.0, 0.0, 0.0]\n\
+                [[script]]\nat = \"200ms\"\ncorrection = [0.0, 0.0, -3.0, 0.0, 0.0, 0.0]\n";
+    let base = GatewayConfig::parse(text, "t", Path::new("."), &[]).unwrap();
+    let mut rel_cfg = base.clone();
+    rel_cfg.rsi.correction = CorrectionMode::Relative;
+    let mut abs = RsiEndpoint::new(&rsi(), &base).unwrap();
+    let mut rel = RsiEndpoint::new(&rsi(), &rel_cfg).unwrap();
+    let (mut out_a, mut out_r) = (Vec::new(), Vec::new());
+    let mut rel_sum = 0.0;
+    for k in 0..30u64 {
+        let (now, t) = (k * 12 * MS, telegram(10_000 + 12 * k));
+        let none = &mut { SensorInput::NONE };
+        assert_eq!(
+            abs.exchange(now, robot(), &t, none, &mut out_a),
+            Handled::Reply
+        );
+        assert_eq!(
+            rel.exchange(now, robot(), &t, none, &mut out_r),
+            Handled::Reply
+        );
+        rel_sum += z_of(&out_r);
+        assert_eq!(abs.last().1.absolute, rel.last().1.absolute);
+        assert!((rel_sum - z_of(&out_a)).abs() < 1e-12);
+    }
+    let late = telegram(10_000 + 12 * 40);
+    abs.exchange(
+        40 * 12 * MS,
+        robot(),
+        &late,
+        &mut { SensorInput::NONE },
+        &mut out_a,
+    );
+    assert_eq!(z_of(&out_a), -3.0);
 }
