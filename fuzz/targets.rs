@@ -492,9 +492,9 @@ impl AnswerCheck {
             last,
         } = self;
         let (law, rounding) = (*law, *rounding);
-        let mut inbox = forcegate::cycle::endpoint::Inbox::new(*sensor);
-        let handled = ep.exchange(now, from, datagram, &mut inbox, reply);
-        while let Some(ev) = inbox.poll_event() {
+        let mut io = (*sensor, Vec::new());
+        let handled = ep.exchange(now, from, datagram, &mut io, reply);
+        for ev in io.1 {
             if let forcegate::cycle::event::EventKind::SessionStarted { peer, .. } = ev.kind {
                 last.retain(|(a, _)| *a != peer);
             }

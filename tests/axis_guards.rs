@@ -9,7 +9,7 @@ use std::path::Path;
 
 use forcegate::config::{Ethernet, GatewayConfig, Layers, validate_serving};
 use forcegate::cycle::SensorInput;
-use forcegate::cycle::endpoint::{Inbox, RsiEndpoint, SIMULATED_CONTROLLER};
+use forcegate::cycle::endpoint::{RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::cycle::event::EventKind;
 use forcegate::ft::Wrench;
 use forcegate::kin::{Robot, RobotConfig};
@@ -101,16 +101,14 @@ fn without_a_stop_element_the_stop_is_logged_as_a_hold_and_the_sensor_is_not_bla
     let (mut e, mut mock, ..) = a3_nearly_at_its_limit(&rsi);
     let (mut tel, mut out) = (Vec::new(), Vec::new());
     let mut events = Vec::new();
-    let mut inbox = Inbox::new(FREE);
+    let mut inbox = (FREE, Vec::new());
     for _ in 0..400u64 {
         if mock.tick(&mut tel).is_none() {
             break;
         }
         e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut inbox, &mut out);
         assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
-        while let Some(ev) = inbox.poll_event() {
-            events.push(ev.kind);
-        }
+        events.extend(inbox.1.drain(..).map(|ev| ev.kind));
     }
     assert_eq!(mock.stop_reason(), None, "nothing can stop RSI");
     let stops: Vec<String> = events

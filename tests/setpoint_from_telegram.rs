@@ -6,7 +6,7 @@ use std::path::Path;
 
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::SensorInput;
-use forcegate::cycle::endpoint::{Handled, Inbox, RsiEndpoint, SIMULATED_CONTROLLER};
+use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::ft::Wrench;
 use forcegate::rsi::config::RsiConfig;
 
@@ -140,7 +140,7 @@ fn an_out_of_range_setpoint_is_held_counted_and_announced_once() {
     // 75, -75 and a corrupted 1e308 are beyond max_rate = 50 mm/s.
     let sent = [8.0, 15.0, 75.0, -75.0, 1e308, 12.0, 75.0];
     let held = [8.0, 15.0, 15.0, 15.0, 15.0, 12.0, 12.0];
-    let mut inbox = Inbox::new(free);
+    let mut inbox = (free, Vec::new());
     for (k, (&v, &want)) in sent.iter().zip(&held).enumerate() {
         let t = telegram(1_000 + 12 * k as u64, v);
         assert_eq!(
@@ -153,7 +153,7 @@ fn an_out_of_range_setpoint_is_held_counted_and_announced_once() {
     assert_eq!(e.stats().setpoints_refused, 4);
     let mut refused = Vec::new();
     let mut accepted = Vec::new();
-    while let Some(ev) = inbox.poll_event() {
+    for ev in inbox.1 {
         match ev.kind {
             EventKind::SetpointRefused {
                 ipoc,

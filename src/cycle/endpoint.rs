@@ -8,16 +8,11 @@
 //! ([`Session`]), the bounded step of every reply ([`ReplyGuard`]). A
 //! transport offers everything it drained from its socket with
 //! [`RsiEndpoint::offer`] — each telegram is parsed exactly once — then asks
-//! for the one reply with [`RsiEndpoint::answer`] (one datagram on its own:
-//! [`RsiEndpoint::handle`]). The reply is a value, [`Reply`]: its address
-//! and bytes, and the one way on — [`Reply::sent`] or [`Reply::failed`],
-//! which consume it (dropped unreported, it counts as not sent). While it
-//! lives the endpoint is borrowed, so nothing can be offered or answered in
-//! between. What the transport side supplies and receives around a reply —
-//! the sensor reading, the sensor restart, the restart-state record, the
-//! cycle record, the events — goes through [`CycleIo`], in the order the
-//! endpoint calls it. Buffers are built once; the steady state allocates
-//! nothing.
+//! for the one reply with [`RsiEndpoint::answer`] (one datagram: [`RsiEndpoint::handle`]):
+//! a [`Reply`] value, which borrows the endpoint until [`Reply::sent`] or
+//! [`Reply::failed`] consumes it. Sensor reading, restart record, cycle record
+//! and events go through [`CycleIo`], in the endpoint's order. Buffers are
+//! built once; the steady state allocates nothing.
 //!
 //! [`admission`]: crate::cycle::admission
 
@@ -131,10 +126,8 @@ pub trait CycleIo {
     fn state_boot(&self) -> Option<u64> {
         None
     }
-    /// This reply's restart-state record, before the reply leaves (a process
-    /// killed before the send leaves a record one step ahead of what the robot
-    /// applies, which the successor's first reply, a hold, and the reply
-    /// guard absorb).
+    /// This reply's restart-state record, before the reply leaves (one step
+    /// ahead if the process dies before the send: the successor's hold absorbs it).
     fn persist(&mut self, _snapshot: &Snapshot) {}
     /// The reply's cycle record, with its send outcome.
     fn record(&mut self, _record: &CycleRecord) {}
@@ -149,58 +142,19 @@ impl CycleIo for SensorInput {
     }
 }
 
-/// A [`CycleIo`] for tools and tests: a sensor reading set by the caller,
-/// the events queued (at most the endpoint's queue length, the rest
-/// counted) and the last record kept.
-#[derive(Debug)]
-pub struct Inbox {
-    /// What [`CycleIo::sensor`] returns.
-    pub sensor: SensorInput,
-    /// The last reply's record.
-    pub record: Option<CycleRecord>,
-    events: VecDeque<GatewayEvent>,
-    /// Events that did not fit.
-    pub dropped: u64,
-}
-
-impl Inbox {
-    /// An inbox reading `sensor`.
-    pub fn new(sensor: SensorInput) -> Self {
-        Self {
-            sensor,
-            record: None,
-            events: VecDeque::with_capacity(EVENT_QUEUE),
-            dropped: 0,
-        }
-    }
-
-    /// The oldest queued event.
-    pub fn poll_event(&mut self) -> Option<GatewayEvent> {
-        self.events.pop_front()
-    }
-}
-
-impl CycleIo for Inbox {
+/// Tools and tests: a fixed reading, and every event collected.
+impl CycleIo for (SensorInput, Vec<GatewayEvent>) {
     fn sensor(&mut self, _now_ns: u64) -> SensorInput {
-        self.sensor
-    }
-    fn record(&mut self, record: &CycleRecord) {
-        self.record = Some(*record);
+        self.0
     }
     fn event(&mut self, event: GatewayEvent) {
-        if self.events.len() < EVENT_QUEUE {
-            self.events.push_back(event);
-        } else {
-            self.dropped += 1;
-        }
+        self.1.push(event);
     }
 }
 
-/// The reply to a batch: where it goes and its bytes. Send it, then report
-/// the outcome with [`sent`](Self::sent) or [`failed`](Self::failed), which
-/// consume it; dropped without either, it counts as not sent. The endpoint
-/// stays borrowed while it lives: nothing can be offered or answered before
-/// the outcome is in.
+/// The reply to a batch: send [`bytes`](Self::bytes) to [`to`](Self::to),
+/// then [`sent`](Self::sent) or [`failed`](Self::failed) consume it (dropped,
+/// it counts as not sent); until then the endpoint is borrowed.
 #[must_use = "send `bytes()` to `to()`, then report the outcome with `sent` or `failed`"]
 pub struct Reply<'a, I: CycleIo + ?Sized> {
     endpoint: &'a mut RsiEndpoint,
@@ -226,15 +180,13 @@ impl<I: CycleIo + ?Sized> Reply<'_, I> {
         self.kind
     }
 
-    /// The reply left at `now_ns` (monotonic): turnaround and lateness; the
-    /// cycle record and the events go to the [`CycleIo`].
+    /// The reply left at `now_ns` (monotonic): turnaround, record, events.
     pub fn sent(mut self, now_ns: u64) {
         self.done = true;
         self.endpoint.finish(Some(now_ns), self.io);
     }
 
-    /// The OS refused the reply (the peer's problem, never fatal): counted,
-    /// the record goes out marked unsent.
+    /// The OS refused the reply (never fatal): counted, the record marked unsent.
     pub fn failed(mut self) {
         self.done = true;
         self.endpoint.finish(None, self.io);

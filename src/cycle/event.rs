@@ -1,8 +1,8 @@
 //! What the cycle path tells the rest of the process, as fixed-size values.
 //!
 //! The cycle thread never formats or writes a log line. The endpoint queues
-//! [`GatewayEvent`]s in a preallocated queue (`RsiEndpoint::poll_event`); the
-//! runtime moves them into a bounded SPSC ring, and a control-plane task turns
+//! [`GatewayEvent`]s in a preallocated queue and hands them to its
+//! `CycleIo::event` in its flow; the gateway's moves them into a bounded SPSC ring, and a control-plane task turns
 //! them into rate-limited `tracing` lines and `/gateway/log` recording
 //! messages. Every variant is `Copy`: pushing one never allocates.
 

@@ -1,5 +1,5 @@
 //! The estimator fed the served data stream: one [`CycleRecord`] per answered
-//! telegram, from `RsiEndpoint::take_record()` in lockstep or the gateway's
+//! telegram, from the endpoint's `CycleIo::record` in lockstep or the gateway's
 //! `Attachments::cycle_records` ring in `serve` (the control plane drains the ring
 //! and calls [`RecordEstimator::feed`]; nothing here runs on the cycle thread).
 //!

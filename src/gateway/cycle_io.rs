@@ -1,9 +1,7 @@
-//! The gateway's side of every reply ([`CycleIo`]), the same for the UDP and
-//! the TCP transport: the sensor hand-over read, the sensor restart on a new
-//! session, the restart-state record before the reply leaves, and after the
-//! send the turnaround, the cycle record for the recorder and the events for
-//! the control plane. The endpoint calls it in that order (`cycle::endpoint`);
-//! a transport only offers, answers, sends and reports the outcome.
+//! The gateway's side of every reply ([`CycleIo`]), the same for UDP and TCP:
+//! sensor hand-over, sensor restart, restart-state record, turnaround, the
+//! recorder's and the control plane's rings, in the endpoint's order; a
+//! transport only offers, answers, sends and reports the outcome.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -1,4 +1,4 @@
-//! RSI over TCP (KR C2 `PROTOCOL TCP`) as tasks on the cycle thread's
+//! RSI over TCP (KR C2 `PROTOCOL TCP`) as one task on the cycle thread's
 //! current-thread runtime: the robot connects to us, the stream is framed by
 //! complete `<Rob>…</Rob>` documents, Nagle is off.
 //!

@@ -1,13 +1,8 @@
-//! The one lockstep driver: the mock KR C2, the scenario's `[link]`
-//! (`sim::link`, also `gateway-crash`) and the very endpoint `serve` runs,
-//! in one world, with no sockets and no clock. Every cycle the mock sends its
-//! telegram, the link delivers what it decides (each datagram with its
-//! source address), the endpoint answers through the same flow as `serve`
-//! (`RsiEndpoint::exchange`: the reply on the wire the moment it is made),
-//! and the link hands the mock the replies it lets through. Experiments
-//! (`sim::experiment`), the commissioning move (`sim::commissioning`,
-//! `identify --lockstep`) and the tests drive it; an [`Observer`] sees every
-//! reading, datagram, reply, record and event.
+//! The one lockstep driver: mock KR C2 → the scenario's `[link]` (`sim::link`,
+//! also `gateway-crash`) → the endpoint `serve` runs, through its own flow
+//! (`RsiEndpoint::exchange`) → the link → the mock, in one world, with no
+//! sockets and no clock. Experiments, the commissioning move (`identify
+//! --lockstep`) and tests drive it; an [`Observer`] sees everything.
 
 use thiserror::Error;
 

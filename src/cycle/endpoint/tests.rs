@@ -323,7 +323,7 @@ fn oversize_datagrams_are_dropped_unparsed() {
 fn events_tell_what_happened() {
     let mut e = damping("");
     let mut out = Vec::new();
-    let mut io = Inbox::new(force(0.0));
+    let mut io = (force(0.0), Vec::new());
     for k in 0..3u64 {
         let h = e.exchange(
             k * 12 * MS,
@@ -334,9 +334,7 @@ fn events_tell_what_happened() {
         );
         assert!(h.replied(), "cycle {k}: {h:?}");
     }
-    let kinds: Vec<&str> = std::iter::from_fn(|| io.poll_event())
-        .map(|ev| ev.kind.name())
-        .collect();
+    let kinds: Vec<&str> = io.1.iter().map(|ev| ev.kind.name()).collect();
     assert_eq!(kinds.first(), Some(&"session_started"), "{kinds:?}");
 }
 
