@@ -9,12 +9,14 @@ use std::path::Path;
 
 use forcegate::config::{Ethernet, GatewayConfig, Layers, validate_serving};
 use forcegate::cycle::SensorInput;
-use forcegate::cycle::endpoint::{RsiEndpoint, SIMULATED_CONTROLLER};
-use forcegate::cycle::event::EventKind;
+use forcegate::cycle::endpoint::RsiEndpoint;
+use forcegate::cycle::event::{EventKind, GatewayEvent};
 use forcegate::ft::Wrench;
 use forcegate::kin::{Robot, RobotConfig};
 use forcegate::rsi::config::RsiConfig;
+use forcegate::sim::lockstep::{Delivered, Lockstep, Observer};
 use forcegate::sim::mock_krc::{MockKrc, MockParams, ReplyOutcome, StopReason};
+use forcegate::sim::scenario::Scenario;
 
 /// The ROS-Industrial style KR C2 config with `DEF_EStr` and `Stop` added.
 fn ak_with_stop() -> RsiConfig {
@@ -32,8 +34,63 @@ const FREE: SensorInput = SensorInput {
     usable: true,
 };
 
+/// The one lockstep driver with a synthetic reading every cycle: the replies
+/// as the mock got them, what it made of them, and the endpoint's events.
+struct Watch {
+    sensor: SensorInput,
+    replies: Vec<String>,
+    outcomes: Vec<ReplyOutcome>,
+    events: Vec<EventKind>,
+}
+
+impl Watch {
+    fn new(sensor: SensorInput) -> Self {
+        Self {
+            sensor,
+            replies: Vec::new(),
+            outcomes: Vec::new(),
+            events: Vec::new(),
+        }
+    }
+
+    fn all_applied(&self) -> bool {
+        self.outcomes.iter().all(|o| *o == ReplyOutcome::Applied)
+    }
+}
+
+impl Observer for Watch {
+    fn sense(&mut self, _cycle: u64, input: &mut SensorInput) {
+        *input = self.sensor;
+    }
+    fn delivered(&mut self, d: &Delivered<'_>) {
+        self.replies
+            .push(String::from_utf8(d.reply.to_vec()).unwrap());
+        self.outcomes.push(d.outcome.clone());
+    }
+    fn event(&mut self, event: &GatewayEvent) {
+        self.events.push(event.kind);
+    }
+}
+
+/// `cfg` on `rsi` against a mock with `mock`, for up to `cycles` cycles.
+fn lockstep(
+    rsi: &RsiConfig,
+    cfg: &GatewayConfig,
+    mock: MockParams,
+    cycles: u64,
+    watch: &mut Watch,
+) -> Lockstep {
+    let mut run = Lockstep::new(&Scenario::default(), rsi, cfg, mock).unwrap();
+    for k in 0..cycles {
+        if run.step(k, watch).unwrap().is_none() {
+            break;
+        }
+    }
+    run
+}
+
 fn damping(robot: &RobotConfig, sets: &[&str]) -> GatewayConfig {
-    // Lockstep without a clock (now = 0): no IPOC clock check.
+    // The sensor is synthetic: no IPOC clock check either.
     let mut all: Vec<String> = vec![
         "sensor.processing.tare.at_start=false".into(),
         "rsi.clock_check=false".into(),
@@ -44,11 +101,11 @@ fn damping(robot: &RobotConfig, sets: &[&str]) -> GatewayConfig {
     cfg
 }
 
-/// The damping law's endpoint for `rsi` whose model lets A3 open by 0.3° only
+/// The damping law's config for `rsi` whose model lets A3 open by 0.3° only
 /// (the damping law moves down, which opens A3 on the mock's start pose; the
-/// mock's own limits are the preset's), the mock, its start axes and the
+/// mock's own limits are the preset's), the mock's start axes and the
 /// model's limits.
-fn a3_nearly_at_its_limit(rsi: &RsiConfig) -> (RsiEndpoint, MockKrc, [f64; 6], [[f64; 2]; 6]) {
+fn a3_nearly_at_its_limit(rsi: &RsiConfig) -> (GatewayConfig, [f64; 6], [[f64; 2]; 6]) {
     let start = MockKrc::new(rsi, MockParams::default())
         .unwrap()
         .start_axes();
@@ -58,25 +115,17 @@ fn a3_nearly_at_its_limit(rsi: &RsiConfig) -> (RsiEndpoint, MockKrc, [f64; 6], [
         joint_limits: Some(limits),
         ..RobotConfig::default()
     };
-    let e = RsiEndpoint::new(rsi, &damping(&robot, &[])).unwrap();
-    let mock = MockKrc::new(rsi, MockParams::default()).unwrap();
-    (e, mock, start, limits)
+    (damping(&robot, &[]), start, limits)
 }
 
 #[test]
 fn a_correction_towards_a_software_limit_is_held_and_stops_rsi_with_the_reason() {
     let rsi = ak_with_stop();
-    let (mut e, mut mock, start, limits) = a3_nearly_at_its_limit(&rsi);
-    let (mut tel, mut out) = (Vec::new(), Vec::new());
-    let mut replies = Vec::new();
-    for _ in 0..1000u64 {
-        if mock.tick(&mut tel).is_none() {
-            break;
-        }
-        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut { FREE }, &mut out);
-        replies.push(String::from_utf8(out.clone()).unwrap());
-        assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
-    }
+    let (cfg, start, limits) = a3_nearly_at_its_limit(&rsi);
+    let mut watch = Watch::new(FREE);
+    let mock = lockstep(&rsi, &cfg, MockParams::default(), 1000, &mut watch).mock;
+    assert!(watch.all_applied(), "{:?}", watch.outcomes);
+    let replies = watch.replies;
     assert_eq!(mock.stop_reason(), Some(&StopReason::StopRequested));
     let last = replies.last().unwrap();
     assert!(last.contains("<Stop>1</Stop>"), "{last}");
@@ -98,18 +147,11 @@ fn a_correction_towards_a_software_limit_is_held_and_stops_rsi_with_the_reason()
 fn without_a_stop_element_the_stop_is_logged_as_a_hold_and_the_sensor_is_not_blamed() {
     // The shipped AK config has no Stop element: the gateway can only hold.
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ros_rsi_ethernet_ak.xml")).unwrap();
-    let (mut e, mut mock, ..) = a3_nearly_at_its_limit(&rsi);
-    let (mut tel, mut out) = (Vec::new(), Vec::new());
-    let mut events = Vec::new();
-    let mut inbox = (FREE, Vec::new());
-    for _ in 0..400u64 {
-        if mock.tick(&mut tel).is_none() {
-            break;
-        }
-        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut inbox, &mut out);
-        assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
-        events.extend(inbox.1.drain(..).map(|ev| ev.kind));
-    }
+    let (cfg, ..) = a3_nearly_at_its_limit(&rsi);
+    let mut watch = Watch::new(FREE);
+    let mock = lockstep(&rsi, &cfg, MockParams::default(), 400, &mut watch).mock;
+    assert!(watch.all_applied(), "{:?}", watch.outcomes);
+    let events = watch.events;
     assert_eq!(mock.stop_reason(), None, "nothing can stop RSI");
     let stops: Vec<String> = events
         .iter()
@@ -143,23 +185,12 @@ fn the_mock_stops_at_its_software_limit_like_the_controller() {
         joint_limits: Some(limits),
         ..RobotConfig::default()
     };
-    let mut e = RsiEndpoint::new(&rsi, &damping(&RobotConfig::default(), &[])).unwrap();
-    let mut mock = MockKrc::new(
-        &rsi,
-        MockParams {
-            robot: controller,
-            ..base
-        },
-    )
-    .unwrap();
-    let (mut tel, mut out) = (Vec::new(), Vec::new());
-    for _ in 0..1000u64 {
-        if mock.tick(&mut tel).is_none() {
-            break;
-        }
-        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut { FREE }, &mut out);
-        mock.on_reply(&out);
-    }
+    let cfg = damping(&RobotConfig::default(), &[]);
+    let params = MockParams {
+        robot: controller,
+        ..base
+    };
+    let mock = lockstep(&rsi, &cfg, params, 1000, &mut Watch::new(FREE)).mock;
     let reason = mock
         .stop_reason()
         .cloned()
@@ -267,35 +298,27 @@ fn the_cartesian_reply_guard_still_bounds_each_ak_step() {
     // (100 mm/s · 3 cycles · 12 ms); the AK replies map exactly that.
     let rsi = ak_with_stop();
     let cfg = GatewayConfig::parse(
-        // Lockstep without a clock (now = 0): no IPOC clock check.
+        // A scripted correction: no IPOC clock check either.
         "[rsi]\nclock_check = false\n[[script]]\nat = \"0s\"\ncorrection = [0.0, 0.0, -20.0, 0.0, 0.0, 0.0]\n",
         "script.toml",
         Path::new("."),
         &[],
     )
     .unwrap();
-    let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
-    let bound = e.max_step()[2];
+    let mut run = Lockstep::new(&Scenario::default(), &rsi, &cfg, MockParams::default()).unwrap();
+    let bound = run.endpoint.max_step()[2];
     assert!((bound - 3.6).abs() < 1e-9, "{bound}");
-    let axis_bound = e.max_axis_step().unwrap();
-    let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
-    let (mut tel, mut out) = (Vec::new(), Vec::new());
-    let mut last = mock.commanded_pose();
-    let mut last_axes = mock.axes_commanded();
+    let axis_bound = run.endpoint.max_axis_step().unwrap();
+    let mut watch = Watch::new(SensorInput::NONE);
+    let mut last = run.mock.commanded_pose();
+    let mut last_axes = run.mock.axes_commanded();
     let mut steps = 0;
-    for _ in 0..20 {
-        mock.tick(&mut tel).unwrap();
-        e.exchange(
-            0,
-            SIMULATED_CONTROLLER,
-            &tel,
-            &mut { SensorInput::NONE },
-            &mut out,
-        );
-        assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
+    for k in 0..20 {
+        run.step(k, &mut watch).unwrap().unwrap();
+        assert!(watch.all_applied(), "{:?}", watch.outcomes);
         // The reply is applied at the next tick; compare commanded poses there.
-        let p = mock.commanded_pose();
-        let q = mock.axes_commanded();
+        let p = run.mock.commanded_pose();
+        let q = run.mock.axes_commanded();
         let step =
             ((p[0] - last[0]).powi(2) + (p[1] - last[1]).powi(2) + (p[2] - last[2]).powi(2)).sqrt();
         // AK goes out with 4 decimals: 0.00005° per axis is ≈ 1 µm per axis at
@@ -309,11 +332,11 @@ fn the_cartesian_reply_guard_still_bounds_each_ak_step() {
         }
         (last, last_axes) = (p, q);
     }
-    let start = mock.start_pose();
+    let start = run.mock.start_pose();
     assert!(
-        (mock.commanded_pose()[2] - (start[2] - 20.0)).abs() < 0.01,
+        (run.mock.commanded_pose()[2] - (start[2] - 20.0)).abs() < 0.01,
         "arrives: {:?}",
-        mock.commanded_pose()
+        run.mock.commanded_pose()
     );
     assert_eq!(steps, 6, "20 mm in steps of at most 3.6 mm");
 }

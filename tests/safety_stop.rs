@@ -6,33 +6,50 @@ use std::path::Path;
 
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::SensorInput;
-use forcegate::cycle::endpoint::{RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::ft::Wrench;
 use forcegate::rsi::config::RsiConfig;
+use forcegate::sim::lockstep::{Delivered, Lockstep, Observer};
 use forcegate::sim::mock_krc::{MockKrc, MockParams, ReplyOutcome, StopReason};
+use forcegate::sim::scenario::Scenario;
+
+/// The synthetic reading of every cycle in; every reply as the mock got it out.
+struct Watch<F> {
+    sensor: F,
+    replies: Vec<String>,
+}
+
+impl<F: Fn(u64) -> SensorInput> Observer for Watch<F> {
+    fn sense(&mut self, cycle: u64, input: &mut SensorInput) {
+        *input = (self.sensor)(cycle);
+    }
+    fn delivered(&mut self, d: &Delivered<'_>) {
+        self.replies
+            .push(String::from_utf8(d.reply.to_vec()).unwrap());
+        assert_eq!(*d.outcome, ReplyOutcome::Applied);
+    }
+}
 
 fn run(sets: &[&str], sensor: impl Fn(u64) -> SensorInput) -> (MockKrc, Vec<String>) {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
-    // Lockstep without a clock (now = 0): no IPOC clock check.
+    // The sensor is synthetic: no IPOC clock check either.
     let mut all: Vec<String> = vec![
         "sensor.processing.tare.at_start=false".into(),
         "rsi.clock_check=false".into(),
     ];
     all.extend(sets.iter().map(|s| s.to_string()));
     let cfg = GatewayConfig::load(Path::new("rsi_configs/gateway/damping.toml"), &all).unwrap();
-    let mut e = RsiEndpoint::new(&rsi, &cfg).unwrap();
-    let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
-    let (mut tel, mut out) = (Vec::new(), Vec::new());
-    let mut replies = Vec::new();
+    let mut lockstep =
+        Lockstep::new(&Scenario::default(), &rsi, &cfg, MockParams::default()).unwrap();
+    let mut watch = Watch {
+        sensor,
+        replies: Vec::new(),
+    };
     for k in 0..200u64 {
-        if mock.tick(&mut tel).is_none() {
+        if lockstep.step(k, &mut watch).unwrap().is_none() {
             break;
         }
-        e.exchange(0, SIMULATED_CONTROLLER, &tel, &mut sensor(k), &mut out);
-        replies.push(String::from_utf8(out.clone()).unwrap());
-        assert_eq!(mock.on_reply(&out), ReplyOutcome::Applied);
     }
-    (mock, replies)
+    (lockstep.mock, watch.replies)
 }
 
 #[test]
