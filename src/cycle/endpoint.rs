@@ -154,7 +154,33 @@ impl CycleIo for (SensorInput, Vec<GatewayEvent>) {
 
 /// The reply to a batch: send [`bytes`](Self::bytes) to [`to`](Self::to),
 /// then [`sent`](Self::sent) or [`failed`](Self::failed) consume it (dropped,
-/// it counts as not sent); until then the endpoint is borrowed.
+/// it counts as not sent); until then the endpoint is borrowed:
+///
+/// ```
+/// # use forcegate::cycle::{SensorInput, endpoint::RsiEndpoint};
+/// fn serve(e: &mut RsiEndpoint, io: &mut SensorInput) {
+///     if let Some(reply) = e.answer(0, io) {
+///         reply.sent(1);
+///     }
+///     let _ = e.answer(2, io);
+/// }
+/// ```
+/// ```compile_fail,E0499
+/// # use forcegate::cycle::{SensorInput, endpoint::RsiEndpoint};
+/// fn twice(e: &mut RsiEndpoint, io: &mut SensorInput) {
+///     let first = e.answer(0, io); // still out: no second answer, no offer
+///     let _ = e.answer(0, io);
+///     drop(first);
+/// }
+/// ```
+/// ```compile_fail,E0382
+/// # use forcegate::cycle::{SensorInput, endpoint::RsiEndpoint};
+/// fn two_outcomes(e: &mut RsiEndpoint, io: &mut SensorInput) {
+///     let reply = e.answer(0, io).unwrap();
+///     reply.sent(1);
+///     reply.failed(); // the outcome consumed it
+/// }
+/// ```
 #[must_use = "send `bytes()` to `to()`, then report the outcome with `sent` or `failed`"]
 pub struct Reply<'a, I: CycleIo + ?Sized> {
     endpoint: &'a mut RsiEndpoint,

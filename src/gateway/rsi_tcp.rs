@@ -87,11 +87,15 @@ enum Wake {
     Beat,
 }
 
-/// The first connection that is readable (or failed: the read says which).
-async fn readable(conns: &[Conn]) -> usize {
+/// The first connection from `start` on (round robin) that is readable (or
+/// failed: the read says which).
+async fn readable(conns: &[Conn], start: usize) -> usize {
     std::future::poll_fn(|cx| {
-        for (i, c) in conns.iter().enumerate() {
-            if c.stream.poll_read_ready(cx).is_ready() {
+        for i in (0..conns.len()).map(|j| (start + j) % conns.len()) {
+            if conns
+                .get(i)
+                .is_some_and(|c| c.stream.poll_read_ready(cx).is_ready())
+            {
                 return Poll::Ready(i);
             }
         }
@@ -111,12 +115,13 @@ pub async fn serve(
     let mut rx = vec![0u8; 16 * 1024];
     let mut doc = Vec::with_capacity(64 * 1024);
     let mut beat = heartbeat();
+    let mut next = 0;
     loop {
         let wake = tokio::select! {
             biased;
             () = stop.stopped() => break,
             a = listener.accept() => Wake::Accepted(a),
-            i = readable(&conns) => Wake::Readable(i),
+            i = readable(&conns, next) => Wake::Readable(i),
             _ = beat.tick() => Wake::Beat,
         };
         match wake {
@@ -145,6 +150,7 @@ pub async fn serve(
                 accept(side, stats, &mut conns, stream, peer);
             }
             Wake::Readable(i) => {
+                next = i + 1;
                 if !serve_one(side, stats, &mut conns, i, &mut rx, &mut doc).await {
                     let c = conns.remove(i);
                     stats.disconnects += 1;
