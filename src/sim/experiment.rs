@@ -240,7 +240,7 @@ fn run_on_recorded(
     let cycles = (s.duration / s.robot.cycle).round() as u64;
     // As the gateway counts it (`gateway_config`), so robot time below is
     // bit-identical to the endpoint's in a run without faults.
-    let cycle_ns = run.cycle_ns();
+    let cycle_ns = run.cycle_ns;
     let mut observer = Recording {
         observer,
         recorder,
@@ -271,7 +271,7 @@ fn run_on_recorded(
             .mock
             .stop_reason()
             .map(|r| r.controller_messages().join(" / ")),
-        link: run.link_stats(),
+        link: run.link.stats(),
         trace: rec,
     })
 }

@@ -13,7 +13,7 @@ use crate::cycle::event::GatewayEvent;
 use crate::cycle::record::CycleRecord;
 use crate::cycle::restart::{self, FailStopReason, RECORD_LEN, RecordWriter, Snapshot, Startup};
 use crate::rsi::config::{ConfigError, RsiConfig};
-use crate::sim::link::{Addresses, Applied, Datagram, Link, LinkStats, Source};
+use crate::sim::link::{Addresses, Applied, Datagram, Link, Source};
 use crate::sim::mock_krc::{MockError, MockKrc, MockParams, ReplyOutcome};
 use crate::sim::scenario::Scenario;
 use crate::sim::world::World;
@@ -131,9 +131,12 @@ pub struct Lockstep {
     pub mock: MockKrc,
     /// The cell the mock's tool moves in.
     pub world: World,
+    /// The link between the two (`LinkStats`: what it did).
+    pub link: Link,
+    /// The controller cycle as the gateway counts it (`gw.rsi.cycle`), ns.
+    pub cycle_ns: u64,
     rsi: RsiConfig,
     gw: GatewayConfig,
-    link: Link,
     addresses: Addresses,
     /// `gateway-crash` faults: (down from cycle, up again at, resume from the record).
     crashes: Vec<(u64, Option<u64>, bool)>,
@@ -143,7 +146,6 @@ pub struct Lockstep {
     down: bool,
     gap_ns: u64,
     cycle_s: f64,
-    cycle_ns: u64,
     telegram: Vec<u8>,
     reply: Vec<u8>,
     arriving: Vec<Datagram>,
@@ -182,16 +184,6 @@ impl Lockstep {
             arriving: Vec::new(),
             back: Vec::new(),
         })
-    }
-
-    /// The controller cycle, ns.
-    pub fn cycle_ns(&self) -> u64 {
-        self.cycle_ns
-    }
-
-    /// What the link did so far.
-    pub fn link_stats(&self) -> LinkStats {
-        self.link.stats()
     }
 
     /// Cycle `k`: the mock's telegram through the link to the endpoint (with
