@@ -178,7 +178,18 @@ fn udp_backlog_answers_only_the_newest() {
         io: GatewayIo::new(SensorSource::None),
     };
     let server = std::thread::spawn(move || {
-        rsi_udp::serve_blocking(socket, &mut side, flag).unwrap();
+        // The cycle thread's runtime, as `serve` builds it.
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_io()
+            .enable_time()
+            .build()
+            .unwrap();
+        runtime
+            .block_on(async {
+                let socket = tokio::net::UdpSocket::from_std(socket)?;
+                rsi_udp::serve(socket, &mut side, flag).await
+            })
+            .unwrap();
         side.endpoint.session_stats()
     });
     assert_eq!(

@@ -49,7 +49,7 @@ const EVENT_QUEUE: usize = 256;
 /// (the controller stopped RSI); ns.
 pub const SESSION_IDLE_NS: u64 = 250_000_000;
 
-/// The address lockstep drivers use for their one simulated controller.
+/// The one simulated controller's address of tests and benchmarks (`sim::lockstep` uses `sim::link`'s).
 pub const SIMULATED_CONTROLLER: SocketAddr =
     SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 49_152);
 

@@ -113,20 +113,3 @@ pub fn fatal(e: &io::Error) -> bool {
         Some(libc::EBADF | libc::ENOTSOCK | libc::EFAULT)
     )
 }
-
-/// Serves `socket` with `side` on a current-thread runtime owned by the
-/// calling thread until `stop` (tests, tools).
-pub fn serve_blocking(
-    socket: std::net::UdpSocket,
-    side: &mut CycleSide,
-    stop: StopSignal,
-) -> io::Result<()> {
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_io()
-        .enable_time()
-        .build()?;
-    runtime.block_on(async {
-        let socket = UdpSocket::from_std(socket)?;
-        serve(socket, side, stop).await
-    })
-}
