@@ -492,8 +492,9 @@ impl AnswerCheck {
             last,
         } = self;
         let (law, rounding) = (*law, *rounding);
-        let handled = ep.handle_datagram(now, from, datagram, sensor, reply);
-        while let Some(ev) = ep.poll_event() {
+        let mut io = (*sensor, Vec::new());
+        let handled = ep.exchange(now, from, datagram, &mut io, reply);
+        for ev in io.1 {
             if let forcegate::cycle::event::EventKind::SessionStarted { peer, .. } = ev.kind {
                 last.retain(|(a, _)| *a != peer);
             }

@@ -12,7 +12,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use forcegate::cycle::endpoint::RsiEndpoint;
-use forcegate::gateway::responder::Responder;
+use forcegate::gateway::cycle_io::{CycleSide, GatewayIo};
 use forcegate::gateway::rsi_udp;
 use forcegate::gateway::sensor_source::SensorSource;
 use forcegate::gateway::server::Gateway;
@@ -173,10 +173,24 @@ fn udp_backlog_answers_only_the_newest() {
     robot.send_to(telegram(1_012).as_bytes(), addr).unwrap();
     let stop = StopSignal::new(Arc::new(AtomicBool::new(false)));
     let flag = stop.clone();
-    let r = Responder::new(RsiEndpoint::new(&rsi, &cfg).unwrap(), SensorSource::None);
+    let mut side = CycleSide {
+        endpoint: RsiEndpoint::new(&rsi, &cfg).unwrap(),
+        io: GatewayIo::new(SensorSource::None),
+    };
     let server = std::thread::spawn(move || {
-        let r = rsi_udp::serve_blocking(socket, r, flag).unwrap();
-        r.endpoint.session_stats()
+        // The cycle thread's runtime, as `serve` builds it.
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_io()
+            .enable_time()
+            .build()
+            .unwrap();
+        runtime
+            .block_on(async {
+                let socket = tokio::net::UdpSocket::from_std(socket)?;
+                rsi_udp::serve(socket, &mut side, flag).await
+            })
+            .unwrap();
+        side.endpoint.session_stats()
     });
     assert_eq!(
         ipoc_of(&recv(&robot)),

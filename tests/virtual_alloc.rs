@@ -1,7 +1,7 @@
 //! Proof that the virtual environment's seam on the cycle path allocates
-//! nothing: offer → `RsiEndpoint::pending` → `VirtualSensor::sense` →
-//! `answer`, as the responder runs it every telegram under `serve
-//! --virtual-environment`, counted after warm-up. The same run checks the
+//! nothing: `RsiEndpoint::exchange` → `CycleIo::sensor` with the pending
+//! telegram → `VirtualSensor::sense`, as the gateway's I/O side runs it every
+//! telegram under `serve --virtual-environment`, counted after warm-up. The same run checks the
 //! physics end to end: the shipped damping law presses at d·Ẋ_d = 50 N against
 //! the shipped 82 N/mm virtual wall (lockstep, deterministic).
 
@@ -10,7 +10,8 @@ mod common;
 use std::path::Path;
 
 use forcegate::config::GatewayConfig;
-use forcegate::cycle::endpoint::{Offered, RsiEndpoint, SIMULATED_CONTROLLER};
+use forcegate::cycle::SensorInput;
+use forcegate::cycle::endpoint::{CycleIo, Pending, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::rsi::RsiConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
 use forcegate::sim::virtual_env::{VirtualEnvironment, VirtualSensor};
@@ -20,12 +21,24 @@ use common::alloc;
 #[global_allocator]
 static GLOBAL: alloc::Counting = alloc::Counting;
 
+/// The gateway's virtual sensor seam, as `GatewayIo` runs it.
+struct Virtual(VirtualSensor);
+
+impl CycleIo for Virtual {
+    fn sensor(&mut self, _now_ns: u64, pending: Option<&Pending>) -> SensorInput {
+        match pending {
+            Some(p) => self.0.sense(&p.state, p.start_pose),
+            None => SensorInput::NONE,
+        }
+    }
+}
+
 #[test]
 fn the_virtual_environment_cycle_does_not_allocate_and_presses_at_50_n() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ethernet_udp.xml")).unwrap();
     let cfg = GatewayConfig::load(Path::new("rsi_configs/gateway/damping.toml"), &[]).unwrap();
     let file = VirtualEnvironment::load(Path::new("rsi_configs/virtual/wall_82.toml")).unwrap();
-    let mut virtual_sensor = VirtualSensor::new(&file, &cfg).unwrap();
+    let mut io = Virtual(VirtualSensor::new(&file, &cfg).unwrap());
     let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
     let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
     let mut telegram = Vec::with_capacity(4096);
@@ -37,16 +50,10 @@ fn the_virtual_environment_cycle_does_not_allocate_and_presses_at_50_n() {
         let now = k * 12_000_000;
         let measure = k >= 1000;
         let answered = alloc::counted(measure, || {
-            let offered = endpoint.offer(now, SIMULATED_CONTROLLER, &telegram);
-            assert_eq!(offered, Offered::Answerable, "cycle {k}");
-            let input = match endpoint.pending() {
-                Some((state, start)) => virtual_sensor.sense(&state, start),
-                None => forcegate::cycle::SensorInput::NONE,
-            };
-            endpoint.answer(now, &input, &mut reply).is_some()
+            endpoint.exchange(now, SIMULATED_CONTROLLER, &telegram, &mut io, &mut reply)
         });
         counted += u64::from(measure);
-        assert!(answered, "cycle {k}");
+        assert!(answered.replied(), "cycle {k}: {answered:?}");
         mock.on_reply(&reply);
         forces.push(endpoint.last().1.force);
     }

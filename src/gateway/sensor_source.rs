@@ -7,7 +7,8 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use crate::config::SensorSection;
-use crate::cycle::{RobotState, SensorInput};
+use crate::cycle::SensorInput;
+use crate::cycle::endpoint::Pending;
 use crate::ft::SampleRecord;
 use crate::ft::health::{HealthConfig, HealthSnapshot, UsabilityPolicy};
 use crate::ft::rdt::Calibration;
@@ -46,16 +47,16 @@ impl SensorSource {
     }
 
     /// This cycle's contribution for the telegram about to be answered
-    /// (`pending`: its state and the session's start pose, from
-    /// `RsiEndpoint::pending`): the virtual environment is evaluated on that
-    /// telegram's `RIst`; the other sources read as [`read`](Self::read).
+    /// (`pending`, from the endpoint's sensor-read point): the virtual environment
+    /// is evaluated on that telegram's `RIst`; the other sources read as
+    /// [`read`](Self::read).
     pub fn read_for(
         &mut self,
         now_ns: u64,
-        pending: Option<(RobotState, Option<[f64; 6]>)>,
+        pending: Option<&Pending>,
     ) -> (SensorInput, Option<HealthSnapshot>) {
         match (self, pending) {
-            (SensorSource::Virtual(v), Some((state, start))) => (v.sense(&state, start), None),
+            (SensorSource::Virtual(v), Some(p)) => (v.sense(&p.state, p.start_pose), None),
             (s, _) => s.read(now_ns),
         }
     }
