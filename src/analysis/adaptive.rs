@@ -53,7 +53,7 @@ fn linear(w: f64, c: f64, theta: f64) -> (f64, f64) {
 }
 
 /// `L(e^{jθ})` as magnitude and unwrapped phase (rad) of a law the design supports.
-pub fn loop_response(cell: &CellModel, law: &LawParams, theta: f64) -> Option<(f64, f64)> {
+pub(crate) fn loop_response(cell: &CellModel, law: &LawParams, theta: f64) -> Option<(f64, f64)> {
     let (d, a, b1, b0) = plant(cell)?;
     let h = cell.cycle;
     let (pn_mag, pn_arg) = if b0 > 0.0 {

@@ -46,7 +46,7 @@ pub struct CriticalParam {
 }
 
 /// Finds the boundary of `stable` starting from `start > 0`.
-pub fn find_critical(
+pub(crate) fn find_critical(
     start: f64,
     side: Side,
     mut stable: impl FnMut(f64) -> Result<bool, AnalysisError>,
@@ -99,7 +99,7 @@ pub fn discrete_stable(cell: &CellModel, law: &LawParams) -> Result<bool, Analys
 }
 
 /// Continuous stability: Routh–Hurwitz without dead time, Nyquist with it.
-pub fn continuous_stable(cell: &CellModel, law: &LawParams) -> Result<bool, AnalysisError> {
+pub(crate) fn continuous_stable(cell: &CellModel, law: &LawParams) -> Result<bool, AnalysisError> {
     let l = loops::open_loop(cell, law)?;
     if l.dead_time() == 0.0 {
         Ok(routh_hurwitz(&l.characteristic_without_delay())?.is_stable())
@@ -136,7 +136,7 @@ fn tunables(law: &LawParams) -> Vec<(&'static str, &'static str, f64, Side)> {
 }
 
 /// The law with one named parameter replaced.
-pub fn with_param(law: &LawParams, name: &str, value: f64) -> LawParams {
+pub(crate) fn with_param(law: &LawParams, name: &str, value: f64) -> LawParams {
     let mut out = *law;
     match (&mut out, name) {
         (LawParams::Stiffness { c, .. }, "control.stiffness.c") => *c = value,

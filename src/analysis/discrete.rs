@@ -109,7 +109,7 @@ pub fn characteristic(plant: &DiscretePlant, ctrl: &DiscreteController) -> Polyn
 }
 
 /// Closed-loop poles, largest magnitude first.
-pub fn closed_loop_poles(
+pub(crate) fn closed_loop_poles(
     plant: &DiscretePlant,
     ctrl: &DiscreteController,
 ) -> Result<Vec<Pole>, AnalysisError> {
@@ -138,7 +138,10 @@ pub fn spectral_radius(
 
 /// Stability of the discrete closed loop (poles strictly inside the unit circle,
 /// with a 1e-9 guard so an integrator left on the circle counts as not stable).
-pub fn is_stable(plant: &DiscretePlant, ctrl: &DiscreteController) -> Result<bool, AnalysisError> {
+pub(crate) fn is_stable(
+    plant: &DiscretePlant,
+    ctrl: &DiscreteController,
+) -> Result<bool, AnalysisError> {
     Ok(spectral_radius(plant, ctrl)? < 1.0 - 1e-9)
 }
 

@@ -151,7 +151,7 @@ impl DiscreteLaw {
 
     /// Closed loop from the setpoint `r` to the force `F`:
     /// `c_E·B·R_n / (R_e·(A·Q_d + B·K_n))`, as `(num, den)` in powers of `z`.
-    pub fn force_response(
+    pub(crate) fn force_response(
         &self,
         cell: &CellModel,
         plant: &DiscretePlant,

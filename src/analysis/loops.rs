@@ -126,7 +126,7 @@ pub enum OpenLoop {
 impl OpenLoop {
     /// Characteristic polynomial of the loop with the dead time removed
     /// (for Routh–Hurwitz; exact when `T_d = 0`).
-    pub fn characteristic_without_delay(&self) -> Polynomial {
+    pub(crate) fn characteristic_without_delay(&self) -> Polynomial {
         match self {
             OpenLoop::Rational(tf) => tf.characteristic(),
             // L = K/(T s) ⇒ T s + K
@@ -172,7 +172,7 @@ fn check(name: &'static str, v: f64, ok: bool, why: &'static str) -> Result<(), 
 }
 
 /// Validates the cell parameters.
-pub fn check_cell(cell: &CellModel) -> Result<(), AnalysisError> {
+pub(crate) fn check_cell(cell: &CellModel) -> Result<(), AnalysisError> {
     check("cell.stiffness", cell.c_e, cell.c_e > 0.0, "must be > 0")?;
     check(
         "cell.time_constant",
@@ -186,7 +186,7 @@ pub fn check_cell(cell: &CellModel) -> Result<(), AnalysisError> {
 
 /// Validates the law parameters (positive gains: the Nyquist analysis
 /// assumes no unstable open-loop poles, which holds exactly then).
-pub fn check_law(law: &LawParams) -> Result<(), AnalysisError> {
+pub(crate) fn check_law(law: &LawParams) -> Result<(), AnalysisError> {
     let filt = |name, t: Option<f64>| match t {
         Some(t) => check(
             name,

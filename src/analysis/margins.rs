@@ -180,13 +180,13 @@ pub fn analyze(l: &dyn FrequencyResponse) -> Margins {
 }
 
 /// Nyquist plot points `(Re L, Im L)` for ω on the analysis grid (ω > 0).
-pub fn nyquist_points(l: &dyn FrequencyResponse) -> Vec<(f64, f64)> {
+pub(crate) fn nyquist_points(l: &dyn FrequencyResponse) -> Vec<(f64, f64)> {
     sample(l).into_iter().map(|(_, c)| (c.re, c.im)).collect()
 }
 
 /// Nichols chart points `(phase °, unwrapped, gain dB)` for ω on the grid,
 /// the presentation of the paper's Fig. 16.
-pub fn nichols_points(l: &dyn FrequencyResponse) -> Vec<(f64, f64)> {
+pub(crate) fn nichols_points(l: &dyn FrequencyResponse) -> Vec<(f64, f64)> {
     let pts = sample(l);
     let mut out = Vec::with_capacity(pts.len());
     let mut phase = pts.first().map(|p| p.1.arg()).unwrap_or(0.0);

@@ -181,7 +181,7 @@ pub struct ExperimentMetrics {
 
 /// Segments from a schedule of `(start time s, setpoint)` steps, the last
 /// ending at `end_s`. Steps at or after `end_s` are dropped.
-pub fn segments_from_schedule(steps: &[(f64, f64)], end_s: f64) -> Vec<SegmentSpec> {
+pub(crate) fn segments_from_schedule(steps: &[(f64, f64)], end_s: f64) -> Vec<SegmentSpec> {
     let mut out = Vec::with_capacity(steps.len());
     for (i, &(start_s, setpoint)) in steps.iter().enumerate() {
         let end = steps.get(i + 1).map_or(end_s, |n| n.0.min(end_s));
@@ -197,7 +197,7 @@ pub fn segments_from_schedule(steps: &[(f64, f64)], end_s: f64) -> Vec<SegmentSp
 }
 
 /// Segments from a sampled setpoint trace: a new segment wherever the setpoint changes.
-pub fn segments_from_setpoint(t: &[f64], setpoint: &[f64]) -> Vec<SegmentSpec> {
+pub(crate) fn segments_from_setpoint(t: &[f64], setpoint: &[f64]) -> Vec<SegmentSpec> {
     let mut steps: Vec<(f64, f64)> = Vec::new();
     for (&ti, &si) in t.iter().zip(setpoint) {
         if steps.last().is_none_or(|l| l.1 != si) {

@@ -25,7 +25,7 @@ pub use preflight::{Preflight, preflight};
 use thiserror::Error;
 
 /// The config key of the contact gain `control.adaptive` designs, per law.
-pub fn adaptive_gain_key(law: crate::control::LawKind) -> Option<&'static str> {
+pub(crate) fn adaptive_gain_key(law: crate::control::LawKind) -> Option<&'static str> {
     use crate::control::LawKind;
     match law {
         LawKind::Damping => Some("control.damping.d_contact"),

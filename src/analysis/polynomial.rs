@@ -36,7 +36,7 @@ impl Polynomial {
     }
 
     /// `x^n`.
-    pub fn monomial(n: usize) -> Self {
+    pub(crate) fn monomial(n: usize) -> Self {
         let mut c = vec![0.0; n + 1];
         if let Some(last) = c.last_mut() {
             *last = 1.0;
@@ -50,7 +50,7 @@ impl Polynomial {
     }
 
     /// Coefficients in ascending powers.
-    pub fn coeffs(&self) -> &[f64] {
+    pub(crate) fn coeffs(&self) -> &[f64] {
         &self.coeffs
     }
 
@@ -65,12 +65,13 @@ impl Polynomial {
     }
 
     /// Value at a real argument (Horner).
-    pub fn eval(&self, x: f64) -> f64 {
+    #[cfg(test)]
+    pub(crate) fn eval(&self, x: f64) -> f64 {
         self.coeffs.iter().rev().fold(0.0, |acc, &c| acc * x + c)
     }
 
     /// Value at a complex argument (Horner); used for frequency responses.
-    pub fn eval_complex(&self, x: Complex<f64>) -> Complex<f64> {
+    pub(crate) fn eval_complex(&self, x: Complex<f64>) -> Complex<f64> {
         self.coeffs
             .iter()
             .rev()
@@ -78,7 +79,7 @@ impl Polynomial {
     }
 
     /// Product of two polynomials.
-    pub fn mul(&self, other: &Polynomial) -> Polynomial {
+    pub(crate) fn mul(&self, other: &Polynomial) -> Polynomial {
         let mut out = vec![0.0; self.coeffs.len() + other.coeffs.len() - 1];
         for (i, &a) in self.coeffs.iter().enumerate() {
             for (j, &b) in other.coeffs.iter().enumerate() {
@@ -162,7 +163,7 @@ impl Polynomial {
     }
 
     /// `p(y + σ)` as a polynomial in `y` (Taylor shift by Horner's scheme).
-    pub fn shifted(&self, sigma: f64) -> Polynomial {
+    pub(crate) fn shifted(&self, sigma: f64) -> Polynomial {
         let x = Polynomial::new(vec![sigma, 1.0]);
         self.coeffs
             .iter()
@@ -228,13 +229,13 @@ pub struct RouthResult {
 
 impl RouthResult {
     /// All roots strictly in the left half-plane.
-    pub fn is_stable(&self) -> bool {
+    pub(crate) fn is_stable(&self) -> bool {
         !self.marginal && self.sign_changes == 0
     }
 }
 
 /// Routh–Hurwitz table of a polynomial in `s`.
-pub fn routh_hurwitz(p: &Polynomial) -> Result<RouthResult, AnalysisError> {
+pub(crate) fn routh_hurwitz(p: &Polynomial) -> Result<RouthResult, AnalysisError> {
     if p.coeffs().iter().any(|c| !c.is_finite()) {
         return Err(AnalysisError::NonFinite {
             what: "polynomial coefficient",

@@ -142,7 +142,7 @@ pub fn contact_law(
 
 /// Stiffness law: the system stiffness `c_C = c_E·c/(c_E + c)` (eq. 11) the
 /// configured `c` gives on the expected cell, which eq. (13) keeps on others.
-pub fn stiffness_target(law: &LawParams, expected: &CellModel) -> Option<f64> {
+pub(crate) fn stiffness_target(law: &LawParams, expected: &CellModel) -> Option<f64> {
     match *law {
         LawParams::Stiffness { c, .. } => Some(expected.c_e * c / (expected.c_e + c)),
         _ => None,

@@ -41,7 +41,8 @@ impl TransferFunction {
     }
 
     /// A first-order lag `k/(1 + T s)`.
-    pub fn first_order(k: f64, t: f64) -> Self {
+    #[cfg(test)]
+    pub(crate) fn first_order(k: f64, t: f64) -> Self {
         Self::rational(Polynomial::constant(k), Polynomial::new(vec![1.0, t]))
     }
 
@@ -55,7 +56,7 @@ impl TransferFunction {
     }
 
     /// The same with the dead time replaced.
-    pub fn with_dead_time(mut self, dead_time: f64) -> Self {
+    pub(crate) fn with_dead_time(mut self, dead_time: f64) -> Self {
         self.dead_time = dead_time;
         self
     }
@@ -67,7 +68,7 @@ impl TransferFunction {
     }
 
     /// Value at complex `s` including the dead time.
-    pub fn eval(&self, s: Complex<f64>) -> Complex<f64> {
+    pub(crate) fn eval(&self, s: Complex<f64>) -> Complex<f64> {
         let delay = (-s * self.dead_time).exp();
         self.num.eval_complex(s) / self.den.eval_complex(s) * delay
     }

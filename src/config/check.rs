@@ -66,7 +66,7 @@ impl Finding {
     }
 
     /// Sets the source explicitly (a finding about the controller XML).
-    pub fn from_source(mut self, source: Source) -> Self {
+    pub(crate) fn sourced(mut self, source: Source) -> Self {
         self.source = Some(source);
         self
     }
@@ -128,7 +128,7 @@ impl Findings {
     }
 
     /// A duration that must lie in `lo..=hi`.
-    pub fn duration_within(
+    pub(crate) fn duration_within(
         &mut self,
         key: &str,
         value: std::time::Duration,
@@ -165,7 +165,7 @@ impl Findings {
 
     /// Orders the findings by `rank` of their source (a stable sort: findings
     /// of one source keep the order the checks found them in).
-    pub fn sort_by_source<K: Ord>(&mut self, rank: impl Fn(Option<&Source>) -> K) {
+    pub(crate) fn sort_by_source<K: Ord>(&mut self, rank: impl Fn(Option<&Source>) -> K) {
         self.items.sort_by_key(|f| rank(f.source.as_ref()));
     }
 

@@ -58,7 +58,7 @@ impl Source {
     /// The source with the argument as given, where it has one (`--set
     /// nope.key=1`); otherwise as displayed. What a deserialisation error shows:
     /// its key alone may not be the one the argument wrote.
-    pub fn with_arg(&self) -> String {
+    pub(crate) fn with_arg(&self) -> String {
         match self {
             Source::Set { flag, arg } => format!("{flag} {arg}"),
             s => s.to_string(),
@@ -152,7 +152,7 @@ impl Provenance {
     }
 
     /// How many keys the file wrote that no later layer replaced.
-    pub fn file_keys(&self) -> usize {
+    pub(crate) fn file_keys(&self) -> usize {
         self.keys
             .values()
             .filter(|s| matches!(s, Source::File { .. }))
@@ -386,7 +386,7 @@ impl Layers {
     /// Applies the `KEY=VALUE` override `arg` on behalf of `flag`, which names
     /// it `label` in errors (`--sweep` writes one value of `KEY=A..B:N`). The
     /// tables it creates are its own: an unknown key is blamed on it.
-    pub fn set_as(
+    pub(crate) fn set_as(
         mut self,
         flag: &'static str,
         label: &str,

@@ -320,7 +320,7 @@ pub fn validate_serving(
 }
 
 /// The value at dotted `key` of the effective config, as TOML writes it.
-pub fn value_at(doc: &toml::Table, key: &str) -> Option<String> {
+pub(crate) fn value_at(doc: &toml::Table, key: &str) -> Option<String> {
     let mut parts = key.split('.');
     let first = parts.next()?;
     let mut v = lookup(doc, first)?;
@@ -344,7 +344,7 @@ fn lookup<'a>(t: &'a toml::Table, part: &str) -> Option<&'a toml::Value> {
 }
 
 /// A value as a person reads it: strings without quotes, the rest as TOML.
-pub fn display_value(v: &toml::Value) -> String {
+pub(crate) fn display_value(v: &toml::Value) -> String {
     match v {
         toml::Value::String(s) => s.clone(),
         toml::Value::Float(x) => crate::units::number(*x),
@@ -498,7 +498,7 @@ fn processing_finding(e: ProcessingError, f: &mut Findings) {
 
 /// A control-section error as a finding (keys of `control.per_axis.<axis>` rewritten
 /// to where the user wrote them).
-pub fn control_finding(e: &ControlError) -> Finding {
+pub(crate) fn control_finding(e: &ControlError) -> Finding {
     // Durations are shown as written (`"0s"`), not as the seconds the law keeps.
     let shown = crate::units::value;
     match e {
@@ -623,7 +623,7 @@ fn serve_correction(cx: &Context<'_>, f: &mut Findings) {
                 Some(c.correction_element.clone()),
                 format!("{}: {e}", rsi.origin),
             )
-            .from_source(xml()),
+            .sourced(xml()),
         ),
         Ok(k) if k.kind == crate::rsi::correction::CorrectionKind::Axis => {
             let send = rsi.send_layout();
@@ -643,7 +643,7 @@ fn serve_correction(cx: &Context<'_>, f: &mut Findings) {
                             k.describe()
                         ),
                     )
-                    .from_source(xml()),
+                    .sourced(xml()),
                 );
             }
         }
@@ -903,7 +903,7 @@ fn serve_controller(cx: &Context<'_>, f: &mut Findings) {
                     Some("false".into()),
                     format!("{why}; add <ELEMENT TAG=\"Stop\" TYPE=\"BOOL\" …/> to RECEIVE, or set rsi.require_stop = true to refuse"),
                 )
-                .from_source(Source::Xml {
+                .sourced(Source::Xml {
                     path: rsi.origin.clone(),
                     line: None,
                 }),
@@ -1045,7 +1045,7 @@ fn serve_reachable(cx: &Context<'_>, f: &mut Findings) {
                     "{why}: set IP_NUMBER on this line to the cell PC's address on the robot network, or pass --listen 0.0.0.0:{port} (rsi.listen = \"0.0.0.0:{port}\")"
                 ),
             )
-            .from_source(Source::Xml {
+            .sourced(Source::Xml {
                 path: rsi.origin.clone(),
                 line: Some(rsi.ip_line),
             }),
@@ -1202,7 +1202,7 @@ fn serve_strict_xml(cx: &Context<'_>, f: &mut Findings) {
                 None,
                 format!("a strict XML 1.0 parser rejects this: {}", w.issue),
             )
-            .from_source(Source::Xml {
+            .sourced(Source::Xml {
                 path: w.origin.clone(),
                 line: Some(w.line),
             }),

@@ -266,14 +266,14 @@ impl Approach {
     }
 
     /// A new lag model (identified, or the prior); ignored mid-landing.
-    pub fn set_model(&mut self, model: LagModel) {
+    pub(crate) fn set_model(&mut self, model: LagModel) {
         if matches!(self.phase, Phase::Armed | Phase::Contact) {
             self.model = model;
         }
     }
 
     /// A new environment stiffness prior, N/mm (> 0).
-    pub fn set_stiffness_prior(&mut self, c: f64) {
+    pub(crate) fn set_stiffness_prior(&mut self, c: f64) {
         if c.is_finite() && c > 0.0 {
             self.stiffness_prior = c;
         }
@@ -281,7 +281,7 @@ impl Approach {
 
     /// Cycles by which the force lags `RIst` (identified from earlier contacts);
     /// the surface fit pairs each force with the position it belongs to.
-    pub fn set_force_lag(&mut self, cycles: usize) {
+    pub(crate) fn set_force_lag(&mut self, cycles: usize) {
         self.force_lag = cycles.min(MAX_FORCE_LAG);
     }
 
@@ -295,18 +295,13 @@ impl Approach {
         self.phase
     }
 
-    /// Landings since start (one per detected contact).
-    pub fn landings(&self) -> u64 {
-        self.landings
-    }
-
     /// The surface `(c_E, X_E)` of the last landing, N/mm and mm.
     pub fn surface(&self) -> (f64, f64) {
         self.surface
     }
 
     /// Whether the law should run with its contact gains.
-    pub fn contact_gains(&self) -> bool {
+    pub(crate) fn contact_gains(&self) -> bool {
         matches!(
             self.phase,
             Phase::Descending | Phase::Holding | Phase::Contact

@@ -390,7 +390,7 @@ impl ControlConfig {
 
     /// The configuration axis `k` runs with: the common one with that axis's
     /// overrides applied, and whether it has its own setpoint.
-    pub fn for_axis(&self, k: usize) -> (ControlConfig, bool) {
+    pub(crate) fn for_axis(&self, k: usize) -> (ControlConfig, bool) {
         let mut c = self.clone();
         let Some(o) = AXIS_NAMES.get(k).and_then(|n| self.per_axis.get(*n)) else {
             return (c, false);
@@ -1026,7 +1026,7 @@ impl ControlConfig {
     }
 
     /// The active law's own setpoint (used before the first schedule entry).
-    pub fn default_setpoint(&self) -> f64 {
+    pub(crate) fn default_setpoint(&self) -> f64 {
         match self.law {
             LawKind::None => 0.0,
             LawKind::Stiffness => self.stiffness.position,

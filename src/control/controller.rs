@@ -200,7 +200,7 @@ pub fn setpoint_bound(cfg: &ControlConfig) -> f64 {
 }
 
 /// Whether a run-time setpoint `v` is accepted: finite and `|v| ≤ bound`.
-pub fn setpoint_in_range(v: f64, bound: f64) -> bool {
+pub(crate) fn setpoint_in_range(v: f64, bound: f64) -> bool {
     v.is_finite() && v.abs() <= bound
 }
 
@@ -336,11 +336,6 @@ impl Controller {
     /// The largest magnitude a run-time setpoint may have ([`setpoint_bound`]).
     pub fn setpoint_bound(&self) -> f64 {
         self.setpoint_bound
-    }
-
-    /// The task space in use.
-    pub fn task_space(&self) -> TaskSpace {
-        self.space
     }
 
     /// One cycle. No allocation, no clock.
@@ -489,7 +484,7 @@ impl Controller {
     /// The robot model the approach's landing predicts with (the `[cell]` prior, or
     /// the identified `T_Rob`, `T_d`, s) and the environment stiffness prior, N/mm.
     /// Out-of-range values are ignored.
-    pub fn set_cell(&mut self, time_constant: f64, dead_time: f64, stiffness: f64) {
+    pub(crate) fn set_cell(&mut self, time_constant: f64, dead_time: f64, stiffness: f64) {
         let model = LagModel::new(time_constant, dead_time, self.dt);
         for ch in &mut self.channels {
             if let Some(a) = &mut ch.approach {
@@ -503,7 +498,7 @@ impl Controller {
 
     /// Cycles by which the measured force lags `RIst` (identified), for the landing's
     /// surface fit.
-    pub fn set_force_lag(&mut self, cycles: usize) {
+    pub(crate) fn set_force_lag(&mut self, cycles: usize) {
         for ch in &mut self.channels {
             if let Some(a) = &mut ch.approach {
                 a.set_force_lag(cycles);
@@ -513,13 +508,13 @@ impl Controller {
 
     /// The adaptable contact gain of the first force-controlled axis (d_contact,
     /// ki_contact or c), if the law has one.
-    pub fn contact_gain(&self) -> Option<f64> {
+    pub(crate) fn contact_gain(&self) -> Option<f64> {
         self.first_channel().and_then(|ch| ch.law.contact_gain())
     }
 
     /// Sets the contact gain of every axis (adaptive gains); bumpless. `force` is the
     /// current pressing force (stiffness re-bases F/c with it).
-    pub fn set_contact_gain(&mut self, gain: f64, force: f64) {
+    pub(crate) fn set_contact_gain(&mut self, gain: f64, force: f64) {
         for ch in &mut self.channels {
             ch.law.set_contact_gain(gain, force);
         }

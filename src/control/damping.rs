@@ -50,13 +50,13 @@ impl Damping {
     }
 
     /// The damping used in contact, N·s/mm.
-    pub fn contact_gain(&self) -> f64 {
+    pub(crate) fn contact_gain(&self) -> f64 {
         self.d_contact
     }
 
     /// A new contact damping (adaptive gains): only the integration rate changes, the
     /// state is kept, so the change is bumpless and eq. (8) still holds with `d`.
-    pub fn set_contact_gain(&mut self, d_contact: f64) {
+    pub(crate) fn set_contact_gain(&mut self, d_contact: f64) {
         if d_contact.is_finite() && d_contact > 0.0 {
             self.d_contact = d_contact;
         }

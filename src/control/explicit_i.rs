@@ -63,12 +63,12 @@ impl ExplicitI {
     }
 
     /// The integral gain used in contact, mm/(N·s).
-    pub fn contact_gain(&self) -> f64 {
+    pub(crate) fn contact_gain(&self) -> f64 {
         self.ki_contact
     }
 
     /// A new contact gain (adaptive gains): bumpless, the integrator keeps its state.
-    pub fn set_contact_gain(&mut self, ki_contact: f64) {
+    pub(crate) fn set_contact_gain(&mut self, ki_contact: f64) {
         if ki_contact.is_finite() && ki_contact > 0.0 {
             self.ki_contact = ki_contact;
         }

@@ -38,7 +38,7 @@ pub enum Discrete {
 }
 
 /// Exact ZOH discretisation; `m` in N·s²/mm, `d` N·s/mm, `c` N/mm.
-pub fn discretise(m: f64, d: f64, c: f64, dt: f64) -> Discrete {
+pub(crate) fn discretise(m: f64, d: f64, c: f64, dt: f64) -> Discrete {
     if m > 0.0 {
         let aug = Matrix3::new(0.0, 1.0, 0.0, -c / m, -d / m, 1.0 / m, 0.0, 0.0, 0.0) * dt;
         let e = aug.exp();

@@ -19,7 +19,7 @@ impl Schedule {
     }
 
     /// Setpoint at `t` seconds since start.
-    pub fn value_at(&self, t: f64) -> f64 {
+    pub(crate) fn value_at(&self, t: f64) -> f64 {
         let mut prev_t = 0.0;
         let mut prev_v = self.initial;
         for p in &self.points {

@@ -78,7 +78,7 @@ impl Stiffness {
     }
 
     /// Time constant with which a re-basing offset decays, s (> 0).
-    pub fn with_blend(mut self, blend: f64) -> Self {
+    pub(crate) fn with_blend(mut self, blend: f64) -> Self {
         if blend.is_finite() && blend > 0.0 {
             self.blend = blend;
         }
@@ -95,13 +95,13 @@ impl Stiffness {
     }
 
     /// The controller stiffness c, N/mm.
-    pub fn contact_gain(&self) -> f64 {
+    pub(crate) fn contact_gain(&self) -> f64 {
         self.c
     }
 
     /// A new c (adaptive gains, eq. 13). Bumpless: the offset takes up the change
     /// of F/c at the force `force` and decays with `blend`.
-    pub fn set_contact_gain(&mut self, c: f64, force: f64) {
+    pub(crate) fn set_contact_gain(&mut self, c: f64, force: f64) {
         if c.is_finite() && c > 0.0 && c != self.c {
             let jump = force / self.c - force / c;
             if jump.is_finite() {

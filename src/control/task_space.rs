@@ -15,7 +15,7 @@ pub enum TaskSpace {
 
 impl TaskSpace {
     /// The task space a control section selects (`control.axes`, else n).
-    pub fn from_config(cfg: &super::ControlConfig) -> Self {
+    pub(crate) fn from_config(cfg: &super::ControlConfig) -> Self {
         match cfg.axes {
             Some(sel) => TaskSpace::Axes(sel),
             None => TaskSpace::Contact(Vector3::from(cfg.contact_direction)),

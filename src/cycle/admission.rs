@@ -145,7 +145,7 @@ impl Admission {
 
     /// The session's peer continued the run at `now_ns`: it is alive, and any
     /// restart sequence it seemed to start was not one.
-    pub fn peer_continued(&mut self, now_ns: u64) {
+    pub(crate) fn peer_continued(&mut self, now_ns: u64) {
         self.peer_telegrams = self.peer_telegrams.saturating_add(1);
         self.peer_last_ns = now_ns;
         self.restart = None;
@@ -153,7 +153,7 @@ impl Admission {
 
     /// The session's peer sent an IPOC that may start a new run (after the
     /// restart gap); confirmed when the sequence is long enough.
-    pub fn restart_candidate(&mut self, now_ns: u64, ipoc: u64) -> Progress {
+    pub(crate) fn restart_candidate(&mut self, now_ns: u64, ipoc: u64) -> Progress {
         let Some(peer) = self.peer else {
             return Progress::Pending(0);
         };
@@ -183,7 +183,7 @@ impl Admission {
     }
 
     /// A new session with `peer` begins at `now_ns` (its first telegram counts).
-    pub fn start_session(&mut self, now_ns: u64, peer: SocketAddr) {
+    pub(crate) fn start_session(&mut self, now_ns: u64, peer: SocketAddr) {
         self.peer = Some(peer);
         self.peer_telegrams = 1;
         self.peer_last_ns = now_ns;
@@ -212,7 +212,7 @@ impl Admission {
 
     /// The resumed session's controller reconnected (TCP: a new connection
     /// from the peer's IP): the session is now that connection's.
-    pub fn rebind(&mut self, peer: SocketAddr) {
+    pub(crate) fn rebind(&mut self, peer: SocketAddr) {
         self.peer = Some(peer);
         self.peer_closed = false;
     }
@@ -308,7 +308,7 @@ pub fn same_ip(a: IpAddr, b: IpAddr) -> bool {
 }
 
 /// Same IP (see [`same_ip`]) and port.
-pub fn same_addr(a: SocketAddr, b: SocketAddr) -> bool {
+pub(crate) fn same_addr(a: SocketAddr, b: SocketAddr) -> bool {
     a.port() == b.port() && same_ip(a.ip(), b.ip())
 }
 

@@ -74,14 +74,14 @@ impl AxisMapper {
 
     /// A new session: new start axes, zero correction, the latch cleared (it is
     /// decided again on the new start).
-    pub fn new_session(&mut self) {
+    pub(crate) fn new_session(&mut self) {
         self.start = None;
         self.stop = None;
         self.guard.new_session();
     }
 
     /// The cycle cleared its latched stop (operator reset): map again.
-    pub fn clear_stop(&mut self) {
+    pub(crate) fn clear_stop(&mut self) {
         self.stop = None;
     }
 

@@ -646,7 +646,7 @@ impl RsiEndpoint {
     }
 
     /// Why the endpoint is fail-stop, if it is.
-    pub fn fail_stop_reason(&self) -> Option<FailStopReason> {
+    pub(crate) fn fail_stop_reason(&self) -> Option<FailStopReason> {
         match self.lifecycle {
             Lifecycle::Blind { reason, .. } => Some(reason),
             _ => None,
@@ -655,7 +655,7 @@ impl RsiEndpoint {
 
     /// Whether fail-stop holds at `now_ns`: telegrams are left unanswered
     /// until no allowed source has sent for the restart gap.
-    pub fn fail_stop_active(&self, now_ns: u64) -> bool {
+    pub(crate) fn fail_stop_active(&self, now_ns: u64) -> bool {
         matches!(self.lifecycle, Lifecycle::Blind { last_heard_ns, .. }
             if now_ns.saturating_sub(last_heard_ns) < self.timing.restart_gap_ns)
     }
@@ -668,7 +668,7 @@ impl RsiEndpoint {
     /// Ties state records to the socket `listen` names (a record of a
     /// gateway on another port, sharing a state file by mistake, is foreign).
     /// Call before [`start`](Self::start).
-    pub fn bind_listen(&mut self, listen: SocketAddr) {
+    pub(crate) fn bind_listen(&mut self, listen: SocketAddr) {
         let mut h = crc32fast::Hasher::new_with_initial(self.config_hash as u32);
         h.update(listen.to_string().as_bytes());
         self.config_hash = (self.config_hash & !0xffff_ffff) | u64::from(h.finalize());
@@ -1336,13 +1336,13 @@ impl RsiEndpoint {
     }
 
     /// The TCP connection from `from` ended (or was replaced).
-    pub fn connection_closed(&mut self, from: SocketAddr) {
+    pub(crate) fn connection_closed(&mut self, from: SocketAddr) {
         self.admission.closed(from);
     }
 
     /// Counts a stranger the transport refused before offering anything
     /// (e.g. a TCP connection from an address that may not talk).
-    pub fn note_stranger<I: CycleIo + ?Sized>(
+    pub(crate) fn note_stranger<I: CycleIo + ?Sized>(
         &mut self,
         now_ns: u64,
         from: SocketAddr,
@@ -1378,14 +1378,14 @@ impl RsiEndpoint {
 
     /// Whether a session is running at `now_ns`: its peer sent a telegram
     /// that continued the run within the last [`SESSION_IDLE_NS`].
-    pub fn session_active(&self, now_ns: u64) -> bool {
+    pub(crate) fn session_active(&self, now_ns: u64) -> bool {
         self.admission.peer().is_some() && !self.session.silent_for(now_ns, SESSION_IDLE_NS)
     }
 
     /// Whether no session can be running: none began, or its controller has
     /// been silent for the restart gap (a clean stop may then clear the
     /// restart-state record). In fail-stop or while resuming: never.
-    pub fn controller_silent(&self, now_ns: u64) -> bool {
+    pub(crate) fn controller_silent(&self, now_ns: u64) -> bool {
         self.lifecycle == Lifecycle::Normal
             && (self.admission.peer().is_none()
                 || self.session.silent_for(now_ns, self.timing.restart_gap_ns))
@@ -1407,7 +1407,8 @@ impl RsiEndpoint {
     }
 
     /// The largest datagram offered to the parser, bytes.
-    pub fn max_datagram(&self) -> usize {
+    #[cfg(test)]
+    pub(crate) fn max_datagram(&self) -> usize {
         self.max_len
     }
 

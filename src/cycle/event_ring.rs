@@ -57,7 +57,7 @@ impl EventSink {
     }
 
     /// The shared drop counter (for a metric).
-    pub fn drop_counter(&self) -> Arc<AtomicU64> {
+    pub(crate) fn drop_counter(&self) -> Arc<AtomicU64> {
         self.dropped.clone()
     }
 }

@@ -97,7 +97,7 @@ impl JointGuard {
     }
 
     /// A new session starts from zero (the start pose's axis angles).
-    pub fn new_session(&mut self) {
+    pub(crate) fn new_session(&mut self) {
         self.last = [0.0; 6];
     }
 

@@ -244,7 +244,7 @@ impl StopReason {
 
     /// A stop of the axis-correction mapping (limits, singularities, kinematics),
     /// which clears in a new session (the mapping restarts from the new start pose).
-    pub fn is_kinematic(self) -> bool {
+    pub(crate) fn is_kinematic(self) -> bool {
         matches!(
             self,
             StopReason::JointLimit { .. }
@@ -445,7 +445,7 @@ impl Cycle {
     /// A new RSI session (a confirmed restart or takeover): time, totals and
     /// law state restart; the tare is kept (the sensor did not move). A
     /// latched stop is **kept** until its condition is gone.
-    pub fn new_session(&mut self) {
+    pub(crate) fn new_session(&mut self) {
         self.tare_fresh = false;
         self.tare_cycles = 0;
         self.stop_from_earlier_session = self.stop.is_some();
@@ -471,7 +471,7 @@ impl Cycle {
 
     /// Whether a successor process could continue this session from a
     /// restart record: the law runs (no script), with Cartesian corrections.
-    pub fn resumable(&self) -> bool {
+    pub(crate) fn resumable(&self) -> bool {
         matches!(self.source, Source::Law)
     }
 
@@ -523,7 +523,7 @@ impl Cycle {
 
     /// Latches a stop decided after the law (the axis-correction mapping): the law
     /// holds from the next telegram on, as for a force-limit stop.
-    pub fn latch_stop(&mut self, reason: StopReason) {
+    pub(crate) fn latch_stop(&mut self, reason: StopReason) {
         if self.stop.is_none() {
             self.stop = Some(reason);
         }

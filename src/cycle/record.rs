@@ -69,7 +69,7 @@ pub trait RecordSink {
 /// The sensor sample a lockstep driver records for one cycle: the cycle's
 /// reading (the mean of what the sensor model produced), stamped `t_ns`,
 /// numbered by the cycle `k`. `None` without a wrench.
-pub fn lockstep_sample(
+pub(crate) fn lockstep_sample(
     input: &crate::cycle::SensorInput,
     k: u64,
     t_ns: u64,

@@ -241,7 +241,7 @@ impl CalInfo {
     }
 
     /// READFT's response for a wrench (N, N·m) and status word.
-    pub fn read_ft(&self, wrench: [f64; 6], status: u32) -> [u8; READ_FT_LEN] {
+    pub(crate) fn read_ft(&self, wrench: [f64; 6], status: u32) -> [u8; READ_FT_LEN] {
         let mut b = [0u8; READ_FT_LEN];
         b[..2].copy_from_slice(&RESPONSE_HEADER);
         b[2..4].copy_from_slice(&((status >> 16) as u16).to_be_bytes());
@@ -263,7 +263,7 @@ impl CalInfo {
 
 /// The response to WRITETRANSFORM / WRITETHRESHOLD: header, the command, a status
 /// byte (0 = accepted).
-pub fn write_response(command: u8, status: u8) -> [u8; 4] {
+pub(crate) fn write_response(command: u8, status: u8) -> [u8; 4] {
     [RESPONSE_HEADER[0], RESPONSE_HEADER[1], command, status]
 }
 
@@ -440,7 +440,7 @@ fn scaled(
 
 /// Counts per N and N·m from `netftapi2.xml` (`cfgcpf`, `cfgcpt`, `scfgfu`,
 /// `scfgtu`, each exactly once, as netft-cpp requires).
-pub fn parse_netftapi2(xml: &str) -> Result<Calibration, CalibrationError> {
+pub(crate) fn parse_netftapi2(xml: &str) -> Result<Calibration, CalibrationError> {
     const PAGE: &str = "netftapi2.xml";
     let tags = children(PAGE, xml, "netft")?;
     let cpf = counts(PAGE, "cfgcpf", tag(PAGE, &tags, "cfgcpf")?)?;
@@ -455,7 +455,7 @@ pub fn parse_netftapi2(xml: &str) -> Result<Calibration, CalibrationError> {
 
 /// Counts per N and N·m from `netftcalapi.xml` (`calcpf`, `calcpt`; units `calfu`,
 /// `caltu` when present, else N and N·m).
-pub fn parse_netftcalapi(xml: &str) -> Result<Calibration, CalibrationError> {
+pub(crate) fn parse_netftcalapi(xml: &str) -> Result<Calibration, CalibrationError> {
     const PAGE: &str = "netftcalapi.xml";
     let tags = children(PAGE, xml, "netftCalibration")?;
     let cpf = counts(PAGE, "calcpf", tag(PAGE, &tags, "calcpf")?)?;

@@ -311,13 +311,13 @@ impl RdtClient {
     }
 
     /// Call for a "connection refused" from the socket (nothing listens at the sensor).
-    pub fn on_refused(&mut self) {
+    pub(crate) fn on_refused(&mut self) {
         self.health.on_refused();
     }
 
     /// Call for a datagram from another address than the sensor's (the socket should be
     /// connected, so this is a defensive count).
-    pub fn on_foreign(&mut self) {
+    pub(crate) fn on_foreign(&mut self) {
         self.health.on_foreign();
     }
 
@@ -456,7 +456,7 @@ impl RdtClient {
     }
 
     /// Good samples collected so far for a tare that is not complete yet.
-    pub fn tare_progress(&self) -> u32 {
+    pub(crate) fn tare_progress(&self) -> u32 {
         self.tare_acc.1
     }
 
@@ -488,7 +488,8 @@ impl RdtClient {
     }
 
     /// The current re-send interval, ns.
-    pub fn backoff_ns(&self) -> u64 {
+    #[cfg(test)]
+    pub(crate) fn backoff_ns(&self) -> u64 {
         self.backoff_ns
     }
 

@@ -37,7 +37,7 @@ impl WrenchTransform {
 
     /// From the child origin in the parent frame (mm) and its orientation
     /// `[A, B, C]` (deg) — exactly how a KUKA `$TOOL` or a sensor mounting is written.
-    pub fn from_kuka(origin_mm: [f64; 3], abc_deg: [f64; 3]) -> Self {
+    pub(crate) fn from_kuka(origin_mm: [f64; 3], abc_deg: [f64; 3]) -> Self {
         let [x, y, z] = origin_mm;
         let [a, b, c] = abc_deg;
         WrenchTransform {
@@ -52,14 +52,14 @@ impl WrenchTransform {
     }
 
     /// Child origin in the parent frame, m.
-    pub fn origin_m(&self) -> Vector3<f64> {
+    pub(crate) fn origin_m(&self) -> Vector3<f64> {
         self.origin_m
     }
 
     /// A wrench given in the child frame about the child origin, re-expressed in
     /// the parent frame about the parent origin: `f_p = R·f_c`,
     /// `τ_p = R·τ_c + p × f_p`.
-    pub fn to_parent(&self, w_child: Wrench) -> Wrench {
+    pub(crate) fn to_parent(self, w_child: Wrench) -> Wrench {
         let force = self.rotation * w_child.force;
         let torque = self.rotation * w_child.torque + self.origin_m.cross(&force);
         Wrench { force, torque }
@@ -77,7 +77,7 @@ pub fn rotate_wrench(r: &Rotation3<f64>, w: Wrench) -> Wrench {
 
 /// Inverse of [`rotate_wrench`]: `rotate_wrench(r⁻¹, w)` without forming r⁻¹
 /// (a rotation's inverse is its transpose).
-pub fn unrotate_wrench(r: &Rotation3<f64>, w: Wrench) -> Wrench {
+pub(crate) fn unrotate_wrench(r: &Rotation3<f64>, w: Wrench) -> Wrench {
     Wrench {
         force: r.inverse_transform_vector(&w.force),
         torque: r.inverse_transform_vector(&w.torque),

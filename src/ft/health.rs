@@ -135,7 +135,7 @@ pub enum StatusClass {
 impl SensorModel {
     /// The named flags set in `status` under this model's bit map; unnamed bits are skipped
     /// (they stay visible in the raw word).
-    pub fn status_flags(self, status: u32) -> StatusFlags {
+    pub(crate) fn status_flags(self, status: u32) -> StatusFlags {
         let table = match self {
             SensorModel::NetFt => NETFT_BITS,
             SensorModel::Axia => AXIA_BITS,
@@ -145,7 +145,7 @@ impl SensorModel {
 
     /// Clean, warning or error. Only the Net F/T has a warning value (0x80010000, as
     /// netft-cpp and netft-docs treat it); any non-zero Axia status is an error.
-    pub fn classify_status(self, status: u32) -> StatusClass {
+    pub(crate) fn classify_status(self, status: u32) -> StatusClass {
         match (self, status) {
             (_, 0) => StatusClass::Clean,
             (SensorModel::NetFt, NETFT_LATCHED_MONITOR) => StatusClass::Warning,
@@ -154,7 +154,7 @@ impl SensorModel {
     }
 
     /// The status word a saturated channel produces.
-    pub fn saturation_status(self) -> u32 {
+    pub(crate) fn saturation_status(self) -> u32 {
         match self {
             SensorModel::NetFt => NETFT_SATURATION,
             SensorModel::Axia => AXIA_SATURATION,
@@ -176,7 +176,7 @@ pub enum SequenceStep {
 }
 
 /// Classifies `cur` against the previous accepted `prev` (netft-cpp's rule).
-pub fn classify_sequence(prev: u32, cur: u32) -> SequenceStep {
+pub(crate) fn classify_sequence(prev: u32, cur: u32) -> SequenceStep {
     match cur.wrapping_sub(prev) {
         0 => SequenceStep::Duplicate,
         1 => SequenceStep::Contiguous,
@@ -229,7 +229,7 @@ impl Default for UsabilityPolicy {
 
 impl UsabilityPolicy {
     /// Whether a record with this status may be used for control.
-    pub fn status_ok(&self, status: u32) -> bool {
+    pub(crate) fn status_ok(&self, status: u32) -> bool {
         match self.model.classify_status(status) {
             StatusClass::Clean => true,
             StatusClass::Warning => self.accept_latched_monitor,
@@ -288,7 +288,7 @@ impl Default for HealthConfig {
 impl HealthConfig {
     /// The largest forward rdt_sequence step (records) that is plausible `elapsed_ns`
     /// after the previous accepted record.
-    pub fn max_plausible_step(&self, elapsed_ns: u64) -> u64 {
+    pub(crate) fn max_plausible_step(&self, elapsed_ns: u64) -> u64 {
         let rate = if self.max_rate_hz.is_finite() && self.max_rate_hz > 0.0 {
             self.max_rate_hz
         } else {
@@ -409,7 +409,7 @@ impl StreamHealth {
     }
 
     /// Call for every datagram from an address other than the sensor's.
-    pub fn on_foreign(&mut self) {
+    pub(crate) fn on_foreign(&mut self) {
         self.snap.foreign += 1;
     }
 
@@ -419,7 +419,7 @@ impl StreamHealth {
     }
 
     /// Call for every "connection refused" from the socket.
-    pub fn on_refused(&mut self) {
+    pub(crate) fn on_refused(&mut self) {
         self.snap.refused += 1;
     }
 
@@ -428,7 +428,7 @@ impl StreamHealth {
     /// command, after a run of out-of-order or suspect records: whatever set the
     /// expectation (a forged record within the margin, a device that renumbered its
     /// stream) is no longer trusted.
-    pub fn reset_sequence(&mut self) {
+    pub(crate) fn reset_sequence(&mut self) {
         self.prev_rdt = None;
         self.snap.resyncs += 1;
     }

@@ -253,7 +253,7 @@ impl WrenchProcessor {
     /// `robot_abc_deg`: force `(R_BT·R_TS)ᵀ·m·g` N and torque `r_cog × force`
     /// N·m about the sensor origin, sensor frame. Also what a sensor emulator
     /// should add to the contact wrench.
-    pub fn expected_gravity_wrench(
+    pub(crate) fn expected_gravity_wrench(
         &self,
         robot_abc_deg: [f64; 3],
     ) -> Result<Wrench, ProcessingError> {
@@ -286,7 +286,7 @@ impl WrenchProcessor {
 
     /// Replace the bias (e.g. restore a stored one); resets the low-pass.
     /// Non-finite values are refused.
-    pub fn set_bias(&mut self, bias: Wrench) -> Result<(), ProcessingError> {
+    pub(crate) fn set_bias(&mut self, bias: Wrench) -> Result<(), ProcessingError> {
         if !bias.is_finite() {
             return Err(ProcessingError::NonFinite { what: "bias" });
         }

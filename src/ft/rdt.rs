@@ -90,7 +90,7 @@ impl Command {
     }
 
     /// The command for a wire code, if known.
-    pub fn from_code(code: u16) -> Option<Command> {
+    pub(crate) fn from_code(code: u16) -> Option<Command> {
         Some(match code {
             0x0000 => Command::Stop,
             0x0001 => Command::StartSingleBlock,
@@ -292,7 +292,7 @@ impl Calibration {
     }
 
     /// The wrench expressed in (fractional) counts, Fx..Tz; the emulator rounds these.
-    pub fn to_counts(&self, w: &Wrench) -> [f64; 6] {
+    pub(crate) fn to_counts(self, w: &Wrench) -> [f64; 6] {
         let [fx, fy, fz]: [f64; 3] = w.force.map(|v| v * self.counts_per_force).into();
         let [tx, ty, tz]: [f64; 3] = w.torque.map(|v| v * self.counts_per_torque).into();
         [fx, fy, fz, tx, ty, tz]

@@ -161,7 +161,7 @@ impl GatewayIo {
     /// has been silent for the restart gap), the record is cleared, so the next
     /// start is a normal one; otherwise it stays for a successor to resume (or
     /// to be fail-stop on, once stale).
-    pub fn close_state(&mut self, endpoint: &RsiEndpoint, now_ns: u64) {
+    pub(crate) fn close_state(&mut self, endpoint: &RsiEndpoint, now_ns: u64) {
         if let Some(rec) = self.state.as_mut()
             && endpoint.controller_silent(now_ns)
         {

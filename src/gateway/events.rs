@@ -163,7 +163,7 @@ impl RateLimiter {
 }
 
 /// Writes one line as a `tracing` event at the kind's level.
-pub fn log_line(line: &LogLine, window: Duration) {
+pub(crate) fn log_line(line: &LogLine, window: Duration) {
     let ev = &line.event;
     let kind = ev.kind.name();
     let at_ns = ev.at_ns;
@@ -217,7 +217,7 @@ impl EventLogger {
     }
 
     /// Publishes the ring's drop count as `event_queue_drops`.
-    pub fn with_telemetry(mut self, telemetry: Arc<Telemetry>) -> Self {
+    pub(crate) fn with_telemetry(mut self, telemetry: Arc<Telemetry>) -> Self {
         self.telemetry = Some(telemetry);
         self
     }

@@ -78,7 +78,7 @@ impl Health {
 
 /// Applies the rules (see the module doc). `now_ns` is on the clock the
 /// heartbeat was stamped with (`platform::clock::now_ns`).
-pub fn evaluate(
+pub(crate) fn evaluate(
     info: &TelemetryInfo,
     snap: &TelemetrySnapshot,
     now_ns: u64,

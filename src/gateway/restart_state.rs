@@ -21,7 +21,11 @@ use crate::rsi::config::Protocol;
 /// in `/dev/shm`: one file per socket, which only one process can hold. An
 /// ephemeral port (0) gets none: a restarted process cannot get the port the
 /// controller was talking to.
-pub fn path_for(cfg: &GatewayConfig, protocol: Protocol, configured_port: u16) -> Option<PathBuf> {
+pub(crate) fn path_for(
+    cfg: &GatewayConfig,
+    protocol: Protocol,
+    configured_port: u16,
+) -> Option<PathBuf> {
     if let Some(p) = &cfg.rsi.state_file {
         return (!p.as_os_str().is_empty()).then(|| p.clone());
     }

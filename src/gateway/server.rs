@@ -174,7 +174,7 @@ impl Gateway {
     }
 
     /// Like `start`, with a stop flag shared with signal handlers.
-    pub fn start_with_stop(
+    pub(crate) fn start_with_stop(
         cfg: &GatewayConfig,
         rsi: &RsiConfig,
         listen: Option<SocketAddr>,

@@ -46,7 +46,7 @@ impl StopSignal {
     }
 
     /// Whether a stop was asked for.
-    pub fn is_stopped(&self) -> bool {
+    pub(crate) fn is_stopped(&self) -> bool {
         self.flag.load(Ordering::Relaxed)
     }
 

@@ -206,7 +206,11 @@ impl TelegramRate {
 /// The `STATUS=` text: "serving damping, 83.3 Hz, 0 late, F 49.8 N" during a
 /// session, what the gateway waits for otherwise. `rate_hz` is the measured
 /// telegram rate (`None` before two measurements).
-pub fn status_line(info: &TelemetryInfo, s: &TelemetrySnapshot, rate_hz: Option<f64>) -> String {
+pub(crate) fn status_line(
+    info: &TelemetryInfo,
+    s: &TelemetrySnapshot,
+    rate_hz: Option<f64>,
+) -> String {
     let law = &info.law;
     let mut text = if s.session_active {
         let rate = rate_hz.map_or_else(|| "? Hz".to_string(), |r| format!("{r:.1} Hz"));

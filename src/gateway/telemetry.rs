@@ -98,7 +98,7 @@ pub struct RsiCounters {
 
 impl RsiCounters {
     /// The counters from the endpoint's own statistics.
-    pub fn from_stats(session: &SessionStats, endpoint: &EndpointStats) -> Self {
+    pub(crate) fn from_stats(session: &SessionStats, endpoint: &EndpointStats) -> Self {
         Self {
             telegrams: session.telegrams,
             answered: session.answered,
@@ -210,14 +210,14 @@ pub struct TelemetrySnapshot {
 impl TelemetrySnapshot {
     /// The stop that is latched for the current session (a stop from an
     /// earlier session no longer counts, even if nobody cleared it).
-    pub fn latched_stop(&self) -> Option<StopReason> {
+    pub(crate) fn latched_stop(&self) -> Option<StopReason> {
         self.safety_stop
             .filter(|_| self.stop_session == self.sessions)
     }
 }
 
 /// A stable label for a stop reason (metrics, health, status).
-pub fn stop_reason_label(reason: StopReason) -> &'static str {
+pub(crate) fn stop_reason_label(reason: StopReason) -> &'static str {
     reason.name()
 }
 
@@ -449,51 +449,51 @@ impl Telemetry {
     }
 
     /// Whether fail-stop holds (refreshed on every wake-up of the cycle thread).
-    pub fn store_fail_stop(&self, active: bool) {
+    pub(crate) fn store_fail_stop(&self, active: bool) {
         self.fail_stop_active.store(active, Relaxed);
     }
 
     /// The robot program switched the law on or off.
-    pub fn store_law_enabled(&self, enabled: bool) {
+    pub(crate) fn store_law_enabled(&self, enabled: bool) {
         self.law_enabled.store(enabled, Relaxed);
     }
 
     /// The stop the replies carry (`None` once cleared). A stop is tied to the
     /// session it was latched in: readers ignore it after a new session starts.
-    pub fn store_safety_stop(&self, reason: Option<StopReason>) {
+    pub(crate) fn store_safety_stop(&self, reason: Option<StopReason>) {
         self.stop_session
             .store(self.sessions.load(Relaxed), Relaxed);
         self.safety_stop.store(stop_code(reason), Relaxed);
     }
 
     /// A controller session was confirmed (first, restart or reconnect).
-    pub fn record_session_started(&self) {
+    pub(crate) fn record_session_started(&self) {
         self.sessions.fetch_add(1, Relaxed);
         self.session_active.store(true, Relaxed);
     }
 
     /// Whether a controller is talking to us (false once it fell silent).
-    pub fn store_session_active(&self, active: bool) {
+    pub(crate) fn store_session_active(&self, active: bool) {
         self.session_active.store(active, Relaxed);
     }
 
     /// The pre-flight verdict (false when served with `--allow-unstable`).
-    pub fn store_preflight_stable(&self, stable: bool) {
+    pub(crate) fn store_preflight_stable(&self, stable: bool) {
         self.preflight_stable.store(stable, Relaxed);
     }
 
     /// The event ring's cumulative drop count.
-    pub fn store_event_drops(&self, dropped: u64) {
+    pub(crate) fn store_event_drops(&self, dropped: u64) {
         self.event_drops.store(dropped, Relaxed);
     }
 
     /// The recorder's cumulative drop count.
-    pub fn store_recorder_drops(&self, dropped: u64) {
+    pub(crate) fn store_recorder_drops(&self, dropped: u64) {
         self.recorder_drops.store(dropped, Relaxed);
     }
 
     /// The live view's clients and cumulative counts.
-    pub fn store_live(&self, live: &crate::record::LiveStats) {
+    pub(crate) fn store_live(&self, live: &crate::record::LiveStats) {
         self.live_clients.store(live.clients, Relaxed);
         self.live_published.store(live.published, Relaxed);
         self.live_ring_dropped.store(live.ring_dropped, Relaxed);

@@ -85,7 +85,7 @@ impl Bound {
     }
 
     /// The TCP calibration address, if bound.
-    pub fn tcp_addr(&self) -> Option<SocketAddr> {
+    pub(crate) fn tcp_addr(&self) -> Option<SocketAddr> {
         self.tcp.as_ref().map(|(_, a)| *a)
     }
 

@@ -234,7 +234,7 @@ impl LagEstimator {
 
     /// A new session: the robot was at rest at the start pose with zero correction,
     /// so the history is known (zeros) and the first cycles' onset is used.
-    pub fn session_start(&mut self) {
+    pub(crate) fn session_start(&mut self) {
         self.ring = [0.0; RING];
         self.head = 0;
         self.filled = RING;

@@ -219,7 +219,7 @@ impl CellEstimator {
     }
 
     /// A new RSI session: positions are relative to a new start pose.
-    pub fn new_session(&mut self) {
+    pub(crate) fn new_session(&mut self) {
         self.last_index = None;
         self.lag.session_start();
         self.stiffness.restart();
@@ -259,7 +259,7 @@ impl CellEstimator {
     }
 
     /// The lag fit as it stands, trusted or not (diagnostics).
-    pub fn lag_fit(&self) -> Option<LagEstimate> {
+    pub(crate) fn lag_fit(&self) -> Option<LagEstimate> {
         self.lag.estimate()
     }
 

@@ -133,7 +133,7 @@ pub struct Robot {
 }
 
 /// The pose `[X, Y, Z, A, B, C]` (mm, deg) as a rigid transform.
-pub fn iso_from_pose(p: &[f64; 6]) -> Isometry3<f64> {
+pub(crate) fn iso_from_pose(p: &[f64; 6]) -> Isometry3<f64> {
     let r = rotation_from_abc(p[3], p[4], p[5]);
     Isometry3::from_parts(
         Translation3::new(p[0], p[1], p[2]),
@@ -143,7 +143,7 @@ pub fn iso_from_pose(p: &[f64; 6]) -> Isometry3<f64> {
 
 /// A rigid transform as `[X, Y, Z, A, B, C]` (mm, deg; A B C in the ranges of
 /// [`crate::kin::pose::abc_from_rotation`]).
-pub fn pose_from_iso(iso: &Isometry3<f64>) -> [f64; 6] {
+pub(crate) fn pose_from_iso(iso: &Isometry3<f64>) -> [f64; 6] {
     let t = iso.translation.vector;
     let p = Pose::from_rotation(t, &iso.rotation.to_rotation_matrix());
     [p.x, p.y, p.z, p.a, p.b, p.c]
@@ -320,7 +320,7 @@ impl Robot {
     }
 
     /// The TCP in the base frame at axis angles `axes` (deg), as a transform (mm).
-    pub fn fk_iso(&self, axes: &Axes) -> Result<Isometry3<f64>, KinError> {
+    pub(crate) fn fk_iso(&self, axes: &Axes) -> Result<Isometry3<f64>, KinError> {
         Ok(self.flange_rad(&Self::to_rad(axes)?)? * self.tool)
     }
 
@@ -332,7 +332,7 @@ impl Robot {
     /// Inverse kinematics of `pose` (`[X, Y, Z, A, B, C]`, mm / deg) on the branch
     /// nearest `seed` (deg): the analytic solutions of the OPW crate, the one closest
     /// to the seed, refined to [`IK_POSITION_TOLERANCE`]. Allocates (the solution set).
-    pub fn ik(&self, pose: &[f64; 6], seed: &Axes) -> Result<Axes, KinError> {
+    pub(crate) fn ik(&self, pose: &[f64; 6], seed: &Axes) -> Result<Axes, KinError> {
         if !finite_all(pose) {
             return Err(KinError::NonFinite);
         }
@@ -428,7 +428,7 @@ impl Robot {
     }
 
     /// The first axis beyond its software limit, if any.
-    pub fn check_limits(&self, axes: &Axes) -> Result<(), LimitViolation> {
+    pub(crate) fn check_limits(&self, axes: &Axes) -> Result<(), LimitViolation> {
         for (axis, (&value, [lo, hi])) in axes.iter().zip(self.limits.iter()).enumerate() {
             if value > *hi || value.is_nan() {
                 return Err(LimitViolation {
@@ -449,7 +449,7 @@ impl Robot {
     }
 
     /// How far `axes` is from each singularity.
-    pub fn singularity_measures(&self, axes: &Axes) -> SingularityMeasures {
+    pub(crate) fn singularity_measures(&self, axes: &Axes) -> SingularityMeasures {
         let p = &self.params;
         let q: [f64; 6] = std::array::from_fn(|i| {
             axes[i].to_radians() * f64::from(p.sign_corrections[i]) - p.offsets[i].to_radians()

@@ -121,7 +121,7 @@ impl Pose {
     }
 
     /// The pose of a frame given its rotation (child → parent) and origin (mm).
-    pub fn from_rotation(xyz_mm: Vector3<f64>, r: &Rotation3<f64>) -> Self {
+    pub(crate) fn from_rotation(xyz_mm: Vector3<f64>, r: &Rotation3<f64>) -> Self {
         Pose::new([xyz_mm.x, xyz_mm.y, xyz_mm.z], abc_from_rotation(r))
     }
 
@@ -131,7 +131,8 @@ impl Pose {
     }
 
     /// The origin of the child frame in the parent frame, mm.
-    pub fn translation_mm(&self) -> Vector3<f64> {
+    #[cfg(test)]
+    pub(crate) fn translation_mm(&self) -> Vector3<f64> {
         Vector3::new(self.x, self.y, self.z)
     }
 
@@ -146,7 +147,7 @@ impl Pose {
     }
 
     /// From `[X, Y, Z, A, B, C]` (KUKA's order, as in a telegram), if all are finite.
-    pub fn from_array(v: [f64; 6]) -> Option<Self> {
+    pub(crate) fn from_array(v: [f64; 6]) -> Option<Self> {
         let [x, y, z, a, b, c] = v;
         let p = Pose { x, y, z, a, b, c };
         p.is_finite().then_some(p)

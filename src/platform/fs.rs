@@ -5,7 +5,7 @@ use std::path::Path;
 /// Whether files can be created in the existing directory `dir`: what the OS
 /// says (a probe file written and removed), not the mode bits — root writes
 /// into a 0555 directory, nobody into a read-only mount.
-pub fn probe_writable(dir: &Path) -> std::io::Result<()> {
+pub(crate) fn probe_writable(dir: &Path) -> std::io::Result<()> {
     let probe = dir.join(format!(".forcegate-write-test-{}", std::process::id()));
     std::fs::write(&probe, b"forcegate")?;
     std::fs::remove_file(&probe)
@@ -18,7 +18,7 @@ pub const MAX_TEXT_FILE: u64 = 1 << 20;
 /// Reads a config file as text: a regular file of at most
 /// [`MAX_TEXT_FILE`] bytes (a FIFO, a device like `/dev/zero` or a huge file
 /// is refused instead of read forever).
-pub fn read_text(path: &Path) -> std::io::Result<String> {
+pub(crate) fn read_text(path: &Path) -> std::io::Result<String> {
     use std::io::{Error, ErrorKind, Read};
     let file = std::fs::File::open(path)?;
     let meta = file.metadata()?;
@@ -48,7 +48,7 @@ pub fn read_text(path: &Path) -> std::io::Result<String> {
 
 /// Whether `ip` is an address of this host (or the wildcard): a UDP socket
 /// can be bound to it on an ephemeral port. Nothing is sent.
-pub fn is_local_ip(ip: std::net::IpAddr) -> bool {
+pub(crate) fn is_local_ip(ip: std::net::IpAddr) -> bool {
     ip.is_unspecified() || std::net::UdpSocket::bind((ip, 0)).is_ok()
 }
 

@@ -80,7 +80,7 @@ impl StateFile {
     }
 
     /// The record's bytes, for writing in place.
-    pub fn bytes_mut(&mut self) -> &mut [u8] {
+    pub(crate) fn bytes_mut(&mut self) -> &mut [u8] {
         self.map.bytes_mut()
     }
 }
@@ -90,7 +90,7 @@ impl StateFile {
 /// `$RUNTIME_DIRECTORY` (its first entry), else `/dev/shm`, as
 /// `forcegate-<protocol>-<port>.state`; `None` for an ephemeral port or when
 /// neither directory exists.
-pub fn default_path(protocol: &str, port: u16) -> Option<PathBuf> {
+pub(crate) fn default_path(protocol: &str, port: u16) -> Option<PathBuf> {
     if port == 0 {
         return None;
     }

@@ -9,7 +9,7 @@ use std::os::fd::RawFd;
 
 /// Waits until any of `fds` is readable or `timeout_ms` passes; returns which
 /// are readable (by index) as a bit mask (at most 64 descriptors).
-pub fn poll_readable(fds: &[RawFd], timeout_ms: i32) -> io::Result<u64> {
+pub(crate) fn poll_readable(fds: &[RawFd], timeout_ms: i32) -> io::Result<u64> {
     let mut pfds = [libc::pollfd {
         fd: -1,
         events: 0,
@@ -44,7 +44,7 @@ pub fn poll_readable(fds: &[RawFd], timeout_ms: i32) -> io::Result<u64> {
 }
 
 /// Switches the calling thread to SCHED_FIFO at `priority`.
-pub fn set_fifo(priority: u8) -> io::Result<()> {
+pub(crate) fn set_fifo(priority: u8) -> io::Result<()> {
     let param = libc::sched_param {
         sched_priority: i32::from(priority),
     };
@@ -70,7 +70,7 @@ pub fn lock_memory() -> io::Result<()> {
 }
 
 /// Pins the calling thread to one CPU.
-pub fn pin_to_cpu(cpu: usize) -> io::Result<()> {
+pub(crate) fn pin_to_cpu(cpu: usize) -> io::Result<()> {
     if cpu >= libc::CPU_SETSIZE as usize {
         return Err(io::Error::new(
             io::ErrorKind::InvalidInput,
@@ -120,7 +120,7 @@ pub fn register_readable(
 /// `CLOCK_MONOTONIC` in ns: one time base for every process on this boot
 /// (a restarted gateway compares its readings with its predecessor's state
 /// record). Read through the vDSO: no system call.
-pub fn monotonic_ns() -> u64 {
+pub(crate) fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
@@ -185,7 +185,7 @@ impl SharedMap {
     }
 
     /// The mapped bytes, writable.
-    pub fn bytes_mut(&mut self) -> &mut [u8] {
+    pub(crate) fn bytes_mut(&mut self) -> &mut [u8] {
         // SAFETY: `ptr` points to `len` mapped, writable bytes for the life of
         // self, and `&mut self` guarantees no other reference into them.
         unsafe { std::slice::from_raw_parts_mut(self.ptr, self.len) }
@@ -204,7 +204,7 @@ impl Drop for SharedMap {
 /// Takes an exclusive advisory lock on `file` without waiting (`flock`):
 /// `Ok(false)` when another process holds it. Released when the file closes
 /// (also when the process dies).
-pub fn try_lock_exclusive(file: &std::fs::File) -> io::Result<bool> {
+pub(crate) fn try_lock_exclusive(file: &std::fs::File) -> io::Result<bool> {
     use std::os::fd::AsRawFd;
     // SAFETY: flock on a descriptor the File owns for the duration of the call.
     let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
@@ -220,7 +220,7 @@ pub fn try_lock_exclusive(file: &std::fs::File) -> io::Result<bool> {
 }
 
 /// The effective user id of the process.
-pub fn effective_uid() -> u32 {
+pub(crate) fn effective_uid() -> u32 {
     // SAFETY: geteuid has no preconditions and cannot fail.
     unsafe { libc::geteuid() }
 }

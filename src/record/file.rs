@@ -60,13 +60,13 @@ impl<W: Seek> Seek for Counting<W> {
 }
 
 /// UTC `yyyymmddThhmmssZ` of Unix-epoch nanoseconds.
-pub fn utc_stamp(unix_ns: u64) -> String {
+pub(crate) fn utc_stamp(unix_ns: u64) -> String {
     let (y, mo, d, h, mi, s) = civil(unix_ns);
     format!("{y:04}{mo:02}{d:02}T{h:02}{mi:02}{s:02}Z")
 }
 
 /// RFC 3339 UTC with milliseconds, e.g. `2026-05-01T14:03:07.123Z`.
-pub fn rfc3339(unix_ns: u64) -> String {
+pub(crate) fn rfc3339(unix_ns: u64) -> String {
     let (y, mo, d, h, mi, s) = civil(unix_ns);
     let ms = (unix_ns / 1_000_000) % 1000;
     format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{ms:03}Z")
@@ -98,7 +98,7 @@ fn civil(unix_ns: u64) -> (i64, u32, u32, u32, u32, u32) {
 }
 
 /// `forcegate-<stamp>-<law>.mcap` in `dir`, or with `-2`, `-3`, … if taken.
-pub fn session_path(dir: &Path, unix_ns: u64, law: &str) -> PathBuf {
+pub(crate) fn session_path(dir: &Path, unix_ns: u64, law: &str) -> PathBuf {
     let stem = format!("forcegate-{}-{law}", utc_stamp(unix_ns));
     let first = dir.join(format!("{stem}.mcap"));
     if !first.exists() {
@@ -111,7 +111,7 @@ pub fn session_path(dir: &Path, unix_ns: u64, law: &str) -> PathBuf {
 }
 
 /// Whether `name` is a file name forcegate gives its recordings.
-pub fn is_recording_name(name: &str) -> bool {
+pub(crate) fn is_recording_name(name: &str) -> bool {
     let Some(rest) = name.strip_prefix("forcegate-") else {
         return false;
     };
@@ -148,7 +148,7 @@ pub fn is_recording_name(name: &str) -> bool {
 /// Deletes the oldest forcegate recordings in `dir` (by name, which sorts by
 /// time) until they total at most `max_total` bytes; `keep` is never deleted.
 /// Returns the files deleted.
-pub fn enforce_retention(
+pub(crate) fn enforce_retention(
     dir: &Path,
     max_total: u64,
     keep: Option<&Path>,
@@ -372,7 +372,7 @@ impl McapFile {
 
     /// Gives up on the file after an error: nothing more is written (the
     /// chunks already closed stay readable).
-    pub fn abandon(mut self) {
+    pub(crate) fn abandon(mut self) {
         if let Some(w) = self.writer.take() {
             // `Drop` of the writer would try to finish the file on a failed
             // disk; the stream is dropped without it.

@@ -84,7 +84,7 @@ impl std::fmt::Debug for LiveFeed {
 impl LiveFeed {
     /// One channel per recorded topic in `ctx`, with the recording's schema:
     /// whatever sink `ctx` has (the WebSocket server) gets what is published.
-    pub fn in_context(ctx: &Arc<Context>) -> Result<Self, LiveError> {
+    pub(crate) fn in_context(ctx: &Arc<Context>) -> Result<Self, LiveError> {
         let version = SCHEMA_VERSION.to_string();
         let mut channels = Vec::with_capacity(TOPICS.len());
         for topic in TOPICS {

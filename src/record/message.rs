@@ -28,7 +28,7 @@ pub struct Time {
 
 impl Time {
     /// From Unix-epoch nanoseconds (saturating in 2106).
-    pub fn from_ns(ns: u64) -> Self {
+    pub(crate) fn from_ns(ns: u64) -> Self {
         Self {
             sec: u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX),
             nsec: (ns % 1_000_000_000) as u32,
@@ -407,7 +407,7 @@ fn reply_name(r: ReplyKind) -> &'static str {
 }
 
 /// The stable name of a stop reason.
-pub fn stop_name(r: StopReason) -> &'static str {
+pub(crate) fn stop_name(r: StopReason) -> &'static str {
     r.name()
 }
 
@@ -622,7 +622,7 @@ pub fn wrench(s: &SampleRecord, stamp_ns: u64) -> WrenchStamped {
 }
 
 /// `/gateway/log` of one gateway event, stamped `stamp_ns` (Unix).
-pub fn event_log(e: &GatewayEvent, stamp_ns: u64) -> Log {
+pub(crate) fn event_log(e: &GatewayEvent, stamp_ns: u64) -> Log {
     Log {
         timestamp: Time::from_ns(stamp_ns),
         level: log_level(e.kind.level()),
@@ -648,7 +648,7 @@ pub fn control_log(l: &crate::record::control_log::ControlLog) -> Log {
 }
 
 /// `/gateway/log` of the recorder's own notes (rotation, drops, failure).
-pub fn recorder_log(level: u8, message: String, stamp_ns: u64) -> Log {
+pub(crate) fn recorder_log(level: u8, message: String, stamp_ns: u64) -> Log {
     Log {
         timestamp: Time::from_ns(stamp_ns),
         level,

@@ -41,9 +41,7 @@ use std::path::PathBuf;
 use thiserror::Error;
 
 pub use live::{LiveError, LiveFeed, LiveServer, LiveStats};
-pub use recorder::{
-    LockstepRecorder, Recorder, RecorderTaps, check_dir, check_target, probe_writable,
-};
+pub use recorder::{LockstepRecorder, Recorder, RecorderTaps, check_dir};
 pub use session::{Metadata, RecorderConfig, RecorderStats, Target, VirtualEnvironmentInfo};
 
 /// The longest a message waits in an open chunk before it is flushed to the file.

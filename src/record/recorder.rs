@@ -49,7 +49,7 @@ pub fn check_dir(dir: &Path) -> Result<(), RecordError> {
     probe_writable(dir).map_err(bad)
 }
 
-pub use crate::platform::fs::probe_writable;
+use crate::platform::fs::probe_writable;
 
 /// Checks that `target` can be written: a directory as [`check_dir`]; a file by
 /// opening it for writing, so a directory, a missing or read-only location is an
@@ -57,7 +57,7 @@ pub use crate::platform::fs::probe_writable;
 /// one is refused, not created: a typo in a path is not a new directory); an existing
 /// file is refused unless `overwrite` (`--force`), and then left as it is until the
 /// recording replaces it; a file the check creates is removed again.
-pub fn check_target(target: &Target, overwrite: bool) -> Result<(), RecordError> {
+pub(crate) fn check_target(target: &Target, overwrite: bool) -> Result<(), RecordError> {
     match target {
         Target::Dir(dir) => check_dir(dir),
         Target::LiveOnly => Ok(()),

@@ -361,7 +361,7 @@ impl Sessions {
     }
 
     /// Every message also goes to `live` (the same bytes, the same log time).
-    pub fn with_live(mut self, live: Option<LiveFeed>) -> Self {
+    pub(crate) fn with_live(mut self, live: Option<LiveFeed>) -> Self {
         self.live = live;
         self
     }
@@ -384,7 +384,7 @@ impl Sessions {
     }
 
     /// One answered telegram.
-    pub fn on_cycle(&mut self, r: &CycleRecord) {
+    pub(crate) fn on_cycle(&mut self, r: &CycleRecord) {
         if self.failed() {
             self.shared.update(|s| s.discarded += 1);
             if self.live.is_none() {
@@ -440,7 +440,7 @@ impl Sessions {
     }
 
     /// One sensor sample.
-    pub fn on_sample(&mut self, s: &SampleRecord) {
+    pub(crate) fn on_sample(&mut self, s: &SampleRecord) {
         if self.failed() {
             self.shared.update(|st| st.discarded += 1);
         }
@@ -467,7 +467,7 @@ impl Sessions {
     }
 
     /// One gateway event.
-    pub fn on_event(&mut self, e: &GatewayEvent) {
+    pub(crate) fn on_event(&mut self, e: &GatewayEvent) {
         if self.failed() {
             self.shared.update(|st| st.discarded += 1);
         }
@@ -487,7 +487,7 @@ impl Sessions {
 
     /// A control-plane warning or error (from the logging tap); kept until
     /// the first session's file opens.
-    pub fn on_control_log(&mut self, l: ControlLog) {
+    pub(crate) fn on_control_log(&mut self, l: ControlLog) {
         if self.failed() {
             self.shared.update(|st| st.discarded += 1);
         }
@@ -508,7 +508,7 @@ impl Sessions {
     }
 
     /// Counts control-plane log lines the tap could not keep.
-    pub fn note_control_logs_dropped(&mut self, dropped: u64) {
+    pub(crate) fn note_control_logs_dropped(&mut self, dropped: u64) {
         if dropped > 0 {
             self.shared.update(|st| st.control_logs_dropped += dropped);
         }
@@ -561,7 +561,7 @@ impl Sessions {
     }
 
     /// The first write error, once (the lockstep recorder returns it).
-    pub fn take_error(&mut self) -> Option<RecordError> {
+    pub(crate) fn take_error(&mut self) -> Option<RecordError> {
         self.first_error.take()
     }
 

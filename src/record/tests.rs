@@ -537,7 +537,7 @@ fn damaged_recordings_never_panic_the_reader() {
 #[test]
 fn a_file_target_that_cannot_be_created_is_refused_naming_the_file() {
     let dir = temp_dir("file-target");
-    let check = |p: &Path| super::check_target(&Target::File(p.to_path_buf()), false);
+    let check = |p: &Path| super::recorder::check_target(&Target::File(p.to_path_buf()), false);
     // A directory given as the file.
     let e = check(&dir).unwrap_err();
     assert!(
@@ -575,7 +575,7 @@ fn a_file_target_that_cannot_be_created_is_refused_naming_the_file() {
     let e = check(&plain).unwrap_err();
     let msg = format!("{:#}", anyhow::Error::new(e));
     assert!(msg.contains("--force"), "{msg}");
-    super::check_target(&Target::File(plain.clone()), true).unwrap();
+    super::recorder::check_target(&Target::File(plain.clone()), true).unwrap();
     assert_eq!(std::fs::read(&plain).unwrap(), b"x");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -30,7 +30,7 @@ pub fn frequency_grid(cell: &CellModel, points: usize) -> Vec<f64> {
 
 /// Discrete open loop `L(e^{jωh}) = c_E·Q·P/(1 − S·P)`: `1 + L = 0` are the closed-loop poles,
 /// and for explicit P it is the sampled counterpart of `c_E K_p G/(1 − G)`.
-pub fn discrete_open_loop(
+pub(crate) fn discrete_open_loop(
     cell: &CellModel,
     law: &DiscreteLaw,
     plant: &DiscretePlant,
@@ -47,7 +47,7 @@ pub fn discrete_open_loop(
 pub type FrequencyPoint = (f64, Option<Complex<f64>>, Complex<f64>);
 
 /// Open-loop frequency responses on [`frequency_grid`].
-pub fn frequency_response(
+pub(crate) fn frequency_response(
     cell: &CellModel,
     law: &LawParams,
     points: usize,

@@ -193,7 +193,7 @@ const TITLE_HEIGHT: u32 = 36;
 const MAX_POINTS: usize = 2 * WIDTH as usize;
 
 /// A tick step of the 1-2-5 series giving about `target` intervals over `span`.
-pub fn nice_step(span: f64, target: f64) -> f64 {
+pub(crate) fn nice_step(span: f64, target: f64) -> f64 {
     if !(span.is_finite() && span > 0.0) {
         return 1.0;
     }
@@ -207,7 +207,7 @@ pub fn nice_step(span: f64, target: f64) -> f64 {
 }
 
 /// `(lo, hi)` rounded out to whole ticks of a 1-2-5 step, with the step.
-pub fn nice_range(lo: f64, hi: f64, target: f64) -> (f64, f64, f64) {
+pub(crate) fn nice_range(lo: f64, hi: f64, target: f64) -> (f64, f64, f64) {
     let (mut lo, mut hi) = if lo.is_finite() && hi.is_finite() && lo <= hi {
         (lo, hi)
     } else {
@@ -225,7 +225,7 @@ pub fn nice_range(lo: f64, hi: f64, target: f64) -> (f64, f64, f64) {
 }
 
 /// A tick label with as many decimals as the step needs (never `-0`).
-pub fn tick_label(v: f64, step: f64) -> String {
+pub(crate) fn tick_label(v: f64, step: f64) -> String {
     let decimals = if step > 0.0 && step.is_finite() {
         (-step.log10().floor()).max(0.0) as usize
     } else {

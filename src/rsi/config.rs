@@ -303,7 +303,7 @@ impl RsiConfig {
     /// Whether this is a KR C2 (RSI 2.x) file: it declares `PROTOCOL` or
     /// gives its elements a `UNIT`, which KR C4 / C5 files have not. A KR C2
     /// runs RSI at 12 ms only.
-    pub fn is_krc2(&self) -> bool {
+    pub(crate) fn is_krc2(&self) -> bool {
         self.protocol_declared
             || self
                 .send

@@ -126,7 +126,7 @@ impl Layout {
 
     /// Slot of a field named as in the gateway config: `Tech.C11` (element and
     /// attribute) or `Delay` (a text element).
-    pub fn slot_named(&self, field: &str) -> Option<usize> {
+    pub(crate) fn slot_named(&self, field: &str) -> Option<usize> {
         match field.split_once('.') {
             Some((element, attr)) => self.slot(element, Some(attr)),
             None => self.slot(field, None),

@@ -122,7 +122,7 @@ pub struct SessionTiming {
 
 impl SessionTiming {
     /// Defaults for a controller cycle: restart gap 100 cycles, tolerance 3 cycles.
-    pub fn for_cycle(cycle_ns: u64, late_after_ns: u64) -> Self {
+    pub(crate) fn for_cycle(cycle_ns: u64, late_after_ns: u64) -> Self {
         let cycle_ns = cycle_ns.max(1);
         Self {
             cycle_ns,
@@ -134,7 +134,7 @@ impl SessionTiming {
     }
 
     /// The expected IPOC step: the cycle in milliseconds (at least 1).
-    pub fn prior_step(&self) -> u64 {
+    pub(crate) fn prior_step(&self) -> u64 {
         (self.cycle_ns / 1_000_000).max(1)
     }
 }
@@ -255,13 +255,13 @@ impl Session {
     }
 
     /// Whether the run has been silent for at least `ns` at `now_ns`.
-    pub fn silent_for(&self, now_ns: u64, ns: u64) -> bool {
+    pub(crate) fn silent_for(&self, now_ns: u64, ns: u64) -> bool {
         now_ns.saturating_sub(self.last_rx_ns) >= ns
     }
 
     /// Classifies a telegram of the session's peer received at `now_ns`;
     /// fresh ones continue the run.
-    pub fn on_telegram(&mut self, ipoc: u64, now_ns: u64) -> Verdict {
+    pub(crate) fn on_telegram(&mut self, ipoc: u64, now_ns: u64) -> Verdict {
         self.stats.telegrams += 1;
         let verdict = self.classify(ipoc, now_ns);
         match verdict {
@@ -377,7 +377,7 @@ impl Session {
 
     /// Whether the last suspect telegram was suspect for leading the
     /// session's clock (rather than for its IPOC alone).
-    pub fn suspect_ahead_of_clock(&self) -> bool {
+    pub(crate) fn suspect_ahead_of_clock(&self) -> bool {
         self.suspect_ahead
     }
 
@@ -411,12 +411,12 @@ impl Session {
     }
 
     /// Counts an IPOC-only telegram (answered like any other, but noted).
-    pub fn note_ipoc_only(&mut self) {
+    pub(crate) fn note_ipoc_only(&mut self) {
         self.stats.ipoc_only += 1;
     }
 
     /// Counts telegrams that were queued behind a newer one and left unanswered.
-    pub fn note_backlog(&mut self, skipped: u64) {
+    pub(crate) fn note_backlog(&mut self, skipped: u64) {
         self.stats.backlog_skipped += skipped;
     }
 

@@ -41,7 +41,7 @@ impl<T: Signal> FirstOrder<T> {
     }
 
     /// A lag at rest at `at` (its step response starts from there).
-    pub fn at_rest(time_constant: f64, at: T) -> Self {
+    pub(crate) fn at_rest(time_constant: f64, at: T) -> Self {
         Self {
             rest: Some(at),
             state: Some(at),

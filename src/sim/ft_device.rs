@@ -254,12 +254,13 @@ impl<P: Copy + Eq> FtDevice<P> {
     }
 
     /// The client currently streamed to.
-    pub fn streaming_to(&self) -> Option<P> {
+    #[cfg(test)]
+    pub(crate) fn streaming_to(&self) -> Option<P> {
         self.stream.map(|s| s.peer)
     }
 
     /// Handles one received request. `Ok(None)`: ignored (link down); `Err`: malformed.
-    pub fn on_request(
+    pub(crate) fn on_request(
         &mut self,
         from: P,
         bytes: &[u8],
@@ -342,7 +343,7 @@ impl<P: Copy + Eq> FtDevice<P> {
     }
 
     /// Absolute time the next datagram is due, for the I/O loop to sleep to.
-    pub fn next_deadline(&self) -> Option<u64> {
+    pub(crate) fn next_deadline(&self) -> Option<u64> {
         let s = self.stream.as_ref()?;
         let n = Self::group_len(s).max(1);
         Some(self.record_time(s, s.next_index + n - 1))

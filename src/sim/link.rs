@@ -560,7 +560,7 @@ pub fn ipoc_of(bytes: &[u8]) -> Option<u64> {
 }
 
 /// `bytes` with its IPOC replaced by `ipoc`.
-pub fn with_ipoc(bytes: &[u8], ipoc: u64) -> Option<Vec<u8>> {
+pub(crate) fn with_ipoc(bytes: &[u8], ipoc: u64) -> Option<Vec<u8>> {
     let (start, end) = ipoc_span(bytes)?;
     let mut out = Vec::with_capacity(bytes.len() + 20);
     out.extend_from_slice(bytes.get(..start)?);

@@ -50,7 +50,7 @@ pub struct PlantParams {
 
 impl PlantParams {
     /// The robot of `cell`, exact positions.
-    pub fn of_cell(cell: &CellModel) -> Self {
+    pub(crate) fn of_cell(cell: &CellModel) -> Self {
         Self {
             time_constant: cell.t_rob,
             dead_time: cell.t_d,

@@ -104,7 +104,7 @@ impl World {
     }
 
     /// The raw sensor-frame wrench (noise-free) for a pressing force `f` at `pose`.
-    pub fn raw_wrench(&self, f: f64, pose: [f64; 6]) -> Wrench {
+    pub(crate) fn raw_wrench(&self, f: f64, pose: [f64; 6]) -> Wrench {
         let n = self.env.direction();
         let reaction_base = Vector3::new(-f * n[0], -f * n[1], -f * n[2]);
         let [a, b, c] = self

@@ -60,7 +60,7 @@ const MILLISECOND_KEYS: &[&str] = &[
 /// `key` (a dotted path): for a cycle-scale key (`rsi.cycle = 12`) a number
 /// of 1 or more is hinted in milliseconds (`"12ms"`), anything else in
 /// seconds. Other messages come back unchanged.
-pub fn hint_for_key(key: &str, message: &str) -> String {
+pub(crate) fn hint_for_key(key: &str, message: &str) -> String {
     let Some((v, _)) = message
         .strip_prefix("invalid duration ")
         .and_then(|rest| rest.split_once(BARE))
@@ -109,12 +109,12 @@ pub mod std_duration {
     use super::*;
 
     /// Writes the duration as a string.
-    pub fn serialize<S: Serializer>(v: &Duration, s: S) -> Result<S::Ok, S::Error> {
+    pub(crate) fn serialize<S: Serializer>(v: &Duration, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(&format(*v))
     }
 
     /// Reads a duration string.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Duration, D::Error> {
         deserialize_duration(d)
     }
 }
@@ -124,12 +124,12 @@ pub mod seconds {
     use super::*;
 
     /// Writes the seconds as a duration string.
-    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    pub(crate) fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(&format_seconds(*v))
     }
 
     /// Reads a duration string into seconds.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
         deserialize_duration(d).map(|v| v.as_secs_f64())
     }
 }
@@ -140,12 +140,12 @@ pub mod optional_seconds {
     use super::*;
 
     /// Writes `Some(seconds)` as a duration string, `None` as `"0s"`.
-    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    pub(crate) fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(&v.map_or_else(|| "0s".to_string(), format_seconds))
     }
 
     /// Reads a duration string; zero is `None` (off).
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
         let v = deserialize_duration(d)?.as_secs_f64();
         Ok((v > 0.0).then_some(v))
     }
@@ -158,12 +158,12 @@ pub mod present_seconds {
     use super::*;
 
     /// Writes `Some(seconds)` as a duration string (`None` is skipped by the field).
-    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    pub(crate) fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(&format_seconds(v.unwrap_or(0.0)))
     }
 
     /// Reads a duration string into `Some(seconds)`.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
         deserialize_duration(d).map(|v| Some(v.as_secs_f64()))
     }
 }

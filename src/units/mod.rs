@@ -31,7 +31,7 @@ const DURATION_KEYS: &[&str] = &[
 
 /// Whether the value of dotted `key` is a duration (seconds in memory, written
 /// with a unit in a file).
-pub fn is_duration(key: &str) -> bool {
+pub(crate) fn is_duration(key: &str) -> bool {
     let last = key.rsplit(['.', ']']).next().unwrap_or(key);
     DURATION_KEYS.contains(&last)
 }

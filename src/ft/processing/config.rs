@@ -76,7 +76,7 @@ pub enum OrientationSource {
 
 impl ProcessingConfig {
     /// The tool orientation to use, given the robot's actual A B C (if sent).
-    pub fn tool_abc(&self, robot_abc: Option<[f64; 3]>) -> [f64; 3] {
+    pub(crate) fn tool_abc(&self, robot_abc: Option<[f64; 3]>) -> [f64; 3] {
         match self.orientation {
             OrientationSource::Fixed => self.fixed_abc,
             OrientationSource::Robot => robot_abc.unwrap_or(self.fixed_abc),
@@ -151,7 +151,7 @@ pub struct LowPassConfig {
 
 impl LowPassConfig {
     /// The effective time constant in s (0 = off), or the offending key.
-    pub fn time_constant_s(&self) -> Result<f64, ProcessingError> {
+    pub(crate) fn time_constant_s(&self) -> Result<f64, ProcessingError> {
         match (self.time_constant, self.cutoff_hz) {
             (Some(_), Some(_)) => Err(ProcessingError::ConflictingKeys {
                 first: "low_pass.time_constant",
@@ -226,7 +226,7 @@ impl ProcessingConfig {
     }
 
     /// `contact_direction` scaled to unit length.
-    pub fn unit_contact_direction(&self) -> Result<[f64; 3], ProcessingError> {
+    pub(crate) fn unit_contact_direction(&self) -> Result<[f64; 3], ProcessingError> {
         const KEY: &str = "contact_direction";
         finite3(KEY, &self.contact_direction)?;
         let [x, y, z] = self.contact_direction;

@@ -29,7 +29,7 @@ pub fn radial_deadband(v: Vector3<f64>, band: f64) -> Vector3<f64> {
 }
 
 /// [`radial_deadband`] on the force (band in N) and on the torque (band in N·m).
-pub fn deadband_wrench(w: Wrench, force_band: f64, torque_band: f64) -> Wrench {
+pub(crate) fn deadband_wrench(w: Wrench, force_band: f64, torque_band: f64) -> Wrench {
     Wrench {
         force: radial_deadband(w.force, force_band),
         torque: radial_deadband(w.torque, torque_band),

@@ -28,7 +28,7 @@ impl TareAccumulator {
     }
 
     /// Add the mean of `n` raw samples in one step (O(1) whatever `n`).
-    pub fn push_mean(&mut self, mean: Wrench, n: u32) -> bool {
+    pub(crate) fn push_mean(&mut self, mean: Wrench, n: u32) -> bool {
         if !mean.is_finite() || n == 0 {
             return false;
         }

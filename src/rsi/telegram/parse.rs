@@ -529,7 +529,7 @@ impl<'a> Telegram<'a> {
     }
 
     /// Whether the root held nothing but `<IPOC>` (first telegram of RSI 2.2).
-    pub fn is_ipoc_only(&self) -> bool {
+    pub(crate) fn is_ipoc_only(&self) -> bool {
         self.p.other_elements == 0
     }
 
@@ -557,7 +557,7 @@ impl<'a> Telegram<'a> {
     }
 
     /// The root's `TYPE`/`Type` attribute (raw), if any; not checked here.
-    pub fn root_type(&self) -> Option<&'a str> {
+    pub(crate) fn root_type(&self) -> Option<&'a str> {
         let (a, z) = self.p.root_type?;
         self.input.get(a..z)
     }
@@ -573,12 +573,14 @@ impl<'a> Telegram<'a> {
     }
 
     /// Children of the root that the layout does not declare (ignored).
-    pub fn unknown_elements(&self) -> u32 {
+    #[cfg(test)]
+    pub(crate) fn unknown_elements(&self) -> u32 {
         self.p.unknown_elements
     }
 
     /// Attributes of declared elements that the layout does not declare (ignored).
-    pub fn unknown_attributes(&self) -> u32 {
+    #[cfg(test)]
+    pub(crate) fn unknown_attributes(&self) -> u32 {
         self.p.unknown_attributes
     }
 

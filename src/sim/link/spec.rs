@@ -186,7 +186,7 @@ impl Default for FaultSpec {
 impl FaultSpec {
     /// The gateway crashes of the spec: the cycle the process dies in, the
     /// cycle a new one starts in (`None`: never), and whether it resumes.
-    pub fn gateway_crashes(&self, cycle_ns: u64) -> Vec<(u64, Option<u64>, bool)> {
+    pub(crate) fn gateway_crashes(&self, cycle_ns: u64) -> Vec<(u64, Option<u64>, bool)> {
         self.faults
             .iter()
             .filter_map(|f| match f.kind {
