@@ -371,7 +371,7 @@ pub fn run_faulty(
             break;
         };
         on_tick(mock);
-        arriving.clear();
+        link.recycle(&mut arriving);
         link.transmit(sent.saturating_mul(cycle_ns), &out, &mut arriving);
         for d in &arriving {
             wires.wire(run, d.source)?.send(&d.bytes)?;

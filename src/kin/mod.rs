@@ -21,7 +21,9 @@ mod tests;
 pub use config::{RobotConfig, SingularityConfig};
 pub use presets::{OpwParams, RobotModel};
 
-use nalgebra::{Isometry3, Matrix6, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, LU, Matrix6, Quaternion, Translation3, U6, UnitQuaternion, Vector3, Vector6,
+};
 use rs_opw_kinematics::glam::{DQuat, DVec3};
 use rs_opw_kinematics::kinematic_traits::{Kinematics, Pose as OpwPose};
 use rs_opw_kinematics::kinematics_impl::OPWKinematics;
@@ -360,19 +362,16 @@ impl Robot {
     pub fn ik_near(&self, target: &Isometry3<f64>, seed: &Axes) -> Result<Axes, KinError> {
         let mut q = Self::to_rad(seed)?;
         for step in 0..=NEWTON_STEPS {
-            let (j, tcp) = self.jacobian_rad(&q)?;
-            let e_p = target.translation.vector - tcp.translation.vector;
-            let e_r = (target.rotation * tcp.rotation.inverse()).scaled_axis();
-            if !(e_p.norm().is_finite() && e_r.norm().is_finite()) {
-                return Err(KinError::NonFinite);
-            }
-            if e_p.norm() <= IK_POSITION_TOLERANCE && e_r.norm() <= IK_ROTATION_TOLERANCE {
+            // The Jacobian's columns only when a step is taken: the last turn
+            // only checks the TCP (the same frames either way, so the same bits).
+            let (frames, tcp) = self.frames_rad(&q)?;
+            let Some(e) = pose_error(target, &tcp)? else {
                 return Ok(q.map(f64::to_degrees));
-            }
+            };
             if step == NEWTON_STEPS {
                 break;
             }
-            let e = Vector6::new(e_p.x, e_p.y, e_p.z, e_r.x, e_r.y, e_r.z);
+            let j = self.jacobian_of(&frames, &tcp);
             let dq = j.lu().solve(&e).ok_or(KinError::Singular)?;
             if !dq.iter().all(|v| v.is_finite()) {
                 return Err(KinError::Singular);
@@ -387,9 +386,31 @@ impl Robot {
     /// The geometric Jacobian at `q` (rad) and the TCP there: columns per axis
     /// (controller sign), rows `[v (mm/rad); ω (rad/rad)]` in the base frame.
     fn jacobian_rad(&self, q: &[f64; 6]) -> Result<(Matrix6<f64>, Isometry3<f64>), KinError> {
+        let (frames, tcp) = self.frames_rad(q)?;
+        Ok((self.jacobian_of(&frames, &tcp), tcp))
+    }
+
+    /// The TCP at `q` (rad), by the crate's closed-form forward kinematics.
+    fn tcp_rad(&self, q: &[f64; 6]) -> Result<Isometry3<f64>, KinError> {
+        Ok(self.flange_rad(q)? * self.tool)
+    }
+
+    /// The crate's six joint frames at `q` (rad) and the TCP there.
+    fn frames_rad(&self, q: &[f64; 6]) -> Result<([OpwPose; 6], Isometry3<f64>), KinError> {
         if !finite_all(q) {
             return Err(KinError::NonFinite);
         }
+        let frames = self.opw.forward_with_joint_poses(q);
+        let flange = iso_from_opw(&frames[5]);
+        let tcp = flange * self.tool;
+        if !tcp.translation.vector.iter().all(|v| v.is_finite()) {
+            return Err(KinError::NonFinite);
+        }
+        Ok((frames, tcp))
+    }
+
+    /// The geometric Jacobian from the joint frames and the TCP of [`Self::frames_rad`].
+    fn jacobian_of(&self, frames: &[OpwPose; 6], tcp: &Isometry3<f64>) -> Matrix6<f64> {
         // Joint i turns about this axis of the crate's i-th joint frame (see
         // `forward_with_joint_poses`: Rz(q1), Ry(q2), Ry(q3), Rz(q4), Ry(q5), Rz(q6)).
         const LOCAL: [Vector3<f64>; 6] = [
@@ -400,12 +421,6 @@ impl Robot {
             Vector3::new(0.0, 1.0, 0.0),
             Vector3::new(0.0, 0.0, 1.0),
         ];
-        let frames = self.opw.forward_with_joint_poses(q);
-        let flange = iso_from_opw(&frames[5]);
-        let tcp = flange * self.tool;
-        if !tcp.translation.vector.iter().all(|v| v.is_finite()) {
-            return Err(KinError::NonFinite);
-        }
         let p = tcp.translation.vector;
         let mut j = Matrix6::zeros();
         for (i, (frame, local)) in frames.iter().zip(LOCAL.iter()).enumerate() {
@@ -416,7 +431,7 @@ impl Robot {
             j.fixed_view_mut::<3, 1>(0, i).copy_from(&v);
             j.fixed_view_mut::<3, 1>(3, i).copy_from(&w);
         }
-        Ok((j, tcp))
+        j
     }
 
     /// The Jacobian at `axes` (deg): column i is the TCP's twist per degree of Ai,
@@ -491,6 +506,111 @@ impl Robot {
             Some(s) => Err(Violation::Singular(s)),
             None => Ok(()),
         }
+    }
+}
+
+/// What is left between `tcp` and `target`: `None` within the IK's tolerances,
+/// else `[position (mm); rotation vector (rad)]`.
+fn pose_error(
+    target: &Isometry3<f64>,
+    tcp: &Isometry3<f64>,
+) -> Result<Option<Vector6<f64>>, KinError> {
+    let e_p = target.translation.vector - tcp.translation.vector;
+    let e_r = (target.rotation * tcp.rotation.inverse()).scaled_axis();
+    if !(e_p.norm().is_finite() && e_r.norm().is_finite()) {
+        return Err(KinError::NonFinite);
+    }
+    if e_p.norm() <= IK_POSITION_TOLERANCE && e_r.norm() <= IK_ROTATION_TOLERANCE {
+        return Ok(None);
+    }
+    Ok(Some(Vector6::new(e_p.x, e_p.y, e_p.z, e_r.x, e_r.y, e_r.z)))
+}
+
+/// A configuration followed from one cycle to the next (the mock controller's
+/// ASPos and AIPos): Newton's method as in [`Robot::ik_near`], started from the
+/// last answer with the TCP there and the factorised Jacobian of the last step
+/// kept. A target that did not move costs no kinematics at all; one that moved a
+/// little costs one chord step with the kept Jacobian and one forward
+/// kinematics to check it; when that step does not land within the tolerances,
+/// Newton goes on with a fresh Jacobian at every step, as `ik_near` does. Every
+/// answer meets `ik_near`'s tolerances ([`IK_POSITION_TOLERANCE`],
+/// [`IK_ROTATION_TOLERANCE`]) and continues the followed branch. No allocation.
+#[derive(Debug, Clone)]
+pub struct Follower {
+    /// The followed configuration, rad, and as it was answered, deg.
+    q: [f64; 6],
+    axes: Axes,
+    /// The TCP at `q`.
+    tcp: Isometry3<f64>,
+    /// The factorised Jacobian of the last Newton step taken.
+    lu: Option<LU<f64, U6, U6>>,
+}
+
+impl Follower {
+    /// Follows `robot` from `axes` (deg).
+    pub fn new(robot: &Robot, axes: &Axes) -> Result<Self, KinError> {
+        let q = Robot::to_rad(axes)?;
+        let (_, tcp) = robot.frames_rad(&q)?;
+        Ok(Self {
+            q,
+            axes: *axes,
+            tcp,
+            lu: None,
+        })
+    }
+
+    /// The followed configuration, deg.
+    pub fn axes(&self) -> Axes {
+        self.axes
+    }
+
+    /// The configuration of `target` that continues the followed one, which it
+    /// becomes. On an error nothing changes.
+    pub fn follow(&mut self, robot: &Robot, target: &Isometry3<f64>) -> Result<Axes, KinError> {
+        let Some(mut e) = pose_error(target, &self.tcp)? else {
+            return Ok(self.axes);
+        };
+        let mut q = self.q;
+        let mut frames = None;
+        let mut lu = self.lu.clone();
+        // One step more than `ik_near` allows: the chord step may not converge.
+        for _ in 0..=NEWTON_STEPS {
+            let factors = match (lu.take(), frames.take()) {
+                // The first step from the kept Jacobian, if there is one.
+                (Some(kept), None) => kept,
+                (_, frames) => {
+                    let (f, tcp) = match frames {
+                        Some(f) => f,
+                        None => robot.frames_rad(&q)?,
+                    };
+                    robot.jacobian_of(&f, &tcp).lu()
+                }
+            };
+            let dq = factors.solve(&e).ok_or(KinError::Singular)?;
+            if !dq.iter().all(|v| v.is_finite()) {
+                return Err(KinError::Singular);
+            }
+            for (qi, d) in q.iter_mut().zip(dq.iter()) {
+                *qi += d;
+            }
+            // The check needs the TCP only (the closed-form forward
+            // kinematics); the joint frames only if another step is taken.
+            let tcp = robot.tcp_rad(&q)?;
+            match pose_error(target, &tcp)? {
+                None => {
+                    self.q = q;
+                    self.axes = q.map(f64::to_degrees);
+                    self.tcp = tcp;
+                    self.lu = Some(factors);
+                    return Ok(self.axes);
+                }
+                Some(left) => {
+                    e = left;
+                    frames = Some(robot.frames_rad(&q)?);
+                }
+            }
+        }
+        Err(KinError::NoConvergence)
     }
 }
 

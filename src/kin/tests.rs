@@ -277,6 +277,50 @@ fn ik_near_continues_from_the_seed_without_allocating_a_solution_set() {
     assert!((reached.translation.vector - target.translation.vector).norm() < 1e-9);
 }
 
+/// The follower (the mock's ASPos/AIPos, cycle by cycle) lands where `ik_near`
+/// does, within the IK tolerances, along a creeping path, a fast one and back
+/// at rest — with the kept Jacobian or a fresh one.
+#[test]
+fn follower_tracks_a_path_within_the_ik_tolerances() {
+    let r = robot(RobotModel::Kr16_2);
+    let q = [10.0, -80.0, 100.0, 20.0, 35.0, -40.0];
+    let start = r.fk_iso(&q).unwrap();
+    let mut f = Follower::new(&r, &q).unwrap();
+    assert_eq!(f.axes(), q);
+    assert_eq!(f.follow(&r, &start).unwrap(), q, "at rest: the same answer");
+    let mut seed = q;
+    // Creeping (1e-7 mm per cycle), then up to 2 mm and 0.5° per cycle, then at rest.
+    let steps = (0..50)
+        .map(|k| (k as f64 * 1e-7, 0.0))
+        .chain((0..50).map(|k| (k as f64 * 2.0, k as f64 * 0.5)))
+        .chain(std::iter::repeat_n((98.0, 24.5), 3));
+    for (i, (dz, rz)) in steps.enumerate() {
+        let target = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, -dz),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, rz.to_radians()),
+        ) * start;
+        let axes = f.follow(&r, &target).unwrap();
+        let near = r.ik_near(&target, &seed).unwrap();
+        for (a, b) in axes.iter().zip(near) {
+            assert!((a - b).abs() < 1e-9, "step {i}: {axes:?} vs {near:?}");
+        }
+        let reached = r.fk_iso(&axes).unwrap();
+        assert!(
+            (reached.translation.vector - target.translation.vector).norm() < 1e-8,
+            "step {i}"
+        );
+        assert!(angle_between(&reached, &target) < 1e-11, "step {i}");
+        assert_eq!(f.axes(), axes);
+        seed = axes;
+    }
+    // A target out of reach is an error that leaves the follower where it was.
+    let before = f.axes();
+    let far =
+        Isometry3::from_parts(Translation3::new(0.0, 0.0, 1e5), UnitQuaternion::identity()) * start;
+    assert!(f.follow(&r, &far).is_err());
+    assert_eq!(f.axes(), before);
+}
+
 #[test]
 fn jacobian_matches_central_differences_of_the_forward_kinematics() {
     for model in RobotModel::PRESETS {

@@ -323,7 +323,7 @@ fn run_on_recorded(
             r.sample(&x);
         }
         let true_force = world.true_force();
-        arriving.clear();
+        link.recycle(&mut arriving);
         link.transmit(k * cycle_ns, &telegram, &mut arriving);
         for d in &arriving {
             let from = addresses.of(d.source);
@@ -364,7 +364,7 @@ fn run_on_recorded(
                 true_force,
             });
         }
-        back.clear();
+        link.recycle_replies(&mut back);
         link.take_replies(&mut back);
         for r in &back {
             let outcome = mock.on_reply(r);

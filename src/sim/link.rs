@@ -198,8 +198,14 @@ pub struct Link {
     replies: Vec<(u64, Vec<u8>)>,
     held_reply: Option<Vec<u8>>,
     ready: Vec<Vec<u8>>,
+    /// Byte buffers handed back ([`Link::recycle`]), reused for the next
+    /// datagrams and replies instead of allocating and copying new ones.
+    spare: Vec<Vec<u8>>,
     stats: LinkStats,
 }
+
+/// Most spare buffers kept (a cycle uses two without faults).
+const MAX_SPARE: usize = 64;
 
 /// What the link does to one datagram in a cycle ([`Link::fate`]).
 struct Fate {
@@ -258,8 +264,40 @@ impl Link {
             replies: Vec::new(),
             held_reply: None,
             ready: Vec::new(),
+            spare: Vec::new(),
             stats: LinkStats::default(),
         }
+    }
+
+    /// Takes back the datagrams of a cycle once they are handled (clearing
+    /// `used`): their buffers carry the next cycle's bytes, so a run without
+    /// faults allocates nothing per cycle.
+    pub fn recycle(&mut self, used: &mut Vec<Datagram>) {
+        for d in used.drain(..) {
+            self.keep_spare(d.bytes);
+        }
+    }
+
+    /// Takes back replies from [`Link::take_replies`] once they are read
+    /// (clearing `used`).
+    pub fn recycle_replies(&mut self, used: &mut Vec<Vec<u8>>) {
+        for r in used.drain(..) {
+            self.keep_spare(r);
+        }
+    }
+
+    fn keep_spare(&mut self, buf: Vec<u8>) {
+        if self.spare.len() < MAX_SPARE {
+            self.spare.push(buf);
+        }
+    }
+
+    /// `bytes` in a spare buffer (or a new one).
+    fn copy_of(&mut self, bytes: &[u8]) -> Vec<u8> {
+        let mut buf = self.spare.pop().unwrap_or_default();
+        buf.clear();
+        buf.extend_from_slice(bytes);
+        buf
     }
 
     /// Counters so far.
@@ -363,7 +401,7 @@ impl Link {
         let mut own = Datagram {
             source: Source::Robot,
             at_ns: now_ns,
-            bytes: bytes.to_vec(),
+            bytes: self.copy_of(bytes),
             fault: None,
         };
         let Fate {
@@ -391,13 +429,15 @@ impl Link {
             own.fault = Some(Applied::Reordered);
             self.held = Some(own.clone());
         } else {
-            out.push(own.clone());
+            // The telegram itself first, then its copies.
+            let at = out.len();
             for _ in 1..copies {
                 self.stats.duplicated += 1;
                 let mut d = own.clone();
                 d.fault = Some(Applied::Duplicated);
                 out.push(d);
             }
+            out.insert(at, own);
         }
         if let Some(mut r) = released {
             r.at_ns = now_ns;
@@ -422,6 +462,11 @@ impl Link {
             .filter(|a| a.fault.kind.injects() && a.covers(cycle))
             .map(|a| a.fault.kind)
             .collect();
+        if now.is_empty() {
+            // Nothing to inject (every run without injection faults): no scan
+            // of the telegram for its IPOC.
+            return;
+        }
         let ipoc = ipoc_of(current);
         let step = self.ipoc_step as i64;
         for kind in now {
@@ -502,7 +547,7 @@ impl Link {
             return;
         }
         self.stats.replies += 1;
-        let mut reply = bytes.to_vec();
+        let mut reply = self.copy_of(bytes);
         let Fate {
             copies,
             delay,
@@ -524,9 +569,10 @@ impl Link {
             self.held_reply = Some(reply);
         } else {
             self.stats.replies_duplicated += u64::from(copies - 1);
-            for _ in 0..copies {
+            for _ in 1..copies {
                 self.ready.push(reply.clone());
             }
+            self.ready.push(reply);
         }
         if let Some(r) = released {
             self.ready.push(r);

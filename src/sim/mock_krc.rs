@@ -26,13 +26,13 @@
 //! The transport around it (UDP/TCP, real-time pacing or lockstep) lives in
 //! `harness::mock_krc`; the lockstep experiments drive it directly.
 
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use thiserror::Error;
 
 use crate::config::CorrectionMode;
 use crate::kin::pose::abc_from_rotation;
 use crate::kin::{
-    AXIS_NAMES, Axes, KinError, Robot, RobotConfig, Singularity, Violation, iso_from_pose,
+    AXIS_NAMES, Axes, Follower, KinError, Robot, RobotConfig, Singularity, Violation, iso_from_pose,
 };
 use crate::rsi::config::RsiConfig;
 use crate::rsi::correction::{self, CorrectionKind};
@@ -289,6 +289,9 @@ pub struct MockKrc {
     axes_commanded: Axes,
     /// Actual configuration (AIPos): the IK of RIst, continued.
     axes_actual: Axes,
+    /// The commanded (Cartesian correction) and the actual configuration, followed.
+    track_commanded: Tracked,
+    track_actual: Tracked,
     recv_stop: Option<usize>,
     recv_holdon: [bool; 6],
     required: Vec<usize>,
@@ -306,6 +309,59 @@ pub struct MockKrc {
     stopped: Option<StopReason>,
     first: bool,
     ipoc_only_pending: bool,
+}
+
+/// A configuration the mock follows cycle by cycle (ASPos or AIPos), with the
+/// pose it was last asked for: the same pose again (a robot at rest) is the same
+/// answer, with no kinematics at all.
+struct Tracked {
+    follower: Follower,
+    pose: Option<[f64; 6]>,
+    /// The orientation of the last pose's A B C (the same angles: the same
+    /// rotation, so only the position is converted again).
+    rotation: Option<([u64; 3], UnitQuaternion<f64>)>,
+}
+
+impl Tracked {
+    fn new(robot: &Robot, axes: &Axes) -> Result<Self, KinError> {
+        Ok(Self {
+            follower: Follower::new(robot, axes)?,
+            pose: None,
+            rotation: None,
+        })
+    }
+
+    /// The configuration of `pose` that continues the followed one (Newton,
+    /// [`Follower`]), or the nearest analytic branch if Newton does not converge.
+    fn follow(&mut self, robot: &Robot, pose: &[f64; 6]) -> Result<Axes, StopReason> {
+        let bits = |p: &[f64; 6]| p.map(f64::to_bits);
+        if self.pose.is_some_and(|p| bits(&p) == bits(pose)) {
+            return Ok(self.follower.axes());
+        }
+        let abc = [pose[3].to_bits(), pose[4].to_bits(), pose[5].to_bits()];
+        let target = match self.rotation {
+            Some((bits, r)) if bits == abc => {
+                Isometry3::from_parts(Translation3::new(pose[0], pose[1], pose[2]), r)
+            }
+            _ => {
+                let target = iso_from_pose(pose);
+                self.rotation = Some((abc, target.rotation));
+                target
+            }
+        };
+        let axes = match self.follower.follow(robot, &target) {
+            Ok(axes) => axes,
+            Err(_) => {
+                let axes = robot
+                    .ik(pose, &self.follower.axes())
+                    .map_err(|_| StopReason::Workspace)?;
+                self.follower = Follower::new(robot, &axes).map_err(|_| StopReason::Workspace)?;
+                axes
+            }
+        };
+        self.pose = Some(*pose);
+        Ok(axes)
+    }
 }
 
 #[derive(Default)]
@@ -385,6 +441,8 @@ impl MockKrc {
             what: "internal: plant count".into(),
         })?;
         let window = vec![false; params.window.max(1) as usize];
+        let track_commanded = Tracked::new(&robot, &start_axes).map_err(kin("start axes"))?;
+        let track_actual = Tracked::new(&robot, &start_axes).map_err(kin("start axes"))?;
         Ok(Self {
             encoder: TelegramEncoder::new(send_layout.clone(), "Rob", "TYPE", "KUKA", 4),
             parser: TelegramParser::new(recv_layout, "Sen"),
@@ -399,6 +457,8 @@ impl MockKrc {
             commanded: params.start_pose,
             axes_commanded: start_axes,
             axes_actual: start_axes,
+            track_commanded,
+            track_actual,
             recv_stop,
             recv_holdon,
             required,
@@ -592,7 +652,7 @@ impl MockKrc {
             CorrectionKind::Cartesian => {
                 let pose: [f64; 6] =
                     std::array::from_fn(|i| self.params.start_pose[i] + self.correction[i]);
-                (pose, self.follow(&pose, &self.axes_commanded)?)
+                (pose, self.track_commanded.follow(&self.robot, &pose)?)
             }
             CorrectionKind::Axis => {
                 let axes: Axes = std::array::from_fn(|i| self.start_axes[i] + self.correction[i]);
@@ -625,18 +685,8 @@ impl MockKrc {
                 self.actual = unwrap_near([out[0], out[1], out[2], a, b, c], &self.actual);
             }
         }
-        let actual = self.actual;
-        self.axes_actual = self.follow(&actual, &self.axes_actual)?;
+        self.axes_actual = self.track_actual.follow(&self.robot, &self.actual)?;
         Ok(())
-    }
-
-    /// The configuration of `pose` that continues `from` (Newton), or the nearest
-    /// analytic branch if Newton does not converge.
-    fn follow(&self, pose: &[f64; 6], from: &Axes) -> Result<Axes, StopReason> {
-        self.robot
-            .ik_near(&iso_from_pose(pose), from)
-            .or_else(|_| self.robot.ik(pose, from))
-            .map_err(|_| StopReason::Workspace)
     }
 
     /// The controller's monitoring of a commanded configuration: software limits

@@ -7,7 +7,7 @@
 
 use std::ops::Range;
 
-use super::fixed::write_fixed;
+use super::fixed::{Rounded, scaled, write_fixed, write_rounded};
 use crate::rsi::layout::ValueType;
 use crate::rsi::layout::{ElementShape, Layout};
 
@@ -53,6 +53,9 @@ pub struct TelegramEncoder {
 #[derive(Debug, Clone, Copy)]
 struct Written {
     bits: u64,
+    /// How `bits` rounded (`None`: formatted by core): a value that moved but
+    /// rounds the same prints the same.
+    rounded: Option<Rounded>,
     len: u8,
     text: [u8; WRITTEN_MAX],
 }
@@ -64,6 +67,7 @@ const WRITTEN_MAX: usize = 47;
 impl Written {
     const NONE: Written = Written {
         bits: 0,
+        rounded: None,
         len: 0,
         text: [0; WRITTEN_MAX],
     };
@@ -260,22 +264,40 @@ impl TelegramEncoder {
                             );
                         }
                         w => {
-                            let start = out.len();
-                            out.extend_from_slice(literal);
                             let v = if v.abs() < self.zero_below { 0.0 } else { v };
-                            write_fixed(out, v, self.decimals);
-                            if let (Some(w), Some(text)) = (w, out.get(start..)) {
-                                *w = match w.text.get_mut(..text.len()) {
-                                    Some(dst) => {
-                                        dst.copy_from_slice(text);
-                                        Written {
-                                            bits,
-                                            len: text.len() as u8,
-                                            text: w.text,
-                                        }
+                            let rounded = scaled(v, self.decimals);
+                            match w {
+                                // Moved, but to the same text: one copy.
+                                Some(w)
+                                    if w.len > 0 && rounded.is_some() && w.rounded == rounded =>
+                                {
+                                    w.bits = bits;
+                                    out.extend_from_slice(
+                                        w.text.get(..usize::from(w.len)).unwrap_or_default(),
+                                    );
+                                }
+                                w => {
+                                    let start = out.len();
+                                    out.extend_from_slice(literal);
+                                    match rounded {
+                                        Some(r) => write_rounded(out, r, self.decimals),
+                                        None => write_fixed(out, v, self.decimals),
                                     }
-                                    None => Written::NONE,
-                                };
+                                    if let (Some(w), Some(text)) = (w, out.get(start..)) {
+                                        *w = match w.text.get_mut(..text.len()) {
+                                            Some(dst) => {
+                                                dst.copy_from_slice(text);
+                                                Written {
+                                                    bits,
+                                                    rounded,
+                                                    len: text.len() as u8,
+                                                    text: w.text,
+                                                }
+                                            }
+                                            None => Written::NONE,
+                                        };
+                                    }
+                                }
                             }
                         }
                     }

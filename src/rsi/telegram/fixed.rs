@@ -39,20 +39,51 @@ const EXACT_LIMIT: f64 = 4_503_599_627_370_496.0;
 /// Appends `v` with `decimals` digits after the point, exactly as
 /// `write!(out, "{:.*}", decimals, v)` does.
 pub(crate) fn write_fixed(out: &mut Vec<u8>, v: f64, decimals: usize) {
-    if let Some(&p) = POW10.get(decimals) {
-        let s = v.abs() * p as f64;
-        // `<` is false for NaN: non-finite values take the slow path.
-        if s < EXACT_LIMIT {
-            let floor = s.floor();
-            let frac = s - floor; // exact for s < 2^52
-            if (frac - 0.5).abs() > s * f64::EPSILON {
-                let n = floor as u64 + u64::from(frac > 0.5);
-                write_scaled(out, v.is_sign_negative(), n, p, decimals);
-                return;
-            }
+    match scaled(v, decimals) {
+        Some(r) => write_rounded(out, r, decimals),
+        None => {
+            let _ = write!(out, "{v:.decimals$}");
         }
     }
-    let _ = write!(out, "{v:.decimals$}");
+}
+
+/// `v` rounded to `decimals` as the fast path of [`write_fixed`] writes it —
+/// the sign and `|v|·10^decimals` to the nearest integer — or `None` where
+/// `write_fixed` falls back to core's formatter (ties, near-ties, huge or
+/// non-finite values). The text is a function of this and `decimals` alone,
+/// so two values with the same [`Rounded`] print the same.
+#[inline]
+pub(crate) fn scaled(v: f64, decimals: usize) -> Option<Rounded> {
+    let &p = POW10.get(decimals)?;
+    let s = v.abs() * p as f64;
+    // `<` is false for NaN: non-finite values take the slow path.
+    if s < EXACT_LIMIT {
+        let floor = s.floor();
+        let frac = s - floor; // exact for s < 2^52
+        if (frac - 0.5).abs() > s * f64::EPSILON {
+            return Some(Rounded {
+                negative: v.is_sign_negative(),
+                n: floor as u64 + u64::from(frac > 0.5),
+            });
+        }
+    }
+    None
+}
+
+/// A value rounded by [`scaled`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Rounded {
+    /// The sign bit of the value (so `-0.00001` prints `-0.0000`, as core does).
+    pub negative: bool,
+    /// `|v|·10^decimals`, rounded.
+    pub n: u64,
+}
+
+/// Writes what [`scaled`] returned for the same `decimals`.
+#[inline]
+pub(crate) fn write_rounded(out: &mut Vec<u8>, r: Rounded, decimals: usize) {
+    let p = POW10.get(decimals).copied().unwrap_or(1);
+    write_scaled(out, r.negative, r.n, p, decimals);
 }
 
 /// `[-]int.frac` of `n = value·10^decimals` (`p` = 10^decimals), assembled on

@@ -687,6 +687,26 @@ mod properties {
             prop_assert_eq!(x, y);
         }
 
+        /// The same with values that moved a little since the last telegram
+        /// (a robot creeping): most print as before, some cross a rounding
+        /// boundary, sign changes near zero included.
+        #[test]
+        fn encoder_memory_of_values_that_moved_a_little_does_not_change_the_output(
+            a in proptest::collection::vec(prop_oneof![Just(0.0), Just(-0.0), Just(2.5e-5), -1.0e4f64..1.0e4], 8),
+            moves in proptest::collection::vec(prop_oneof![Just(0.0), -1.0e-4f64..1.0e-4, -1.0e-9f64..1.0e-9], 8),
+            decimals in 0u8..=6,
+        ) {
+            let b: Vec<f64> = a.iter().zip(&moves).map(|(v, d)| v + d).collect();
+            let mut used = sen_encoder(decimals);
+            let mut fresh = sen_encoder(decimals);
+            let (mut x, mut y) = (Vec::new(), Vec::new());
+            used.encode(b"1", &a, &mut x);
+            x.clear();
+            used.encode(b"2", &b, &mut x);
+            fresh.encode(b"2", &b, &mut y);
+            prop_assert_eq!(x, y);
+        }
+
         #[test]
         fn encode_parse_round_trip(
             values in proptest::collection::vec(-1.0e6f64..1.0e6, 6),
