@@ -26,8 +26,12 @@ use crate::cycle::event::{EventKind, EventLevel, GatewayEvent};
 use crate::cycle::event_ring::{EventSink, EventSource};
 use crate::gateway::telemetry::Telemetry;
 
-/// How often the logger drains the ring.
-pub const DRAIN_PERIOD: Duration = Duration::from_millis(25);
+/// How often the logger drains the ring. `serve` drains it on the control
+/// plane's one periodic tick (`gateway::service`), which also checks the stop
+/// flag: one runtime worker wakes every 200 ms while telegrams flow (it was a
+/// drain every 25 ms and a check every 50 ms, waking the main thread too). At
+/// one event per telegram every 4 ms that is 50 events of the ring's 1024.
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(200);
 
 /// One line per kind per this window.
 pub const RATE_WINDOW: Duration = Duration::from_secs(1);
@@ -283,7 +287,12 @@ impl EventLogger {
                 }
             }
         }
-        self.drain(crate::platform::clock::now_ns());
+        self.finish(crate::platform::clock::now_ns());
+    }
+
+    /// The end: drains once more and writes the pending summaries.
+    pub fn finish(mut self, now_ns: u64) {
+        self.drain(now_ns);
         let window = self.window;
         self.limiter.flush(|line| log_line(&line, window));
     }

@@ -142,6 +142,8 @@ pub struct Gateway {
     sensor_runtime: Option<tokio::runtime::Runtime>,
     events: Option<EventSource>,
     heartbeat: Arc<AtomicU64>,
+    /// Set when the cycle thread's body has returned.
+    ended: Arc<AtomicBool>,
     warnings: Vec<String>,
 }
 
@@ -248,9 +250,13 @@ impl Gateway {
         let stop = StopSignal::new(stop);
         let signal = stop.clone();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let ended = Arc::new(AtomicBool::new(false));
+        let ended_in = ended.clone();
         let thread = std::thread::Builder::new()
             .name("rsi-cycle".into())
             .spawn(move || {
+                // Set however the body ends, a panic included.
+                let _ended = SetOnDrop(ended_in);
                 let warnings = realtime::apply(&rt);
                 let _ = ready_tx.send(warnings.clone());
                 cycle_thread(transport, responder, signal, warnings)
@@ -269,6 +275,7 @@ impl Gateway {
             sensor_runtime,
             events: source,
             heartbeat,
+            ended,
             warnings,
         })
     }
@@ -303,6 +310,12 @@ impl Gateway {
     /// RSI socket itself): the caller must stop and report, not sit silently.
     pub fn finished(&self) -> bool {
         self.thread.as_ref().is_none_or(|t| t.is_finished())
+    }
+
+    /// Set once the cycle thread has ended (on its own or asked to): what
+    /// [`finished`](Self::finished) says, for a watcher that does not hold the gateway.
+    pub fn ended_flag(&self) -> Arc<AtomicBool> {
+        self.ended.clone()
     }
 
     /// The stop flag (set it to stop the gateway within one heartbeat).
@@ -347,6 +360,15 @@ impl Drop for Gateway {
             // Never blocks, so a Gateway may be dropped inside async code too.
             runtime.shutdown_background();
         }
+    }
+}
+
+/// Sets its flag when dropped.
+struct SetOnDrop(Arc<AtomicBool>);
+
+impl Drop for SetOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Release);
     }
 }
 

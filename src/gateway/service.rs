@@ -27,12 +27,13 @@ use crate::control::LawKind;
 use crate::cycle::event_ring::{EVENT_RING_CAPACITY, EventSink, event_ring};
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
-use crate::gateway::events::EventLogger;
+use crate::gateway::events::{DRAIN_PERIOD, EventLogger};
 use crate::gateway::http::{HttpConfig, HttpError, HttpServer, serve_http};
 use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
 use crate::gateway::systemd::{Notifier, SystemdError};
 use crate::gateway::telemetry::{Telemetry, TelemetryInfo};
+use crate::platform::clock::now_ns;
 use crate::record::{Metadata, RecordError, Recorder, RecorderConfig};
 use crate::rsi::config::RsiConfig;
 
@@ -307,26 +308,54 @@ async fn serve_control_plane(
     let shutdown = |mut rx: watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|v| *v).await;
     };
+    // The logger drains on `wait_for_stop`'s tick: one timer for the control
+    // plane while the gateway serves, on a runtime worker.
     let mut logger = EventLogger::new(events).with_telemetry(telemetry.clone());
     if let Some(tap) = recorder_events {
         logger = logger.forward_to(tap);
     }
-    let logger = tokio::spawn(logger.run(shutdown(shutdown_rx.clone())));
     let mut notifier = Notifier::from_env(telemetry.clone());
     notifier.ready()?;
     let notifier = tokio::spawn(notifier.run(shutdown(shutdown_rx.clone())));
     (hooks.on_ready)(gateway.local_addr(), metrics_addr);
-    let ended = wait_for_stop(gateway, &hooks.stop, &mut signals, || {
-        if let Some(r) = recorder {
-            let d = r.stats().dropped;
-            telemetry.store_recorder_drops(d.cycles + d.samples + d.events);
+    // The watch runs as a task: its timer then wakes one runtime worker, not
+    // this thread as well (a `block_on` future's timer costs a cross-thread
+    // wake-up and an eventfd write per tick). This thread wakes once a second
+    // for the recorder's drop counts, and only when recording.
+    let watch = tokio::spawn(wait_for_stop(Watch {
+        signals,
+        stop: hooks.stop.clone(),
+        ended: gateway.ended_flag(),
+        logger,
+    }));
+    tokio::pin!(watch);
+    let mut second = tokio::time::interval_at(
+        tokio::time::Instant::now() + Duration::from_secs(1),
+        Duration::from_secs(1),
+    );
+    let watched = loop {
+        tokio::select! {
+            r = &mut watch => break r,
+            _ = second.tick(), if recorder.is_some() => {
+                if let Some(r) = recorder {
+                    let d = r.stats().dropped;
+                    telemetry.store_recorder_drops(d.cycles + d.samples + d.events);
+                }
+            }
         }
-    })
-    .await?;
+    };
+    let (ended, logger) = match watched {
+        Ok((ended, logger)) => (ended, Some(logger)),
+        Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+        // Cancelled: the runtime is going down.
+        Err(_) => (false, None),
+    };
     // STOPPING=1 and the last log lines, then the cycle thread (in `run`).
     let _ = shutdown_tx.send(true);
     let _ = notifier.await;
-    let _ = logger.await;
+    if let Some(logger) = logger {
+        logger.finish(now_ns());
+    }
     if let Some(h) = http {
         h.shutdown().await;
     }
@@ -363,47 +392,53 @@ impl Signals {
     }
 }
 
+/// What the control plane watches while the gateway serves.
+struct Watch {
+    signals: Signals,
+    /// The stop flag (`ServiceHooks::stop`).
+    stop: Arc<AtomicBool>,
+    /// Set when the cycle thread ends ([`Gateway::ended_flag`]).
+    ended: Arc<AtomicBool>,
+    /// Drained every tick.
+    logger: EventLogger,
+}
+
 /// Waits for SIGINT/SIGTERM, the stop flag, or the cycle thread's own end
-/// (`true`: it ended on its own).
-async fn wait_for_stop(
-    gateway: &Gateway,
-    stop: &AtomicBool,
-    signals: &mut Signals,
-    mut every_second: impl FnMut(),
-) -> Result<bool, ServiceError> {
-    let Signals { term, int, hup } = signals;
+/// (`true`: it ended on its own), draining the event logger every
+/// [`DRAIN_PERIOD`]; hands the logger back.
+async fn wait_for_stop(mut w: Watch) -> (bool, EventLogger) {
+    let Signals { term, int, hup } = &mut w.signals;
     // The cycle thread and the flag are checked at a human pace: this is a
-    // control-plane poll, not a cycle clock.
-    let mut check = tokio::time::interval(Duration::from_millis(50));
-    let mut ticks = 0u32;
-    loop {
+    // control-plane poll, not a cycle clock, and the control plane's only
+    // periodic wake-up while the gateway serves.
+    let mut check = tokio::time::interval(DRAIN_PERIOD);
+    check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let ended = loop {
         tokio::select! {
             Some(()) = recv(term) => {
                 tracing::info!("SIGTERM: stopping");
-                return Ok(false);
+                break false;
             }
             Some(()) = recv(int) => {
                 tracing::info!("SIGINT: stopping");
-                return Ok(false);
+                break false;
             }
             Some(()) = recv(hup) => {
                 tracing::info!("SIGHUP: stopping");
-                return Ok(false);
+                break false;
             }
             _ = check.tick() => {
-                ticks = ticks.wrapping_add(1);
-                if ticks % 20 == 0 {
-                    every_second();
+                w.logger.drain(now_ns());
+                if w.stop.load(Ordering::Relaxed) {
+                    break false;
                 }
-                if stop.load(Ordering::Relaxed) {
-                    return Ok(false);
-                }
-                if gateway.finished() {
-                    return Ok(true);
+                if w.ended.load(Ordering::Acquire) {
+                    break true;
                 }
             }
         }
-    }
+    };
+    (ended, w.logger)
 }
 
 async fn recv(signal: &mut Option<tokio::signal::unix::Signal>) -> Option<()> {

@@ -572,7 +572,7 @@ impl Follower {
         };
         let mut q = self.q;
         let mut frames = None;
-        let mut lu = self.lu.clone();
+        let mut lu = self.lu;
         // One step more than `ik_near` allows: the chord step may not converge.
         for _ in 0..=NEWTON_STEPS {
             let factors = match (lu.take(), frames.take()) {

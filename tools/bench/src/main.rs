@@ -11,6 +11,7 @@
 //! Run `forcegate-bench --help` for the options; `tools/bench.sh` builds
 //! everything and runs the standard table.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::fs;
 use std::io::{self, Read as _};
@@ -347,6 +348,32 @@ fn sched_counts(pid: u32) -> (u64, u64, u64) {
     total
 }
 
+/// Voluntary context switches (the times a thread went to sleep, so its
+/// wake-ups) and on-CPU ns of each thread of `pid`, summed by thread name (`comm`).
+fn wakeups_by_thread(pid: u32) -> BTreeMap<String, (u64, u64)> {
+    let mut by = BTreeMap::new();
+    let Ok(tasks) = fs::read_dir(format!("/proc/{pid}/task")) else {
+        return by;
+    };
+    for t in tasks.flatten() {
+        let comm = fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        let status = fs::read_to_string(t.path().join("status")).unwrap_or_default();
+        let n = status
+            .lines()
+            .find_map(|l| l.strip_prefix("voluntary_ctxt_switches:"))
+            .and_then(|v| v.trim().parse::<u64>().ok())
+            .unwrap_or(0);
+        let cpu = fs::read_to_string(t.path().join("schedstat"))
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+            .unwrap_or(0);
+        let e = by.entry(comm.trim().to_string()).or_insert((0, 0));
+        e.0 += n;
+        e.1 += cpu;
+    }
+    by
+}
+
 fn clock_ticks_per_s() -> u64 {
     // SAFETY: sysconf has no memory-safety preconditions.
     let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
@@ -444,6 +471,17 @@ struct Target {
 impl Target {
     fn pid(&self) -> u32 {
         self.child.id()
+    }
+}
+
+impl Drop for Target {
+    /// A target the bench gives up on (an error in another one, say) does not
+    /// outlive it; one stopped and reaped already is left alone.
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
     }
 }
 
@@ -551,10 +589,11 @@ fn spawn_gateway(
     let port = free_udp_port().map_err(|e| format!("free port: {e}"))?;
     let listen = format!("127.0.0.1:{port}");
     let mut cmd = Command::new(bin);
+    // `--json`: the report at exit as one JSON document (the default is a table).
     cmd.arg("serve")
         .arg("--config")
         .arg(&config)
-        .args(["--listen", &listen]);
+        .args(["--listen", &listen, "--json"]);
     if opts
         .record
         .iter()
@@ -686,15 +725,18 @@ struct Samples {
     user_ticks: u64,
     /// Migrations, voluntary and involuntary switches of the target's threads.
     sched: (u64, u64, u64),
+    /// Wake-ups (voluntary switches) and on-CPU ns by thread name.
+    wakeups: BTreeMap<String, (u64, u64)>,
 }
 
 /// What is read from /proc before and after a mode.
-#[derive(Default, Clone, Copy)]
+#[derive(Default, Clone)]
 struct Proc {
     cpu_ns: u64,
     user: u64,
     system: u64,
     sched: (u64, u64, u64),
+    wakeups: BTreeMap<String, (u64, u64)>,
 }
 
 impl Proc {
@@ -705,6 +747,7 @@ impl Proc {
             user,
             system,
             sched: sched_counts(pid),
+            wakeups: wakeups_by_thread(pid),
         }
     }
 }
@@ -793,6 +836,17 @@ fn run_mode(opts: &Options, mode: Mode, targets: &[&Target], tg: &mut Telegram) 
             a.sched.1.saturating_sub(b.sched.1),
             a.sched.2.saturating_sub(b.sched.2),
         );
+        s.wakeups = a
+            .wakeups
+            .iter()
+            .map(|(k, v)| {
+                let was = b.wakeups.get(k).copied().unwrap_or((0, 0));
+                (
+                    k.clone(),
+                    (v.0.saturating_sub(was.0), v.1.saturating_sub(was.1)),
+                )
+            })
+            .collect();
     }
     samples
 }
@@ -827,6 +881,17 @@ fn summary(s: &mut Samples, telegrams: usize, hz: u64) -> Value {
         "migrations_per_telegram": s.sched.0 as f64 / telegrams as f64,
         "switches_per_telegram": (s.sched.1 + s.sched.2) as f64 / telegrams as f64,
         "involuntary_switches": s.sched.2,
+        "wakeups_per_telegram": s.sched.1 as f64 / telegrams as f64,
+        "wakeups_per_telegram_by_thread": s
+            .wakeups
+            .iter()
+            .map(|(k, v)| (k.clone(), json!(v.0 as f64 / telegrams as f64)))
+            .collect::<serde_json::Map<String, Value>>(),
+        "cpu_us_per_telegram_by_thread": s
+            .wakeups
+            .iter()
+            .map(|(k, v)| (k.clone(), json!(v.1 as f64 / 1000.0 / telegrams as f64)))
+            .collect::<serde_json::Map<String, Value>>(),
     })
 }
 
@@ -851,7 +916,7 @@ fn print_mode(mode: &Value, err: bool) {
         f(&mode["client_migrations_per_round_trip"]),
     ));
     out(format!(
-        "{:<14} {:>7} {:>5} {:>8} {:>8} {:>8} {:>8} {:>9} {:>5}   {:>24}  {:>6} {:>5} {:>6}",
+        "{:<14} {:>7} {:>5} {:>8} {:>8} {:>8} {:>8} {:>9} {:>5}   {:>24}  {:>6} {:>5} {:>6} {:>7}",
         "target",
         "replies",
         "lost",
@@ -864,13 +929,14 @@ fn print_mode(mode: &Value, err: bool) {
         "ratio p50/p99/p99.9/max",
         "CPU ×",
         "usr%",
-        "mig/tg"
+        "mig/tg",
+        "wake/tg"
     ));
     let targets = mode["targets"].as_array().cloned().unwrap_or_default();
     for t in &targets {
         let ratio = |k: &str| f(&t["vs_echo"][k]);
         out(format!(
-            "{:<14} {:>7} {:>5} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>5}   {:>24}  {:>6} {:>5.0} {:>6.3}",
+            "{:<14} {:>7} {:>5} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>5}   {:>24}  {:>6} {:>5.0} {:>6.3} {:>7.3}",
             t["name"].as_str().unwrap_or(""),
             t["replies"].as_u64().unwrap_or(0),
             t["lost"].as_u64().unwrap_or(0),
@@ -898,7 +964,25 @@ fn print_mode(mode: &Value, err: bool) {
             },
             100.0 * f(&t["user_share"]),
             f(&t["migrations_per_telegram"]),
+            f(&t["wakeups_per_telegram"]),
         ));
+    }
+    // Where the wake-ups and the CPU are: per thread name (the echo has one thread).
+    for t in &targets {
+        if let (Some(by), Some(cpu)) = (
+            t["wakeups_per_telegram_by_thread"].as_object(),
+            t["cpu_us_per_telegram_by_thread"].as_object(),
+        ) {
+            let parts: Vec<String> = by
+                .iter()
+                .map(|(k, v)| format!("{k} {:.3} ({:.1} µs)", f(v), f(&cpu[k])))
+                .collect();
+            out(format!(
+                "  wake-ups (CPU) per telegram, {}: {}",
+                t["name"].as_str().unwrap_or(""),
+                parts.join(", ")
+            ));
+        }
     }
 }
 
