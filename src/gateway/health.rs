@@ -5,7 +5,7 @@
 //! Healthy (HTTP 200) means all of:
 //! - the cycle thread is alive: it has beaten at least once and its latest
 //!   heartbeat is at most [`HealthRules::stall_after`] old (it beats on every
-//!   wake-up, at least every 50 ms, telegrams or not);
+//!   wake-up, at least every 100 ms, telegrams or not);
 //! - no safety stop is latched for the current session. A stop stays latched
 //!   until a new RSI session starts, whether or not the controller is still
 //!   talking: after an outage longer than `sensor.max_hold` the cycle latches
@@ -30,7 +30,7 @@ pub struct HealthRules {
 }
 
 impl Default for HealthRules {
-    /// One second: twenty missed 50 ms wake-ups, far beyond scheduling noise.
+    /// One second: ten missed 100 ms wake-ups, far beyond scheduling noise.
     fn default() -> Self {
         Self {
             stall_after: Duration::from_secs(1),

@@ -6,7 +6,7 @@
 //! only through atomics and the event ring ([`Gateway::take_events`]).
 //!
 //! No tokio timer paces anything here: the controller's telegrams drive the
-//! cycle. The only timer is the ≤ 50 ms heartbeat wake-up that proves the
+//! cycle. The only timer is the ≤ 100 ms heartbeat wake-up that proves the
 //! cycle thread alive to the systemd watchdog when no telegrams arrive.
 
 use std::cell::RefCell;

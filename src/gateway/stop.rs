@@ -8,7 +8,16 @@ use std::time::Duration;
 use tokio::sync::Notify;
 
 /// The cycle thread wakes at least this often, telegrams or not.
-pub const HEARTBEAT: Duration = Duration::from_millis(50);
+///
+/// The UDP task re-arms it after every telegram, so it fires only on silence.
+/// It is longer than tokio's timer wheel's 64 ms slot plus a cycle on purpose:
+/// a deadline that falls into the *next* 64 ms slot makes the driver wake at
+/// that slot's start to move the timer down a level, which while telegrams
+/// flow every 12 ms was a wake-up for nothing at every slot boundary (15.6 a
+/// second, measured: 0.13–0.19 per telegram). A deadline 100 ms ahead lies in
+/// the slot after next, so as long as telegrams come at least every 36 ms
+/// the cycle thread wakes for them alone.
+pub const HEARTBEAT: Duration = Duration::from_millis(100);
 
 /// The heartbeat interval of a cycle-thread task (missed ticks are not made up).
 pub fn heartbeat() -> tokio::time::Interval {

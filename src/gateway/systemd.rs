@@ -5,7 +5,7 @@
 //! The watchdog is the point: systemd restarts the service when `WATCHDOG=1`
 //! stops arriving, so the pings must prove the *cycle thread* works, not
 //! just the control plane. The cycle thread advances the telemetry heartbeat
-//! on every wake-up (at least every 50 ms, telegrams or not); the notifier
+//! on every wake-up (at least every 100 ms, telegrams or not); the notifier
 //! pings at half of `WATCHDOG_USEC` and only if the heartbeat advanced since
 //! its previous ping. A hung cycle thread therefore stops the pings within
 //! one watchdog period, while a service that merely waits for the controller
@@ -155,7 +155,7 @@ impl Notifier {
             .is_some_and(|p| p < Duration::from_millis(100))
         {
             tracing::warn!(
-                "WatchdogSec is below 200 ms: the cycle thread beats only every 50 ms when idle, \
+                "WatchdogSec is below 200 ms: the cycle thread beats only every 100 ms when idle, \
                  pings may be missed"
             );
         }

@@ -15,7 +15,7 @@
 //! The per-telegram calls are [`Telemetry::store_rsi`] (the endpoint's
 //! cumulative counters), [`Telemetry::record_turnaround`],
 //! [`Telemetry::store_sensor`] and [`Telemetry::store_control`]; the
-//! per-wake-up call is [`Telemetry::beat`] (at least every 50 ms, telegram or
+//! per-wake-up call is [`Telemetry::beat`] (at least every 100 ms, telegram or
 //! not: the systemd watchdog and `/health` watch it); state changes go through
 //! [`Telemetry::observe_event`] for every [`GatewayEvent`] the cycle emits.
 
@@ -349,7 +349,7 @@ impl Telemetry {
     // ---- cycle side: stores and increments only -------------------------
 
     /// The cycle thread is alive: call on every wake-up (a telegram or the
-    /// ≤ 50 ms idle timeout), with `platform::clock::now_ns()`.
+    /// ≤ 100 ms idle timeout), with `platform::clock::now_ns()`.
     pub fn beat(&self, now_ns: u64) {
         self.heartbeat_ns.store(now_ns, Relaxed);
         self.heartbeat.fetch_add(1, Relaxed);
