@@ -16,8 +16,8 @@
 //! thread pays for one push per event, not one per consumer; a slow or absent
 //! recorder can only fill its own ring (its drops counted by that ring's
 //! sink), never the cycle's; and the recorder's `log_time` comes from the
-//! event's own `at_ns`, so the extra hop costs it nothing but a few tens of
-//! milliseconds of delay.
+//! event's own `at_ns`, so the extra hop costs it nothing but up to one
+//! [`DRAIN_PERIOD`] of delay.
 
 use std::sync::Arc;
 use std::time::Duration;
