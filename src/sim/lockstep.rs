@@ -207,7 +207,7 @@ impl Lockstep {
         observer.sense(k, &mut sensor);
         let true_force = self.world.true_force();
         let now = k * self.cycle_ns;
-        self.arriving.clear();
+        self.link.recycle(&mut self.arriving);
         self.link.transmit(now, &self.telegram, &mut self.arriving);
         let keep_state = !self.crashes.is_empty();
         for d in &self.arriving {
@@ -240,7 +240,7 @@ impl Lockstep {
                 true_force,
             });
         }
-        self.back.clear();
+        self.link.recycle_replies(&mut self.back);
         self.link.take_replies(&mut self.back);
         for r in &self.back {
             let outcome = self.mock.on_reply(r);
