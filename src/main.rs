@@ -69,6 +69,9 @@ enum Command {
     Report(cli::report::ReportCmdArgs),
     /// Commissioning move: fit the robot's T_Rob and T_d (eq. 9) and print a `[cell]` snippet.
     Identify(cli::identify::IdentifyArgs),
+    /// Tool load: mass, centre of gravity and sensor bias from a few held orientations,
+    /// printed with σ and as a `[sensor.processing]` snippet.
+    IdentifyPayload(cli::identify_payload::IdentifyPayloadArgs),
 }
 
 fn main() -> ExitCode {
@@ -85,6 +88,7 @@ fn main() -> ExitCode {
         Command::CheckConfig(a) => cli::check_config::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Identify(a) => cli::identify::run_cmd(a),
+        Command::IdentifyPayload(a) => cli::identify_payload::run(a),
     };
     match result {
         Ok(code) => code,

@@ -13,6 +13,7 @@ pub mod demo;
 pub mod experiment;
 pub mod flags;
 pub mod identify;
+pub mod identify_payload;
 pub mod mock_krc;
 pub mod report;
 pub mod sensor;

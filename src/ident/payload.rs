@@ -233,7 +233,7 @@ impl Payload {
         let [cx, cy, cz] = self.cog_mm.map(|v| (v * 100.0).round() / 100.0);
         let b = self.bias.map(|v| (v * 10_000.0).round() / 10_000.0);
         format!(
-            "[sensor.processing.tool_load]\nmass = {}\ncog = [{}, {}, {}]   # mm, sensor frame\n\n[sensor.processing.tare]\n# the sensor's own offset without the load (N, N·m); a start-up tare replaces it\nbias = [{}, {}, {}, {}, {}, {}]\n",
+            "# Merge into the config's [sensor.processing] tables (each key once).\n[sensor.processing]\n# The weight is compensated at RIst's A B C every cycle (the default \"fixed\"\n# uses fixed_abc: a tool that tilts would read its own weight as contact force).\norientation = \"robot\"\n\n[sensor.processing.tool_load]\nmass = {}\ncog = [{}, {}, {}]   # mm, sensor frame\n\n[sensor.processing.tare]\n# the sensor's own offset without the load (N, N·m); a start-up tare replaces it\nbias = [{}, {}, {}, {}, {}, {}]\n",
             n((self.mass * 10_000.0).round() / 10_000.0),
             n(cx),
             n(cy),
@@ -246,6 +246,135 @@ impl Payload {
             n(b[5]),
         )
     }
+}
+
+/// How [`HoldDetector`] tells a held orientation from a moving robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoldConfig {
+    /// Cycles the robot must stay within the tolerances before the orientation
+    /// counts as held (hold time / controller cycle).
+    pub min_cycles: usize,
+    /// Cycles at the start of a hold left out of the mean (the tool's ringing and
+    /// the sensor's filter settle).
+    pub settle_cycles: usize,
+    /// Largest change of any of X Y Z from where the hold started, mm.
+    pub position_tol: f64,
+    /// Largest change of any of A B C from where the hold started, deg.
+    pub angle_tol: f64,
+    /// Two holds closer than this (largest A B C difference, deg) are one
+    /// orientation: the second replaces neither, it is left out.
+    pub distinct_deg: f64,
+}
+
+impl HoldConfig {
+    /// Holds of at least `hold_s` seconds at a controller cycle of `cycle_s`
+    /// seconds, a quarter of them settling; 0.05 mm / 0.02° tolerances (the
+    /// resolution RIst reports with a few decimals).
+    pub fn for_hold(hold_s: f64, cycle_s: f64) -> Self {
+        let min_cycles = ((hold_s / cycle_s.max(1e-6)).ceil() as usize).max(4);
+        Self {
+            min_cycles,
+            settle_cycles: min_cycles / 4,
+            position_tol: 0.05,
+            angle_tol: 0.02,
+            distinct_deg: 5.0,
+        }
+    }
+}
+
+/// Finds the held orientations in a stream of cycles: `RIst` and the raw sensor
+/// wrench (sensor frame) of each. A hold is a run of at least
+/// [`HoldConfig::min_cycles`] cycles in which the pose stays within the tolerances
+/// of the run's first pose; its [`Still`] is the pose's A B C and the mean raw
+/// wrench after the settling cycles. Pure code; cycles without a wrench end
+/// nothing and add nothing.
+#[derive(Debug, Clone)]
+pub struct HoldDetector {
+    cfg: HoldConfig,
+    anchor: Option<[f64; 6]>,
+    cycles: usize,
+    sum: [f64; 6],
+    summed: usize,
+    found: Vec<Still>,
+}
+
+impl HoldDetector {
+    /// An empty detector.
+    pub fn new(cfg: HoldConfig) -> Self {
+        Self {
+            cfg,
+            anchor: None,
+            cycles: 0,
+            sum: [0.0; 6],
+            summed: 0,
+            found: Vec::new(),
+        }
+    }
+
+    /// One cycle: the robot's `RIst` X Y Z A B C (mm, deg) and the raw wrench
+    /// read with it (`None`: no usable reading this cycle).
+    pub fn push(&mut self, pose: [f64; 6], raw: Option<Wrench>) {
+        if !pose.iter().all(|v| v.is_finite()) {
+            self.close();
+            return;
+        }
+        let still = self.anchor.is_some_and(|a| {
+            (0..3).all(|i| (pose[i] - a[i]).abs() <= self.cfg.position_tol)
+                && (3..6).all(|i| angle_diff(pose[i], a[i]) <= self.cfg.angle_tol)
+        });
+        if !still {
+            self.close();
+            self.anchor = Some(pose);
+        }
+        self.cycles += 1;
+        if let Some(w) = raw.filter(Wrench::is_finite)
+            && self.cycles > self.cfg.settle_cycles
+        {
+            let v: [f64; 6] = w.into();
+            for (s, x) in self.sum.iter_mut().zip(v) {
+                *s += x;
+            }
+            self.summed += 1;
+        }
+    }
+
+    /// Ends the current run (the stream ended): a long enough one is kept.
+    pub fn close(&mut self) {
+        if let Some(a) = self.anchor.take()
+            && self.cycles >= self.cfg.min_cycles
+            && self.summed > 0
+        {
+            let abc = [a[3], a[4], a[5]];
+            let new = self.found.iter().all(|s| {
+                (0..3)
+                    .map(|i| angle_diff(s.abc_deg[i], abc[i]))
+                    .fold(0.0, f64::max)
+                    >= self.cfg.distinct_deg
+            });
+            if new {
+                let n = self.summed as f64;
+                let m = self.sum.map(|v| v / n);
+                self.found.push(Still {
+                    abc_deg: abc,
+                    raw: Wrench::from(m),
+                });
+            }
+        }
+        self.cycles = 0;
+        self.sum = [0.0; 6];
+        self.summed = 0;
+    }
+
+    /// The held orientations found so far (the current run only once closed).
+    pub fn stills(&self) -> &[Still] {
+        &self.found
+    }
+}
+
+/// |a − b| in degrees, wrapped to [0, 180] (A and C jump at ±180°).
+fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
 }
 
 #[cfg(test)]
@@ -374,10 +503,67 @@ mod tests {
             .collect();
         let p = fit(&stills, ([0.0; 3], [0.0; 3]), G).unwrap();
         let doc: toml::Table = toml::from_str(&p.snippet()).unwrap();
+        assert_eq!(
+            doc["sensor"]["processing"]["orientation"].as_str(),
+            Some("robot")
+        );
         let load = &doc["sensor"]["processing"]["tool_load"];
         assert_eq!(load["mass"].as_float(), Some(1.25));
         let cfg: crate::ft::processing::ToolLoadConfig =
             load.clone().try_into().expect("a valid tool_load section");
         assert!((cfg.cog[2] - 40.0).abs() < 0.01);
+    }
+
+    #[test]
+    fn holds_are_found_moves_and_short_pauses_are_not() {
+        let cfg = HoldConfig {
+            min_cycles: 20,
+            settle_cycles: 5,
+            position_tol: 0.05,
+            angle_tol: 0.02,
+            distinct_deg: 5.0,
+        };
+        let mut d = HoldDetector::new(cfg);
+        let w = |f: f64| Wrench::from([f, 0.0, -f, 0.0, 0.0, 0.0]);
+        let pose = |b: f64, c: f64| [500.0, 0.0, 800.0, 0.0, b, c];
+        // Held at B = 0 for 30 cycles; the first 5 (settling) read something else.
+        for k in 0..30 {
+            d.push(pose(0.0, 180.0), Some(w(if k < 5 { 99.0 } else { 2.0 })));
+        }
+        // A ramp to B = 30 (moving: no hold), then a pause of 10 cycles (too short).
+        for k in 1..=60 {
+            d.push(pose(f64::from(k) * 0.5, 180.0), Some(w(7.0)));
+        }
+        for _ in 0..10 {
+            d.push(pose(30.0, 180.0), Some(w(7.0)));
+        }
+        // C crosses ±180°: −179.99 is within 0.02° of 180.
+        for k in 0..25 {
+            let c = if k % 2 == 0 { 180.0 } else { -179.99 };
+            d.push(pose(-20.0, c), Some(w(3.0)));
+        }
+        // Back near the first orientation (not distinct): left out.
+        for _ in 0..25 {
+            d.push(pose(1.0, 180.0), Some(w(4.0)));
+        }
+        d.close();
+        let s = d.stills();
+        assert_eq!(s.len(), 2, "{s:?}");
+        assert_eq!(s[0].abc_deg, [0.0, 0.0, 180.0]);
+        assert!((s[0].raw.force[0] - 2.0).abs() < 1e-12, "settling left out");
+        assert_eq!(s[1].abc_deg, [0.0, -20.0, 180.0]);
+        assert!((s[1].raw.force[2] + 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_slow_drift_is_not_a_hold() {
+        let mut d = HoldDetector::new(HoldConfig::for_hold(0.5, 0.012));
+        for k in 0..400 {
+            // 0.01° per cycle: within the tolerance cycle to cycle, never for long.
+            let p = [500.0, 0.0, 800.0, 0.0, f64::from(k) * 0.01, 180.0];
+            d.push(p, Some(Wrench::ZERO));
+        }
+        d.close();
+        assert!(d.stills().is_empty(), "{:?}", d.stills());
     }
 }

@@ -12,6 +12,7 @@ pub mod link;
 pub mod lockstep;
 pub mod mock_krc;
 pub mod noise;
+pub mod payload;
 pub mod plant;
 pub mod scenario;
 pub mod virtual_env;
