@@ -803,7 +803,7 @@ fn exact_texts_of_representative_errors() {
     assert_eq!(
         chain(err),
         format!(
-            "{}:3: rsi.decimal: unknown field `decimal`, expected one of `ethernet_config`, `listen`, `allow`, `latch_first`, `confirmations`, `peer_timeout_cycles`, `clock_check`, `restart_gap_cycles`, `correction`, `decimals`, `cycle`, `late_after`, `correction_element`, `require_stop`, `realtime`, `state_file`",
+            "{}:3: rsi.decimal: unknown field `decimal`, expected one of `ethernet_config`, `listen`, `allow`, `latch_first`, `confirmations`, `peer_timeout_cycles`, `clock_check`, `restart_gap_cycles`, `correction`, `decimals`, `cycle`, `late_after`, `correction_element`, `require_stop`, `realtime`, `state_file`, `status`",
             typo.display()
         )
     );

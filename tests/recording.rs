@@ -355,6 +355,7 @@ fn removing_the_record_directory_stops_recording_not_the_producers() {
             law: LawKind::None,
             mode: CorrectionMode::Absolute,
             samples: 0,
+            status: Default::default(),
         };
         let (ring, dropped) = &mut taps.cycle_records;
         if ring.push(record).is_err() {

@@ -231,7 +231,65 @@ pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
         mock.robot().model(),
         mock.start_axes()
     );
-    let report = mock_io::run_faulty(&mut mock, &run, &a.faults, &stop, |_| {}, |_| {})?;
+    // Every numeric RECEIVE field as the robot program reads it (`[rsi.status]`
+    // among them): its last value, its largest and in how many replies it was ≠ 0.
+    let mut received: Vec<(String, Option<f64>, f64, u64)> = rsi
+        .receive_layout()
+        .fields()
+        .filter(|f| f.value_type != forcegate::rsi::config::ValueType::String)
+        .map(|f| {
+            let name = match f.attr {
+                Some(attr) => format!("{}.{attr}", f.element),
+                None => f.element.to_string(),
+            };
+            (name, None, f64::NEG_INFINITY, 0)
+        })
+        .collect();
+    let mut seen_replies = 0u64;
+    let report = mock_io::run_faulty(
+        &mut mock,
+        &run,
+        &a.faults,
+        &stop,
+        |m| {
+            // Before each telegram: the reply to the previous one has been applied.
+            let replies = m.stats().replies;
+            if replies == seen_replies {
+                return;
+            }
+            seen_replies = replies;
+            for (name, last, max, nonzero) in &mut received {
+                if let Some(v) = m.received(name) {
+                    *last = Some(v);
+                    *max = max.max(v);
+                    *nonzero += u64::from(v != 0.0);
+                }
+            }
+        },
+        |_| {},
+    )?;
+    for (name, last, max, nonzero) in &mut received {
+        if let Some(v) = mock.received(name)
+            && mock.stats().replies > seen_replies
+        {
+            *last = Some(v);
+            *max = max.max(v);
+            *nonzero += u64::from(v != 0.0);
+        }
+    }
+    let received: serde_json::Map<String, serde_json::Value> = received
+        .into_iter()
+        .map(|(name, last, max, nonzero)| {
+            (
+                name,
+                serde_json::json!({
+                    "last": last,
+                    "max": last.map(|_| max),
+                    "nonzero_replies": nonzero,
+                }),
+            )
+        })
+        .collect();
     for m in &report.invalid_messages {
         tracing::warn!("mock-krc: invalid reply: {m}");
     }
@@ -249,6 +307,7 @@ pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
             "correction": mock.correction(),
             "stopped": mock.stop_reason().map(|r| format!("{r:?}")),
             "link": report.link,
+            "received": received,
         }))?
     );
     Ok(if mock.stop_reason().is_some() {

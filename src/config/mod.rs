@@ -144,6 +144,55 @@ pub struct RsiSection {
     /// fixed listen port (an ephemeral port cannot be restarted onto); `""`:
     /// no file — every start on a fixed port is then fail-stop.
     pub state_file: Option<PathBuf>,
+    /// `[rsi.status]`: RECEIVE elements the gateway writes for the robot program
+    /// every reply (in contact, force within tolerance, law active, stop code).
+    pub status: StatusSection,
+}
+
+/// `[rsi.status]`: which RECEIVE field carries which status for KRL, named as
+/// `control.setpoint_source` names a SEND field (`Fg.Contact`: attribute
+/// `Contact` of element `Fg`; `FgCode`: a text element). Unset: not written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StatusSection {
+    /// 1 while the law's contact detection says "in contact", else 0.
+    pub in_contact: Option<String>,
+    /// 1 while the law runs and the pressing force is within `tolerance` of the
+    /// setpoint's target force (damping d·Ẋ_d, explicit P / I F_d), else 0
+    /// (always 0 for laws without a target force: stiffness, impedance, none).
+    pub in_tolerance: Option<String>,
+    /// 1 while the force law is in charge of the correction (configured, switched
+    /// on, tared, not stopped, not a script), else 0.
+    pub law_active: Option<String>,
+    /// The stop reason as a number: 0 none, 1 sensor stale, 2 force limit,
+    /// 3 joint limit, 4 singularity, 5 kinematics, 6 model mismatch.
+    pub stop_code: Option<String>,
+    /// Band of `in_tolerance`, N.
+    pub tolerance: f64,
+}
+
+impl Default for StatusSection {
+    fn default() -> Self {
+        Self {
+            in_contact: None,
+            in_tolerance: None,
+            law_active: None,
+            stop_code: None,
+            tolerance: 5.0,
+        }
+    }
+}
+
+impl StatusSection {
+    /// The configured fields with their keys, in a fixed order.
+    pub fn fields(&self) -> [(&'static str, Option<&str>); 4] {
+        [
+            ("rsi.status.in_contact", self.in_contact.as_deref()),
+            ("rsi.status.in_tolerance", self.in_tolerance.as_deref()),
+            ("rsi.status.law_active", self.law_active.as_deref()),
+            ("rsi.status.stop_code", self.stop_code.as_deref()),
+        ]
+    }
 }
 
 impl Default for RsiSection {
@@ -165,6 +214,7 @@ impl Default for RsiSection {
             require_stop: false,
             realtime: RealtimeSection::default(),
             state_file: None,
+            status: StatusSection::default(),
         }
     }
 }

@@ -60,6 +60,7 @@ pub const CHECKS: &[Check] = &[
     serve_controller,
     serve_correction,
     serve_fields,
+    serve_status,
     serve_record_dir,
     serve_state_file,
     serve_sensor,
@@ -410,6 +411,7 @@ fn rsi_section(cx: &Context<'_>, f: &mut Findings) {
         }
     }
     f.duration_within("rsi.late_after", r.late_after, MS, SECOND);
+    rsi_status(&r.status, f);
     f.within("rsi.confirmations", r.confirmations, 1, 10);
     f.within("rsi.peer_timeout_cycles", r.peer_timeout_cycles, 1, 100_000);
     f.within("rsi.restart_gap_cycles", r.restart_gap_cycles, 10, 100_000);
@@ -648,6 +650,67 @@ fn serve_correction(cx: &Context<'_>, f: &mut Findings) {
             }
         }
         Ok(_) => {}
+    }
+}
+
+/// `[rsi.status]` on its own: a positive tolerance, non-empty names, one field each.
+fn rsi_status(st: &crate::config::StatusSection, f: &mut Findings) {
+    f.positive("rsi.status.tolerance", st.tolerance);
+    let fields = st.fields();
+    for (i, (key, field)) in fields.iter().enumerate() {
+        let Some(field) = field else { continue };
+        if field.trim().is_empty() {
+            f.push(Finding::refuse(
+                *key,
+                Some(format!("{field:?}")),
+                "is empty: name a RECEIVE field such as Fg.Contact, or leave the key out",
+            ));
+        }
+        if let Some((other, _)) = fields.iter().take(i).find(|(_, s)| s == &Some(*field)) {
+            f.push(Finding::refuse(
+                *key,
+                Some((*field).to_string()),
+                format!("is also {other}: each status needs its own RECEIVE field"),
+            ));
+        }
+    }
+}
+
+/// `[rsi.status]` against the controller's RECEIVE list, as the endpoint looks
+/// the fields up: each must be declared, and none may be the correction, `Stop`
+/// or `EStr` (the gateway writes those itself).
+fn serve_status(cx: &Context<'_>, f: &mut Findings) {
+    let Some(rsi) = cx.rsi else {
+        return;
+    };
+    let recv = rsi.receive_layout();
+    let correction = crate::rsi::correction::resolve(&recv, &cx.config.rsi.correction_element)
+        .map(|c| c.slots)
+        .ok();
+    let own = [recv.slot("Stop", None), recv.slot("EStr", None)];
+    for (key, field) in cx.config.rsi.status.fields() {
+        let Some(field) = field else { continue };
+        match recv.slot_named(field) {
+            None => f.push(Finding::refuse(
+                key,
+                Some(field.to_string()),
+                format!(
+                    "not in the RECEIVE list of {} (declare it there, e.g. <ELEMENT TAG=\"{field}\" TYPE=\"LONG\" INDX=\"8\" HOLDON=\"1\"/>, and link its output in the robot's RSI context)",
+                    rsi.origin
+                ),
+            )),
+            Some(slot) => {
+                let taken = correction.is_some_and(|c| c.contains(&slot))
+                    || own.contains(&Some(slot));
+                if taken {
+                    f.push(Finding::refuse(
+                        key,
+                        Some(field.to_string()),
+                        "is a field the gateway writes itself (the correction, Stop or EStr): give the status its own RECEIVE field",
+                    ));
+                }
+            }
+        }
     }
 }
 

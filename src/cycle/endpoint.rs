@@ -24,7 +24,7 @@ use crate::cycle::admission::{Admission, AdmissionConfig, Progress, Source};
 use crate::cycle::axis::AxisMapper;
 use crate::cycle::event::{EventKind, GatewayEvent};
 use crate::cycle::guard::ReplyGuard;
-use crate::cycle::record::{CycleRecord, ReplyKind};
+use crate::cycle::record::{CycleRecord, ReplyKind, ReplyStatus};
 use crate::cycle::restart::{FailStopReason, Snapshot, Startup};
 use crate::cycle::{Cycle, CycleError, CycleOutput, RobotState, SensorInput, StopReason};
 use crate::kin::Robot;
@@ -336,6 +336,81 @@ pub enum EndpointError {
         /// The configured field.
         field: String,
     },
+    /// `rsi.status.*` names a field the RECEIVE list does not declare.
+    #[error("{origin}: {key} {field:?} is not in the RECEIVE list")]
+    NoReceiveField {
+        /// Ethernet config file.
+        origin: String,
+        /// The config key.
+        key: &'static str,
+        /// The configured field.
+        field: String,
+    },
+}
+
+/// `[rsi.status]`: where each status goes in the reply, and what it needs.
+#[derive(Debug, Clone)]
+struct StatusSlots {
+    /// in contact, in tolerance, law active, stop code.
+    slots: [Option<usize>; 4],
+    tolerance: f64,
+    control: crate::control::ControlConfig,
+    scripted: bool,
+    /// What the last advancing reply told (a repeat tells it again).
+    last: ReplyStatus,
+}
+
+impl StatusSlots {
+    /// The status of a reply: `advanced` (the law decided this reply) or a repeat
+    /// of the last one, with the stop of this reply.
+    fn status(
+        &mut self,
+        advanced: bool,
+        output: &CycleOutput,
+        stop: Option<StopReason>,
+    ) -> ReplyStatus {
+        let mut st = if advanced {
+            let law_active = !self.scripted && output.law_ran && stop.is_none();
+            let in_tolerance = law_active
+                && output.force_usable
+                && self
+                    .control
+                    .target_force(output.setpoint)
+                    .is_some_and(|f| (output.force - f).abs() <= self.tolerance);
+            ReplyStatus {
+                in_contact: !self.scripted && output.in_contact,
+                in_tolerance,
+                law_active,
+                stop_code: 0,
+            }
+        } else {
+            self.last
+        };
+        st.stop_code = stop.map_or(0, StopReason::code);
+        if stop.is_some() {
+            st.law_active = false;
+            st.in_tolerance = false;
+        }
+        if advanced {
+            self.last = st;
+        }
+        st
+    }
+
+    /// Writes `st` into the reply's values (allocation-free).
+    fn write(&self, st: ReplyStatus, values: &mut [f64]) {
+        let v = [
+            f64::from(u8::from(st.in_contact)),
+            f64::from(u8::from(st.in_tolerance)),
+            f64::from(u8::from(st.law_active)),
+            f64::from(st.stop_code),
+        ];
+        for (slot, x) in self.slots.iter().zip(v) {
+            if let Some(cell) = slot.and_then(|s| values.get_mut(s)) {
+                *cell = x;
+            }
+        }
+    }
 }
 
 /// Where the values the cycle needs sit in a parsed telegram.
@@ -448,6 +523,7 @@ pub struct RsiEndpoint {
     estr: Option<usize>,
     stop_slot: Option<usize>,
     stop_sent: Option<StopReason>,
+    status: StatusSlots,
     corr: [usize; 6],
     /// Axis corrections: the Cartesian correction mapped through the kinematics.
     axis: Option<AxisMapper>,
@@ -538,6 +614,25 @@ impl RsiEndpoint {
                         field: f.clone(),
                     })
             };
+        let mut status_slots = [None; 4];
+        for (slot, (key, f)) in status_slots.iter_mut().zip(cfg.rsi.status.fields()) {
+            let Some(f) = f else { continue };
+            *slot = Some(
+                recv.slot_named(f)
+                    .ok_or_else(|| EndpointError::NoReceiveField {
+                        origin: rsi.origin.clone(),
+                        key,
+                        field: f.to_string(),
+                    })?,
+            );
+        }
+        let status = StatusSlots {
+            slots: status_slots,
+            tolerance: cfg.rsi.status.tolerance,
+            control: cfg.control.clone(),
+            scripted: !cfg.script.is_empty(),
+            last: ReplyStatus::default(),
+        };
         let fields = Fields {
             rist: std::array::from_fn(|i| send.slot("RIst", Some(AXES[i]))),
             rsol: std::array::from_fn(|i| send.slot("RSol", Some(AXES[i]))),
@@ -604,6 +699,7 @@ impl RsiEndpoint {
             estr,
             stop_slot: recv.slot("Stop", None),
             stop_sent: None,
+            status,
             corr,
             axis,
             mode: cfg.rsi.correction,
@@ -1232,6 +1328,12 @@ impl RsiEndpoint {
             }
             self.stop_sent = stop;
         }
+        let status = match chosen.reply {
+            Plan::Provisional => ReplyStatus::default(),
+            Plan::Advance => self.status.status(true, &output, stop),
+            Plan::Repeat(_) => self.status.status(false, &output, stop),
+        };
+        self.status.write(status, &mut self.values);
         self.encoder
             .encode(chosen.ipoc.as_bytes(), &self.values, &mut self.out);
         self.snapshot_ready = chosen.reply != Plan::Provisional;
@@ -1258,6 +1360,7 @@ impl RsiEndpoint {
             law: self.law,
             mode: self.mode,
             samples: sensor.samples,
+            status,
         });
         Some((chosen.from, kind))
     }

@@ -191,6 +191,20 @@ const JOINT_LIMIT_MESSAGES: [[&str; 2]; 6] = [
 ];
 
 impl StopReason {
+    /// The number `[rsi.status] stop_code` writes for KRL (0 is "no stop"):
+    /// 1 sensor stale, 2 force limit, 3 joint limit, 4 singularity, 5 kinematics,
+    /// 6 model mismatch. Stable: robot programs branch on it.
+    pub fn code(self) -> u8 {
+        match self {
+            StopReason::SensorStale => 1,
+            StopReason::ForceLimit => 2,
+            StopReason::JointLimit { .. } => 3,
+            StopReason::Singularity(_) => 4,
+            StopReason::Kinematics => 5,
+            StopReason::ModelMismatch => 6,
+        }
+    }
+
     /// A stable name (metrics labels, recordings, logs).
     pub fn name(self) -> &'static str {
         match self {

@@ -51,6 +51,22 @@ pub struct CycleRecord {
     pub mode: CorrectionMode,
     /// Sensor samples behind this cycle's force.
     pub samples: u32,
+    /// The status told to the robot program (`[rsi.status]`).
+    pub status: ReplyStatus,
+}
+
+/// The status of one reply for the robot program (`[rsi.status]`): computed every
+/// reply, written to the RECEIVE fields that are configured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct ReplyStatus {
+    /// The law's contact detection says "in contact".
+    pub in_contact: bool,
+    /// The law runs and the force is within `rsi.status.tolerance` of its target.
+    pub in_tolerance: bool,
+    /// The force law is in charge of the correction.
+    pub law_active: bool,
+    /// `StopReason::code` of the stop asked for, 0 for none.
+    pub stop_code: u8,
 }
 
 /// Where a lockstep driver hands what the gateway's rings carry in `serve`:

@@ -279,6 +279,7 @@ fn record_exchange(
         law: s.control.law,
         mode: s.robot.correction,
         samples: 1,
+        status: Default::default(),
     };
     let (ring, dropped) = &mut taps.cycle_records;
     if ring.push(record).is_err() {

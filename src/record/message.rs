@@ -171,6 +171,22 @@ pub struct RsiCorrection {
     pub stop_reason: Option<String>,
     /// The reply left (false: the OS refused it).
     pub sent: bool,
+    /// The status for the robot program (`[rsi.status]`); absent in older recordings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub status: Option<RsiStatus>,
+}
+
+/// `/rsi/correction.status`: what `[rsi.status]` tells the robot program.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RsiStatus {
+    /// In contact.
+    pub in_contact: bool,
+    /// Force within tolerance of the target.
+    pub in_tolerance: bool,
+    /// The force law is in charge.
+    pub law_active: bool,
+    /// Stop reason code (0: none).
+    pub stop_code: u8,
 }
 
 /// One identified parameter of `/control/state.identification`.
@@ -552,6 +568,12 @@ impl MessageBuilder {
             estr: o.stop.map_or("forcegate", |x| x.message()).to_string(),
             stop_reason: stop_reason.clone(),
             sent: r.sent,
+            status: Some(RsiStatus {
+                in_contact: r.status.in_contact,
+                in_tolerance: r.status.in_tolerance,
+                law_active: r.status.law_active,
+                stop_code: r.status.stop_code,
+            }),
         };
         let target = self.law.control.target_force(o.setpoint);
         let force = fin(o.force);

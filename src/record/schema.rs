@@ -237,7 +237,18 @@ pub fn schema(topic: Topic) -> Value {
                 "stop": boolean("RECEIVE Stop = 1"),
                 "estr": string("The EStr text sent"),
                 "stop_reason": one_of("Why the stop", &STOPS),
-                "sent": boolean("The reply left (false: the OS refused it)")
+                "sent": boolean("The reply left (false: the OS refused it)"),
+                "status": json!({
+                    "type": "object",
+                    "description": "The status for the robot program ([rsi.status]; written to the RECEIVE fields configured there). Absent in recordings before it existed",
+                    "properties": {
+                        "in_contact": boolean("The law's contact detection says in contact"),
+                        "in_tolerance": boolean("The law runs and the force is within rsi.status.tolerance of its target"),
+                        "law_active": boolean("The force law is in charge of the correction"),
+                        "stop_code": integer("Stop reason code: 0 none, 1 sensor stale, 2 force limit, 3 joint limit, 4 singularity, 5 kinematics, 6 model mismatch")
+                    },
+                    "required": ["in_contact", "in_tolerance", "law_active", "stop_code"]
+                })
             }),
             &[
                 "header", "session", "ipoc", "mode", "reply", "stop", "estr", "sent",

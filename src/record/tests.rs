@@ -104,6 +104,7 @@ fn record(session: u64, k: u64) -> CycleRecord {
         law: LawKind::Damping,
         mode: CorrectionMode::Absolute,
         samples: 3,
+        status: Default::default(),
     }
 }
 

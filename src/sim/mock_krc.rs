@@ -306,6 +306,10 @@ pub struct MockKrc {
     stopped: Option<StopReason>,
     first: bool,
     ipoc_only_pending: bool,
+    /// The RECEIVE layout and every value of the last applied reply (what a robot
+    /// program would read from the Ethernet object's outputs: `[rsi.status]`).
+    recv_layout: crate::rsi::layout::Layout,
+    received: Vec<Option<f64>>,
 }
 
 #[derive(Default)]
@@ -387,6 +391,8 @@ impl MockKrc {
         let window = vec![false; params.window.max(1) as usize];
         Ok(Self {
             encoder: TelegramEncoder::new(send_layout.clone(), "Rob", "TYPE", "KUKA", 4),
+            received: vec![None; recv_layout.slots()],
+            recv_layout: recv_layout.clone(),
             parser: TelegramParser::new(recv_layout, "Sen"),
             values: vec![0.0; send_layout.slots()],
             sentype: config.sentype.clone(),
@@ -428,6 +434,14 @@ impl MockKrc {
     /// Why RSI stopped, if it did.
     pub fn stop_reason(&self) -> Option<&StopReason> {
         self.stopped.as_ref()
+    }
+
+    /// The value of RECEIVE field `field` (`Fg.Contact`, `Stop`) in the last reply
+    /// applied: what the robot program reads. `None`: not declared, or no reply yet.
+    pub fn received(&self, field: &str) -> Option<f64> {
+        self.recv_layout
+            .slot_named(field)
+            .and_then(|s| self.received.get(s).copied().flatten())
     }
 
     /// Actual pose (what RIst reports), mm / deg.
@@ -560,6 +574,9 @@ impl MockKrc {
                     "declared RECEIVE field #{slot} missing or not numeric"
                 ));
             }
+        }
+        for (slot, v) in self.received.iter_mut().enumerate() {
+            *v = t.value(slot);
         }
         let input: [f64; 6] = std::array::from_fn(|i| t.value(self.recv_corr[i]).unwrap_or(0.0));
         let stop = self
