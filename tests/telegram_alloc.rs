@@ -209,3 +209,60 @@ fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
         }
     }
 }
+
+/// The whole cycle with `[rsi.status]` writing all four status fields
+/// (`ethernet_udp_status.xml`): computing and encoding them allocates nothing,
+/// for every shipped law, and the mock reads them.
+#[test]
+fn the_status_fields_do_not_allocate_for_any_law() {
+    use forcegate::config::{GatewayConfig, StatusSection};
+    use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
+    use forcegate::sim::mock_krc::{MockKrc, MockParams};
+    let rsi = RsiConfig::parse(
+        include_str!("../rsi_configs/krc2/ethernet_udp_status.xml"),
+        "krc2 status",
+    )
+    .unwrap();
+    for law in LAWS {
+        let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
+        let mut cfg = GatewayConfig::load(&path, &[]).unwrap();
+        cfg.rsi.status = StatusSection {
+            in_contact: Some("Fg.Contact".into()),
+            in_tolerance: Some("Fg.Tol".into()),
+            law_active: Some("Fg.Law".into()),
+            stop_code: Some("Fg.Code".into()),
+            tolerance: 5.0,
+        };
+        let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
+        let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
+        let env = forcegate::sim::environment::EnvironmentParams {
+            surface: 1.0,
+            ..Default::default()
+        };
+        let mut world = alloc::world(env, &cfg, &mock);
+        let mut telegram = Vec::with_capacity(4096);
+        let mut reply = Vec::with_capacity(4096);
+        let mut law_active = 0u32;
+        for k in 0..1500u64 {
+            mock.tick(&mut telegram).unwrap();
+            let mut input = world.sense(mock.actual_pose(), 0.012);
+            let handled = alloc::counted(k >= 500, || {
+                endpoint.exchange(
+                    k * 12_000_000,
+                    SIMULATED_CONTROLLER,
+                    &telegram,
+                    &mut input,
+                    &mut reply,
+                )
+            });
+            assert_eq!(handled, Handled::Reply, "{law}: cycle {k}");
+            mock.on_reply(&reply);
+            law_active += u32::from(mock.received("Fg.Law") == Some(1.0));
+        }
+        let allocations = alloc::take_allocations();
+        assert_eq!(allocations, 0, "{law}: {allocations} allocations");
+        assert_eq!(mock.received("Fg.Code"), Some(0.0), "{law}");
+        // `none` never runs a law; the force laws do.
+        assert_eq!(law_active == 0, law == "none", "{law}: {law_active}");
+    }
+}

@@ -343,3 +343,91 @@ fn served(
     }
     Ok(pairing.holds.stills().to_vec())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use forcegate::cycle::record::ReplyKind;
+    use forcegate::cycle::{CycleOutput, RobotState};
+
+    fn record(k: u64, pose: [f64; 6]) -> CycleRecord {
+        CycleRecord {
+            rx_ns: k * 12_000_000,
+            turnaround_ns: 0,
+            late: false,
+            sent: true,
+            session: 1,
+            reply: ReplyKind::Law,
+            state: RobotState {
+                ipoc: k,
+                actual: Some(pose),
+                cycle_index: k,
+                ..RobotState::default()
+            },
+            output: CycleOutput {
+                t: k as f64 * 0.012,
+                ..CycleOutput::default()
+            },
+            law: forcegate::control::LawKind::None,
+            mode: forcegate::config::CorrectionMode::Absolute,
+            samples: 0,
+            status: Default::default(),
+        }
+    }
+
+    fn sample(t_ns: u64, fz: f64, usable: bool) -> SampleRecord {
+        SampleRecord {
+            t_ns,
+            rdt_sequence: 0,
+            ft_sequence: 0,
+            status: 0,
+            wrench: Wrench::from([0.0, 0.0, fz, 0.0, 0.0, 0.0]),
+            fate: forcegate::ft::client::RecordFate::Accepted,
+            usable,
+        }
+    }
+
+    #[test]
+    fn each_telegram_gets_the_mean_of_the_usable_samples_before_it() {
+        let cfg = HoldConfig {
+            min_cycles: 10,
+            settle_cycles: 0,
+            position_tol: 0.05,
+            angle_tol: 0.02,
+            distinct_deg: 5.0,
+        };
+        let mut p = Pairing {
+            samples: VecDeque::new(),
+            holds: HoldDetector::new(cfg),
+            records: 0,
+            robot_time: 0.0,
+        };
+        let pose = |b: f64| [500.0, 0.0, 800.0, 0.0, b, 180.0];
+        for k in 1..=20u64 {
+            let t = k * 12_000_000;
+            // Two samples per cycle, 4 ms and 8 ms before the telegram: −10 and −12 N;
+            // an unusable one in between is left out.
+            p.sample(sample(t - 8_000_000, -10.0, true));
+            p.sample(sample(t - 6_000_000, 500.0, false));
+            p.sample(sample(t - 4_000_000, -12.0, true));
+            // One that arrives after this telegram belongs to the next.
+            p.record(&record(k, pose(0.0)));
+        }
+        // Tilted: a new hold; a telegram without RIst ends it.
+        for k in 21..=32u64 {
+            let t = k * 12_000_000;
+            p.sample(sample(t - 1, -8.0, true));
+            p.record(&record(k, pose(30.0)));
+        }
+        let mut gap = record(33, pose(30.0));
+        gap.state.actual = None;
+        p.record(&gap);
+        let s = p.holds.stills();
+        assert_eq!(s.len(), 2, "{s:?}");
+        assert!((s[0].raw.force.z + 11.0).abs() < 1e-12, "{s:?}");
+        assert!((s[1].raw.force.z + 8.0).abs() < 1e-12, "{s:?}");
+        assert_eq!(s[1].abc_deg, [0.0, 30.0, 180.0]);
+        assert_eq!(p.records, 33);
+        assert!(p.samples.is_empty());
+    }
+}
