@@ -309,6 +309,10 @@ pub struct MockKrc {
     stopped: Option<StopReason>,
     first: bool,
     ipoc_only_pending: bool,
+    /// The RECEIVE layout and every value of the last applied reply (what a robot
+    /// program would read from the Ethernet object's outputs: `[rsi.status]`).
+    recv_layout: crate::rsi::layout::Layout,
+    received: Vec<Option<f64>>,
 }
 
 /// A configuration the mock follows cycle by cycle (ASPos or AIPos), with the
@@ -445,6 +449,8 @@ impl MockKrc {
         let track_actual = Tracked::new(&robot, &start_axes).map_err(kin("start axes"))?;
         Ok(Self {
             encoder: TelegramEncoder::new(send_layout.clone(), "Rob", "TYPE", "KUKA", 4),
+            received: vec![None; recv_layout.slots()],
+            recv_layout: recv_layout.clone(),
             parser: TelegramParser::new(recv_layout, "Sen"),
             values: vec![0.0; send_layout.slots()],
             sentype: config.sentype.clone(),
@@ -488,6 +494,14 @@ impl MockKrc {
     /// Why RSI stopped, if it did.
     pub fn stop_reason(&self) -> Option<&StopReason> {
         self.stopped.as_ref()
+    }
+
+    /// The value of RECEIVE field `field` (`Fg.Contact`, `Stop`) in the last reply
+    /// applied: what the robot program reads. `None`: not declared, or no reply yet.
+    pub fn received(&self, field: &str) -> Option<f64> {
+        self.recv_layout
+            .slot_named(field)
+            .and_then(|s| self.received.get(s).copied().flatten())
     }
 
     /// Actual pose (what RIst reports), mm / deg.
@@ -620,6 +634,9 @@ impl MockKrc {
                     "declared RECEIVE field #{slot} missing or not numeric"
                 ));
             }
+        }
+        for (slot, v) in self.received.iter_mut().enumerate() {
+            *v = t.value(slot);
         }
         let input: [f64; 6] = std::array::from_fn(|i| t.value(self.recv_corr[i]).unwrap_or(0.0));
         let stop = self
