@@ -62,7 +62,7 @@ pub use tare::TareAccumulator;
 
 use super::Wrench;
 use super::frames::{WrenchTransform, rotate_wrench, unrotate_wrench};
-use crate::kin::pose::rotation_from_abc;
+use crate::kin::pose::AbcRotation;
 use crate::signal::filter::FirstOrder;
 use filter::deadband_wrench;
 
@@ -128,6 +128,8 @@ pub struct WrenchProcessor {
     deadband_force: f64,
     deadband_torque: f64,
     contact_direction: Unit<Vector3<f64>>,
+    /// R_BT of the last orientation seen (it rarely changes between cycles).
+    rotation: AbcRotation,
 }
 
 impl WrenchProcessor {
@@ -150,6 +152,7 @@ impl WrenchProcessor {
             deadband_force: config.deadband.force,
             deadband_torque: config.deadband.torque,
             contact_direction: Unit::new_normalize(Vector3::new(nx, ny, nz)),
+            rotation: AbcRotation::default(),
         })
     }
 
@@ -200,7 +203,7 @@ impl WrenchProcessor {
             });
         }
         // R_BT: tool-frame vectors → base frame.
-        let r_bt = rotation_from_abc(a, b, c);
+        let r_bt = self.tool_rotation([a, b, c]);
         let compensated = raw_sensor - self.bias - self.gravity_in_sensor(&r_bt);
         let tool = self.sensor_to_tool.to_parent(compensated);
         let filtered = self.low_pass.peek(rotate_wrench(&r_bt, tool), dt);
@@ -263,7 +266,12 @@ impl WrenchProcessor {
                 what: "robot_abc_deg",
             });
         }
-        Ok(self.gravity_in_sensor(&rotation_from_abc(a, b, c)))
+        Ok(self.gravity_in_sensor(&self.tool_rotation([a, b, c])))
+    }
+
+    /// R_BT (tool → base) of the robot's orientation `abc_deg` (`RIst` A B C).
+    pub(crate) fn tool_rotation(&self, abc_deg: [f64; 3]) -> Rotation3<f64> {
+        self.rotation.get(abc_deg)
     }
 
     /// The load's wrench in the sensor frame for tool orientation `r_bt` (R_BT).

@@ -62,6 +62,36 @@ pub fn rotation_from_abc(a_deg: f64, b_deg: f64, c_deg: f64) -> Rotation3<f64> {
     ))
 }
 
+/// [`rotation_from_abc`] with its last result kept: a tool's orientation rarely
+/// changes between two cycles, and three `sin_cos` per call are a visible share of
+/// a lockstep cycle. Exact: a hit needs the same bits, and returns what the
+/// computation gave for them.
+#[derive(Debug, Clone, Default)]
+pub struct AbcRotation(std::cell::Cell<Option<([u64; 3], Rotation3<f64>)>>);
+
+/// A cache, not state: two are always equal (what holds it compares by its state).
+impl PartialEq for AbcRotation {
+    fn eq(&self, _other: &Self) -> bool {
+        true
+    }
+}
+
+impl AbcRotation {
+    /// `Rz(A)·Ry(B)·Rx(C)` of `abc_deg`.
+    pub fn get(&self, abc_deg: [f64; 3]) -> Rotation3<f64> {
+        let key = abc_deg.map(f64::to_bits);
+        if let Some((k, r)) = self.0.get()
+            && k == key
+        {
+            return r;
+        }
+        let [a, b, c] = abc_deg;
+        let r = rotation_from_abc(a, b, c);
+        self.0.set(Some((key, r)));
+        r
+    }
+}
+
 /// KUKA angles `[A, B, C]` (degrees) of a rotation: the inverse of
 /// [`rotation_from_abc`].
 ///

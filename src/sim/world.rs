@@ -14,7 +14,6 @@ use crate::cycle::SensorInput;
 use crate::ft::Wrench;
 use crate::ft::frames::WrenchTransform;
 use crate::ft::processing::{ProcessingConfig, ProcessingError, WrenchProcessor};
-use crate::kin::pose::rotation_from_abc;
 use crate::sim::environment::{Environment, EnvironmentParams};
 use crate::sim::noise::Gaussian;
 
@@ -111,7 +110,7 @@ impl World {
             .params
             .processing
             .tool_abc(Some([pose[3], pose[4], pose[5]]));
-        let r_bt = rotation_from_abc(a, b, c);
+        let r_bt = self.gravity.tool_rotation([a, b, c]);
         let f_tool = r_bt.inverse() * reaction_base;
         // Tool frame: force at the TCP, no moment about it. Into the sensor
         // frame (child of the tool): f_s = Rᵀ·f_t, τ_s = −Rᵀ·(p × f_t).
