@@ -265,6 +265,15 @@ fn cases() -> Vec<Case> {
             expect: "--set: record.dir = : is empty (a directory, or --no-record)",
             ..C
         },
+        // No filesystem has 8 EiB free: refused whatever this machine has.
+        Case {
+            sets: &[
+                "record.dir=\".\"",
+                "record.min_free_space=9223372036854775807",
+            ],
+            expect: "--set: record.min_free_space = 9223372036854775807: is more than the filesystem of . has free (`df -B1 .`): free space, lower it (0 = no check) or --no-record",
+            ..C
+        },
         Case {
             sets: &["control.damping.d=-3"],
             expect: "--set: control.damping.d = -3: must be > 0",
@@ -666,6 +675,37 @@ fn every_bad_config_is_refused_naming_key_value_range_and_source() {
     }
 }
 
+/// `record.min_free_space` is a start check of the recording directory: what
+/// the filesystem has free passes, and without `record.dir` nothing is checked.
+#[test]
+fn record_min_free_space_refuses_only_what_the_disk_lacks() {
+    let e = env("free-space");
+    let dir = e.dir.join("recordings");
+    let serving = |sets: Vec<String>| ServeInputs { sets, ..served() }.serving(&e.gw);
+    let at = |min: u64| {
+        vec![
+            format!("record.dir={:?}", dir.display().to_string()),
+            format!("record.min_free_space={min}"),
+        ]
+    };
+    serving(at(1)).expect("one byte is free");
+    serving(at(0)).expect("0 is no check");
+    serving(vec!["record.min_free_space=9223372036854775807".into()])
+        .expect("no record.dir, no check");
+    // A directory still to be created is measured on the existing parent.
+    let err = serving(at(u64::MAX >> 1)).expect_err("8 EiB");
+    let printed = chain(err);
+    assert!(
+        printed.starts_with(&format!(
+            "--set: record.min_free_space = {}: is more than the filesystem of {} has free",
+            u64::MAX >> 1,
+            e.dir.display()
+        )),
+        "{printed}"
+    );
+    assert!(!dir.exists(), "validation creates nothing");
+}
+
 /// Issue 16: a duplicate key named with its table; a malformed controller XML's
 /// cause printed once.
 fn named_once_cases() -> Vec<Case> {
@@ -912,6 +952,7 @@ fn check_config_and_serve_processes_refuse_alike_and_serve_does_not_start() {
         "(default): control.limits.max_force",
         "{F}:5: rsi.allow",
         "3 invalid values",
+        "record.min_free_space",
     ];
     for needle in picked {
         let case = all

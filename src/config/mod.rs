@@ -216,6 +216,10 @@ pub struct RecordSection {
     /// The oldest `forcegate-*.mcap` files in `dir` are deleted above this total
     /// (bytes, default 10 GiB; 0 = keep all). Other files are never touched.
     pub max_total_size: u64,
+    /// `serve` (and `check-config`) refuse to start when the filesystem holding
+    /// `dir` has less free space than this (bytes; 0 = no check). Checked once
+    /// at start: a disk that fills later stops the recording, not the gateway.
+    pub min_free_space: u64,
     /// Every sensor sample (`"all"`), or the newest one per answered telegram (`"per_cycle"`).
     pub wrench: WrenchRecording,
 }
@@ -227,6 +231,7 @@ impl Default for RecordSection {
             max_file_size: 512 << 20,
             max_duration: Duration::from_secs(3600),
             max_total_size: 10 << 30,
+            min_free_space: 0,
             wrench: WrenchRecording::All,
         }
     }

@@ -61,6 +61,7 @@ pub const CHECKS: &[Check] = &[
     serve_correction,
     serve_fields,
     serve_record_dir,
+    serve_record_space,
     serve_state_file,
     serve_sensor,
     serve_allow,
@@ -716,16 +717,7 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
         ));
         return;
     }
-    let mut existing = dir.as_path();
-    while !existing.exists() {
-        match existing.parent() {
-            Some(p) if !p.as_os_str().is_empty() => existing = p,
-            _ => {
-                existing = Path::new(".");
-                break;
-            }
-        }
-    }
+    let existing = existing_ancestor(dir);
     let why = if !existing.is_dir() {
         Some(format!("{} is not a directory", existing.display()))
     } else {
@@ -740,6 +732,50 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
             format!("cannot be written: {why}"),
         ));
     }
+}
+
+/// `dir` itself, or the nearest ancestor that exists (`serve` creates the rest).
+fn existing_ancestor(dir: &Path) -> &Path {
+    let mut existing = dir;
+    while !existing.exists() {
+        match existing.parent() {
+            Some(p) if !p.as_os_str().is_empty() => existing = p,
+            _ => return Path::new("."),
+        }
+    }
+    existing
+}
+
+/// `record.min_free_space`: the filesystem `serve` would record on has at
+/// least that much free (for a non-root writer) at start.
+fn serve_record_space(cx: &Context<'_>, f: &mut Findings) {
+    let min = cx.config.record.min_free_space;
+    let Some(dir) = cx.config.record.dir.as_deref() else {
+        return;
+    };
+    if !cx.serving || min == 0 || dir.as_os_str().is_empty() {
+        return;
+    }
+    let existing = existing_ancestor(dir);
+    let why = match crate::platform::sys::available_bytes(existing) {
+        Ok(free) if free >= min => return,
+        // The amount free is not printed: it changes from one call to the
+        // next, and check-config must print what serve prints.
+        Ok(_) => format!(
+            "is more than the filesystem of {} has free (`df -B1 {0}`): free space, \
+             lower it (0 = no check) or --no-record",
+            existing.display()
+        ),
+        Err(e) => format!(
+            "the free space of {} cannot be read: {e}",
+            existing.display()
+        ),
+    };
+    f.push(Finding::refuse(
+        "record.min_free_space",
+        Some(min.to_string()),
+        why,
+    ));
 }
 
 /// What `serve` refuses as no limit at all (analysis and lockstep tests may

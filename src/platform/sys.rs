@@ -224,3 +224,35 @@ pub fn effective_uid() -> u32 {
     // SAFETY: geteuid has no preconditions and cannot fail.
     unsafe { libc::geteuid() }
 }
+
+/// The bytes an unprivileged process may still write on the filesystem that
+/// holds `path` (`statvfs`: `f_bavail · f_frsize`).
+pub fn available_bytes(path: &std::path::Path) -> io::Result<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(path.as_os_str().as_bytes())
+        .map_err(|_| io::Error::new(io::ErrorKind::InvalidInput, "path contains a NUL byte"))?;
+    // SAFETY: an all-zero statvfs is a valid value of the plain C struct.
+    let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: `c` is a NUL-terminated path that outlives the call, `st` a
+    // valid out-pointer.
+    let rc = unsafe { libc::statvfs(c.as_ptr(), &mut st) };
+    if rc != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    #[allow(clippy::useless_conversion)] // the field widths differ between targets
+    Ok(u64::from(st.f_bavail).saturating_mul(u64::from(st.f_frsize)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn available_bytes_names_what_the_os_refuses() {
+        assert!(available_bytes(std::path::Path::new(env!("CARGO_MANIFEST_DIR"))).is_ok());
+        let missing = available_bytes(std::path::Path::new("/nonexistent/forcegate-dir"));
+        assert_eq!(missing.unwrap_err().kind(), io::ErrorKind::NotFound);
+        let nul = available_bytes(std::path::Path::new("a\0b"));
+        assert_eq!(nul.unwrap_err().kind(), io::ErrorKind::InvalidInput);
+    }
+}
