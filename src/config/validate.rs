@@ -7,13 +7,14 @@
 //! the path attributes each to the layer that wrote it. To add a rule, write
 //!
 //! ```ignore
-//! fn metrics(cx: &Context<'_>, f: &mut Findings) {
-//!     let m = &cx.config.metrics;
-//!     f.require("metrics.listen", m.listen, m.listen.port() != 0, "port must be 1..65535");
+//! fn record_section(cx: &Context<'_>, f: &mut Findings) {
+//!     let r = &cx.config.record;
+//!     f.require("record.max_file_size", r.max_file_size, r.max_file_size >= 1 << 20,
+//!               "must be ≥ 1 MiB (1048576)");
 //! }
 //! ```
 //!
-//! and add `metrics` to [`CHECKS`] (checks that need the controller XML or only apply
+//! and add `record_section` to [`CHECKS`] (checks that need the controller XML or only apply
 //! to a start look at [`Context::serving`] and [`Context::rsi`]). Document the range
 //! in `docs/configuration.md`.
 
