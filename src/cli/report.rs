@@ -124,9 +124,7 @@ fn write_plots(dir: &Path, report: &Report) -> Result<Vec<PathBuf>> {
 /// every reply 0 ns (no clock is read; a measured turnaround is never 0).
 fn turnaround(t: &forcegate::record::report::TurnaroundStats) -> String {
     if t.count == 0 {
-        "n/a (not measured: no /gateway/timing in this recording)".into()
-    } else if t.max_us <= 0.0 {
-        "n/a (not measured: a lockstep run or the robot side of sim stamps no turnaround)".into()
+        "n/a (not measured: a lockstep run, the robot side of sim, or no /gateway/timing)".into()
     } else {
         format!(
             "{:.1} / {:.1} / {:.1} µs ({} replies)",

@@ -16,8 +16,8 @@
 //! thread pays for one push per event, not one per consumer; a slow or absent
 //! recorder can only fill its own ring (its drops counted by that ring's
 //! sink), never the cycle's; and the recorder's `log_time` comes from the
-//! event's own `at_ns`, so the extra hop costs it nothing but a few tens of
-//! milliseconds of delay.
+//! event's own `at_ns`, so the extra hop costs it nothing but up to one
+//! [`DRAIN_PERIOD`] of delay.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -26,8 +26,12 @@ use crate::cycle::event::{EventKind, EventLevel, GatewayEvent};
 use crate::cycle::event_ring::{EventSink, EventSource};
 use crate::gateway::telemetry::Telemetry;
 
-/// How often the logger drains the ring.
-pub const DRAIN_PERIOD: Duration = Duration::from_millis(25);
+/// How often the logger drains the ring. `serve` drains it on the control
+/// plane's one periodic tick (`gateway::service`), which also checks the stop
+/// flag: one runtime worker wakes every 200 ms while telegrams flow (it was a
+/// drain every 25 ms and a check every 50 ms, waking the main thread too). At
+/// one event per telegram every 4 ms that is 50 events of the ring's 1024.
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(200);
 
 /// One line per kind per this window.
 pub const RATE_WINDOW: Duration = Duration::from_secs(1);
@@ -163,7 +167,7 @@ impl RateLimiter {
 }
 
 /// Writes one line as a `tracing` event at the kind's level.
-pub fn log_line(line: &LogLine, window: Duration) {
+pub(crate) fn log_line(line: &LogLine, window: Duration) {
     let ev = &line.event;
     let kind = ev.kind.name();
     let at_ns = ev.at_ns;
@@ -217,7 +221,7 @@ impl EventLogger {
     }
 
     /// Publishes the ring's drop count as `event_queue_drops`.
-    pub fn with_telemetry(mut self, telemetry: Arc<Telemetry>) -> Self {
+    pub(crate) fn with_telemetry(mut self, telemetry: Arc<Telemetry>) -> Self {
         self.telemetry = Some(telemetry);
         self
     }
@@ -283,7 +287,12 @@ impl EventLogger {
                 }
             }
         }
-        self.drain(crate::platform::clock::now_ns());
+        self.finish(crate::platform::clock::now_ns());
+    }
+
+    /// The end: drains once more and writes the pending summaries.
+    pub fn finish(mut self, now_ns: u64) {
+        self.drain(now_ns);
         let window = self.window;
         self.limiter.flush(|line| log_line(&line, window));
     }
