@@ -227,7 +227,7 @@ pub(crate) fn effective_uid() -> u32 {
 
 /// The bytes an unprivileged process may still write on the filesystem that
 /// holds `path` (`statvfs`: `f_bavail · f_frsize`).
-pub fn available_bytes(path: &std::path::Path) -> io::Result<u64> {
+pub(crate) fn available_bytes(path: &std::path::Path) -> io::Result<u64> {
     use std::os::unix::ffi::OsStrExt;
     let c = std::ffi::CString::new(path.as_os_str().as_bytes())
         .map_err(|_| io::Error::new(io::ErrorKind::InvalidInput, "path contains a NUL byte"))?;
