@@ -7,13 +7,14 @@
 //! the path attributes each to the layer that wrote it. To add a rule, write
 //!
 //! ```ignore
-//! fn metrics(cx: &Context<'_>, f: &mut Findings) {
-//!     let m = &cx.config.metrics;
-//!     f.require("metrics.listen", m.listen, m.listen.port() != 0, "port must be 1..65535");
+//! fn record_section(cx: &Context<'_>, f: &mut Findings) {
+//!     let r = &cx.config.record;
+//!     f.require("record.max_file_size", r.max_file_size, r.max_file_size >= 1 << 20,
+//!               "must be ≥ 1 MiB (1048576)");
 //! }
 //! ```
 //!
-//! and add `metrics` to [`CHECKS`] (checks that need the controller XML or only apply
+//! and add `record_section` to [`CHECKS`] (checks that need the controller XML or only apply
 //! to a start look at [`Context::serving`] and [`Context::rsi`]). Document the range
 //! in `docs/configuration.md`.
 
@@ -62,6 +63,7 @@ pub const CHECKS: &[Check] = &[
     serve_fields,
     serve_status,
     serve_record_dir,
+    serve_record_space,
     serve_state_file,
     serve_sensor,
     serve_allow,
@@ -779,16 +781,7 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
         ));
         return;
     }
-    let mut existing = dir.as_path();
-    while !existing.exists() {
-        match existing.parent() {
-            Some(p) if !p.as_os_str().is_empty() => existing = p,
-            _ => {
-                existing = Path::new(".");
-                break;
-            }
-        }
-    }
+    let existing = existing_ancestor(dir);
     let why = if !existing.is_dir() {
         Some(format!("{} is not a directory", existing.display()))
     } else {
@@ -803,6 +796,50 @@ fn serve_record_dir(cx: &Context<'_>, f: &mut Findings) {
             format!("cannot be written: {why}"),
         ));
     }
+}
+
+/// `dir` itself, or the nearest ancestor that exists (`serve` creates the rest).
+fn existing_ancestor(dir: &Path) -> &Path {
+    let mut existing = dir;
+    while !existing.exists() {
+        match existing.parent() {
+            Some(p) if !p.as_os_str().is_empty() => existing = p,
+            _ => return Path::new("."),
+        }
+    }
+    existing
+}
+
+/// `record.min_free_space`: the filesystem `serve` would record on has at
+/// least that much free (for a non-root writer) at start.
+fn serve_record_space(cx: &Context<'_>, f: &mut Findings) {
+    let min = cx.config.record.min_free_space;
+    let Some(dir) = cx.config.record.dir.as_deref() else {
+        return;
+    };
+    if !cx.serving || min == 0 || dir.as_os_str().is_empty() {
+        return;
+    }
+    let existing = existing_ancestor(dir);
+    let why = match crate::platform::sys::available_bytes(existing) {
+        Ok(free) if free >= min => return,
+        // The amount free is not printed: it changes from one call to the
+        // next, and check-config must print what serve prints.
+        Ok(_) => format!(
+            "is more than the filesystem of {} has free (`df -B1 {0}`): free space, \
+             lower it (0 = no check) or --no-record",
+            existing.display()
+        ),
+        Err(e) => format!(
+            "the free space of {} cannot be read: {e}",
+            existing.display()
+        ),
+    };
+    f.push(Finding::refuse(
+        "record.min_free_space",
+        Some(min.to_string()),
+        why,
+    ));
 }
 
 /// What `serve` refuses as no limit at all (analysis and lockstep tests may
