@@ -39,6 +39,15 @@
 //!   [`decay_ratio = 0.5`] of that in the window of equal length just before.
 //!   A sustained limit cycle (e.g. a loop that went unstable and now bounces
 //!   off the surface) is therefore *not* stable, even though it is bounded.
+//!
+//! A pass (the robot's own path moving the tool, [`pass`]): over the samples
+//! with `from ≤ t ≤ to` (motion start to stop, ramps included), with the
+//! target force `F_d` of each sample:
+//! - **`rms_error_n`** — `√(mean (F − F_d)²)`; **`max_error_n`** — `max |F − F_d|`.
+//! - **`contact_losses`** — runs of consecutive samples with `F ≤ 1 N`
+//!   [`MetricsConfig::contact_threshold_n`] after the first sample above it;
+//!   **`longest_loss_s`** — the longest such run (samples × their spacing).
+//! - **`outside_tolerance_s`** — total time with `|F − F_d| > tolerance_n`.
 
 use serde::Serialize;
 use thiserror::Error;
@@ -177,6 +186,89 @@ pub struct ExperimentMetrics {
     pub final_force_n: f64,
     /// Per-segment metrics.
     pub segments: Vec<SegmentMetrics>,
+    /// The pass of the robot's own path (`[robot.path]`), if it has one and
+    /// the law's target is a force.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pass: Option<PassMetrics>,
+}
+
+/// The force error over a pass (see the module documentation).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PassMetrics {
+    /// Motion start, s.
+    pub from_s: f64,
+    /// Motion stop, s.
+    pub to_s: f64,
+    /// Samples in the pass.
+    pub samples: usize,
+    /// RMS of `F − F_d`, N.
+    pub rms_error_n: f64,
+    /// Largest `|F − F_d|`, N.
+    pub max_error_n: f64,
+    /// Times the contact was lost.
+    pub contact_losses: u32,
+    /// Longest loss, s.
+    pub longest_loss_s: f64,
+    /// The tolerance `outside_tolerance_s` counts against, N.
+    pub tolerance_n: f64,
+    /// Time with `|F − F_d| > tolerance_n`, s.
+    pub outside_tolerance_s: f64,
+}
+
+/// The metrics of a pass over `from_s ≤ t ≤ to_s`: `force[i]` against
+/// `target[i]` (N). `None` when no sample falls in the interval.
+pub fn pass(
+    t: &[f64],
+    force: &[f64],
+    target: &[f64],
+    from_s: f64,
+    to_s: f64,
+    tolerance_n: f64,
+    cfg: &MetricsConfig,
+) -> Option<PassMetrics> {
+    let idx: Vec<usize> = (0..t.len().min(force.len()).min(target.len()))
+        .filter(|&i| t[i] >= from_s && t[i] <= to_s)
+        .collect();
+    if idx.is_empty() {
+        return None;
+    }
+    let dt = if idx.len() > 1 {
+        (t[idx[idx.len() - 1]] - t[idx[0]]) / (idx.len() - 1) as f64
+    } else {
+        0.0
+    };
+    let (mut sq, mut max, mut outside) = (0.0, 0.0f64, 0usize);
+    let (mut losses, mut run, mut longest) = (0u32, 0usize, 0usize);
+    let mut touched = force[..idx[0]].iter().any(|v| *v > cfg.contact_threshold_n);
+    for &i in &idx {
+        let e = force[i] - target[i];
+        sq += e * e;
+        max = max.max(e.abs());
+        if e.abs() > tolerance_n {
+            outside += 1;
+        }
+        if force[i] > cfg.contact_threshold_n {
+            touched = true;
+            run = 0;
+        } else if touched {
+            if run == 0 {
+                losses += 1;
+            }
+            run += 1;
+            longest = longest.max(run);
+        }
+    }
+    Some(PassMetrics {
+        from_s,
+        to_s,
+        samples: idx.len(),
+        rms_error_n: (sq / idx.len() as f64).sqrt(),
+        max_error_n: max,
+        contact_losses: losses,
+        longest_loss_s: longest as f64 * dt,
+        tolerance_n,
+        outside_tolerance_s: outside as f64 * dt,
+    })
 }
 
 /// Segments from a schedule of `(start time s, setpoint)` steps, the last
@@ -317,6 +409,7 @@ pub fn compute(
         peak_force_n,
         final_force_n: f[f.len() - 1],
         segments: out,
+        pass: None,
     })
 }
 

@@ -5,8 +5,129 @@
 //! `X` is the tool position along `n` measured from the pose at RSI start, so
 //! `surface = 0` means "in contact at start" and `surface = 5` means the
 //! surface is 5 mm ahead along `n`. Sans-IO; `dt` comes in.
+//!
+//! Moving surfaces (issue 18): `X_E` may depend on where the tool is across
+//! `n` — a [`Profile`] gives the surface's height `h` towards the tool (against
+//! `n`) as a function of the tangential position `u` along `along` (projected
+//! perpendicular to `n`) and `w` across it (`n × along`), both measured from
+//! the world's first start pose: `X_E = surface − h(u, w)`. Friction `μ` adds a
+//! tangential force `μ·F` on the tool opposing its tangential motion; the
+//! force along `n` is unchanged. The default (`flat`, `μ = 0`) is the paper's
+//! spring exactly.
 
 use serde::{Deserialize, Serialize};
+
+/// The surface's shape across `n`: its height `h(u, w)` towards the tool, mm
+/// (`[environment.profile]`, `kind = "…"`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Profile {
+    /// `h = 0`: the paper's surface.
+    #[default]
+    Flat,
+    /// A plane: rising by `slope` (deg, > 0 rises towards the tool) along `u`
+    /// and by `tilt` (deg) along `w`.
+    Plane {
+        /// Rise along the path direction, deg.
+        #[serde(default)]
+        slope: f64,
+        /// Rise across it, deg.
+        #[serde(default)]
+        tilt: f64,
+    },
+    /// A cylinder whose axis is along `w`: its crest (`h = 0`) at `u = crest`,
+    /// falling away as `√(R² − (u − crest)²) − R`; no surface beyond `|u − crest| ≥ R`.
+    Cylinder {
+        /// `u` of the crest, mm.
+        crest: f64,
+        /// Radius, mm.
+        radius: f64,
+    },
+    /// `h = amplitude·sin(2π·u/wavelength + phase)`.
+    Sinusoid {
+        /// Amplitude, mm.
+        amplitude: f64,
+        /// Wavelength along `u`, mm.
+        wavelength: f64,
+        /// Phase, deg.
+        #[serde(default)]
+        phase: f64,
+    },
+    /// `h = height` for `u ≥ at`, else 0.
+    Step {
+        /// `u` of the step, mm.
+        at: f64,
+        /// Height of the step towards the tool, mm.
+        height: f64,
+    },
+}
+
+impl Profile {
+    /// Height towards the tool at tangential position `(u, w)`, mm; `None`
+    /// where there is no surface (beside a cylinder).
+    pub fn height(&self, u: f64, w: f64) -> Option<f64> {
+        match *self {
+            Profile::Flat => Some(0.0),
+            Profile::Plane { slope, tilt } => {
+                Some(u * slope.to_radians().tan() + w * tilt.to_radians().tan())
+            }
+            Profile::Cylinder { crest, radius } => {
+                let d = u - crest;
+                let q = radius * radius - d * d;
+                (q > 0.0).then(|| q.sqrt() - radius)
+            }
+            Profile::Sinusoid {
+                amplitude,
+                wavelength,
+                phase,
+            } => Some(
+                amplitude * (std::f64::consts::TAU * u / wavelength + phase.to_radians()).sin(),
+            ),
+            Profile::Step { at, height } => Some(if u >= at { height } else { 0.0 }),
+        }
+    }
+
+    /// Whether the parameters are usable (finite, radius and wavelength > 0,
+    /// slopes within ±80°); the reason otherwise.
+    pub fn check(&self) -> Result<(), &'static str> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        match *self {
+            Profile::Flat => Ok(()),
+            Profile::Plane { slope, tilt } => {
+                if finite(&[slope, tilt]) && slope.abs() <= 80.0 && tilt.abs() <= 80.0 {
+                    Ok(())
+                } else {
+                    Err("slope and tilt must be finite, within ±80°")
+                }
+            }
+            Profile::Cylinder { crest, radius } => {
+                if finite(&[crest, radius]) && radius > 0.0 {
+                    Ok(())
+                } else {
+                    Err("crest must be finite and radius > 0 mm")
+                }
+            }
+            Profile::Sinusoid {
+                amplitude,
+                wavelength,
+                phase,
+            } => {
+                if finite(&[amplitude, wavelength, phase]) && wavelength > 0.0 {
+                    Ok(())
+                } else {
+                    Err("amplitude and phase must be finite and wavelength > 0 mm")
+                }
+            }
+            Profile::Step { at, height } => {
+                if finite(&[at, height]) {
+                    Ok(())
+                } else {
+                    Err("at and height must be finite")
+                }
+            }
+        }
+    }
+}
 
 /// `[environment]` of a scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -18,6 +139,14 @@ pub struct EnvironmentParams {
     pub surface: f64,
     /// Optional contact damping `d_E`, N·s/mm.
     pub damping: f64,
+    /// The surface's shape across `n` (default flat).
+    pub profile: Profile,
+    /// The direction `u` runs along (base frame; its part perpendicular to `n`
+    /// is used), default X.
+    pub along: [f64; 3],
+    /// Coulomb friction coefficient `μ` (tangential force `μ·F` opposing the
+    /// tool's tangential motion).
+    pub friction: f64,
 }
 
 impl Default for EnvironmentParams {
@@ -26,6 +155,9 @@ impl Default for EnvironmentParams {
             stiffness: crate::analysis::CellModel::PAPER.c_e,
             surface: 0.0,
             damping: 0.0,
+            profile: Profile::Flat,
+            along: [1.0, 0.0, 0.0],
+            friction: 0.0,
         }
     }
 }
@@ -37,6 +169,45 @@ pub struct Environment {
     n: [f64; 3],
     start: [f64; 3],
     prev_x: Option<f64>,
+    /// Where the profile's `u`, `w` are measured from (never rebased: the
+    /// surface does not move with a new session).
+    origin: [f64; 3],
+    /// Unit `u` and `w` directions (perpendicular to `n`).
+    u: [f64; 3],
+    w: [f64; 3],
+    prev_xyz: Option<[f64; 3]>,
+    friction: [f64; 3],
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn unit(v: [f64; 3]) -> Option<[f64; 3]> {
+    let len = dot(v, v).sqrt();
+    (len > 1e-9 && len.is_finite()).then(|| v.map(|x| x / len))
+}
+
+/// `along` without its part along `n`, unit; another perpendicular if nothing is left.
+fn tangent(n: [f64; 3], along: [f64; 3]) -> [f64; 3] {
+    let k = dot(along, n);
+    let t = [
+        along[0] - k * n[0],
+        along[1] - k * n[1],
+        along[2] - k * n[2],
+    ];
+    unit(t)
+        .or_else(|| unit(cross(n, [0.0, 0.0, 1.0])))
+        .or_else(|| unit(cross(n, [1.0, 0.0, 0.0])))
+        .unwrap_or([1.0, 0.0, 0.0])
 }
 
 impl Environment {
@@ -48,12 +219,41 @@ impl Environment {
         } else {
             [0.0, 0.0, -1.0]
         };
+        let u = tangent(n, p.along);
         Self {
             p,
             n,
             start,
             prev_x: None,
+            origin: start,
+            u,
+            w: cross(n, u),
+            prev_xyz: None,
+            friction: [0.0; 3],
         }
+    }
+
+    /// Tangential position `(u, w)` of the tool from the world's first start, mm.
+    pub fn tangential(&self, xyz: [f64; 3]) -> (f64, f64) {
+        let d = [
+            xyz[0] - self.origin[0],
+            xyz[1] - self.origin[1],
+            xyz[2] - self.origin[2],
+        ];
+        (dot(d, self.u), dot(d, self.w))
+    }
+
+    /// The surface position `X_E` along n under the tool at `xyz`, mm (from the
+    /// start pose); `None` where there is no surface.
+    pub fn surface_at(&self, xyz: [f64; 3]) -> Option<f64> {
+        let (u, w) = self.tangential(xyz);
+        self.p.profile.height(u, w).map(|h| self.p.surface - h)
+    }
+
+    /// The friction force on the tool at the last [`force`](Self::force), base
+    /// frame, N (zero when `μ = 0`, out of contact or at rest).
+    pub fn friction(&self) -> [f64; 3] {
+        self.friction
     }
 
     /// Tool position along n from the start pose, mm.
@@ -86,11 +286,31 @@ impl Environment {
             _ => 0.0,
         };
         self.prev_x = Some(x);
-        let pen = x - self.p.surface;
+        let prev_xyz = self.prev_xyz.replace(xyz);
+        self.friction = [0.0; 3];
+        let Some(surface) = self.surface_at(xyz) else {
+            return 0.0;
+        };
+        let pen = x - surface;
         if pen <= 0.0 {
             return 0.0;
         }
-        (self.p.stiffness * pen + self.p.damping * v).max(0.0)
+        let f = (self.p.stiffness * pen + self.p.damping * v).max(0.0);
+        if self.p.friction > 0.0
+            && let Some(p) = prev_xyz
+        {
+            let d = [xyz[0] - p[0], xyz[1] - p[1], xyz[2] - p[2]];
+            let along_n = dot(d, self.n);
+            let t = [
+                d[0] - along_n * self.n[0],
+                d[1] - along_n * self.n[1],
+                d[2] - along_n * self.n[2],
+            ];
+            if let Some(t) = unit(t) {
+                self.friction = t.map(|c| -self.p.friction * f * c);
+            }
+        }
+        f
     }
 }
 
@@ -103,7 +323,7 @@ mod tests {
         let p = EnvironmentParams {
             stiffness: 82.0,
             surface: 2.0,
-            damping: 0.0,
+            ..Default::default()
         };
         let mut e = Environment::new(p, [0.0, 0.0, -1.0], [0.0, 0.0, 100.0]);
         // 1 mm down: still 1 mm short of the surface.
@@ -118,10 +338,60 @@ mod tests {
             stiffness: 10.0,
             surface: 0.0,
             damping: 100.0,
+            ..Default::default()
         };
         let mut e = Environment::new(p, [1.0, 0.0, 0.0], [0.0; 3]);
         e.force([1.0, 0.0, 0.0], 0.01);
         // Withdrawing fast: the damper would pull; contact force stays ≥ 0.
         assert_eq!(e.force([0.5, 0.0, 0.0], 0.01), 0.0);
+    }
+
+    #[test]
+    fn a_rising_slope_comes_towards_the_tool_and_friction_opposes_motion() {
+        let p = EnvironmentParams {
+            stiffness: 20.0,
+            profile: Profile::Plane {
+                slope: 5.0,
+                tilt: 0.0,
+            },
+            friction: 0.5,
+            ..Default::default()
+        };
+        let mut e = Environment::new(p, [0.0, 0.0, -1.0], [0.0, 0.0, 100.0]);
+        // 100 mm along X the surface is 100·tan 5° = 8.75 mm higher.
+        let rise = 100.0 * 5f64.to_radians().tan();
+        assert!((e.surface_at([100.0, 0.0, 0.0]).unwrap() + rise).abs() < 1e-12);
+        assert_eq!(e.force([100.0, 0.0, 100.0 + rise], 0.01), 0.0);
+        let f = e.force([101.0, 0.0, 100.0 + rise - 1.0], 0.01);
+        let expected = 20.0 * (1.0 - 5f64.to_radians().tan());
+        assert!((f - expected).abs() < 1e-9, "{f}");
+        let fr = e.friction();
+        assert!(
+            (fr[0] + 0.5 * f).abs() < 1e-9 && fr[1].abs() < 1e-12,
+            "{fr:?}"
+        );
+    }
+
+    #[test]
+    fn the_cylinder_ends_and_the_flat_default_is_the_paper_spring() {
+        let c = Profile::Cylinder {
+            crest: 50.0,
+            radius: 400.0,
+        };
+        assert_eq!(c.height(50.0, 0.0), Some(0.0));
+        assert!((c.height(450.0, 3.0).is_none()));
+        let h = c.height(0.0, 0.0).unwrap();
+        assert!((h - ((400f64 * 400.0 - 2500.0).sqrt() - 400.0)).abs() < 1e-12);
+        assert!(
+            Profile::Sinusoid {
+                amplitude: 1.0,
+                wavelength: 0.0,
+                phase: 0.0
+            }
+            .check()
+            .is_err()
+        );
+        let e = Environment::new(EnvironmentParams::default(), [0.0, 0.0, -1.0], [0.0; 3]);
+        assert_eq!(e.surface_at([123.0, -45.0, 7.0]), Some(0.0));
     }
 }

@@ -268,8 +268,47 @@ fn run_on_recorded(
     })
 }
 
-/// The metrics of a recorded run (true contact force, schedule segments).
+/// The tolerance of a pass's `outside_tolerance_s`, N (issue 18's bound on
+/// the largest error).
+pub const PASS_TOLERANCE_N: f64 = 10.0;
+
+/// The force the law of `s` holds for setpoint `setpoint` (damping: `d·Ẋ_d`,
+/// eq. 8; explicit laws: `F_d`); `None` for laws whose target is a position.
+pub fn target_force(s: &Scenario, setpoint: f64) -> Option<f64> {
+    use crate::control::LawKind;
+    match s.control.law {
+        LawKind::Damping => Some(s.control.damping.d * setpoint),
+        LawKind::ExplicitP | LawKind::ExplicitI => Some(setpoint),
+        LawKind::None | LawKind::Stiffness | LawKind::Impedance => None,
+    }
+}
+
+/// The pass metrics of a run on a scenario with a `[robot.path]`: the true
+/// contact force against the law's target force from motion start to stop.
+pub fn pass_of(s: &Scenario, rec: &Recorded) -> Option<metrics::PassMetrics> {
+    let path = s.robot.path?;
+    let target: Option<Vec<f64>> = rec.setpoint.iter().map(|&v| target_force(s, v)).collect();
+    let (from, to) = path.interval();
+    metrics::pass(
+        &rec.t,
+        &rec.true_force,
+        &target?,
+        from,
+        to,
+        PASS_TOLERANCE_N,
+        &MetricsConfig::default(),
+    )
+}
+
+/// The metrics of a recorded run (true contact force, schedule segments, and
+/// the pass when the robot moves along a path).
 pub fn metrics_of(s: &Scenario, rec: &Recorded) -> Result<ExperimentMetrics, String> {
+    let mut m = metrics_only(s, rec)?;
+    m.pass = pass_of(s, rec);
+    Ok(m)
+}
+
+fn metrics_only(s: &Scenario, rec: &Recorded) -> Result<ExperimentMetrics, String> {
     metrics::compute(
         &s.name,
         s.control.law.name(),

@@ -170,6 +170,123 @@ impl StopReason {
     }
 }
 
+/// The robot program's own motion under RSI (`[robot.path]` of a scenario): a
+/// KRL `LIN` from the start pose along `direction` (base frame), starting
+/// `delay` after RSI start, its speed ramping up over `ramp` to `speed`, on at
+/// that speed, ramping down over `ramp` to a stop after `distance` — the
+/// trapezoid a KUKA interpolator runs. The gateway's correction is added to
+/// it, as RSI's is to the programmed path; the robot model (lag, dead time)
+/// acts on the sum.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PathParams {
+    /// Direction of the LIN (base frame, any length > 0).
+    pub direction: [f64; 3],
+    /// Length of the LIN, mm.
+    pub distance: f64,
+    /// Programmed speed, mm/s.
+    pub speed: f64,
+    /// Time of each speed ramp (up and down).
+    #[serde(with = "crate::units::duration::seconds")]
+    pub ramp: f64,
+    /// Robot time from RSI start to the start of the motion.
+    #[serde(with = "crate::units::duration::seconds")]
+    pub delay: f64,
+}
+
+impl Default for PathParams {
+    fn default() -> Self {
+        Self {
+            direction: [1.0, 0.0, 0.0],
+            distance: 100.0,
+            speed: 50.0,
+            ramp: 0.5,
+            delay: 1.0,
+        }
+    }
+}
+
+impl PathParams {
+    /// The ramp actually run, s: `ramp`, or shorter when `distance` is too
+    /// short to reach `speed` (a triangle).
+    fn ramp_run(&self) -> f64 {
+        self.ramp.min(self.distance / self.speed)
+    }
+
+    /// Top speed reached, mm/s.
+    fn top_speed(&self) -> f64 {
+        if self.ramp <= 0.0 {
+            self.speed
+        } else {
+            self.speed * self.ramp_run() / self.ramp
+        }
+    }
+
+    /// Robot time of the motion's start and stop (end of the ramp down), s.
+    pub fn interval(&self) -> (f64, f64) {
+        let v = self.top_speed();
+        let r = self.ramp_run();
+        let cruise = (self.distance / v - r).max(0.0);
+        (self.delay, self.delay + 2.0 * r + cruise)
+    }
+
+    /// Distance travelled along the path at robot time `t`, mm.
+    pub fn travelled(&self, t: f64) -> f64 {
+        let (start, stop) = self.interval();
+        if t <= start {
+            return 0.0;
+        }
+        if t >= stop {
+            return self.distance;
+        }
+        let v = self.top_speed();
+        let r = self.ramp_run();
+        let tau = t - start;
+        let left = stop - t;
+        if r > 0.0 && tau < r {
+            0.5 * v / r * tau * tau
+        } else if r > 0.0 && left < r {
+            self.distance - 0.5 * v / r * left * left
+        } else {
+            v * (tau - 0.5 * r)
+        }
+    }
+
+    /// Offset of the programmed pose from the start pose at `t`, X Y Z mm.
+    pub fn offset(&self, t: f64) -> [f64; 3] {
+        let d = self.direction;
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if !(len > 0.0 && len.is_finite()) {
+            return [0.0; 3];
+        }
+        let s = self.travelled(t) / len;
+        [d[0] * s, d[1] * s, d[2] * s]
+    }
+
+    /// Whether the parameters are usable; the reason otherwise.
+    pub fn check(&self) -> Result<(), &'static str> {
+        let d = self.direction;
+        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if !(len > 1e-9 && len.is_finite()) {
+            return Err("direction must be finite and non-zero");
+        }
+        if !(self.distance.is_finite() && self.distance > 0.0) {
+            return Err("distance must be > 0 mm");
+        }
+        if !(self.speed.is_finite() && self.speed > 0.0) {
+            return Err("speed must be > 0 mm/s");
+        }
+        if !(self.ramp.is_finite()
+            && self.ramp >= 0.0
+            && self.delay.is_finite()
+            && self.delay >= 0.0)
+        {
+            return Err("ramp and delay must be ≥ 0s");
+        }
+        Ok(())
+    }
+}
+
 /// The longest `eERXmaxFieldOfView` window the mock keeps, telegrams.
 pub const MAX_LATE_WINDOW: u32 = 100_000;
 
@@ -213,6 +330,9 @@ pub struct MockParams {
     /// shipped configs expect); `false` models a cell whose Stop output is not
     /// linked: requests are counted, the robot goes on.
     pub obey_stop: bool,
+    /// The robot program's own motion under RSI (`RKorr` only); `None`: it
+    /// stands at the start pose.
+    pub path: Option<PathParams>,
 }
 
 impl Default for MockParams {
@@ -233,6 +353,7 @@ impl Default for MockParams {
             ipoc_only_first: false,
             correction_element: "auto".into(),
             obey_stop: true,
+            path: None,
         }
     }
 }
@@ -306,6 +427,8 @@ pub struct MockKrc {
     stopped: Option<StopReason>,
     first: bool,
     ipoc_only_pending: bool,
+    /// Robot cycles moved so far (the path's clock).
+    moves: u64,
 }
 
 #[derive(Default)]
@@ -338,6 +461,14 @@ impl MockKrc {
                 }
             })?;
         let kind = element.kind;
+        if params.path.is_some() && kind == CorrectionKind::Axis {
+            return Err(MockError::Config {
+                origin: config.origin.clone(),
+                what:
+                    "a programmed path ([robot.path]) needs a Cartesian correction (RKorr), not AK"
+                        .into(),
+            });
+        }
         let names = match kind {
             CorrectionKind::Cartesian => AXES,
             CorrectionKind::Axis => JOINTS,
@@ -416,6 +547,7 @@ impl MockKrc {
             stopped: None,
             first: params.ipoc_only_first,
             ipoc_only_pending: false,
+            moves: 0,
             params,
         })
     }
@@ -583,8 +715,15 @@ impl MockKrc {
     fn move_robot(&mut self) -> Result<(), StopReason> {
         let (pose, axes) = match self.kind {
             CorrectionKind::Cartesian => {
-                let pose: [f64; 6] =
-                    std::array::from_fn(|i| self.params.start_pose[i] + self.correction[i]);
+                let path = match &self.params.path {
+                    Some(p) => p.offset(self.moves as f64 * self.params.cycle_ms as f64 * 1e-3),
+                    None => [0.0; 3],
+                };
+                let pose: [f64; 6] = std::array::from_fn(|i| {
+                    self.params.start_pose[i]
+                        + self.correction[i]
+                        + if i < 3 { path[i] } else { 0.0 }
+                });
                 (pose, self.follow(&pose, &self.axes_commanded)?)
             }
             CorrectionKind::Axis => {
@@ -594,6 +733,7 @@ impl MockKrc {
             }
         };
         self.guard(&axes)?;
+        self.moves += 1;
         self.commanded = pose;
         self.axes_commanded = axes;
         match self.kind {

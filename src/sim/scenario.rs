@@ -52,6 +52,10 @@ pub struct RobotParams {
     pub max_late_percent: f64,
     /// `eERXmaxFieldOfView`, telegrams.
     pub late_window: u32,
+    /// The robot program's own motion (`[robot.path]`, a KRL LIN with speed
+    /// ramps); none by default: the robot stands at the start pose.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<crate::sim::mock_krc::PathParams>,
 }
 
 impl Default for RobotParams {
@@ -69,6 +73,7 @@ impl Default for RobotParams {
             max_late_consecutive: 10,
             max_late_percent: 20.0,
             late_window: 100,
+            path: None,
         }
     }
 }
@@ -159,6 +164,7 @@ impl Scenario {
             max_late_consecutive: r.max_late_consecutive,
             max_late_percent: r.max_late_percent,
             window: r.late_window,
+            path: r.path,
             ..MockParams::default()
         };
         p.plant.time_constant = r.time_constant;
@@ -268,6 +274,32 @@ impl Scenario {
         );
         f.non_negative("environment.stiffness", self.environment.stiffness);
         f.non_negative("environment.damping", self.environment.damping);
+        let e = &self.environment;
+        if let Err(why) = e.profile.check() {
+            f.require(
+                "environment.profile",
+                format!("{:?}", e.profile),
+                false,
+                why,
+            );
+        }
+        f.require(
+            "environment.friction",
+            e.friction,
+            e.friction.is_finite() && (0.0..=2.0).contains(&e.friction),
+            "must be 0..=2 (a friction coefficient)",
+        );
+        f.require(
+            "environment.along",
+            format!("{:?}", e.along),
+            e.along.iter().all(|v| v.is_finite()),
+            "must be finite",
+        );
+        if let Some(p) = &self.robot.path {
+            if let Err(why) = p.check() {
+                f.require("robot.path", format!("{p:?}"), false, why);
+            }
+        }
         f.require(
             "environment.surface",
             self.environment.surface,

@@ -105,8 +105,18 @@ impl World {
 
     /// The raw sensor-frame wrench (noise-free) for a pressing force `f` at `pose`.
     pub fn raw_wrench(&self, f: f64, pose: [f64; 6]) -> Wrench {
+        self.raw_wrench_with(f, [0.0; 3], pose)
+    }
+
+    /// [`raw_wrench`](Self::raw_wrench) with a tangential friction force
+    /// `friction` (base frame, N) on the tool as well.
+    pub fn raw_wrench_with(&self, f: f64, friction: [f64; 3], pose: [f64; 6]) -> Wrench {
         let n = self.env.direction();
-        let reaction_base = Vector3::new(-f * n[0], -f * n[1], -f * n[2]);
+        let reaction_base = Vector3::new(
+            -f * n[0] + friction[0],
+            -f * n[1] + friction[1],
+            -f * n[2] + friction[2],
+        );
         let [a, b, c] = self
             .params
             .processing
@@ -133,7 +143,7 @@ impl World {
     pub fn update(&mut self, pose: [f64; 6], dt: f64) -> Wrench {
         let f = self.env.force([pose[0], pose[1], pose[2]], dt);
         self.last_force = f;
-        self.raw_wrench(f, pose)
+        self.raw_wrench_with(f, self.env.friction(), pose)
     }
 
     /// Advances the world to `pose` after `dt` and returns what the gateway's
@@ -182,6 +192,7 @@ mod tests {
             stiffness: 82.0,
             surface: 0.0,
             damping: 0.0,
+            ..Default::default()
         };
         sensor.processing.orientation = crate::ft::processing::OrientationSource::Robot;
         let start = [500.0, 0.0, 800.0, 10.0, 20.0, 170.0];
