@@ -159,6 +159,9 @@ pub struct ControlConfig {
     pub reset_source: Option<String>,
     /// `control.approach`: lead-compensated approach (contact detection, landing, re-arm).
     pub approach: ApproachConfig,
+    /// `control.tracking`: surface tracking and rate feed-forward (pressing while
+    /// the robot moves, `control::tracking`).
+    pub tracking: super::tracking::TrackingConfig,
     /// `control.adaptive`: choose the contact gain from the identified cell
     /// (`control.adaptation`); `false` keeps the configured gains.
     pub adaptive: bool,
@@ -188,6 +191,7 @@ impl Default for ControlConfig {
             setpoint_source: None,
             reset_source: None,
             approach: ApproachConfig::default(),
+            tracking: super::tracking::TrackingConfig::default(),
             adaptive: false,
             adaptation: AdaptationConfig::default(),
             identification: IdentificationConfig::default(),
@@ -879,6 +883,7 @@ impl ControlConfig {
             "must be ≥ 0 (0 = off)",
         ));
         self.approach_problems(&mut out);
+        self.tracking_problems(&mut out);
         self.adaptation_problems(&mut out);
         out.0
     }
@@ -929,6 +934,46 @@ impl ControlConfig {
             a.slow_band_mm,
         ));
         out.add(positive("control.approach.slow_velocity", a.slow_velocity));
+    }
+
+    fn tracking_problems(&self, out: &mut Problems) {
+        let t = &self.tracking;
+        out.add(require(
+            "control.tracking.time_constant",
+            t.time_constant,
+            (0.01..=5.0).contains(&t.time_constant),
+            "must be 10 ms..=5 s",
+        ));
+        out.add(require(
+            "control.tracking.max_rate",
+            t.max_rate,
+            t.max_rate > 0.0 && t.max_rate <= self.limits.max_rate,
+            "must be > 0 and ≤ control.limits.max_rate (mm/s)",
+        ));
+        out.add(require(
+            "control.tracking.length",
+            t.length,
+            (0.5..=1000.0).contains(&t.length),
+            "must be 0.5..=1000 mm",
+        ));
+        out.add(require(
+            "control.tracking.hold",
+            t.hold,
+            (0.0..=10.0).contains(&t.hold),
+            "must be 0..=10 s",
+        ));
+        if t.enabled && self.axes.is_some() {
+            out.push(ControlError::Structure {
+                key: "control.tracking.enabled",
+                why: "surface tracking works along the contact direction (remove control.axes)",
+            });
+        }
+        if t.enabled && self.law == LawKind::Impedance {
+            out.push(ControlError::Structure {
+                key: "control.tracking.enabled",
+                why: "surface tracking feeds a force law (stiffness, damping, explicit_p, explicit_i); impedance has no force target",
+            });
+        }
     }
 
     fn adaptation_problems(&self, out: &mut Problems) {

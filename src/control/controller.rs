@@ -19,6 +19,7 @@ use super::limits::AxisLimit;
 use super::schedule::Schedule;
 use super::stiffness::Stiffness;
 use super::task_space::TaskSpace;
+use super::tracking::SurfaceTracker;
 use nalgebra::Vector3;
 
 /// What the cycle hands the controller.
@@ -164,6 +165,11 @@ struct Channel {
     /// Lead-compensated approach (`control.approach.enabled`), else `None`: then the
     /// hysteresis detector alone switches the gains, as without it.
     approach: Option<Approach>,
+    /// Surface tracking (`control.tracking.enabled`): its feed-forward is added
+    /// to the law's command.
+    tracking: Option<SurfaceTracker>,
+    /// The feed-forward in the last command sent, mm.
+    feed_forward: f64,
     /// Landing steps: `max_step` per reply instead of `max_rate·dt`.
     landing_step: f64,
     /// The nominal damping d of eq. (8) (damping law), for the landing target.
@@ -305,6 +311,9 @@ impl Controller {
                         82.0,
                     )
                 }),
+                tracking: (cfg.tracking.enabled && cfg.law != LawKind::None)
+                    .then(|| SurfaceTracker::new(cfg.tracking, g.force_on, 82.0, 0.5 + 0.036)),
+                feed_forward: 0.0,
                 landing_step,
                 d_nominal: axis_cfg.damping.d,
                 limit: if i < 3 {
@@ -384,10 +393,16 @@ impl Controller {
                 let a = &input.actual_offset;
                 let position = a[0] * n[0] + a[1] * n[1] + a[2] * n[2];
                 let ch = &mut self.channels[0];
+                let tangential = [
+                    a[0] - position * n[0],
+                    a[1] - position * n[1],
+                    a[2] - position * n[2],
+                ];
                 let (v, s) = run(
                     ch,
                     input.contact_force,
                     position,
+                    tangential,
                     setpoint,
                     input.force_usable,
                     dt,
@@ -411,6 +426,7 @@ impl Controller {
                         ch,
                         force,
                         input.actual_offset[k],
+                        [0.0; 3],
                         axis_setpoint,
                         input.force_usable,
                         dt,
@@ -445,6 +461,10 @@ impl Controller {
             if let Some(a) = &mut ch.approach {
                 a.reset();
             }
+            if let Some(t) = &mut ch.tracking {
+                t.reset();
+            }
+            ch.feed_forward = 0.0;
             ch.last = 0.0;
             ch.resumed = false;
         }
@@ -492,6 +512,9 @@ impl Controller {
     pub fn set_cell(&mut self, time_constant: f64, dead_time: f64, stiffness: f64) {
         let model = LagModel::new(time_constant, dead_time, self.dt);
         for ch in &mut self.channels {
+            if let Some(t) = &mut ch.tracking {
+                t.set_cell(stiffness, time_constant, dead_time);
+            }
             if let Some(a) = &mut ch.approach {
                 if let Some(m) = model {
                     a.set_model(m);
@@ -557,6 +580,7 @@ fn run(
     ch: &mut Channel,
     force: f64,
     position: f64,
+    tangential: [f64; 3],
     setpoint: f64,
     usable: bool,
     dt: f64,
@@ -580,13 +604,19 @@ fn run(
         dt,
     };
     if std::mem::take(&mut ch.resumed) {
-        ch.law.rebase(ch.last, &input);
+        ch.law.rebase(ch.last - ch.feed_forward, &input);
         if let Some(a) = &mut ch.approach {
             a.sent(ch.last);
         }
         return (ch.last, false);
     }
-    let raw = ch.law.step(&input);
+    // The law runs in the frame that moves with the tracked surface.
+    let ff = match &mut ch.tracking {
+        Some(t) => t.update(force, position, tangential, in_contact, dt),
+        None => 0.0,
+    };
+    ch.feed_forward = ff;
+    let raw = ch.law.step(&input) + ff;
     let target = ch.law.target(setpoint, ch.d_nominal);
     let law_step = ch.limit.max_rate * dt;
     let landing = ch.approach.as_mut().and_then(|a| {
@@ -608,13 +638,13 @@ fn run(
                 max_rate: ch.landing_step / dt,
             };
             let (out, clipped) = limit.apply(u, ch.last, dt);
-            ch.law.rebase(out, &input);
+            ch.law.rebase(out - ff, &input);
             (out, clipped)
         }
         None => {
             let (out, clipped) = ch.limit.apply(raw, ch.last, dt);
             if clipped {
-                ch.law.track(setpoint, out);
+                ch.law.track(setpoint, out - ff);
             }
             (out, clipped)
         }

@@ -1,6 +1,7 @@
 //! Force-control core: the laws of Winkler & Suchý (implicit stiffness, damping, impedance)
 //! and the explicit P / I controllers they compare with, plus filters, trajectory
 //! generation, contact-based gain switching, the lead-compensated approach (`approach`),
+//! surface tracking with rate feed-forward (`tracking`),
 //! setpoint schedules and safety limits.
 //!
 //! Pure: every law is a plain struct stepped with an explicit `dt`; nothing here reads a
@@ -22,6 +23,7 @@ pub mod limits;
 pub mod schedule;
 pub mod stiffness;
 pub mod task_space;
+pub mod tracking;
 pub mod trajectory;
 
 pub use config::{
@@ -33,3 +35,4 @@ pub use config::{
 pub use controller::{ControlInput, ControlOutput, Controller};
 pub use error::ControlError;
 pub use task_space::TaskSpace;
+pub use tracking::TrackingConfig;
