@@ -306,6 +306,29 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            sets: &["control.tracking.time_constant=\"0s\""],
+            expect: "--set: control.tracking.time_constant = 0s: must be 10ms..=5s",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.tracking.enabled=true",
+                "control.tracking.max_rate=1000",
+            ],
+            expect: "--set: control.tracking.max_rate = 1000: must be > 0 and ≤ control.limits.max_rate (mm/s)",
+            ..C
+        },
+        Case {
+            sets: &["control.tracking.length=0"],
+            expect: "--set: control.tracking.length = 0: must be 0.5..=1000 mm",
+            ..C
+        },
+        Case {
+            sets: &["control.tracking.hold=\"20s\""],
+            expect: "--set: control.tracking.hold = 20: must be 0s..=10s",
+            ..C
+        },
+        Case {
             sets: &["control.limits.max_rate=-1"],
             expect: "--set: control.limits.max_rate = -1: must be > 0",
             ..C

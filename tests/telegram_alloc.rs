@@ -11,14 +11,16 @@ use common::alloc;
 #[global_allocator]
 static GLOBAL: alloc::Counting = alloc::Counting;
 
-/// The shipped laws (`rsi_configs/gateway/{law}.toml`).
-const LAWS: [&str; 6] = [
+/// The shipped laws (`rsi_configs/gateway/{law}.toml`), and the config for
+/// pressing while the robot moves (surface tracking).
+const LAWS: [&str; 7] = [
     "none",
     "stiffness",
     "damping",
     "impedance",
     "explicit_p",
     "explicit_i",
+    "follow_surface",
 ];
 const KRC2: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
 const ROB: [&[u8]; 6] = [
@@ -110,9 +112,29 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
         let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
         let cfg = GatewayConfig::load(&path, &[]).unwrap();
         let mut endpoint = RsiEndpoint::new(&rsi, &cfg).unwrap();
-        let mut mock = MockKrc::new(&rsi, MockParams::default()).unwrap();
+        // follow_surface: the robot's own LIN over a rising slope while the
+        // counted cycles run (6 s ..= 8.5 s: tracking learns and feeds forward).
+        let moving = law == "follow_surface";
+        let params = MockParams {
+            path: moving.then(|| forcegate::sim::mock_krc::PathParams {
+                distance: 100.0,
+                speed: 50.0,
+                delay: 5.5,
+                ..Default::default()
+            }),
+            ..MockParams::default()
+        };
+        let mut mock = MockKrc::new(&rsi, params).unwrap();
         let env = forcegate::sim::environment::EnvironmentParams {
             surface: 1.0,
+            profile: if moving {
+                forcegate::sim::environment::Profile::Plane {
+                    slope: 5.0,
+                    tilt: 0.0,
+                }
+            } else {
+                forcegate::sim::environment::Profile::Flat
+            },
             ..Default::default()
         };
         let mut world = alloc::world(env, &cfg, &mock);

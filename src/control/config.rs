@@ -942,12 +942,15 @@ impl ControlConfig {
             "control.tracking.time_constant",
             t.time_constant,
             (0.01..=5.0).contains(&t.time_constant),
-            "must be 10 ms..=5 s",
+            "must be 10ms..=5s",
         ));
         out.add(require(
             "control.tracking.max_rate",
             t.max_rate,
-            t.max_rate > 0.0 && t.max_rate <= self.limits.max_rate,
+            t.max_rate > 0.0
+                && (!t.enabled
+                    || !(self.limits.max_rate > 0.0)
+                    || t.max_rate <= self.limits.max_rate),
             "must be > 0 and ≤ control.limits.max_rate (mm/s)",
         ));
         out.add(require(
@@ -960,7 +963,7 @@ impl ControlConfig {
             "control.tracking.hold",
             t.hold,
             (0.0..=10.0).contains(&t.hold),
-            "must be 0..=10 s",
+            "must be 0s..=10s",
         ));
         if t.enabled && self.axes.is_some() {
             out.push(ControlError::Structure {
