@@ -166,3 +166,64 @@ fn every_shipped_gateway_config_passes_check_config_and_analyze() {
         "{seen:?}"
     );
 }
+
+/// Over loopback sockets: follow_surface.toml in a real `Gateway` (RSI thread +
+/// RDT sensor client) against the simulated cell (`forcegate sim`'s mock KR C2
+/// with the robot's LIN + RDT emulator) on the rising pad, in real time. The
+/// pass metrics come from the true contact force the simulated cell records;
+/// no wall-clock quantity is asserted (late replies are tolerated by the mock
+/// and would show in the force, which is what is judged).
+#[test]
+fn served_follow_surface_presses_the_rising_pad_within_the_bounds() {
+    use forcegate::gateway::server::{Attachments, Gateway};
+    use forcegate::harness::sim_cell::{self, Sensor};
+    use forcegate::rsi::config::RsiConfig;
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicBool;
+
+    let mut cfg = GatewayConfig::load(
+        &repo("rsi_configs/gateway/follow_surface.toml"),
+        &[
+            "rsi.listen=\"127.0.0.1:0\"".into(),
+            "rsi.realtime.fifo_priority=0".into(),
+            "rsi.realtime.lock_memory=false".into(),
+        ],
+    )
+    .unwrap();
+    let mut s = Scenario::load(
+        &repo("rsi_configs/scenarios/pass_pad_rising_5deg.toml"),
+        &[
+            "robot.max_late_consecutive=1000".into(),
+            "robot.max_late_percent=100.0".into(),
+        ],
+    )
+    .unwrap();
+    s.control = cfg.control.clone();
+    s.cell = cfg.cell;
+    s.sensor.processing = cfg.sensor.processing.clone();
+    s.sensor.processing.contact_direction = s.control.contact_direction;
+    let rsi = RsiConfig::load(cfg.rsi.ethernet_config.as_ref().unwrap()).unwrap();
+    let any: std::net::SocketAddr = "127.0.0.1:0".parse().unwrap();
+    let sensor = Sensor::start(&s, any).unwrap();
+    cfg.sensor.address = Some(sensor.local_addr());
+    let gw = Gateway::start_with(
+        &cfg,
+        &rsi,
+        None,
+        Arc::new(AtomicBool::new(false)),
+        Attachments::default(),
+    )
+    .unwrap();
+    let stop = AtomicBool::new(false);
+    let cell = sim_cell::run(&s, &rsi, gw.local_addr(), &sensor, &stop);
+    let report = gw.stop().unwrap();
+    drop(sensor);
+    let cell = cell.unwrap();
+    let p = cell.metrics.pass.clone().expect("pass metrics");
+    let line = show("served pass_pad_rising_5deg", &p);
+    eprintln!("{line}; mock {:?}", cell.mock);
+    assert_eq!(cell.stopped, None, "{line}");
+    assert_eq!(report.endpoint.invalid, 0, "{line}");
+    assert_eq!(p.contact_losses, 0, "{line}");
+    assert!(p.rms_error_n <= 3.0 && p.max_error_n <= 10.0, "{line}");
+}

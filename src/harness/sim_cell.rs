@@ -197,6 +197,9 @@ fn run_cell(
             let (cmd, start) = (x.mock.commanded_pose(), x.mock.start_pose());
             let c: [f64; 3] = std::array::from_fn(|i| cmd[i] - start[i]);
             rec.t.push(k as f64 * cycle);
+            // The schedule's setpoint: the pass metrics' target (the gateway's own
+            // setpoint is not on the wire).
+            rec.setpoint.push(scheduled_setpoint(s, k as f64 * cycle));
             rec.true_force.push(true_force.get());
             rec.force.push(true_force.get());
             rec.position.push(world_pos.get());
@@ -211,6 +214,7 @@ fn run_cell(
     if rec.t.is_empty() {
         // Stopped (Ctrl-C) before the first cycle ended: the start is the record.
         rec.t.push(0.0);
+        rec.setpoint.push(scheduled_setpoint(s, 0.0));
         rec.true_force.push(start_force);
         rec.force.push(start_force);
         rec.position.push(0.0);
