@@ -949,7 +949,8 @@ impl ControlConfig {
             t.max_rate,
             t.max_rate > 0.0
                 && (!t.enabled
-                    || !(self.limits.max_rate > 0.0)
+                    || self.limits.max_rate.is_nan()
+                    || self.limits.max_rate <= 0.0
                     || t.max_rate <= self.limits.max_rate),
             "must be > 0 and ≤ control.limits.max_rate (mm/s)",
         ));
