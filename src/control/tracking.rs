@@ -252,7 +252,7 @@ mod tests {
             t.update(0.0, 0.0, [u, 0.0, 0.0], false, dt);
         }
         assert!((t.rate() - 3.0).abs() < 1e-4);
-        for _ in 0..200 {
+        for _ in 0..1000 {
             u += 30.0 * dt;
             t.update(0.0, 0.0, [u, 0.0, 0.0], false, dt);
         }
@@ -274,7 +274,8 @@ mod tests {
         }
         assert_eq!(t.rate(), 2.0);
         let x = t.surface().unwrap();
-        assert!((t.feed_forward() - (x - 2.0 + 2.0 * 0.5)).abs() < 1e-9);
+        // The travel since the first contact (z = 0.6 there) plus rate × lag.
+        assert!((t.feed_forward() - (x - 0.6 + 2.0 * 0.5)).abs() < 1e-9);
         t.reset();
         assert_eq!(t.surface(), None);
         assert_eq!(t.update(0.0, 0.0, [0.0; 3], false, 0.012), 0.0);

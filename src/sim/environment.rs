@@ -363,7 +363,8 @@ mod tests {
         assert!((e.surface_at([100.0, 0.0, 0.0]).unwrap() + rise).abs() < 1e-12);
         assert_eq!(e.force([100.0, 0.0, 100.0 + rise], 0.01), 0.0);
         let f = e.force([101.0, 0.0, 100.0 + rise - 1.0], 0.01);
-        let expected = 20.0 * (1.0 - 5f64.to_radians().tan());
+        // 1 mm down and 1 mm further, where the surface is tan 5° higher still.
+        let expected = 20.0 * (1.0 + 5f64.to_radians().tan());
         assert!((f - expected).abs() < 1e-9, "{f}");
         let fr = e.friction();
         assert!(
