@@ -162,6 +162,34 @@ impl Default for EnvironmentParams {
     }
 }
 
+impl EnvironmentParams {
+    /// The checks of the moving-surface keys (`environment.profile`,
+    /// `environment.friction`, `environment.along`), for scenarios and virtual
+    /// environments alike.
+    pub fn check_shape(&self, f: &mut crate::config::Findings) {
+        if let Err(why) = self.profile.check() {
+            f.require(
+                "environment.profile",
+                format!("{:?}", self.profile),
+                false,
+                why,
+            );
+        }
+        f.require(
+            "environment.friction",
+            self.friction,
+            self.friction.is_finite() && (0.0..=2.0).contains(&self.friction),
+            "must be 0..=2 (a friction coefficient)",
+        );
+        f.require(
+            "environment.along",
+            format!("{:?}", self.along),
+            self.along.iter().all(|v| v.is_finite()),
+            "must be finite",
+        );
+    }
+}
+
 /// The environment's state (for the damper's velocity).
 #[derive(Debug, Clone)]
 pub struct Environment {

@@ -274,27 +274,7 @@ impl Scenario {
         );
         f.non_negative("environment.stiffness", self.environment.stiffness);
         f.non_negative("environment.damping", self.environment.damping);
-        let e = &self.environment;
-        if let Err(why) = e.profile.check() {
-            f.require(
-                "environment.profile",
-                format!("{:?}", e.profile),
-                false,
-                why,
-            );
-        }
-        f.require(
-            "environment.friction",
-            e.friction,
-            e.friction.is_finite() && (0.0..=2.0).contains(&e.friction),
-            "must be 0..=2 (a friction coefficient)",
-        );
-        f.require(
-            "environment.along",
-            format!("{:?}", e.along),
-            e.along.iter().all(|v| v.is_finite()),
-            "must be finite",
-        );
+        self.environment.check_shape(f);
         if let Some(p) = &self.robot.path {
             if let Err(why) = p.check() {
                 f.require("robot.path", format!("{p:?}"), false, why);

@@ -88,6 +88,7 @@ impl VirtualEnvironment {
             e.surface.is_finite(),
             "must be finite (mm along control.contact_direction from the session's start pose)",
         );
+        e.check_shape(&mut f);
         f.non_negative("noise.force", value.noise.force);
         f.non_negative("noise.torque", value.noise.torque);
         let doc = toml::Table::try_from(&value).ok();
@@ -261,6 +262,16 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("wall.toml:2") && e.contains("stifness"), "{e}");
+        let e = VirtualEnvironment::parse(
+            "[environment]\nstiffness = 82.0\n[environment.profile]\nkind = \"sinusoid\"\namplitude = 1.0\nwavelength = 0.0\n",
+            "wall.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("environment.profile") && e.contains("wavelength > 0"),
+            "{e}"
+        );
         let e = VirtualEnvironment::parse("[noise]\nforce = 1.0\n", "wall.toml")
             .unwrap_err()
             .to_string();
