@@ -163,6 +163,10 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
             m.final_force_n,
             if m.stable { "yes" } else { "NO" }
         );
+        // The pass's target is the scenario's setpoint (the gateway's is not on the wire).
+        if let Some(p) = &m.pass {
+            super::experiment::print_pass(p);
+        }
     }
     Ok(if report.stopped.is_some() {
         ExitCode::from(1)
