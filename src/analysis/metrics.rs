@@ -215,6 +215,24 @@ pub struct PassMetrics {
     pub outside_tolerance_s: f64,
 }
 
+impl PassMetrics {
+    /// One line for the text outputs (`experiment`, `sim`).
+    pub fn summary(&self) -> String {
+        format!(
+            "pass {:.2}–{:.2} s ({} samples): force error RMS {:.2} N, max {:.2} N; contact lost {} × (longest {:.3} s); outside ±{} N for {:.3} s",
+            self.from_s,
+            self.to_s,
+            self.samples,
+            self.rms_error_n,
+            self.max_error_n,
+            self.contact_losses,
+            self.longest_loss_s,
+            self.tolerance_n,
+            self.outside_tolerance_s
+        )
+    }
+}
+
 /// The metrics of a pass over `from_s ≤ t ≤ to_s`: `force[i]` against
 /// `target[i]` (N). `None` when no sample falls in the interval.
 pub fn pass(

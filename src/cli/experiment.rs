@@ -270,29 +270,13 @@ fn print_table(s: &Scenario, o: &Outcome, config: Option<&Path>) {
     }
     print_segments(&m.segments);
     if let Some(p) = &m.pass {
-        print_pass(p);
+        println!("  {}", p.summary());
     } else if s.robot.path.is_some() {
         println!(
             "  pass: no metrics (law {} holds a position, not a force target)",
             m.law
         );
     }
-}
-
-/// The pass metrics (`experiment`, `report`).
-pub fn print_pass(p: &forcegate::analysis::metrics::PassMetrics) {
-    println!(
-        "  pass {:.2}–{:.2} s ({} samples): force error RMS {:.2} N, max {:.2} N; contact lost {} × (longest {:.3} s); outside ±{} N for {:.3} s",
-        p.from_s,
-        p.to_s,
-        p.samples,
-        p.rms_error_n,
-        p.max_error_n,
-        p.contact_losses,
-        p.longest_loss_s,
-        p.tolerance_n,
-        p.outside_tolerance_s
-    );
 }
 
 /// The per-segment table of a run's metrics (`experiment`, `report`).

@@ -165,7 +165,7 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         );
         // The pass's target is the scenario's setpoint (the gateway's is not on the wire).
         if let Some(p) = &m.pass {
-            super::experiment::print_pass(p);
+            println!("  {}", p.summary());
         }
     }
     Ok(if report.stopped.is_some() {
