@@ -269,6 +269,14 @@ fn print_table(s: &Scenario, o: &Outcome, config: Option<&Path>) {
         println!("  controller stopped RSI: {r}");
     }
     print_segments(&m.segments);
+    if let Some(p) = &m.pass {
+        println!("  {}", p.summary());
+    } else if s.robot.path.is_some() {
+        println!(
+            "  pass: no metrics (law {} holds a position, not a force target)",
+            m.law
+        );
+    }
 }
 
 /// The per-segment table of a run's metrics (`experiment`, `report`).
