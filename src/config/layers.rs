@@ -450,7 +450,16 @@ impl Layers {
             Err(e) => {
                 let key = e.path().to_string();
                 let key = if key == "." { String::new() } else { key };
-                let at = provenance.attributed(&key);
+                // The document itself (a required top-level table is missing):
+                // the file, not "its default".
+                let at = if key.is_empty() {
+                    Source::File {
+                        path: provenance.origin().to_string(),
+                        line: None,
+                    }
+                } else {
+                    provenance.attributed(&key)
+                };
                 let message = e.into_inner().message().trim_end().to_string();
                 Err(ConfigError::Value {
                     message: crate::units::duration::hint_for_key(&key, &message),

@@ -22,6 +22,15 @@ pub use check::{Finding, Findings, Refusals, Severity};
 pub use layers::{Layers, Loaded, Provenance, Source};
 pub use validate::{Ethernet, ServeInputs, Serving, Validated, validate, validate_serving};
 
+/// `key: `, or nothing for the document itself (a missing top-level table).
+fn key_prefix(key: &str) -> String {
+    if key.is_empty() {
+        String::new()
+    } else {
+        format!("{key}: ")
+    }
+}
+
 /// Why a gateway config (or scenario) could not be used. Messages name the source
 /// first (`file:line`, `--set`, the flag) and never repeat their cause: the OS error
 /// of [`ConfigError::Read`] is its `source()`, printed once by `main`.
@@ -61,7 +70,7 @@ pub enum ConfigError {
     #[error(transparent)]
     Override(#[from] overrides::OverrideError),
     /// A key the schema does not know, a wrong type or an unparsable value.
-    #[error("{}: {key}: {message}", at.with_arg())]
+    #[error("{}: {}{message}", at.with_arg(), key_prefix(key))]
     Value {
         /// The layer that wrote the key.
         at: Source,

@@ -20,7 +20,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, Findings, GatewayConfig, Layers, Loaded, Refusals};
+use crate::config::{
+    ConfigError, Finding, Findings, GatewayConfig, Layers, Loaded, Refusals, Source,
+};
 use crate::cycle::{DT_CAP_CYCLES, RobotState, SensorInput};
 use crate::ft::processing::ProcessingError;
 use crate::sim::environment::EnvironmentParams;
@@ -75,19 +77,41 @@ impl VirtualEnvironment {
         let Loaded { value, provenance } = layers.load::<Self>()?;
         let mut f = Findings::default();
         let e = &value.environment;
-        f.require(
-            "environment.stiffness",
-            e.stiffness,
-            e.stiffness.is_finite() && e.stiffness > 0.0,
-            "must be > 0 (N/mm): a virtual wall",
-        );
+        // A scenario's `[environment]` has defaults (82 N/mm, a wall at the
+        // start pose); a wall the robot is commissioned against is written
+        // out, and ahead of the start pose: the start-up tare is taken there,
+        // and a wall at or behind it would be tared away (the law would see 0 N
+        // while the virtual force is already c_E·|surface|).
+        let written = |key: &str| !matches!(provenance.source(key), Source::Default);
+        if !written("environment.stiffness") {
+            f.push(Finding::refuse(
+                "environment.stiffness",
+                None,
+                "missing: write the virtual wall's stiffness (N/mm, > 0), e.g. stiffness = 82.0",
+            ));
+        } else {
+            f.require(
+                "environment.stiffness",
+                e.stiffness,
+                e.stiffness.is_finite() && e.stiffness > 0.0,
+                "must be > 0 (N/mm): a virtual wall",
+            );
+        }
         f.non_negative("environment.damping", e.damping);
-        f.require(
-            "environment.surface",
-            e.surface,
-            e.surface.is_finite(),
-            "must be finite (mm along control.contact_direction from the session's start pose)",
-        );
+        if !written("environment.surface") {
+            f.push(Finding::refuse(
+                "environment.surface",
+                None,
+                "missing: write where the wall is (mm along control.contact_direction from the session's start pose, > 0), e.g. surface = 5.0",
+            ));
+        } else {
+            f.require(
+                "environment.surface",
+                e.surface,
+                e.surface.is_finite() && e.surface > 0.0,
+                "must be > 0 and finite (mm along control.contact_direction from the session's start pose): a wall at or behind the start pose would be in contact when the start-up tare is taken",
+            );
+        }
         f.non_negative("noise.force", value.noise.force);
         f.non_negative("noise.torque", value.noise.torque);
         let doc = toml::Table::try_from(&value).ok();
@@ -261,9 +285,45 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("wall.toml:2") && e.contains("stifness"), "{e}");
+        // A wall at or behind the start pose, or one not written out, is refused.
+        for (text, line, key) in [
+            (
+                "[environment]\nstiffness = 82.0\nsurface = -5.0\n",
+                "wall.toml:3",
+                "environment.surface",
+            ),
+            (
+                "[environment]\nstiffness = 82.0\nsurface = 0.0\n",
+                "wall.toml:3",
+                "environment.surface",
+            ),
+            (
+                "[environment]\nstiffness = 82.0\n",
+                "wall.toml",
+                "environment.surface",
+            ),
+            (
+                "[environment]\nsurface = 5.0\n",
+                "wall.toml",
+                "environment.stiffness",
+            ),
+        ] {
+            let e = VirtualEnvironment::parse(text, "wall.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(line) && e.contains(key), "{text}: {e}");
+        }
+        let e = VirtualEnvironment::parse("[environment]\n", "wall.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("environment.stiffness") && e.contains("environment.surface"),
+            "{e}"
+        );
         let e = VirtualEnvironment::parse("[noise]\nforce = 1.0\n", "wall.toml")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("wall.toml") && e.contains("environment"), "{e}");
+        // The file itself, not "its default", and no empty key.
+        assert_eq!(e, "wall.toml: missing field `environment`");
     }
 }
