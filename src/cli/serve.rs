@@ -118,6 +118,14 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     };
     let outcome =
         service::run_recording(cfg, rsi, options, RecorderTaps::default(), recording, hooks)?;
+    let dropped = forcegate::gateway::logging::peer_lines_dropped();
+    if dropped > 0 {
+        tracing::warn!(
+            "{dropped} log line(s) of the live view's WebSocket server (its clients' connection errors) were not written: more than {} in {} s",
+            forcegate::gateway::logging::PEER_LINES_PER_WINDOW,
+            forcegate::gateway::logging::PEER_WINDOW_MS / 1000
+        );
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&outcome.report)?);
     } else {
