@@ -30,8 +30,10 @@ enum Command {
     /// force is computed from the telegram's RIst against FILE's [environment].
     ///
     /// Crash and restart: on a fixed port the session state is kept in a
-    /// memory-mapped file (`rsi.state_file`; default $RUNTIME_DIRECTORY or /dev/shm
-    /// /forcegate-udp-PORT.state; check-config names it). A restart within the
+    /// memory-mapped file (`rsi.state_file`; default
+    /// $RUNTIME_DIRECTORY/forcegate-udp-PORT.state, else /dev/shm/…; check-config
+    /// names it; one per gateway: a file another running gateway holds is not used,
+    /// that start is fail-stop). A restart within the
     /// restart gap (1.2 s at 12 ms) resumes a running session with the correction in
     /// force; any other start answers nothing until the controller has been silent
     /// for the gap (fail-stop). docs/operations.md, "Crash and restart".
