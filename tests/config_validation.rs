@@ -535,6 +535,16 @@ fn cases() -> Vec<Case> {
             expect: "--set: live.listen = 192.0.2.7:8765: must be a loopback address (127.0.0.1:8765, [::1]:8765): the live view has no authentication; set live.allow_remote = true to serve it on another address",
             ..C
         },
+        // Two TCP listeners of one process on one port: serve would fail to
+        // bind the second after check-config said ok (the issue 19 review).
+        Case {
+            sets: &[
+                "live.listen=\"127.0.0.1:8765\"",
+                "metrics.listen=\"127.0.0.1:8765\"",
+            ],
+            expect: "--set: live.listen = 127.0.0.1:8765: the same TCP port as metrics.listen = 127.0.0.1:8765: give the live view a port of its own",
+            ..C
+        },
     ]
 }
 

@@ -570,6 +570,23 @@ fn live_section(cx: &Context<'_>, f: &mut Findings) {
             "must be a loopback address (127.0.0.1:8765, [::1]:8765): the live view has no \
              authentication; set live.allow_remote = true to serve it on another address",
         );
+        // Both are TCP listeners of this process: one of them could not be bound.
+        if let Some(m) = cx.config.metrics.listen
+            && m.port() != 0
+            && m.port() == addr.port()
+            && (canonical(m.ip()) == canonical(addr.ip())
+                || m.ip().is_unspecified()
+                || addr.ip().is_unspecified())
+        {
+            f.require(
+                "live.listen",
+                addr,
+                false,
+                &format!(
+                    "the same TCP port as metrics.listen = {m}: give the live view a port of its own"
+                ),
+            );
+        }
     }
 }
 
