@@ -6,7 +6,7 @@
 //! only through atomics and the event ring ([`Gateway::take_events`]).
 //!
 //! No tokio timer paces anything here: the controller's telegrams drive the
-//! cycle. The only timer is the ≤ 50 ms heartbeat wake-up that proves the
+//! cycle. The only timer is the ≤ 100 ms heartbeat wake-up that proves the
 //! cycle thread alive to the systemd watchdog when no telegrams arrive.
 
 use std::io;
@@ -160,6 +160,8 @@ pub struct Gateway {
     sensor_runtime: Option<tokio::runtime::Runtime>,
     events: Option<EventSource>,
     heartbeat: Arc<AtomicU64>,
+    /// Set when the cycle thread's body has returned.
+    ended: Arc<AtomicBool>,
     warnings: Vec<String>,
 }
 
@@ -174,7 +176,7 @@ impl Gateway {
     }
 
     /// Like `start`, with a stop flag shared with signal handlers.
-    pub fn start_with_stop(
+    pub(crate) fn start_with_stop(
         cfg: &GatewayConfig,
         rsi: &RsiConfig,
         listen: Option<SocketAddr>,
@@ -280,9 +282,13 @@ impl Gateway {
         let stop = StopSignal::new(stop);
         let signal = stop.clone();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let ended = Arc::new(AtomicBool::new(false));
+        let ended_in = ended.clone();
         let thread = std::thread::Builder::new()
             .name("rsi-cycle".into())
             .spawn(move || {
+                // Set however the body ends, a panic included.
+                let _ended = SetOnDrop(ended_in);
                 let warnings = realtime::apply(&rt);
                 let _ = ready_tx.send(warnings.clone());
                 cycle_thread(transport, side, signal, warnings)
@@ -301,6 +307,7 @@ impl Gateway {
             sensor_runtime,
             events: source,
             heartbeat,
+            ended,
             warnings,
         })
     }
@@ -335,6 +342,12 @@ impl Gateway {
     /// RSI socket itself): the caller must stop and report, not sit silently.
     pub fn finished(&self) -> bool {
         self.thread.as_ref().is_none_or(|t| t.is_finished())
+    }
+
+    /// Set once the cycle thread has ended (on its own or asked to): what
+    /// [`finished`](Self::finished) says, for a watcher that does not hold the gateway.
+    pub fn ended_flag(&self) -> Arc<AtomicBool> {
+        self.ended.clone()
     }
 
     /// Asks the cycle thread to stop, at once.
@@ -381,6 +394,15 @@ impl Drop for Gateway {
             // Never blocks, so a Gateway may be dropped inside async code too.
             runtime.shutdown_background();
         }
+    }
+}
+
+/// Sets its flag when dropped.
+struct SetOnDrop(Arc<AtomicBool>);
+
+impl Drop for SetOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Release);
     }
 }
 

@@ -342,7 +342,10 @@ impl Visitor for FileVisitor {
                 a.saw(t);
                 a.late += u64::from(m.late);
                 if m.sent {
-                    a.turnaround.record(m.turnaround_ns);
+                    // 0: not measured (lockstep, the robot side of sim, an unsent reply).
+                    if m.turnaround_ns > 0 {
+                        a.turnaround.record(m.turnaround_ns);
+                    }
                 }
                 let d = m.recorder_dropped;
                 a.dropped = Dropped {
