@@ -129,7 +129,10 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     if a.json {
         println!("{}", serde_json::to_string_pretty(&outcome.report)?);
     } else {
-        print!("{}", super::serve_report::table(&outcome.report));
+        print!(
+            "{}",
+            super::serve_report::table(&outcome.report, cfg.sensor.virtual_environment.as_deref())
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

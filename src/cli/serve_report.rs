@@ -6,8 +6,9 @@ use std::fmt::Write as _;
 
 use forcegate::gateway::server::ServeReport;
 
-/// The table, one `label  value` row a line, under a title line.
-pub fn table(r: &ServeReport) -> String {
+/// The table, one `label  value` row a line, under a title line. `virtual_env`:
+/// the `--virtual-environment` file, named in the sensor row (there was no F/T sensor).
+pub fn table(r: &ServeReport, virtual_env: Option<&std::path::Path>) -> String {
     let mut out = String::new();
     let mut row = |label: &str, value: String| {
         let _ = writeln!(out, "  {label:<34} {value}");
@@ -95,7 +96,13 @@ pub fn table(r: &ServeReport) -> String {
                 format!("{} / {}", h.reconnects, h.stream_restarts),
             );
         }
-        None => row("sensor", "n/a (no sensor used)".into()),
+        None => row(
+            "sensor",
+            match virtual_env {
+                Some(f) => format!("virtual environment {} (no F/T sensor)", f.display()),
+                None => "n/a (no sensor used)".into(),
+            },
+        ),
     }
     row("last correction (mm, deg)", pose(&r.last_correction));
     row(
@@ -194,13 +201,22 @@ mod tests {
 
     #[test]
     fn an_empty_run_says_na_not_zero() {
-        let t = table(&ServeReport::default());
+        let t = table(&ServeReport::default(), None);
         assert!(t.contains("none (no session began)"), "{t}");
         assert!(t.contains("late replies                       n/a"), "{t}");
         assert!(t.contains("turnaround p50 / p99 / max         n/a"), "{t}");
         assert!(t.contains("sensor                             n/a"), "{t}");
         assert!(!t.contains("0.0 / 0.0"), "{t}");
         assert!(!t.contains('{'), "a table, not JSON: {t}");
+        // Under --virtual-environment the sensor row names the file.
+        let t = table(
+            &ServeReport::default(),
+            Some(std::path::Path::new("wall_82.toml")),
+        );
+        assert!(
+            t.contains("sensor                             virtual environment wall_82.toml (no F/T sensor)"),
+            "{t}"
+        );
     }
 
     #[test]
@@ -215,7 +231,7 @@ mod tests {
         r.turnaround.max_us = 120.0;
         r.controller = Some("192.168.1.10".parse().unwrap());
         r.last_pose = Some([500.0, 0.0, 800.0, 0.0, 0.0, 180.0]);
-        let t = table(&r);
+        let t = table(&r, None);
         assert!(t.contains("200 / 200"), "{t}");
         assert!(t.contains("1 (0.50 %)"), "{t}");
         assert!(t.contains("41.2 / 90.0 / 120.0 µs (200 replies)"), "{t}");
