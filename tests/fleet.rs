@@ -72,6 +72,16 @@ fn robot_config(dir: &Path, name: &str, rsi: u16, metrics: u16, sensor: SocketAd
             "# address = \"192.168.1.1:49152\"".to_string(),
             format!("address = \"{sensor}\""),
         ),
+        // A loaded test machine may starve the emulator's thread: a late sample
+        // must not stop RSI here (no timing decides this test).
+        (
+            "stale_after = \"20ms\"".to_string(),
+            "stale_after = \"1s\"".to_string(),
+        ),
+        (
+            "max_hold = \"500ms\"".to_string(),
+            "max_hold = \"1h\"".to_string(),
+        ),
     ] {
         assert!(text.contains(&from), "damping.toml has no {from:?}");
         text = text.replacen(&from, &to, 1);
