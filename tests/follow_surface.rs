@@ -68,33 +68,19 @@ fn follow_surface_keeps_the_press_on_every_pass_cell_within_max_10_n_and_never_l
     }
 }
 
-/// The RMS ≤ 3 N on all five cells: met on the pad, the friction cell;
-/// not yet on the 82 N/mm slope, the descent and the cylinder (3.05, 3.22 and
-/// 3.74 N on the commit that added it — docs/operations.md). Not loosened:
-/// run with `cargo test --test follow_surface -- --ignored`.
+/// The whole criterion on all five cells: RMS ≤ 3 N and max ≤ 10 N (no
+/// loss and no Stop: the test above). Met since the tracker learns the curvature
+/// along the path and keeps its stiffness while the tool moves (docs/operations.md).
 #[test]
-#[ignore = "RMS ≤ 3 N not met on three of the five cells yet (see docs/operations.md)"]
-fn follow_surface_rms_is_at_most_3_n_on_every_pass_cell() {
+fn follow_surface_meets_the_whole_criterion_on_every_pass_cell() {
     let mut failed = Vec::new();
     for cell in CELLS {
         let (_, p) = run(cell, "rsi_configs/gateway/follow_surface.toml");
-        if p.rms_error_n > 3.0 {
+        if p.rms_error_n > 3.0 || p.max_error_n > 10.0 {
             failed.push(show(cell, &p));
         }
     }
     assert!(failed.is_empty(), "{failed:#?}");
-}
-
-#[test]
-fn follow_surface_meets_the_whole_criterion_on_the_pad_and_the_friction_cell() {
-    for cell in ["pass_pad_rising_5deg", "pass_flat_friction"] {
-        let (_, p) = run(cell, "rsi_configs/gateway/follow_surface.toml");
-        assert!(
-            p.rms_error_n <= 3.0 && p.max_error_n <= 10.0,
-            "{}",
-            show(cell, &p)
-        );
-    }
 }
 
 #[test]

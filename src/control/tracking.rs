@@ -16,14 +16,23 @@
 //! across n, so its rate is the gradient times the tangential velocity,
 //! `Ẋ_E = g·v_t` — and the robot's own path (RIst) gives `v_t` with no lag: a
 //! speed ramp changes the rate at once, with no filter delay. The gradient `g`
-//! (⟂ n) changes only with the shape, so it is estimated over distance, not time:
-//! per cycle with the tangential step `Δp` (RIst) and `d = |Δp|`, predict
-//! `x̂ += g·Δp`, innovation `e = z − x̂`, then `x̂ += k·e` with
-//! `k = min(1, 2·dt/τ + 2·d/L)` and `g += (d/L²)·e·Δp/d` (a critically damped
-//! second-order observer in the distance domain, length `L` =
-//! `control.tracking.length`). `τ` (`control.tracking.time_constant`) and `L`
-//! trade noise (sensor, RIst quantisation) against how fast a change of slope is
-//! seen (a curvature `κ` leaves a gradient error ≈ `2κL`). `|g·v_t| ≤ max_rate`.
+//! (⟂ n) changes only with the shape, so it is estimated over distance, not time,
+//! together with the curvature `κ` along the path (a cylinder's crest, a
+//! curve: without it the gradient lags a curvature by ≈ `2κL`): per cycle with
+//! the tangential step `Δp` (RIst) and `d = |Δp|`, predict
+//! `x̂ += g·Δp + κd²/2`, `g += κ·Δp`, innovation `e = z − x̂`, then
+//! `x̂ += k·e` with `k = min(1, dt/τ + 3·d/L)`, `g += (3d/L²)·e·Δp/d` and
+//! `κ += (d/L³)·e` (a critically damped third-order observer in the distance
+//! domain, a triple pole at `1/L`, length `L` = `control.tracking.length`).
+//! `τ` (`control.tracking.time_constant`) and `L` trade noise (sensor, RIst
+//! quantisation) against how fast a change of slope is seen. `|g·v_t| ≤
+//! max_rate`.
+//!
+//! Stiffness: `c_E` from the online identification is taken only while the tool
+//! stands still along its path (tangential speed ≤ 1 mm/s): the identification
+//! assumes a surface at rest, and a surface moving under the tool biases it (a
+//! 20 N/mm pad read as 16 N/mm during the pass), which the measurement `z` would
+//! turn into a force feedback `(1 − c/ĉ)`.
 //!
 //! Feed-forward: the surface's travel since contact, `x̂ − x̂₀` (from the
 //! measurement, so nothing drifts), plus the lead `r̂·(T_Rob + T_d)` with `r̂ = g·v_t` — the
@@ -94,7 +103,14 @@ pub struct SurfaceTracker {
     init: bool,
     prev: Option<[f64; 3]>,
     lost_for: f64,
+    /// Whether the last update saw the tool move along its path.
+    moving: bool,
+    /// Curvature of the surface along the path, mm along n per mm² of travel.
+    kappa: f64,
 }
+
+/// mm/s: above this tangential speed the tool moves along its path.
+const MOVING_SPEED: f64 = 1.0;
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -116,13 +132,17 @@ impl SurfaceTracker {
             init: false,
             prev: None,
             lost_for: 0.0,
+            kappa: 0.0,
+            moving: false,
         }
     }
 
     /// The cell the tracker uses: stiffness `c_e` (N/mm), `T_Rob`, `T_d` (s).
-    /// Out-of-range values are ignored.
+    /// Out-of-range values are ignored, and so is `c_e` while the tool moves along
+    /// its path (the last update's tangential speed above 1 mm/s): the
+    /// identification assumes a surface at rest.
     pub fn set_cell(&mut self, c_e: f64, t_rob: f64, t_d: f64) {
-        if c_e.is_finite() && c_e > 0.0 {
+        if c_e.is_finite() && c_e > 0.0 && !self.moving {
             self.c_e = c_e;
         }
         let lag = t_rob + t_d;
@@ -151,19 +171,27 @@ impl SurfaceTracker {
             None => [0.0; 3],
         };
         let d = dot(step, step).sqrt();
+        self.moving = d > MOVING_SPEED * dt;
         let l = self.cfg.length;
         if in_contact && force >= self.force_on {
             let z = position - force / self.c_e;
             if self.init {
-                self.x += dot(self.g, step);
+                // Predict along the path: height, gradient and curvature.
+                self.x += dot(self.g, step) + 0.5 * self.kappa * d * d;
+                for (g, s) in self.g.iter_mut().zip(step) {
+                    *g += self.kappa * s;
+                }
+                // Correct: a triple pole at 1/L in the distance domain (gains
+                // 3/L, 3/L², 1/L³ per mm of travel), plus the pull 1/τ at rest.
                 let e = z - self.x;
-                let k = (dt / self.cfg.time_constant + 2.0 * d / l).min(1.0);
+                let k = (dt / self.cfg.time_constant + 3.0 * d / l).min(1.0);
                 self.x += k * e;
                 if d > 0.0 {
-                    let kg = (d / (l * l)).min(1.0 / d) * e / d;
+                    let kg = (3.0 * d / (l * l)).min(1.0 / d) * e / d;
                     for (g, s) in self.g.iter_mut().zip(step) {
                         *g += kg * s;
                     }
+                    self.kappa += (d / (l * l * l)).min(1.0 / (d * d)) * e;
                 }
             } else {
                 self.x = z;
@@ -176,6 +204,7 @@ impl SurfaceTracker {
             if self.lost_for > self.cfg.hold {
                 let decay = (-dt / self.cfg.time_constant).exp();
                 self.g = self.g.map(|g| g * decay);
+                self.kappa *= decay;
             }
             self.x += dot(self.g, step);
         }
@@ -257,6 +286,58 @@ mod tests {
             t.update(0.0, 0.0, [u, 0.0, 0.0], false, dt);
         }
         assert!(t.rate().abs() < 0.01, "{}", t.rate());
+    }
+
+    #[test]
+    fn a_curved_surface_is_tracked_without_the_gradient_lagging_the_curvature() {
+        let cfg = TrackingConfig {
+            enabled: true,
+            lead: false,
+            ..TrackingConfig::default()
+        };
+        let mut t = SurfaceTracker::new(cfg, 5.0, 20.0, 0.5);
+        let dt = 0.012;
+        let kappa = 1.0 / 400.0; // a cylinder of R 400 mm, its crest at u = 40 mm
+        let height = |u: f64| -0.5 * kappa * (u - 40.0) * (u - 40.0);
+        let mut u = 0.0;
+        for _ in 0..300 {
+            u += 0.36; // 30 mm/s
+            t.update(50.0, height(u) + 2.5, [u, 0.0, 0.0], true, dt);
+        }
+        // The true gradient at u; a second-order observer would miss it by 2κL ≈ 0.0075.
+        let g = -kappa * (u - 40.0);
+        assert!((t.gradient()[0] - g).abs() < 1e-4, "{:?} {g}", t.gradient());
+        assert!((t.surface().unwrap() - height(u)).abs() < 1e-4);
+        assert!((t.rate() - g * 30.0).abs() < 1e-2, "{}", t.rate());
+    }
+
+    #[test]
+    fn the_stiffness_is_taken_only_while_the_tool_stands_still_along_its_path() {
+        let cfg = TrackingConfig {
+            enabled: true,
+            ..TrackingConfig::default()
+        };
+        // 40 N at X = 3 mm: z = 3 − 40/20 = 1 with the prior.
+        let start = |t: &mut SurfaceTracker| {
+            t.update(40.0, 3.0, [0.0; 3], true, 0.012);
+            t.update(40.0, 3.0, [0.36, 0.0, 0.0], true, 0.012); // 30 mm/s
+        };
+        let mut told = SurfaceTracker::new(cfg, 5.0, 20.0, 0.5);
+        let mut untold = told.clone();
+        start(&mut told);
+        start(&mut untold);
+        // Moving: the identification's 40 N/mm is ignored.
+        told.set_cell(40.0, 0.5, 0.0);
+        told.update(40.0, 3.0, [0.36, 0.0, 0.0], true, 0.012);
+        untold.update(40.0, 3.0, [0.36, 0.0, 0.0], true, 0.012);
+        assert_eq!(told, untold);
+        // Standing still: taken, and z = 3 − 40/40 = 2 pulls the estimate up.
+        let before = told.surface().unwrap();
+        told.set_cell(40.0, 0.5, 0.0);
+        told.update(40.0, 3.0, [0.36, 0.0, 0.0], true, 0.012);
+        assert!(told.surface().unwrap() > before + 1e-3);
+        untold.update(40.0, 3.0, [0.36, 0.0, 0.0], true, 0.012);
+        assert!((untold.surface().unwrap() - before).abs() < 1e-9);
     }
 
     #[test]
