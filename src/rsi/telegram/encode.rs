@@ -258,11 +258,7 @@ impl TelegramEncoder {
                     match self.written.get_mut(p.slot) {
                         // The literal before the value and the value, as written
                         // last time: one copy.
-                        Some(w) if w.len > 0 && w.bits == bits => {
-                            out.extend_from_slice(
-                                w.text.get(..usize::from(w.len)).unwrap_or_default(),
-                            );
-                        }
+                        Some(w) if w.len > 0 && w.bits == bits => copy_written(w, out),
                         w => {
                             let v = if v.abs() < self.zero_below { 0.0 } else { v };
                             let rounded = scaled(v, self.decimals);
@@ -272,9 +268,7 @@ impl TelegramEncoder {
                                     if w.len > 0 && rounded.is_some() && w.rounded == rounded =>
                                 {
                                     w.bits = bits;
-                                    out.extend_from_slice(
-                                        w.text.get(..usize::from(w.len)).unwrap_or_default(),
-                                    );
+                                    copy_written(w, out);
                                 }
                                 w => {
                                     let start = out.len();
@@ -310,6 +304,16 @@ impl TelegramEncoder {
         }
         replaced
     }
+}
+
+/// Appends the kept text of `w`: all [`WRITTEN_MAX`] bytes, then cut back to
+/// its length. A copy of a constant size is inline moves; one of the text's
+/// own length is a call to `memcpy` for every value at rest.
+#[inline]
+fn copy_written(w: &Written, out: &mut Vec<u8>) {
+    let end = out.len() + usize::from(w.len);
+    out.extend_from_slice(&w.text);
+    out.truncate(end);
 }
 
 /// XML-escape `text` into `out` (quotes too inside attributes).
