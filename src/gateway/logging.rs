@@ -34,7 +34,7 @@ use crate::record::control_log::ControlLogTap;
 /// hundred stalled viewers go away at once (measured: 41 112 lines from 150).
 const PEER_DRIVEN: [&str; 2] = ["foxglove", "tungstenite"];
 
-/// At most this many [`PEER_DRIVEN`] lines per [`PEER_WINDOW_MS`]; the rest
+/// At most this many `PEER_DRIVEN` lines per [`PEER_WINDOW_MS`]; the rest
 /// are dropped and counted ([`peer_lines_dropped`]).
 pub const PEER_LINES_PER_WINDOW: u64 = 20;
 /// The window of [`PEER_LINES_PER_WINDOW`], ms.
@@ -84,13 +84,13 @@ impl LineBudget {
 
 static PEER_BUDGET: LineBudget = LineBudget::new();
 
-/// [`PEER_DRIVEN`] lines dropped so far (more than [`PEER_LINES_PER_WINDOW`]
+/// `PEER_DRIVEN` lines dropped so far (more than [`PEER_LINES_PER_WINDOW`]
 /// in a window); `serve` names the count at exit.
 pub fn peer_lines_dropped() -> u64 {
     PEER_BUDGET.dropped.load(Ordering::Relaxed)
 }
 
-/// The stderr filter that applies [`PEER_BUDGET`] to [`PEER_DRIVEN`] targets
+/// The stderr filter that applies [`PEER_BUDGET`] to `PEER_DRIVEN` targets
 /// and lets every other line through.
 struct PeerBudget {
     epoch: Instant,
