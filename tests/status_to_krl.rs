@@ -231,28 +231,13 @@ impl forcegate::record::reader::Visitor for Statuses {
 fn served_over_loopback_the_mock_controller_reads_the_status_and_the_recording_has_it() {
     let dir = scratch("served");
     let rec = dir.join("rec");
-    let served = Served::start(&[
-        "serve",
-        "--config",
-        "rsi_configs/gateway/damping.toml",
+    let served = Served::start(&served::damping_serve_args(&[
         "--rsi-config",
         XML,
-        "--listen",
-        "127.0.0.1:0",
-        "--allow",
-        "127.0.0.1",
         "--virtual-environment",
         "rsi_configs/virtual/wall_82.toml",
         "--record",
         rec.to_str().unwrap(),
-        "--set",
-        "rsi.realtime.fifo_priority=0",
-        "--set",
-        "rsi.realtime.lock_memory=false",
-        "--set",
-        "rsi.clock_check=false",
-        "--set",
-        "rsi.state_file=\"\"",
         "--set",
         "rsi.status.in_contact=\"Fg.Contact\"",
         "--set",
@@ -263,7 +248,7 @@ fn served_over_loopback_the_mock_controller_reads_the_status_and_the_recording_h
         "rsi.status.stop_code=\"Fg.Code\"",
         "--set",
         "rsi.status.tolerance=2.0",
-    ]);
+    ]));
     assert!(served.rsi.ip().is_loopback());
     // 2500 telegrams = 30 s of robot time: approach, land, settle at 50 N.
     const CYCLES: u64 = 2500;

@@ -22,30 +22,6 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// `serve` with the damping law on an ephemeral loopback port, unprivileged,
-/// no IPOC clock check (the lockstep mock sends faster than real time).
-fn serve_args<'a>(extra: &[&'a str]) -> Vec<&'a str> {
-    let mut a = vec![
-        "serve",
-        "--config",
-        "rsi_configs/gateway/damping.toml",
-        "--listen",
-        "127.0.0.1:0",
-        "--allow",
-        "127.0.0.1",
-        "--set",
-        "rsi.realtime.fifo_priority=0",
-        "--set",
-        "rsi.realtime.lock_memory=false",
-        "--set",
-        "rsi.clock_check=false",
-        "--set",
-        "rsi.state_file=\"\"",
-    ];
-    a.extend_from_slice(extra);
-    a
-}
-
 fn mcap_in(dir: &Path) -> PathBuf {
     std::fs::read_dir(dir)
         .unwrap()
@@ -58,7 +34,7 @@ fn mcap_in(dir: &Path) -> PathBuf {
 fn damping_law_settles_at_50_n_against_a_virtual_82_n_per_mm_wall() {
     let dir = scratch("settle");
     let rec = dir.join("rec");
-    let served = Served::start(&serve_args(&[
+    let served = Served::start(&served::damping_serve_args(&[
         "--virtual-environment",
         WALL,
         "--record",
@@ -153,7 +129,7 @@ fn refused(cmd: &[&str]) -> String {
 
 #[test]
 fn a_virtual_environment_is_refused_together_with_a_sensor() {
-    let mut args = serve_args(&["--no-record", "--virtual-environment", WALL]);
+    let mut args = served::damping_serve_args(&["--no-record", "--virtual-environment", WALL]);
     args.extend(["--sensor", "127.0.0.1:49152"]);
     let e = refused(&args);
     assert!(
@@ -178,7 +154,7 @@ fn a_bad_virtual_environment_file_is_named_with_its_line() {
     let dir = scratch("bad");
     let bad = dir.join("wall.toml");
     std::fs::write(&bad, "[environment]\nsurface = 5.0\nstiffness = -82.0\n").unwrap();
-    let e = refused(&serve_args(&[
+    let e = refused(&served::damping_serve_args(&[
         "--no-record",
         "--virtual-environment",
         bad.to_str().unwrap(),
@@ -207,7 +183,7 @@ fn a_bad_virtual_environment_file_is_named_with_its_line() {
         "{e}"
     );
     let missing = dir.join("missing.toml");
-    let e = refused(&serve_args(&[
+    let e = refused(&served::damping_serve_args(&[
         "--no-record",
         "--virtual-environment",
         missing.to_str().unwrap(),

@@ -171,6 +171,26 @@ impl LogArgs {
     }
 }
 
+/// A gateway config from `path` with `--set` overrides and `--allow IP` (written to
+/// `rsi.allow`, replacing the file's list, as `serve --allow` does), validated: what
+/// the commands that serve a move of their own (`identify`, `identify-payload`) run.
+pub fn load_gateway(
+    path: &Path,
+    sets: &[String],
+    allow: &[std::net::IpAddr],
+) -> Result<forcegate::config::GatewayConfig> {
+    let mut layers = forcegate::config::Layers::file(path)?.set(sets)?;
+    if !allow.is_empty() {
+        let ips = allow
+            .iter()
+            .map(|ip| toml::Value::String(ip.to_string()))
+            .collect();
+        layers = layers.flag("--allow", "rsi.allow", toml::Value::Array(ips))?;
+    }
+    let layered = forcegate::config::GatewayConfig::layered(layers)?;
+    Ok(forcegate::config::validate(layered)?.config)
+}
+
 /// A duration flag, by the one rule of config files (`"12ms"`, `"1.5s"`).
 pub fn duration(s: &str) -> Result<std::time::Duration, String> {
     forcegate::units::duration::parse(s)

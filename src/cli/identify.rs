@@ -313,16 +313,7 @@ fn towards_surface(i: &forcegate::control::IdentificationConfig) -> Option<Strin
 /// Runs the command; exit 1 (the reason on stderr, no `[cell]` snippet) when T_Rob
 /// and T_d were not both identified — also after 0 telegrams.
 pub fn run(args: &Args<'_>, stop: Arc<AtomicBool>) -> Result<ExitCode> {
-    let mut layers = forcegate::config::Layers::file(args.config)?.set(args.sets)?;
-    if !args.allow.is_empty() {
-        let ips = args
-            .allow
-            .iter()
-            .map(|ip| toml::Value::String(ip.to_string()))
-            .collect();
-        layers = layers.flag("--allow", "rsi.allow", toml::Value::Array(ips))?;
-    }
-    let mut cfg = forcegate::config::validate(GatewayConfig::layered(layers)?)?.config;
+    let mut cfg = super::flags::load_gateway(args.config, args.sets, args.allow)?;
     let i = &cfg.control.identification;
     if i.amplitude.abs() > cfg.control.limits.max_correction {
         bail!(

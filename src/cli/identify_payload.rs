@@ -16,7 +16,7 @@
 
 use std::collections::VecDeque;
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -98,7 +98,7 @@ pub fn run(a: IdentifyPayloadArgs) -> Result<ExitCode> {
         Some(path) => {
             let s = forcegate::sim::scenario::Scenario::load(path, &a.lockstep_sets)?;
             let mut cfg = match &a.config {
-                Some(c) => load_config(c, &a.set.sets, &[])?,
+                Some(c) => super::flags::load_gateway(c, &a.set.sets, &[])?,
                 None => s.gateway_config(),
             };
             cfg.rsi.allow.clear();
@@ -118,7 +118,7 @@ pub fn run(a: IdentifyPayloadArgs) -> Result<ExitCode> {
                     "--config is needed for a served run (the sensor, its mounting and the limits)"
                 );
             };
-            let mut cfg = load_config(path, &a.set.sets, &a.allow)?;
+            let mut cfg = super::flags::load_gateway(path, &a.set.sets, &a.allow)?;
             if a.sensor.is_some() {
                 cfg.sensor.address = a.sensor;
             }
@@ -165,18 +165,6 @@ pub fn run(a: IdentifyPayloadArgs) -> Result<ExitCode> {
         print_text(&report, &how);
     }
     Ok(ExitCode::SUCCESS)
-}
-
-fn load_config(path: &Path, sets: &[String], allow: &[std::net::IpAddr]) -> Result<GatewayConfig> {
-    let mut layers = forcegate::config::Layers::file(path)?.set(sets)?;
-    if !allow.is_empty() {
-        let ips = allow
-            .iter()
-            .map(|ip| toml::Value::String(ip.to_string()))
-            .collect();
-        layers = layers.flag("--allow", "rsi.allow", toml::Value::Array(ips))?;
-    }
-    Ok(forcegate::config::validate(GatewayConfig::layered(layers)?)?.config)
 }
 
 /// The scripted tilts must fit within the validated rotation limit.

@@ -51,8 +51,7 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     // A virtual environment was read and validated on the serving path above.
     let virtual_env = match &cfg.sensor.virtual_environment {
         Some(p) => {
-            let env = forcegate::sim::virtual_env::VirtualEnvironment::load(p)?;
-            let text = std::fs::read_to_string(p).unwrap_or_default();
+            let (env, text) = forcegate::sim::virtual_env::VirtualEnvironment::load_with_text(p)?;
             Some((p.display().to_string(), text, env.describe()))
         }
         None => None,

@@ -61,15 +61,6 @@ impl SensorSource {
         }
     }
 
-    /// `"ati"`, `"virtual"` or `"none"` (the info metric's and `/health`'s `sensor`).
-    pub fn kind(&self) -> &'static str {
-        match self {
-            SensorSource::None => "none",
-            SensorSource::Rdt(_) => "ati",
-            SensorSource::Virtual(_) => "virtual",
-        }
-    }
-
     /// A new RSI session was confirmed: have the sensor task re-send the start command at
     /// once instead of waiting for its backoff. Allocation-free; call once per session.
     pub fn request_restart(&self) {

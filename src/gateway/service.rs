@@ -531,10 +531,7 @@ pub fn identity(cfg: &GatewayConfig, config_file: Option<String>) -> Identity {
         (None, None) => "none",
     };
     Identity {
-        robot_model: serde_json::to_value(cfg.robot.model)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_string))
-            .unwrap_or_else(|| format!("{:?}", cfg.robot.model).to_lowercase()),
+        robot_model: cfg.robot.model.name().to_string(),
         config_file: config_file.unwrap_or_default(),
         sensor,
     }

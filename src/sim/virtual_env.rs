@@ -65,7 +65,19 @@ impl Default for VirtualNoise {
 impl VirtualEnvironment {
     /// Reads and validates `path`; every error names the file and line.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        Self::from_layers(Layers::file(path)?)
+        Self::load_with_text(path).map(|(env, _)| env)
+    }
+
+    /// [`load`](Self::load), with the text it read (what a recording keeps): the
+    /// file is read once.
+    pub fn load_with_text(path: &Path) -> Result<(Self, String), ConfigError> {
+        let text = crate::platform::fs::read_text(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let env = Self::from_layers(Layers::text(&text, &path.display().to_string(), base)?)?;
+        Ok((env, text))
     }
 
     /// Parses text (`origin` names it in errors).

@@ -10,6 +10,31 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
+/// `serve` with the damping law on an ephemeral loopback port, unprivileged, no
+/// IPOC clock check (a lockstep mock sends faster than real time) and no restart
+/// record, then `extra`.
+pub fn damping_serve_args<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![
+        "serve",
+        "--config",
+        "rsi_configs/gateway/damping.toml",
+        "--listen",
+        "127.0.0.1:0",
+        "--allow",
+        "127.0.0.1",
+        "--set",
+        "rsi.realtime.fifo_priority=0",
+        "--set",
+        "rsi.realtime.lock_memory=false",
+        "--set",
+        "rsi.clock_check=false",
+        "--set",
+        "rsi.state_file=\"\"",
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
 /// A running `forcegate serve`.
 pub struct Served {
     child: Child,
