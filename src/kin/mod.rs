@@ -132,6 +132,35 @@ pub struct Robot {
     max_joint_rate: [f64; 6],
     model_tolerance: f64,
     singularity: SingularityConfig,
+    /// What the guard needs of the geometry, computed once.
+    bends: Bends,
+}
+
+/// The constants of [`Robot::singularity_measures`] and the guard's shortcut:
+/// `psi3 = atan2(a2, c3)`, `k = hypot(a2, c3)` (the same bits as computed per
+/// call), and per bend threshold (wrist, elbow) a sine above which the bend is
+/// certainly not below it, so [`Robot::singularity`] needs no `asin` there.
+#[derive(Debug, Clone, Copy)]
+struct Bends {
+    psi3: f64,
+    k: f64,
+    clear_above: [f64; 2],
+}
+
+impl Bends {
+    fn new(p: &OpwParams, s: &SingularityConfig) -> Self {
+        // bend(a) = asin(x).to_degrees() with x = |sin a| (≤ 1). asin is
+        // increasing with slope ≥ 1 and asin(x) ≤ x·π/2, so x > sin(t)·(1 + ε)
+        // puts asin(x) at least ε·2/π (relative) above t in exact arithmetic:
+        // with ε = 1e-9, far beyond the few ulps of error of sin, asin and the
+        // degree conversions. Thresholds are in [0, 90) (checked in `new`).
+        let clear = |deg: f64| (deg.to_radians().sin() * (1.0 + 1e-9)).min(1.0);
+        Self {
+            psi3: p.a2.atan2(p.c3),
+            k: p.a2.hypot(p.c3),
+            clear_above: [clear(s.wrist), clear(s.elbow)],
+        }
+    }
 }
 
 /// The pose `[X, Y, Z, A, B, C]` (mm, deg) as a rigid transform.
@@ -272,6 +301,7 @@ impl Robot {
             max_joint_rate: cfg.max_joint_rate,
             model_tolerance: cfg.model_tolerance,
             singularity: cfg.singularity,
+            bends: Bends::new(&params, &cfg.singularity),
         })
     }
 
@@ -463,31 +493,45 @@ impl Robot {
         Ok(())
     }
 
+    /// `axes` (deg) in the frame of the singularity measures, rad.
+    fn singular_frame(&self, axes: &Axes) -> [f64; 6] {
+        let p = &self.params;
+        std::array::from_fn(|i| {
+            axes[i].to_radians() * f64::from(p.sign_corrections[i]) - p.offsets[i].to_radians()
+        })
+    }
+
+    /// Distance of the wrist centre from the A1 axis at `q` (of [`Self::singular_frame`]), mm.
+    fn shoulder_mm(&self, q: &[f64; 6]) -> f64 {
+        let (p, b) = (&self.params, &self.bends);
+        (p.c2 * q[1].sin() + b.k * (q[1] + q[2] + b.psi3).sin() + p.a1).abs()
+    }
+
     /// How far `axes` is from each singularity.
     pub(crate) fn singularity_measures(&self, axes: &Axes) -> SingularityMeasures {
-        let p = &self.params;
-        let q: [f64; 6] = std::array::from_fn(|i| {
-            axes[i].to_radians() * f64::from(p.sign_corrections[i]) - p.offsets[i].to_radians()
-        });
-        let psi3 = p.a2.atan2(p.c3);
-        let k = p.a2.hypot(p.c3);
-        let bend = |a: f64| a.sin().abs().min(1.0).asin().to_degrees();
+        let q = self.singular_frame(axes);
         SingularityMeasures {
             wrist_deg: bend(q[4]),
-            elbow_deg: bend(q[2] + psi3),
-            shoulder_mm: (p.c2 * q[1].sin() + k * (q[1] + q[2] + psi3).sin() + p.a1).abs(),
+            elbow_deg: bend(q[2] + self.bends.psi3),
+            shoulder_mm: self.shoulder_mm(&q),
         }
     }
 
-    /// The singularity `axes` is too close to (per `robot.singularity`), if any.
+    /// The singularity `axes` is too close to (per `robot.singularity`), if any:
+    /// the verdict of [`Self::singularity_measures`] against the thresholds, with
+    /// a bend's `asin` only when its sine is near or below the threshold's.
     pub fn singularity(&self, axes: &Axes) -> Option<Singularity> {
-        let m = self.singularity_measures(axes);
+        let q = self.singular_frame(axes);
         let s = &self.singularity;
-        if m.wrist_deg < s.wrist {
+        let [wrist, elbow] = self.bends.clear_above;
+        let below = |a: f64, clear: f64, threshold: f64| {
+            a.sin().abs().min(1.0) <= clear && bend(a) < threshold
+        };
+        if below(q[4], wrist, s.wrist) {
             Some(Singularity::Wrist)
-        } else if m.elbow_deg < s.elbow {
+        } else if below(q[2] + self.bends.psi3, elbow, s.elbow) {
             Some(Singularity::Elbow)
-        } else if m.shoulder_mm < s.shoulder {
+        } else if self.shoulder_mm(&q) < s.shoulder {
             Some(Singularity::Shoulder)
         } else {
             None
@@ -504,6 +548,11 @@ impl Robot {
     }
 }
 
+/// The bend of a joint angle `a` (rad) from its singular position, 0..=90 deg.
+fn bend(a: f64) -> f64 {
+    a.sin().abs().min(1.0).asin().to_degrees()
+}
+
 /// What is left between `tcp` and `target`: `None` within the IK's tolerances,
 /// else `[position (mm); rotation vector (rad)]`.
 fn pose_error(
@@ -511,7 +560,15 @@ fn pose_error(
     tcp: &Isometry3<f64>,
 ) -> Result<Option<Vector6<f64>>, KinError> {
     let e_p = target.translation.vector - tcp.translation.vector;
-    let e_r = (target.rotation * tcp.rotation.inverse()).scaled_axis();
+    let r = target.rotation * tcp.rotation.inverse();
+    // Within for certain, without the angle's `atan2`: the angle is
+    // 2·atan2(n, w) ≤ 2·n / w, and the margin covers the rounding of both ways
+    // (a NaN fails the comparisons and takes the full path below).
+    let (n, w) = (r.imag().norm(), r.scalar().abs());
+    if e_p.norm() <= IK_POSITION_TOLERANCE && 2.0 * n * (1.0 + 1e-9) <= IK_ROTATION_TOLERANCE * w {
+        return Ok(None);
+    }
+    let e_r = r.scaled_axis();
     if !(e_p.norm().is_finite() && e_r.norm().is_finite()) {
         return Err(KinError::NonFinite);
     }

@@ -426,6 +426,8 @@ pub struct MockKrc {
     consecutive_late: u32,
     window: Vec<bool>,
     window_pos: usize,
+    /// Late replies in `window` (kept as it slides, not counted per cycle).
+    late_in_window: u32,
     stats: MockStats,
     stopped: Option<StopReason>,
     first: bool,
@@ -609,6 +611,7 @@ impl MockKrc {
             consecutive_late: 0,
             window,
             window_pos: 0,
+            late_in_window: 0,
             stats: MockStats::default(),
             stopped: None,
             first: params.ipoc_only_first,
@@ -908,7 +911,8 @@ impl MockKrc {
 
     fn judge(&mut self, late: bool) {
         let n = self.window.len();
-        self.window[self.window_pos] = late;
+        let left = std::mem::replace(&mut self.window[self.window_pos], late);
+        self.late_in_window = self.late_in_window + u32::from(late) - u32::from(left);
         self.window_pos = (self.window_pos + 1) % n;
         if late {
             self.stats.late += 1;
@@ -918,7 +922,7 @@ impl MockKrc {
         } else {
             self.consecutive_late = 0;
         }
-        let late_in_window = self.window.iter().filter(|&&l| l).count() as u32;
+        let late_in_window = self.late_in_window;
         if self.consecutive_late > self.params.max_late_consecutive {
             self.stopped = Some(StopReason::MaxLatePackages {
                 consecutive: self.consecutive_late,
