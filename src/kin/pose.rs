@@ -62,12 +62,15 @@ pub fn rotation_from_abc(a_deg: f64, b_deg: f64, c_deg: f64) -> Rotation3<f64> {
     ))
 }
 
-/// [`rotation_from_abc`] with its last result kept: a tool's orientation rarely
-/// changes between two cycles, and three `sin_cos` per call are a visible share of
-/// a lockstep cycle. Exact: a hit needs the same bits, and returns what the
-/// computation gave for them.
+/// [`rotation_from_abc`] with its last two results kept: a tool's orientation
+/// rarely changes between two cycles, and three `sin_cos` per call are a visible
+/// share of a lockstep cycle. Two, because one holder may ask for two
+/// orientations every cycle (the simulated sensor: the configured `fixed_abc`
+/// for the contact force and the robot's A B C for the load's weight), which
+/// would miss a single entry every time. Exact: a hit needs the same bits, and
+/// returns what the computation gave for them.
 #[derive(Debug, Clone, Default)]
-pub struct AbcRotation(std::cell::Cell<Option<([u64; 3], Rotation3<f64>)>>);
+pub struct AbcRotation(std::cell::Cell<[Option<([u64; 3], Rotation3<f64>)>; 2]>);
 
 /// A cache, not state: two are always equal (what holds it compares by its state).
 impl PartialEq for AbcRotation {
@@ -80,14 +83,21 @@ impl AbcRotation {
     /// `Rz(A)·Ry(B)·Rx(C)` of `abc_deg`.
     pub fn get(&self, abc_deg: [f64; 3]) -> Rotation3<f64> {
         let key = abc_deg.map(f64::to_bits);
-        if let Some((k, r)) = self.0.get()
+        let [newest, older] = self.0.get();
+        if let Some((k, r)) = newest
             && k == key
         {
             return r;
         }
+        if let Some((k, r)) = older
+            && k == key
+        {
+            self.0.set([older, newest]);
+            return r;
+        }
         let [a, b, c] = abc_deg;
         let r = rotation_from_abc(a, b, c);
-        self.0.set(Some((key, r)));
+        self.0.set([Some((key, r)), newest]);
         r
     }
 }
@@ -192,6 +202,21 @@ impl Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn abc_rotation_cache_returns_the_computed_bits_for_alternating_orientations() {
+        let cache = AbcRotation::default();
+        let abc = [[0.0, 0.0, 180.0], [0.0; 3], [10.0, -20.0, 30.0], [0.0, 0.0, -0.0]];
+        // Two orientations in turn (the hits), a third (a miss evicting the
+        // older), and -0.0 against 0.0 (different bits: computed, not mixed up).
+        for k in [0, 1, 0, 1, 2, 1, 2, 0, 3, 1, 3] {
+            let [a, b, c] = abc[k];
+            let want = rotation_from_abc(a, b, c);
+            let got = cache.get(abc[k]);
+            let bits = |r: &Rotation3<f64>| r.matrix().map(f64::to_bits);
+            assert_eq!(bits(&got), bits(&want), "orientation {:?}", abc[k]);
+        }
+    }
 
     fn assert_matrix(r: &Rotation3<f64>, expected: [[f64; 3]; 3]) {
         let m = r.matrix();
