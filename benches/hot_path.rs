@@ -1,6 +1,7 @@
 //! Micro-benchmarks of the per-telegram path (divan): parse, encode, the
 //! endpoint's `exchange` (law none, and damping with a synthetic
-//! sensor reading) and `Cycle::step`.
+//! sensor reading; with and without the `[rsi.status]` fields) and
+//! `Cycle::step`.
 //!
 //!     cargo bench --bench hot_path
 //!
@@ -20,6 +21,9 @@ use forcegate::rsi::{RsiConfig, TelegramEncoder, TelegramParser};
 
 /// The KR C2 layout the shipped configs use.
 const KRC2: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
+
+/// The same layout with the four `[rsi.status]` elements in RECEIVE (`Fg`).
+const KRC2_STATUS: &str = include_str!("../rsi_configs/krc2/ethernet_udp_status.xml");
 
 /// A real KR C2 telegram: RIst, RSol, AIPos, ASPos, Delay, Tech (12-digit IPOC).
 const TELEGRAM: &str = include_str!("../src/rsi/fixtures/rob_krc2_full.xml");
@@ -148,6 +152,60 @@ fn handle_datagram(b: Bencher, law: &str) {
     }
     let handled = endpoint.exchange(now + CYCLE_NS, from, stream.next(), &mut sensor, &mut out);
     assert_eq!(handled, Handled::Reply, "steady state answers with the law");
+    now += CYCLE_NS;
+    b.bench_local(|| {
+        now += CYCLE_NS;
+        let bytes = stream.next();
+        black_box(endpoint.exchange(now, from, black_box(bytes), &mut sensor, &mut out))
+    });
+}
+
+/// The cost of `[rsi.status]` (issue 18) per telegram, law damping, the
+/// synthetic 20 N reading: `plain` is `handle_datagram/damping` (the shipped
+/// `ethernet_udp.xml`); `unmapped` the status XML (`Fg` Contact Tol Law Code
+/// in RECEIVE, written as 0) with no `[rsi.status]`; `status` the same XML
+/// with all four fields mapped, computed and written every reply. Compare
+/// the three in one run.
+#[divan::bench(args = ["plain", "unmapped", "status"])]
+fn handle_datagram_status(b: Bencher, variant: &str) {
+    let mut cfg = gateway_config("damping");
+    let rsi = match variant {
+        "plain" => rsi(),
+        _ => RsiConfig::parse(KRC2_STATUS, "ethernet_udp_status.xml")
+            .expect("the shipped KR C2 status config parses"),
+    };
+    if variant == "status" {
+        cfg.rsi.status = forcegate::config::StatusSection {
+            in_contact: Some("Fg.Contact".into()),
+            in_tolerance: Some("Fg.Tol".into()),
+            law_active: Some("Fg.Law".into()),
+            stop_code: Some("Fg.Code".into()),
+            tolerance: 5.0,
+        };
+    }
+    let mut endpoint = RsiEndpoint::new(&rsi, &cfg).expect("endpoint");
+    let mut sensor = pressing();
+    let from: SocketAddr = SIMULATED_CONTROLLER;
+    let mut stream = Stream::new();
+    let mut out = Vec::with_capacity(4096);
+    let mut now = 0u64;
+    for _ in 0..200 {
+        now += CYCLE_NS;
+        endpoint.exchange(now, from, stream.next(), &mut sensor, &mut out);
+    }
+    let handled = endpoint.exchange(now + CYCLE_NS, from, stream.next(), &mut sensor, &mut out);
+    assert_eq!(handled, Handled::Reply, "steady state answers with the law");
+    let reply = String::from_utf8_lossy(&out).into_owned();
+    assert_eq!(
+        reply.contains("<Fg "),
+        variant != "plain",
+        "{variant}: the reply carries Fg exactly with the status XML: {reply}"
+    );
+    assert_eq!(
+        reply.contains("Law=\"1\""),
+        variant == "status",
+        "{variant}: the law's status written only when mapped: {reply}"
+    );
     now += CYCLE_NS;
     b.bench_local(|| {
         now += CYCLE_NS;
