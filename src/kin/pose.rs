@@ -28,6 +28,8 @@
 //! The order matters (rotations do not commute): A is applied first about the
 //! parent's Z, which is why Rz stands leftmost in the product.
 
+use std::cell::Cell;
+
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -69,8 +71,27 @@ pub fn rotation_from_abc(a_deg: f64, b_deg: f64, c_deg: f64) -> Rotation3<f64> {
 /// for the contact force and the robot's A B C for the load's weight), which
 /// would miss a single entry every time. Exact: a hit needs the same bits, and
 /// returns what the computation gave for them.
-#[derive(Debug, Clone, Default)]
-pub struct AbcRotation(std::cell::Cell<[Option<([u64; 3], Rotation3<f64>)>; 2]>);
+#[derive(Debug, Clone)]
+pub struct AbcRotation {
+    /// The bits of each entry's A B C (`None`: empty) and its rotation.
+    keys: [Cell<Option<[u64; 3]>>; 2],
+    rotations: [Cell<Rotation3<f64>>; 2],
+    /// The entry used last (the other one is replaced on a miss).
+    newest: Cell<usize>,
+}
+
+impl Default for AbcRotation {
+    fn default() -> Self {
+        Self {
+            keys: [Cell::new(None), Cell::new(None)],
+            rotations: [
+                Cell::new(Rotation3::identity()),
+                Cell::new(Rotation3::identity()),
+            ],
+            newest: Cell::new(0),
+        }
+    }
+}
 
 /// A cache, not state: two are always equal (what holds it compares by its state).
 impl PartialEq for AbcRotation {
@@ -83,21 +104,19 @@ impl AbcRotation {
     /// `Rz(A)·Ry(B)·Rx(C)` of `abc_deg`.
     pub fn get(&self, abc_deg: [f64; 3]) -> Rotation3<f64> {
         let key = abc_deg.map(f64::to_bits);
-        let [newest, older] = self.0.get();
-        if let Some((k, r)) = newest
-            && k == key
-        {
-            return r;
-        }
-        if let Some((k, r)) = older
-            && k == key
-        {
-            self.0.set([older, newest]);
-            return r;
+        let newest = self.newest.get() & 1;
+        for i in [newest, newest ^ 1] {
+            if self.keys[i].get() == Some(key) {
+                self.newest.set(i);
+                return self.rotations[i].get();
+            }
         }
         let [a, b, c] = abc_deg;
         let r = rotation_from_abc(a, b, c);
-        self.0.set([Some((key, r)), newest]);
+        let older = newest ^ 1;
+        self.keys[older].set(Some(key));
+        self.rotations[older].set(r);
+        self.newest.set(older);
         r
     }
 }
@@ -206,7 +225,12 @@ mod tests {
     #[test]
     fn abc_rotation_cache_returns_the_computed_bits_for_alternating_orientations() {
         let cache = AbcRotation::default();
-        let abc = [[0.0, 0.0, 180.0], [0.0; 3], [10.0, -20.0, 30.0], [0.0, 0.0, -0.0]];
+        let abc = [
+            [0.0, 0.0, 180.0],
+            [0.0; 3],
+            [10.0, -20.0, 30.0],
+            [0.0, 0.0, -0.0],
+        ];
         // Two orientations in turn (the hits), a third (a miss evicting the
         // older), and -0.0 against 0.0 (different bits: computed, not mixed up).
         for k in [0, 1, 0, 1, 2, 1, 2, 0, 3, 1, 3] {
