@@ -14,7 +14,7 @@
 #   BENCH-OPTIONS are passed to forcegate-bench (defaults: --fifo both
 #               --cycles 5000 --modes 12ms,4ms,b2b); see `--help` there.
 #
-#   tools/bench.sh lockstep [--base REV] [--reps N] [--duration D] [SCENARIO]
+#   tools/bench.sh lockstep [--base REV | --old-bin PATH] [--reps N] [--duration D] [SCENARIO]
 #
 # The lockstep speed: `forcegate experiment SCENARIO --set duration=D --json`
 # (default rsi_configs/scenarios/fig12_damping_free_space.toml, 3600s) with
@@ -22,7 +22,10 @@
 # /tmp and built there, release, then removed with its target dir) and with
 # the current tree, alternating, N times each (default 5): the median wall
 # and user time of each, the ratio and the real-time factor, and whether the
-# two JSON documents are byte-identical.
+# two JSON documents are byte-identical. --old-bin PATH uses a release
+# forcegate kept from before instead of building REV (a copy in /tmp of the
+# base's target/release/forcegate: no second 10-minute build on a shared
+# machine); its row is then labelled with the file name.
 #
 # Builds only what is needed (release forcegate, the bench tool into the same
 # target dir), prints the load average before the run, uses 127.0.0.1 only.
@@ -32,12 +35,14 @@ cd "$(dirname "$0")/.."
 if [[ "${1:-}" == "lockstep" ]]; then
     shift
     base="e5a3d1d"
+    old_bin=""
     reps=5
     duration="3600s"
     scenario="rsi_configs/scenarios/fig12_damping_free_space.toml"
     while [[ $# -gt 0 ]]; do
         case "$1" in
             --base) base="$2"; shift 2 ;;
+            --old-bin) old_bin="$2"; shift 2 ;;
             --reps) reps="$2"; shift 2 ;;
             --duration) duration="$2"; shift 2 ;;
             -*) echo "tools/bench.sh lockstep: unknown option $1" >&2; exit 2 ;;
@@ -45,7 +50,13 @@ if [[ "${1:-}" == "lockstep" ]]; then
         esac
     done
     [[ "$reps" =~ ^[1-9][0-9]*$ ]] || { echo "--reps wants a positive whole number, not $reps" >&2; exit 2; }
-    rev="$(git rev-parse --short "$base^{commit}")"
+    if [[ -n "$old_bin" ]]; then
+        [[ -x "$old_bin" ]] || { echo "--old-bin $old_bin is not an executable" >&2; exit 2; }
+        old_bin="$(cd "$(dirname "$old_bin")" && pwd)/$(basename "$old_bin")"
+        rev="$(basename "$old_bin")"
+    else
+        rev="$(git rev-parse --short "$base^{commit}")"
+    fi
     tmp="$(mktemp -d /tmp/forcegate-lockstep.XXXXXX)"
     cleanup() {
         git worktree remove --force "$tmp/base" 2>/dev/null || true
@@ -53,11 +64,13 @@ if [[ "${1:-}" == "lockstep" ]]; then
         git worktree prune 2>/dev/null || true
     }
     trap cleanup EXIT
-    echo "building $rev (git worktree in $tmp/base, its own target dir; removed after) and the current tree" >&2
-    git worktree add --quiet --detach "$tmp/base" "$rev"
-    (cd "$tmp/base" && cargo build --release --quiet --bin forcegate)
+    if [[ -z "$old_bin" ]]; then
+        echo "building $rev (git worktree in $tmp/base, its own target dir; removed after) and the current tree" >&2
+        git worktree add --quiet --detach "$tmp/base" "$rev"
+        (cd "$tmp/base" && cargo build --release --quiet --bin forcegate)
+        old_bin="$tmp/base/target/release/forcegate"
+    fi
     cargo build --release --quiet --bin forcegate
-    old_bin="$tmp/base/target/release/forcegate"
     new_bin="$PWD/target/release/forcegate"
     echo "load: $(cut -d' ' -f1-3 /proc/loadavg) (2 vCPUs: re-run when this is well above 1)" >&2
     echo "command: forcegate experiment $scenario --set duration=$duration --json" >&2
