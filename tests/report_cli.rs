@@ -149,6 +149,68 @@ fn report_matches_the_experiment_and_writes_plots() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A pass recorded in lockstep: `report` finds the motion from the recorded RIst
+/// (no programmed start and stop in a recording) and its force error agrees with
+/// the experiment's, which takes the mock's programmed path and the true force.
+#[test]
+fn report_gives_the_pass_from_the_measured_motion() {
+    let dir = temp_dir("pass");
+    let path = dir.join("pass.mcap");
+    let exp = forcegate(&[
+        "experiment",
+        "rsi_configs/scenarios/pass_pad_rising_5deg.toml",
+        "--config",
+        "rsi_configs/gateway/follow_surface.toml",
+        "--record",
+        path.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        exp.status.success(),
+        "{}",
+        String::from_utf8_lossy(&exp.stderr)
+    );
+    let exp: serde_json::Value = serde_json::from_slice(&exp.stdout).unwrap();
+    let out = forcegate(&["report", path.to_str().unwrap(), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let f = |v: &serde_json::Value, k: &str| {
+        v["pass"][k].as_f64().unwrap_or_else(|| panic!("{k}: {v}"))
+    };
+    // The tool starts moving after the program (its lag), and coasts after the program
+    // stops (T_Rob 0.5 s: 50 mm/s decays to 1 mm/s in 0.5 s · ln 50 ≈ 2 s).
+    assert!(f(&rep, "from_s") >= f(&exp, "from_s"), "{rep} vs {exp}");
+    assert!(
+        f(&rep, "from_s") <= f(&exp, "from_s") + 0.5,
+        "{rep} vs {exp}"
+    );
+    assert!(f(&rep, "to_s") >= f(&exp, "to_s"), "{rep} vs {exp}");
+    assert!(f(&rep, "to_s") <= f(&exp, "to_s") + 2.5, "{rep} vs {exp}");
+    // The measured force (sensor noise, filter) against the true one: close, and
+    // within the pass criterion.
+    assert!(
+        (f(&rep, "rms_error_n") - f(&exp, "rms_error_n")).abs() < 0.5,
+        "{rep} vs {exp}"
+    );
+    assert!(
+        f(&rep, "rms_error_n") <= 3.0 && f(&rep, "max_error_n") <= 10.0,
+        "{rep}"
+    );
+    assert_eq!(rep["pass"]["contact_losses"], 0);
+    let text = forcegate(&["report", path.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("(measured motion)"));
+    // A press that does not move along the surface has no pass.
+    let still = recording(&dir);
+    let out = forcegate(&["report", still.to_str().unwrap(), "--json"]);
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(rep.get("pass").is_none(), "{rep}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn bad_input_is_one_line_with_file_and_offset() {
     let dir = temp_dir("bad");

@@ -289,6 +289,49 @@ pub fn pass(
     })
 }
 
+/// The tolerance of a pass's `outside_tolerance_s`, N (issue 18's bound on
+/// the largest error).
+pub const PASS_TOLERANCE_N: f64 = 10.0;
+
+/// The tangential speed above which the tool counts as moving along the
+/// surface, mm/s: well above RIst's quantisation over a [`MOTION_HALF_WINDOW`]
+/// difference (0.001 mm over 72 ms ≈ 0.014 mm/s), well below any path speed.
+pub const MOTION_SPEED_MM_S: f64 = 1.0;
+
+/// Half the window of the central difference [`motion_interval`] takes, samples.
+pub const MOTION_HALF_WINDOW: usize = 3;
+
+/// When the tool moved along the surface: from the first to the last sample whose
+/// speed perpendicular to the contact direction `n` (a central difference of the
+/// positions over ±[`MOTION_HALF_WINDOW`] samples) exceeds `min_speed` (mm/s). A
+/// recording has no programmed motion start and stop, so `report` takes the measured
+/// motion (RIst): it starts later and ends later than the program's by the robot's
+/// lag. `None` when the tool never moves (NaN positions never count as moving).
+pub fn motion_interval(
+    t: &[f64],
+    position: &[[f64; 3]],
+    n: [f64; 3],
+    min_speed: f64,
+) -> Option<(f64, f64)> {
+    let n = nalgebra::Vector3::from(n);
+    let n = n.try_normalize(1e-12)?;
+    let len = t.len().min(position.len());
+    let h = MOTION_HALF_WINDOW;
+    let moving = |i: usize| {
+        let (a, b) = (i.checked_sub(h)?, i + h);
+        if b >= len {
+            return None;
+        }
+        let d = nalgebra::Vector3::from(position[b]) - nalgebra::Vector3::from(position[a]);
+        let tangential = d - n * d.dot(&n);
+        let dt = t[b] - t[a];
+        (dt > 0.0 && tangential.norm() / dt > min_speed).then_some(t[i])
+    };
+    let from = (0..len).find_map(moving)?;
+    let to = (0..len).rev().find_map(moving)?;
+    Some((from, to))
+}
+
 /// Segments from a schedule of `(start time s, setpoint)` steps, the last
 /// ending at `end_s`. Steps at or after `end_s` are dropped.
 pub(crate) fn segments_from_schedule(steps: &[(f64, f64)], end_s: f64) -> Vec<SegmentSpec> {
@@ -653,6 +696,26 @@ mod tests {
         .unwrap();
         assert_eq!(m.time_to_contact_s, None);
         assert!(m.stable);
+    }
+
+    /// 12 ms samples; the tool moves at 10 mm/s along X from 1 s to 2 s while it
+    /// presses along Z at 50 mm/s the whole time (motion along n is not motion along
+    /// the surface); NaN positions never count.
+    #[test]
+    fn motion_interval_takes_the_tangential_speed_only() {
+        let t: Vec<f64> = (0..300).map(|k| k as f64 * 0.012).collect();
+        let x = |t: f64| 10.0 * (t.clamp(1.0, 2.0) - 1.0);
+        let pos: Vec<[f64; 3]> = t.iter().map(|&t| [x(t), 0.0, -50.0 * t]).collect();
+        let (from, to) = motion_interval(&t, &pos, [0.0, 0.0, -1.0], 1.0).unwrap();
+        // The ±3-sample difference sees the start 3 samples early at most (its window
+        // reaches into the motion: 10 mm/s over 1 of 6 samples ≈ 1.7 mm/s > 1 mm/s).
+        assert!((0.95..=1.0).contains(&from), "{from}");
+        assert!((2.0..=2.05).contains(&to), "{to}");
+        let pressing: Vec<[f64; 3]> = t.iter().map(|&t| [0.0, 0.0, -50.0 * t]).collect();
+        assert_eq!(motion_interval(&t, &pressing, [0.0, 0.0, 1.0], 1.0), None);
+        let unknown = vec![[f64::NAN; 3]; t.len()];
+        assert_eq!(motion_interval(&t, &unknown, [0.0, 0.0, 1.0], 1.0), None);
+        assert_eq!(motion_interval(&t, &pos, [0.0, 0.0, 0.0], 1.0), None);
     }
 
     #[test]

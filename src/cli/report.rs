@@ -169,6 +169,10 @@ fn print_run(run: &RunReport) {
             row("peak force", format!("{:.2} N", m.peak_force_n));
             row("final force", format!("{:.2} N", m.final_force_n));
             super::experiment::print_segments(&m.segments);
+            // From the tool's measured motion along the surface (RIst), not the program's.
+            if let Some(p) = &m.pass {
+                println!("  {} (measured motion)", p.summary());
+            }
         }
         None => row("metrics", "none (no force trace)".into()),
     }

@@ -44,6 +44,8 @@ pub struct ControlRow {
     pub correction: f64,
     /// In contact.
     pub contact: bool,
+    /// The tool's measured position (RIst X Y Z), mm (NaN without RIst).
+    pub tool: [f64; 3],
 }
 
 /// A safety stop as the recording shows it.
@@ -243,6 +245,8 @@ struct Acc {
     config_toml: Option<String>,
     /// (log_time, cycle_index) of `/rsi/state`, in read order.
     states: Vec<(u64, u64)>,
+    /// RIst X Y Z by IPOC, from `/rsi/state` (joined to the control rows).
+    tool: BTreeMap<u64, [f64; 3]>,
     rows: Vec<(ControlRow, Option<String>, u64, bool, bool, bool)>,
     /// The newest `/control/state.identification` and its `log_time`.
     identification: Option<(u64, Identification)>,
@@ -295,6 +299,9 @@ impl Visitor for FileVisitor {
                 let a = self.acc(m.session);
                 a.saw(t);
                 a.states.push((t, m.cycle_index));
+                if let Some(p) = m.actual {
+                    a.tool.insert(m.ipoc, [p.x, p.y, p.z]);
+                }
                 self.default_session = m.session;
             }
             x if x == RSI_CORRECTION.topic => {
@@ -326,6 +333,7 @@ impl Visitor for FileVisitor {
                     position: nan(m.position),
                     correction: nan(m.correction),
                     contact: m.contact,
+                    tool: [f64::NAN; 3],
                 };
                 a.rows.push((
                     row,
@@ -537,9 +545,16 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
     let rows: Vec<ControlRow> = a
         .rows
         .iter()
-        .map(|r| match (r.4, first_set) {
-            (true, Some(setpoint)) => ControlRow { setpoint, ..r.0 },
-            _ => r.0,
+        .map(|r| {
+            let tool = a.tool.get(&r.2).copied().unwrap_or([f64::NAN; 3]);
+            match (r.4, first_set) {
+                (true, Some(setpoint)) => ControlRow {
+                    setpoint,
+                    tool,
+                    ..r.0
+                },
+                _ => ControlRow { tool, ..r.0 },
+            }
         })
         .filter(|r| r.t.is_finite())
         .collect();
@@ -591,7 +606,7 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
         files: a.files,
         warnings,
     };
-    RunReport {
+    let mut run = RunReport {
         metrics: metrics.ok(),
         health,
         identification: a.identification.map(|(_, id)| id),
@@ -599,7 +614,41 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
         name: a.name,
         config_toml: a.config_toml,
         rows,
+    };
+    let n = run.control().contact_direction;
+    if let Some(m) = run.metrics.as_mut() {
+        m.pass = pass_of(&run.rows, n);
     }
+    run
+}
+
+/// The pass of a recorded run: the measured force against the recorded target force
+/// while the tool moved along the surface ([`metrics::motion_interval`] of RIst
+/// perpendicular to `n`, the recorded config's contact direction); `None` when the
+/// tool did not move or the law has no target force.
+fn pass_of(rows: &[ControlRow], n: [f64; 3]) -> Option<metrics::PassMetrics> {
+    let used: Vec<&ControlRow> = rows.iter().filter(|r| r.force.is_finite()).collect();
+    let t: Vec<f64> = used.iter().map(|r| r.t).collect();
+    let tool: Vec<[f64; 3]> = used.iter().map(|r| r.tool).collect();
+    let (from, to) = metrics::motion_interval(&t, &tool, n, metrics::MOTION_SPEED_MM_S)?;
+    let force: Vec<f64> = used.iter().map(|r| r.force).collect();
+    let target: Vec<f64> = used.iter().map(|r| r.target_force).collect();
+    let moving = t
+        .iter()
+        .zip(&target)
+        .filter(|(t, _)| (from..=to).contains(*t));
+    if moving.clone().next().is_none() || moving.clone().any(|(_, f)| !f.is_finite()) {
+        return None;
+    }
+    metrics::pass(
+        &t,
+        &force,
+        &target,
+        from,
+        to,
+        metrics::PASS_TOLERANCE_N,
+        &MetricsConfig::default(),
+    )
 }
 
 /// When the first force above the contact threshold was measured: the robot

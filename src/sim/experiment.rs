@@ -268,10 +268,6 @@ fn run_on_recorded(
     })
 }
 
-/// The tolerance of a pass's `outside_tolerance_s`, N (issue 18's bound on
-/// the largest error).
-pub const PASS_TOLERANCE_N: f64 = 10.0;
-
 /// The force the law of `s` holds for setpoint `setpoint` (damping: `d·Ẋ_d`,
 /// eq. 8; explicit laws: `F_d`); `None` for laws whose target is a position.
 pub fn target_force(s: &Scenario, setpoint: f64) -> Option<f64> {
@@ -295,7 +291,7 @@ pub fn pass_of(s: &Scenario, rec: &Recorded) -> Option<metrics::PassMetrics> {
         &target?,
         from,
         to,
-        PASS_TOLERANCE_N,
+        metrics::PASS_TOLERANCE_N,
         &MetricsConfig::default(),
     )
 }
