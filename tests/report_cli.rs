@@ -201,6 +201,15 @@ fn report_gives_the_pass_from_the_measured_motion() {
         "{rep}"
     );
     assert_eq!(rep["pass"]["contact_losses"], 0);
+    // The online identification keeps the stiffness it fitted while the tool stood
+    // still (the pad is 20 N/mm): moving over the slope, X_E is no constant and the
+    // fit read 17.3 ± 0.3 N/mm before it stopped taking samples in motion.
+    let c_e = &rep["identification"]["c_e"];
+    let (c, sd) = (c_e["value"].as_f64().unwrap(), c_e["std"].as_f64().unwrap());
+    assert!(
+        (c - 20.0).abs() <= 0.02 * 20.0 && (c - 20.0).abs() <= 3.0 * sd + 0.1,
+        "{c_e}"
+    );
     let text = forcegate(&["report", path.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&text.stdout).contains("(measured motion)"));
     // A press that does not move along the surface has no pass.

@@ -109,8 +109,9 @@ pub struct SurfaceTracker {
     kappa: f64,
 }
 
-/// mm/s: above this tangential speed the tool moves along its path.
-const MOVING_SPEED: f64 = 1.0;
+/// mm/s: above this tangential speed the tool moves along its path (the tracker
+/// and the stiffness identification take `c_E` only below it).
+pub(crate) const MOVING_SPEED: f64 = 1.0;
 
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]

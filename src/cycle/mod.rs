@@ -744,14 +744,15 @@ impl Cycle {
             external_setpoint: state.setpoint,
         });
         if let Some(l) = &mut self.learning {
-            let along = |v: &[f64; 6]| -> f64 { (0..6).map(|i| v[i] * l.n[i]).sum() };
-            l.estimator.push(&Sample {
-                cycle_index: state.cycle_index,
-                position: along(&offset),
-                command: along(&control.correction),
+            let command = (0..6).map(|i| control.correction[i] * l.n[i]).sum();
+            l.estimator.push(&Sample::along(
+                &l.n,
+                state.cycle_index,
+                &offset,
+                command,
                 force,
-                force_usable: usable,
-            });
+                usable,
+            ));
             let p = &l.prior;
             let estimate = l.estimator.estimate();
             out.estimate = Some(estimate);

@@ -51,22 +51,22 @@ impl RecordEstimator {
         let (Some(actual), Some(start)) = (r.state.actual, self.start) else {
             return;
         };
-        let along = |v: &[f64; 6]| -> f64 { (0..6).map(|i| v[i] * self.n[i]).sum() };
         let offset: [f64; 6] = std::array::from_fn(|i| actual[i] - start[i]);
         let command = if r.sent {
-            along(&r.output.absolute)
+            (0..6).map(|i| r.output.absolute[i] * self.n[i]).sum()
         } else {
             self.last_command
         };
         self.last_command = command;
         self.records += 1;
-        self.inner.push(&Sample {
-            cycle_index: r.state.cycle_index,
-            position: along(&offset),
+        self.inner.push(&Sample::along(
+            &self.n,
+            r.state.cycle_index,
+            &offset,
             command,
-            force: r.output.force,
-            force_usable: r.output.force_usable,
-        });
+            r.output.force,
+            r.output.force_usable,
+        ));
     }
 
     /// The current estimate.

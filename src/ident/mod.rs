@@ -34,6 +34,38 @@ pub struct Sample {
     pub force: f64,
     /// Whether `force` is a usable measurement.
     pub force_usable: bool,
+    /// The tool's position perpendicular to n from the start pose (`RIst` X Y Z),
+    /// mm. While it moves along the surface faster than
+    /// [`MOVING_SPEED`](crate::control::tracking::MOVING_SPEED) the stiffness fit
+    /// takes no sample and restarts: the surface under the tool moves (a slope, a
+    /// curve), `X_E` is not one constant and `F` against `X` no line — on a 20 N/mm
+    /// pad rising 5° it read 17.3 ± 0.3 N/mm. The value trusted before stays.
+    pub tangential: [f64; 3],
+}
+
+impl Sample {
+    /// The sample of one cycle from the pose `offset` from the start pose (X Y Z A B
+    /// C, mm and deg) and the unit direction `n` (`ident::direction`): the position
+    /// along n and the translation perpendicular to it.
+    pub fn along(
+        n: &[f64; 6],
+        cycle_index: u64,
+        offset: &[f64; 6],
+        command: f64,
+        force: f64,
+        force_usable: bool,
+    ) -> Self {
+        let position: f64 = (0..6).map(|i| offset[i] * n[i]).sum();
+        let along_xyz: f64 = (0..3).map(|i| offset[i] * n[i]).sum();
+        Self {
+            cycle_index,
+            position,
+            command,
+            force,
+            force_usable,
+            tangential: std::array::from_fn(|i| offset[i] - along_xyz * n[i]),
+        }
+    }
 }
 
 /// A value with its standard deviation, and whether the data in memory still
@@ -165,6 +197,8 @@ pub struct CellEstimator {
     /// The same for the stiffness fit.
     stiffness_at: f64,
     stiffness_now: bool,
+    /// The previous sample's tangential position (consecutive cycles only).
+    tangential: Option<[f64; 3]>,
 }
 
 impl CellEstimator {
@@ -181,6 +215,7 @@ impl CellEstimator {
             lag_now: false,
             stiffness_at: 0.0,
             stiffness_now: false,
+            tangential: None,
         }
     }
 
@@ -192,6 +227,7 @@ impl CellEstimator {
             Some(last) if s.cycle_index != last + 1 => {
                 self.lag.restart();
                 self.stiffness.restart();
+                self.tangential = None;
             }
             _ => {}
         }
@@ -199,7 +235,15 @@ impl CellEstimator {
         let t = s.cycle_index as f64 * self.h;
         self.lag.observe(s.position);
         self.lag.command(s.command);
-        if s.force_usable {
+        let step = self.tangential.replace(s.tangential).map_or(0.0, |p| {
+            let d: [f64; 3] = std::array::from_fn(|i| s.tangential[i] - p[i]);
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        });
+        // NaN (no RIst) counts as moving: no sample without a position.
+        let still = step <= crate::control::tracking::MOVING_SPEED * self.h;
+        if !still {
+            self.stiffness.restart();
+        } else if s.force_usable {
             self.stiffness.push(s.position, s.force);
         } else {
             self.stiffness.restart();
@@ -221,6 +265,7 @@ impl CellEstimator {
     /// A new RSI session: positions are relative to a new start pose.
     pub(crate) fn new_session(&mut self) {
         self.last_index = None;
+        self.tangential = None;
         self.lag.session_start();
         self.stiffness.restart();
         self.lag_now = false;
@@ -302,6 +347,7 @@ mod tests {
                 command: u,
                 force: 82.0 * (x - 5.0).max(0.0),
                 force_usable: true,
+                tangential: [0.0; 3],
             });
             out.push(est.estimate());
             x = plant.step(u);
