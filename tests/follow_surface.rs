@@ -213,3 +213,50 @@ fn served_follow_surface_presses_the_rising_pad_within_the_bounds() {
     assert_eq!(p.contact_losses, 0, "{line}");
     assert!(p.rms_error_n <= 3.0 && p.max_error_n <= 10.0, "{line}");
 }
+
+/// A held reply (a duplicate, a stale IPOC, the genuine telegram after a forged
+/// IPOC + 1) repeats what the law decided: its record keeps the setpoint and the
+/// contact state. Before, a held reply recorded setpoint 0 and "free space", so
+/// `experiment` reported a 50 N error (the target d·0) where the true force never
+/// left 50 N, and a restart record written after it said "not in contact".
+#[test]
+fn held_replies_during_a_pass_keep_the_setpoint_and_the_contact_state() {
+    for faults in ["seed=3,forge-ipoc@4.2s:+1", "seed=3,duplicate@5s..5.5s:0.3"] {
+        let mut s = Scenario::load(
+            &repo("rsi_configs/scenarios/pass_flat_friction.toml"),
+            &[format!("link.faults={faults}")],
+        )
+        .unwrap();
+        let gw =
+            GatewayConfig::load(&repo("rsi_configs/gateway/follow_surface.toml"), &[]).unwrap();
+        let (gw, _) = experiment::own_gateway(&mut s, gw);
+        let out = experiment::run_gateway(&s, None, &gw, None).unwrap();
+        assert!(
+            out.link.forged + out.link.duplicated > 0,
+            "{faults}: no fault injected"
+        );
+        let tr = &out.trace;
+        let pass: Vec<usize> = (0..tr.t.len())
+            .filter(|&i| (3.0..=8.0).contains(&tr.t[i]))
+            .collect();
+        assert!(pass.len() > 300, "{faults}");
+        for &i in &pass {
+            assert_eq!(
+                tr.setpoint[i], 10.0,
+                "{faults}: setpoint at {:.3} s",
+                tr.t[i]
+            );
+            assert!(
+                tr.in_contact[i],
+                "{faults}: not in contact at {:.3} s",
+                tr.t[i]
+            );
+        }
+        let p = out.metrics.pass.clone().unwrap();
+        assert!(
+            p.max_error_n <= 10.0,
+            "{faults}: {}",
+            show("pass_flat_friction", &p)
+        );
+    }
+}

@@ -378,6 +378,19 @@ pub struct Cycle {
     /// This press has cleared (or tried to clear) a stop already.
     reset_used: bool,
     learning: Option<Learning>,
+    /// What the law's last step decided besides the correction (setpoint,
+    /// contact state, contact gain): a held reply repeats it, so the cycle
+    /// record, the restart record and the pass metrics of a duplicate or stale
+    /// telegram say what is in force, not "free space, setpoint 0".
+    decided: Decided,
+}
+
+/// The law's setpoint, contact state and contact gain of its last step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Decided {
+    setpoint: f64,
+    in_contact: bool,
+    gain: f64,
 }
 
 /// Consecutive telegrams the operator's reset (`control.reset_source`) must
@@ -442,6 +455,7 @@ impl Cycle {
             reset_since_ns: 0,
             reset_used: false,
             learning,
+            decided: Decided::default(),
         })
     }
 
@@ -470,6 +484,7 @@ impl Cycle {
         self.last_index = None;
         self.reset_held = 0;
         self.reset_used = false;
+        self.decided = Decided::default();
         self.controller.reset();
         if let Some(l) = &mut self.learning {
             l.estimator.new_session();
@@ -513,6 +528,11 @@ impl Cycle {
         self.tare_fresh = true;
         self.controller
             .resume(&s.correction, s.in_contact, s.gain, s.setpoint);
+        self.decided = Decided {
+            setpoint: s.setpoint.unwrap_or_default(),
+            in_contact: s.in_contact,
+            gain: s.gain,
+        };
     }
 
     /// The last run-time setpoint from the telegram in effect.
@@ -612,6 +632,9 @@ impl Cycle {
             ..CycleOutput::default()
         };
         if matches!(self.source, Source::Law) && self.law != LawKind::None && self.tared {
+            out.setpoint = self.decided.setpoint;
+            out.in_contact = self.decided.in_contact;
+            out.gain = self.decided.gain;
             let abc = self
                 .processing
                 .tool_abc(state.actual.map(|p| [p[3], p[4], p[5]]));
@@ -789,6 +812,11 @@ impl Cycle {
         out.in_contact = control.in_contact;
         out.saturated = control.saturated;
         out.gain = control.gain;
+        self.decided = Decided {
+            setpoint: control.setpoint,
+            in_contact: control.in_contact,
+            gain: control.gain,
+        };
         out.law_ran = usable && state.actual.is_some();
         out.dt = dt;
         control.correction
