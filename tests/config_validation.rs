@@ -334,7 +334,7 @@ fn cases() -> Vec<Case> {
         },
         Case {
             sets: &["control.tracking.hold=\"20s\""],
-            expect: "--set: control.tracking.hold = 20: must be 0s..=10s",
+            expect: "--set: control.tracking.hold = 20s: must be 0s..=10s",
             ..C
         },
         Case {

@@ -18,6 +18,7 @@ const DURATION_KEYS: &[&str] = &[
     "filter_f1",
     "filter_f2",
     "filter_f3",
+    "hold",
     "hold_max",
     "late_after",
     "max_dead_time",
@@ -58,5 +59,7 @@ mod tests {
         assert_eq!(value("cell.stiffness", 1e308), "1e308");
         assert_eq!(value("cell.dead_time", -1.0), "-1 s");
         assert_eq!(value("cell.dead_time", 1e300), "1e300 s");
+        // control.tracking.hold (issue 18) is written "1s": its refusal says "11s", not "11".
+        assert_eq!(value("control.tracking.hold", 11.0), "11s");
     }
 }
