@@ -409,6 +409,18 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            // Issue 18's tool load: a hostile 1e300 kg was accepted, and its weight
+            // swamped every contact force in rounding (the law pressed blind).
+            sets: &["sensor.processing.tool_load.mass=1e300"],
+            expect: "--set: sensor.processing.tool_load.mass = 1e300: must be ≤ 10000 kg (no robot carries more; a larger weight drowns the contact force in rounding)",
+            ..C
+        },
+        Case {
+            sets: &["sensor.processing.tool_load.cog=[0, 0, 1e9]"],
+            expect: "--set: sensor.processing.tool_load.cog = [0.0, 0.0, 1000000000.0]: every component must be within ±10000 mm of the sensor",
+            ..C
+        },
+        Case {
             sets: &["rsi.decimals=12", "sensor.stale_after=5s"],
             expect: "2 invalid values:\n  --set: rsi.decimals = 12: must be 0..=9\n  --set: sensor.stale_after = 5s: must be ≥ 1ms and ≤ 1s",
             ..C

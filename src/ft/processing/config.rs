@@ -205,7 +205,23 @@ impl ProcessingConfig {
             ),
             finite3("sensor_to_tool.abc", &self.sensor_to_tool.abc),
             non_negative("tool_load.mass", self.tool_load.mass),
+            if self.tool_load.mass > MAX_TOOL_MASS_KG {
+                Err(invalid(
+                    "tool_load.mass",
+                    "must be ≤ 10000 kg (no robot carries more; a larger weight drowns the contact force in rounding)",
+                ))
+            } else {
+                Ok(())
+            },
             finite3("tool_load.cog", &self.tool_load.cog),
+            if self.tool_load.cog.iter().any(|c| c.abs() > MAX_TOOL_COG_MM) {
+                Err(invalid(
+                    "tool_load.cog",
+                    "every component must be within ±10000 mm of the sensor",
+                ))
+            } else {
+                Ok(())
+            },
             finite3("fixed_abc", &self.fixed_abc),
             if self.tare.bias.iter().all(|v| v.is_finite()) {
                 Ok(())
@@ -238,6 +254,15 @@ impl ProcessingConfig {
         Ok([x / norm, y / norm, z / norm])
     }
 }
+
+/// The heaviest tool load accepted, kg: beyond any robot's payload (the largest
+/// carry about 1.3 t), well before the weight `m·g` swamps a contact force of a
+/// few newtons in rounding (at 1e300 kg the compensated force is 0 whatever
+/// the tool touches).
+const MAX_TOOL_MASS_KG: f64 = 10_000.0;
+
+/// The farthest centre of gravity accepted, mm from the sensor, per component.
+const MAX_TOOL_COG_MM: f64 = 10_000.0;
 
 fn invalid(key: &'static str, reason: &'static str) -> ProcessingError {
     ProcessingError::InvalidConfig { key, reason }
@@ -352,6 +377,9 @@ mod tests {
             ("gravity = [0, nan, 1]\n", "gravity"),
             ("[tool_load]\nmass = -1\n", "tool_load.mass"),
             ("[tool_load]\ncog = [0, inf, 0]\n", "tool_load.cog"),
+            ("[tool_load]\nmass = 1e300\n", "tool_load.mass"),
+            ("[tool_load]\nmass = 10000.1\n", "tool_load.mass"),
+            ("[tool_load]\ncog = [0, 0, -1e300]\n", "tool_load.cog"),
             (
                 "[sensor_to_tool]\nabc = [nan, 0, 0]\n",
                 "sensor_to_tool.abc",
