@@ -134,7 +134,7 @@ impl FailStopReason {
             }
             FailStopReason::Stale => "its state record is older than the restart gap",
             FailStopReason::NotResumable => {
-                "a session was running that is never resumed (relative or axis corrections: a HOLDON robot re-applies the last increment while unanswered)"
+                "a session was running that is never resumed (relative or axis corrections: a HOLDON robot re-applies the last increment while unanswered; a scripted move of identify or identify-payload: its script would start again from its beginning)"
             }
             FailStopReason::NotContinued => {
                 "the first telegram after the restart did not continue the recorded session (another source, a new RSI run or an IPOC that does not follow)"
@@ -452,6 +452,16 @@ fn stop_from_code(code: u8, axis: u8, above: u8) -> Option<Option<StopReason>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn not_resumable_names_every_session_it_covers() {
+        // A killed identify-payload's successor logged "relative or axis
+        // corrections" for a session of absolute corrections that was a script.
+        let why = FailStopReason::NotResumable.describe();
+        for what in ["relative", "axis", "identify-payload"] {
+            assert!(why.contains(what), "{what}: {why}");
+        }
+    }
 
     const GAP: u64 = 1_200_000_000;
 
