@@ -421,6 +421,30 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            // A finite 1e300 turned every processed wrench into inf or NaN.
+            sets: &["sensor.processing.gravity=[0, 0, -1e6]"],
+            expect: "--set: sensor.processing.gravity = [0.0, 0.0, -1000000.0]: its magnitude must be ≤ 20 m/s² (Earth's is 9.81)",
+            ..C
+        },
+        Case {
+            sets: &[
+                "sensor.processing.gravity=[0, 0, 0]",
+                "sensor.processing.tool_load.mass=2",
+            ],
+            expect: "--set: sensor.processing.gravity = [0.0, 0.0, 0.0]: its magnitude must be ≥ 1 m/s² with a tool_load.mass (Earth's is 9.81; without it the load is not compensated)",
+            ..C
+        },
+        Case {
+            sets: &["sensor.processing.sensor_to_tool.abc=[0, 1e6, 0]"],
+            expect: "--set: sensor.processing.sensor_to_tool.abc = [0.0, 1000000.0, 0.0]: every angle must be within ±360°",
+            ..C
+        },
+        Case {
+            sets: &["sensor.processing.tare.bias=[0, 0, 1e6, 0, 0, 0]"],
+            expect: "--set: sensor.processing.tare.bias = [0.0, 0.0, 1000000.0, 0.0, 0.0, 0.0]: every component must be within ±100000 N (N·m): beyond any sensor's range",
+            ..C
+        },
+        Case {
             sets: &["rsi.decimals=12", "sensor.stale_after=5s"],
             expect: "2 invalid values:\n  --set: rsi.decimals = 12: must be 0..=9\n  --set: sensor.stale_after = 5s: must be ≥ 1ms and ≤ 1s",
             ..C

@@ -151,6 +151,8 @@ fn a_status_field_missing_from_the_receive_list_is_refused_naming_it() {
             "127.0.0.1",
             "--set",
             "rsi.status.in_contact=\"Fg.Contact\"",
+            "--set",
+            "rsi.status.stop_code=\"Fg.Code\"",
         ])
         .output()
         .unwrap();
@@ -160,6 +162,13 @@ fn a_status_field_missing_from_the_receive_list_is_refused_naming_it() {
         stderr.contains("rsi.status.in_contact")
             && stderr.contains("Fg.Contact")
             && stderr.contains("not in the RECEIVE list"),
+        "{stderr}"
+    );
+    // Each missing field is offered its own free output channel and the type the
+    // shipped status XML gives it (ethernet_udp.xml's RECEIVE ends at Stop, output 7).
+    assert!(
+        stderr.contains("TAG=\"Fg.Contact\" TYPE=\"BOOL\" INDX=\"8\"")
+            && stderr.contains("TAG=\"Fg.Code\" TYPE=\"LONG\" INDX=\"9\""),
         "{stderr}"
     );
     // The correction is the gateway's own: refused as a status field too.

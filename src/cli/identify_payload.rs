@@ -278,18 +278,23 @@ fn served(
     };
     let mut gw = Gateway::start_with(cfg, rsi, a.listen, stop.clone(), attach)
         .context("starting the gateway")?;
-    eprintln!(
-        "identify-payload: serving {} on {} ({:?}); start RSI on the controller and hold the tool still in {} orientations for {:?} each (Ctrl-C stops)",
-        if end.is_some() {
-            "the tilt sequence"
-        } else {
-            "zero correction"
-        },
-        gw.local_addr(),
-        rsi.protocol,
-        a.orientations,
-        a.hold
-    );
+    let what = if end.is_some() {
+        format!(
+            "the tilt sequence on {} ({:?}); start RSI on the controller with the tool in free space: the gateway tilts it by {tilt}° and holds each orientation for {:?} (Ctrl-C stops)",
+            gw.local_addr(),
+            rsi.protocol,
+            a.hold
+        )
+    } else {
+        format!(
+            "zero correction on {} ({:?}); start RSI on the controller and hold the tool still in {} orientations for {:?} each (Ctrl-C stops)",
+            gw.local_addr(),
+            rsi.protocol,
+            a.orientations,
+            a.hold
+        )
+    };
+    eprintln!("identify-payload: serving {what}");
     let mut pairing = Pairing {
         samples: VecDeque::new(),
         holds: HoldDetector::new(HoldConfig::for_hold(a.hold.as_secs_f64(), h)),

@@ -707,20 +707,39 @@ fn serve_status(cx: &Context<'_>, f: &mut Findings) {
         .map(|c| c.slots)
         .ok();
     let own = [recv.slot("Stop", None), recv.slot("EStr", None)];
+    // The suggestion for a missing field: the next free output channels, one each,
+    // BOOL for the flags and LONG for the stop code (as the shipped status XML).
+    let mut next_channel = 1 + rsi
+        .receive
+        .iter()
+        .filter_map(|e| match e.index {
+            crate::rsi::layout::Index::Channel(c) => Some(u32::from(c)),
+            crate::rsi::layout::Index::Internal => None,
+        })
+        .max()
+        .unwrap_or(0);
     for (key, field) in cx.config.rsi.status.fields() {
         let Some(field) = field else { continue };
         match recv.slot_named(field) {
-            None => f.push(Finding::refuse(
-                key,
-                Some(field.to_string()),
-                format!(
-                    "not in the RECEIVE list of {} (declare it there, e.g. <ELEMENT TAG=\"{field}\" TYPE=\"LONG\" INDX=\"8\" HOLDON=\"1\"/>, and link its output in the robot's RSI context)",
-                    rsi.origin
-                ),
-            )),
+            None => {
+                let ty = if key.ends_with("stop_code") {
+                    "LONG"
+                } else {
+                    "BOOL"
+                };
+                f.push(Finding::refuse(
+                    key,
+                    Some(field.to_string()),
+                    format!(
+                        "not in the RECEIVE list of {} (declare it there, e.g. <ELEMENT TAG=\"{field}\" TYPE=\"{ty}\" INDX=\"{next_channel}\" HOLDON=\"1\"/>, and link its output in the robot's RSI context)",
+                        rsi.origin
+                    ),
+                ));
+                next_channel += 1;
+            }
             Some(slot) => {
-                let taken = correction.is_some_and(|c| c.contains(&slot))
-                    || own.contains(&Some(slot));
+                let taken =
+                    correction.is_some_and(|c| c.contains(&slot)) || own.contains(&Some(slot));
                 if taken {
                     f.push(Finding::refuse(
                         key,

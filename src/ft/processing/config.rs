@@ -197,13 +197,39 @@ impl ProcessingConfig {
 
     /// Every problem at once, in the order of the keys.
     pub fn problems(&self) -> Vec<ProcessingError> {
+        let g = self.gravity.iter().map(|v| v * v).sum::<f64>().sqrt();
         let checks = [
             finite3("gravity", &self.gravity),
+            if g > MAX_GRAVITY {
+                Err(invalid(
+                    "gravity",
+                    "its magnitude must be ≤ 20 m/s² (Earth's is 9.81)",
+                ))
+            } else if self.tool_load.mass > 0.0 && g < MIN_GRAVITY {
+                Err(invalid(
+                    "gravity",
+                    "its magnitude must be ≥ 1 m/s² with a tool_load.mass (Earth's is 9.81; without it the load is not compensated)",
+                ))
+            } else {
+                Ok(())
+            },
             finite3(
                 "sensor_to_tool.translation",
                 &self.sensor_to_tool.translation,
             ),
+            within3(
+                "sensor_to_tool.translation",
+                &self.sensor_to_tool.translation,
+                MAX_TOOL_COG_MM,
+                "every component must be within ±10000 mm",
+            ),
             finite3("sensor_to_tool.abc", &self.sensor_to_tool.abc),
+            within3(
+                "sensor_to_tool.abc",
+                &self.sensor_to_tool.abc,
+                360.0,
+                "every angle must be within ±360°",
+            ),
             non_negative("tool_load.mass", self.tool_load.mass),
             if self.tool_load.mass > MAX_TOOL_MASS_KG {
                 Err(invalid(
@@ -223,10 +249,21 @@ impl ProcessingConfig {
                 Ok(())
             },
             finite3("fixed_abc", &self.fixed_abc),
-            if self.tare.bias.iter().all(|v| v.is_finite()) {
-                Ok(())
-            } else {
+            within3(
+                "fixed_abc",
+                &self.fixed_abc,
+                360.0,
+                "every angle must be within ±360°",
+            ),
+            if !self.tare.bias.iter().all(|v| v.is_finite()) {
                 Err(invalid("tare.bias", "every component must be finite"))
+            } else if self.tare.bias.iter().any(|v| v.abs() > MAX_BIAS) {
+                Err(invalid(
+                    "tare.bias",
+                    "every component must be within ±100000 N (N·m): beyond any sensor's range",
+                ))
+            } else {
+                Ok(())
             },
             if self.tare.samples == 0 {
                 Err(invalid("tare.samples", "must be at least 1"))
@@ -275,6 +312,28 @@ fn finite3(key: &'static str, v: &[f64; 3]) -> Result<(), ProcessingError> {
         Err(invalid(key, "every component must be finite"))
     }
 }
+
+/// Every component within ±`max` (a finite value beyond it is a typo, and one such
+/// as 1e300 turns every wrench into inf or NaN).
+fn within3(
+    key: &'static str,
+    v: &[f64; 3],
+    max: f64,
+    reason: &'static str,
+) -> Result<(), ProcessingError> {
+    if v.iter().any(|x| x.abs() > max) {
+        Err(invalid(key, reason))
+    } else {
+        Ok(())
+    }
+}
+
+/// Largest magnitude of `gravity`, m/s².
+const MAX_GRAVITY: f64 = 20.0;
+/// Smallest magnitude of `gravity` with a tool load, m/s².
+const MIN_GRAVITY: f64 = 1.0;
+/// Largest magnitude of a `tare.bias` component, N or N·m.
+const MAX_BIAS: f64 = 100_000.0;
 
 fn non_negative(key: &'static str, v: f64) -> Result<(), ProcessingError> {
     if v.is_finite() && v >= 0.0 {
