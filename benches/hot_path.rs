@@ -17,6 +17,7 @@ use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::cycle::{Cycle, RobotState, SensorInput};
 use forcegate::ft::Wrench;
 use forcegate::rsi::{RsiConfig, TelegramEncoder, TelegramParser};
+use forcegate::time::Mono;
 
 /// The KR C2 layout the shipped configs use.
 const KRC2: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
@@ -144,15 +145,33 @@ fn handle_datagram(b: Bencher, law: &str) {
     // Session confirmed, tare done: the steady state.
     for _ in 0..200 {
         now += CYCLE_NS;
-        endpoint.exchange(now, from, stream.next(), &mut sensor, &mut out);
+        endpoint.exchange(
+            Mono::from_ns(now),
+            from,
+            stream.next(),
+            &mut sensor,
+            &mut out,
+        );
     }
-    let handled = endpoint.exchange(now + CYCLE_NS, from, stream.next(), &mut sensor, &mut out);
+    let handled = endpoint.exchange(
+        Mono::from_ns(now + CYCLE_NS),
+        from,
+        stream.next(),
+        &mut sensor,
+        &mut out,
+    );
     assert_eq!(handled, Handled::Reply, "steady state answers with the law");
     now += CYCLE_NS;
     b.bench_local(|| {
         now += CYCLE_NS;
         let bytes = stream.next();
-        black_box(endpoint.exchange(now, from, black_box(bytes), &mut sensor, &mut out))
+        black_box(endpoint.exchange(
+            Mono::from_ns(now),
+            from,
+            black_box(bytes),
+            &mut sensor,
+            &mut out,
+        ))
     });
 }
 
@@ -171,7 +190,7 @@ fn handle_datagram_with_state_record(b: Bencher, law: &str) {
     impl forcegate::cycle::endpoint::CycleIo for StateRecord {
         fn sensor(
             &mut self,
-            _now_ns: u64,
+            _now: Mono,
             _pending: Option<&forcegate::cycle::endpoint::Pending>,
         ) -> SensorInput {
             self.sensor
@@ -196,13 +215,22 @@ fn handle_datagram_with_state_record(b: Bencher, law: &str) {
     let mut now = 0u64;
     for _ in 0..201 {
         now += CYCLE_NS;
-        endpoint.exchange(now, from, stream.next(), &mut io, &mut out);
+        endpoint.exchange(Mono::from_ns(now), from, stream.next(), &mut io, &mut out);
     }
-    assert!(endpoint.snapshot(1, now).is_some(), "a session to record");
+    assert!(
+        endpoint.snapshot(Mono::from_ns(now), 1).is_some(),
+        "a session to record"
+    );
     b.bench_local(|| {
         now += CYCLE_NS;
         let bytes = stream.next();
-        black_box(endpoint.exchange(now, from, black_box(bytes), &mut io, &mut out))
+        black_box(endpoint.exchange(
+            Mono::from_ns(now),
+            from,
+            black_box(bytes),
+            &mut io,
+            &mut out,
+        ))
     });
 }
 
@@ -229,12 +257,12 @@ fn cycle_step(b: Bencher, law: &str) {
         now += CYCLE_NS;
         state.ipoc += 12;
         state.cycle_index += 1;
-        cycle.step(&state, &sensor, now);
+        cycle.step(Mono::from_ns(now), &state, &sensor);
     }
     b.bench_local(|| {
         now += CYCLE_NS;
         state.ipoc += 12;
         state.cycle_index += 1;
-        black_box(cycle.step(black_box(&state), &sensor, now))
+        black_box(cycle.step(Mono::from_ns(now), black_box(&state), &sensor))
     });
 }

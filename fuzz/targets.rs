@@ -33,6 +33,7 @@ use forcegate::ft::rdt::{self, Record};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::rsi::framing::Framer;
 use forcegate::rsi::telegram::{TelegramEncoder, TelegramParser};
+use forcegate::time::Mono;
 
 /// A target body.
 pub type Body = fn(&[u8]);
@@ -493,7 +494,7 @@ impl AnswerCheck {
         } = self;
         let (law, rounding) = (*law, *rounding);
         let mut io = (*sensor, Vec::new());
-        let handled = ep.exchange(now, from, datagram, &mut io, reply);
+        let handled = ep.exchange(Mono::from_ns(now), from, datagram, &mut io, reply);
         for ev in io.1 {
             if let forcegate::cycle::event::EventKind::SessionStarted { peer, .. } = ev.kind {
                 last.retain(|(a, _)| *a != peer);

@@ -22,6 +22,7 @@ pub mod report;
 pub mod rsi;
 pub mod signal;
 pub mod sim;
+pub mod time;
 pub mod units;
 
 /// An error and its sources on one line: `error: cause: root cause`.

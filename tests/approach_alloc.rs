@@ -19,6 +19,7 @@ fn approach_identification_and_adaptation_do_not_allocate() {
     use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
     use forcegate::rsi::RsiConfig;
     use forcegate::sim::mock_krc::{MockKrc, MockParams};
+    use forcegate::time::Mono;
     let rsi = RsiConfig::parse(KRC2, "krc2").unwrap();
     for (law, surface) in [("damping", 3.0), ("explicit_i", 3.0), ("stiffness", 0.5)] {
         let path = std::path::PathBuf::from(format!("rsi_configs/gateway/{law}.toml"));
@@ -49,7 +50,7 @@ fn approach_identification_and_adaptation_do_not_allocate() {
             let measure = k >= 20;
             let (handled, gain) = alloc::counted(measure, || {
                 let handled = endpoint.exchange(
-                    k * 12_000_000,
+                    Mono::from_ns(k * 12_000_000),
                     SIMULATED_CONTROLLER,
                     &telegram,
                     &mut input,

@@ -14,6 +14,7 @@ use forcegate::cycle::event_ring::event_ring;
 use forcegate::gateway::telemetry::{
     ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry, TelemetryInfo,
 };
+use forcegate::time::Mono;
 
 use common::alloc;
 
@@ -71,7 +72,10 @@ fn publishing_cycle_state_never_allocates() {
             correction_norm_mm: i as f64 * 1e-3,
         });
         let kind = events[(i as usize) % events.len()];
-        let ev = GatewayEvent { at_ns: i, kind };
+        let ev = GatewayEvent {
+            at_ns: Mono::from_ns(i),
+            kind,
+        };
         telemetry.observe_event(&ev);
         // Nobody drains: after 8 the ring is full and pushes drop and count.
         sink.emit(ev);
@@ -147,8 +151,10 @@ fn the_recorder_hand_off_never_allocates() {
     };
     let mut step = |i: usize, io: &mut HandOff| {
         let now = i as u64 * 12_000_000;
-        if let Ok(reply) = endpoint.handle(now, SIMULATED_CONTROLLER, &telegrams[i], io) {
-            reply.sent(now + 30_000);
+        if let Ok(reply) =
+            endpoint.handle(Mono::from_ns(now), SIMULATED_CONTROLLER, &telegrams[i], io)
+        {
+            reply.sent(Mono::from_ns(now + 30_000));
         }
         for s in 0..4u32 {
             let sample = SampleRecord {
@@ -198,7 +204,7 @@ struct HandOff {
 impl forcegate::cycle::endpoint::CycleIo for HandOff {
     fn sensor(
         &mut self,
-        _now_ns: u64,
+        _now: Mono,
         _pending: Option<&forcegate::cycle::endpoint::Pending>,
     ) -> forcegate::cycle::SensorInput {
         forcegate::cycle::SensorInput::NONE

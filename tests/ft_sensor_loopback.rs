@@ -11,7 +11,7 @@ use forcegate::ft::{SampleRecord, health::HealthConfig, health::UsabilityPolicy}
 use forcegate::gateway::sensor::{
     SensorClient, SensorConfig, SensorError, SensorHandle, SensorReading,
 };
-use forcegate::platform::clock::now_ns;
+use forcegate::platform::clock;
 use forcegate::sim::ft_device::{DeviceConfig, Fault};
 use tokio::runtime::Runtime;
 
@@ -61,14 +61,14 @@ fn wait_for(
     what: &str,
     mut pred: impl FnMut(&SensorReading) -> bool,
 ) -> SensorReading {
-    let deadline = now_ns() + 5_000_000_000;
+    let deadline = clock::now().as_ns() + 5_000_000_000;
     loop {
-        let r = h.read(now_ns());
+        let r = h.read(clock::now().as_ns());
         if pred(&r) {
             return r;
         }
         assert!(
-            now_ns() < deadline,
+            clock::now().as_ns() < deadline,
             "timed out waiting for {what}; last {r:?}"
         );
         std::thread::sleep(Duration::from_millis(1));
@@ -91,20 +91,20 @@ fn streams_exact_values_mean_and_reader_never_blocks() {
     let r = wait_for(&mut h, "a usable sample", |r| r.usable);
     assert!(close(&r.latest.unwrap().wrench, &W, 1e-6));
     // mean since previous read
-    h.read(now_ns());
+    h.read(clock::now().as_ns());
     let r = wait_for(&mut h, "samples in the mean", |r| r.count > 0);
     assert!(close(&r.mean.unwrap(), &W, 1e-6), "{:?}", r.mean);
     // The reader loops freely; every sample is counted exactly once across reads.
-    let start = h.read(now_ns()).health.received;
+    let start = h.read(clock::now().as_ns()).health.received;
     let mut total = 0u64;
     for _ in 0..200_000 {
-        let r = h.read(now_ns());
+        let r = h.read(clock::now().as_ns());
         total += u64::from(r.count);
         if let Some(m) = r.mean {
             assert!(close(&m, &W, 1e-6));
         }
     }
-    let r = h.read(now_ns());
+    let r = h.read(clock::now().as_ns());
     total += u64::from(r.count);
     let end = r.health.received;
     assert_eq!(
@@ -480,7 +480,7 @@ fn stop_sends_stop_to_the_sensor() {
     let (sensor, to, c, mut h, _ring) = scripted(&rt);
     sensor.send(to, &[record(1, 1.0)]);
     c.wait_streaming(Duration::from_secs(5)).unwrap();
-    assert!(h.read(now_ns()).latest.is_some());
+    assert!(h.read(clock::now().as_ns()).latest.is_some());
     c.stop().unwrap();
     until_stop(&sensor);
 }
@@ -616,7 +616,7 @@ fn waiting_for_the_stream_is_bounded_and_names_the_sensor() {
     let emu = start_emu(device());
     let (c, mut h) = start(&rt, client(emu.addr)).unwrap();
     rt.block_on(c.streaming(Duration::from_secs(5))).unwrap();
-    assert!(h.read(now_ns()).latest.is_some());
+    assert!(h.read(clock::now().as_ns()).latest.is_some());
     c.stop().unwrap();
 }
 
@@ -645,7 +645,7 @@ fn read_and_request_restart_allocate_nothing() {
     let mut samples = 0u64;
     let allocations = common::alloc::during(|| {
         for i in 0..20_000 {
-            let r = h.read(now_ns());
+            let r = h.read(clock::now().as_ns());
             samples += u64::from(r.count);
             if i % 5_000 == 0 {
                 h.request_restart();

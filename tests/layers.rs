@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 /// Lowest first: each module may import only the ones above it.
 const LAYERS: &[&str] = &[
-    "platform", "units", "signal", "kin", "rsi", "ft", "control", "ident", "analysis", "config",
-    "cycle", "sim", "record", "report", "gateway", "harness", "cli",
+    "time", "platform", "units", "signal", "kin", "rsi", "ft", "control", "ident", "analysis",
+    "config", "cycle", "sim", "record", "report", "gateway", "harness", "cli",
 ];
 
 /// The code of a file without comments and its trailing test module.

@@ -13,6 +13,7 @@ use forcegate::harness::mock_krc::{self as mock_io, MockRun};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
 use forcegate::sim::plant::step_response;
+use forcegate::time::Mono;
 
 const CYCLES: u64 = 1200;
 const STEP_Z: f64 = -2.0;
@@ -200,7 +201,7 @@ fn a_stray_ipoc_plus_one_does_not_speed_up_the_law() {
     let mut z = Vec::new();
     for ipoc in ipocs {
         e.exchange(
-            0,
+            Mono::from_ns(0),
             SIMULATED_CONTROLLER,
             tel(ipoc).as_bytes(),
             &mut free,

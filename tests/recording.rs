@@ -29,6 +29,7 @@ use forcegate::record::{self, Metadata, Recorder, RecorderConfig};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::ft_device::DeviceConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
+use forcegate::time::Nanos;
 
 use common::Emu;
 
@@ -328,7 +329,7 @@ fn removing_the_record_directory_stops_recording_not_the_producers() {
         Metadata::new("serve", &cfg, ""),
     )
     .unwrap();
-    let start = forcegate::platform::clock::now_ns();
+    let start = forcegate::platform::clock::now();
     let mut pushed = 0u64;
     let mut removed = false;
     let give_up = std::time::Instant::now() + Duration::from_secs(20);
@@ -340,8 +341,8 @@ fn removing_the_record_directory_stops_recording_not_the_producers() {
             recorder.stats()
         );
         let record = CycleRecord {
-            rx_ns: start + k * 4_000_000,
-            turnaround_ns: 20_000,
+            rx_ns: start + Nanos::from_ns(k * 4_000_000),
+            turnaround_ns: Nanos::from_ns(20_000),
             late: false,
             sent: true,
             session: 1,

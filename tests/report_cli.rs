@@ -416,7 +416,7 @@ fn sigkill_mid_run_loses_at_most_the_last_flush() {
         }
     }
     child.kill().unwrap(); // SIGKILL
-    let killed_at = forcegate::platform::clock::unix_ns();
+    let killed_at = forcegate::platform::clock::unix_now().as_ns();
     child.wait().unwrap();
 
     let r = report::read(std::slice::from_ref(&path)).unwrap();

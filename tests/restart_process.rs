@@ -319,8 +319,8 @@ fn state_path(name: &str) -> PathBuf {
     let old = Snapshot {
         config_hash: 0,
         boot_id: forcegate::platform::state_file::boot_id() ^ 1,
-        written_ns: 1,
-        last_rx_ns: 1,
+        written_ns: forcegate::time::Mono::from_ns(1),
+        last_rx_ns: forcegate::time::Mono::from_ns(1),
         peer: "127.0.0.1:1".parse().unwrap(),
         tcp: false,
         last_ipoc: 1,

@@ -15,6 +15,7 @@ use forcegate::cycle::restart::{RECORD_LEN, Snapshot, Startup};
 use forcegate::platform::state_file::StateFile;
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
+use forcegate::time::Mono;
 
 const CYCLE_NS: u64 = 12_000_000;
 
@@ -52,7 +53,7 @@ fn session_on(rsi: &RsiConfig, cfg: &GatewayConfig, n: u64) -> (RsiEndpoint, Moc
         now = (k + 1) * CYCLE_NS;
         mock.tick(&mut tx).unwrap();
         let h = ep.exchange(
-            now,
+            Mono::from_ns(now),
             SIMULATED_CONTROLLER,
             &tx,
             &mut { SensorInput::NONE },
@@ -67,7 +68,7 @@ fn session_on(rsi: &RsiConfig, cfg: &GatewayConfig, n: u64) -> (RsiEndpoint, Moc
 
 fn restarted(cfg: &GatewayConfig, snap: Snapshot, now: u64) -> RsiEndpoint {
     let mut ep = RsiEndpoint::new(&rsi(), cfg).unwrap();
-    ep.start(now, Startup::Resume(Box::new(snap)));
+    ep.start(Mono::from_ns(now), Startup::Resume(Box::new(snap)));
     ep
 }
 
@@ -78,7 +79,7 @@ fn answered(ep: &mut RsiEndpoint, mock: &mut MockKrc, from: SocketAddr, now: u64
         .filter(|k| {
             mock.tick(&mut tx).unwrap();
             ep.exchange(
-                now + k * CYCLE_NS,
+                Mono::from_ns(now + k * CYCLE_NS),
                 from,
                 &tx,
                 &mut { SensorInput::NONE },
@@ -93,7 +94,9 @@ fn answered(ep: &mut RsiEndpoint, mock: &mut MockKrc, from: SocketAddr, now: u64
 fn the_recorded_controller_continuing_resumes() {
     let cfg = config(&[]);
     let (ep, mut mock, now) = session(&cfg, 50);
-    let snap = ep.snapshot(1, now).expect("a session to record");
+    let snap = ep
+        .snapshot(Mono::from_ns(now), 1)
+        .expect("a session to record");
     let mut next = restarted(&cfg, snap, now);
     assert_eq!(
         answered(&mut next, &mut mock, SIMULATED_CONTROLLER, now, 20),
@@ -106,7 +109,7 @@ fn the_recorded_controller_continuing_resumes() {
 fn another_source_first_after_the_restart_is_fail_stop_not_a_takeover() {
     let cfg = config(&[]);
     let (ep, mut mock, now) = session(&cfg, 50);
-    let snap = ep.snapshot(1, now).unwrap();
+    let snap = ep.snapshot(Mono::from_ns(now), 1).unwrap();
     let mut next = restarted(&cfg, snap, now);
     // Long after the recorded telegram (beyond the peer timeout), another
     // port of the controller's IP sends first.
@@ -126,7 +129,7 @@ fn another_source_first_after_the_restart_is_fail_stop_not_a_takeover() {
 fn a_new_rsi_run_of_the_recorded_controller_is_fail_stop() {
     let cfg = config(&[]);
     let (ep, _, now) = session(&cfg, 50);
-    let snap = ep.snapshot(1, now).unwrap();
+    let snap = ep.snapshot(Mono::from_ns(now), 1).unwrap();
     let mut next = restarted(&cfg, snap, now);
     // The robot program restarted RSI: its first telegram carries only the
     // IPOC, which continues by the time passed (a millisecond timestamp).
@@ -134,7 +137,7 @@ fn a_new_rsi_run_of_the_recorded_controller_is_fail_stop() {
     let first = format!("<Rob TYPE=\"KUKA\"><IPOC>{ipoc}</IPOC></Rob>");
     let mut out = Vec::new();
     let h = next.exchange(
-        now + 10 * CYCLE_NS,
+        Mono::from_ns(now + 10 * CYCLE_NS),
         SIMULATED_CONTROLLER,
         first.as_bytes(),
         &mut { SensorInput::NONE },
@@ -149,7 +152,7 @@ fn a_new_rsi_run_of_the_recorded_controller_is_fail_stop() {
 fn a_record_beyond_the_configs_limits_is_not_resumed() {
     let cfg = config(&[]);
     let (ep, mut mock, now) = session(&cfg, 50);
-    let mut snap = ep.snapshot(1, now).unwrap();
+    let mut snap = ep.snapshot(Mono::from_ns(now), 1).unwrap();
     snap.correction[2] = -(cfg.control.limits.max_correction + 1.0);
     let mut next = restarted(&cfg, snap, now);
     assert_eq!(
@@ -165,7 +168,9 @@ fn relative_corrections_are_recorded_but_never_resumed() {
     assert_eq!(cfg.rsi.correction, CorrectionMode::Relative);
     let (ep, mut mock, now) = session(&cfg, 50);
     // Recorded, so that a restart knows a session was running ...
-    let snap = ep.snapshot(1, now).expect("a running session is recorded");
+    let snap = ep
+        .snapshot(Mono::from_ns(now), 1)
+        .expect("a running session is recorded");
     // ... and is fail-stop, not a normal start: a robot with HOLDON re-applied
     // the last increment while unanswered, so the record is not what it applies.
     let mut next = restarted(&cfg, snap, now);
@@ -182,9 +187,11 @@ fn axis_corrections_are_recorded_but_never_resumed() {
     let rsi = RsiConfig::load(Path::new("rsi_configs/krc2/ros_rsi_ethernet_ak.xml")).unwrap();
     let cfg = config(&[]);
     let (ep, mut mock, now) = session_on(&rsi, &cfg, 50);
-    let snap = ep.snapshot(1, now).expect("a running session is recorded");
+    let snap = ep
+        .snapshot(Mono::from_ns(now), 1)
+        .expect("a running session is recorded");
     let mut next = RsiEndpoint::new(&rsi, &cfg).unwrap();
-    next.start(now, Startup::Resume(Box::new(snap)));
+    next.start(Mono::from_ns(now), Startup::Resume(Box::new(snap)));
     assert_eq!(
         answered(&mut next, &mut mock, SIMULATED_CONTROLLER, now, 20),
         0

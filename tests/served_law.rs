@@ -116,7 +116,7 @@ fn served_matches_lockstep(case: &Case) {
         reference.time_to_contact_s,
         cell.mock,
         report.session.late,
-        report.session.max_turnaround_ns as f64 * 1e-6,
+        report.session.max_turnaround_ns.as_ns() as f64 * 1e-6,
         report.sensor,
     );
 

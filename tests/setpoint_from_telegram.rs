@@ -9,6 +9,7 @@ use forcegate::cycle::SensorInput;
 use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::ft::Wrench;
 use forcegate::rsi::config::RsiConfig;
+use forcegate::time::Mono;
 
 fn telegram(ipoc: u64, c11: f64) -> String {
     format!(
@@ -40,7 +41,7 @@ fn explicit_i_takes_its_force_setpoint_from_tech_c11() {
     for (k, f) in [(0u64, 30.0), (1, 30.0), (2, 12.5)] {
         assert_eq!(
             e.exchange(
-                0,
+                Mono::from_ns(0),
                 SIMULATED_CONTROLLER,
                 telegram(1_000 + 12 * k, f).as_bytes(),
                 &mut free,
@@ -96,7 +97,7 @@ fn the_robot_program_switches_the_law_off_and_on_with_tech_c12() {
     let mut z = Vec::new();
     for (k, on) in [1u8, 1, 0, 0, 1].iter().enumerate() {
         e.exchange(
-            0,
+            Mono::from_ns(0),
             SIMULATED_CONTROLLER,
             tel(1_000 + 12 * k as u64, *on).as_bytes(),
             &mut free,
@@ -144,7 +145,13 @@ fn an_out_of_range_setpoint_is_held_counted_and_announced_once() {
     for (k, (&v, &want)) in sent.iter().zip(&held).enumerate() {
         let t = telegram(1_000 + 12 * k as u64, v);
         assert_eq!(
-            e.exchange(0, SIMULATED_CONTROLLER, t.as_bytes(), &mut inbox, &mut out),
+            e.exchange(
+                Mono::from_ns(0),
+                SIMULATED_CONTROLLER,
+                t.as_bytes(),
+                &mut inbox,
+                &mut out
+            ),
             Handled::Reply
         );
         assert_eq!(e.last().1.setpoint, want, "telegram {k} ({v})");

@@ -5,6 +5,7 @@
 mod common;
 
 use forcegate::rsi::{RsiConfig, TelegramEncoder, TelegramParser};
+use forcegate::time::Mono;
 
 use common::alloc;
 
@@ -147,7 +148,7 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
             let measure = k >= 500;
             let handled = alloc::counted(measure, || {
                 endpoint.exchange(
-                    k * 12_000_000,
+                    Mono::from_ns(k * 12_000_000),
                     SIMULATED_CONTROLLER,
                     &telegram,
                     &mut input,
@@ -207,7 +208,7 @@ fn the_axis_correction_cycle_does_not_allocate_for_any_law() {
                 let mut input = world.sense(mock.actual_pose(), 0.012);
                 let handled = alloc::counted(k >= 500, || {
                     endpoint.exchange(
-                        k * 12_000_000,
+                        Mono::from_ns(k * 12_000_000),
                         SIMULATED_CONTROLLER,
                         &telegram,
                         &mut input,
@@ -270,7 +271,7 @@ fn the_status_fields_do_not_allocate_for_any_law() {
             let mut input = world.sense(mock.actual_pose(), 0.012);
             let handled = alloc::counted(k >= 500, || {
                 endpoint.exchange(
-                    k * 12_000_000,
+                    Mono::from_ns(k * 12_000_000),
                     SIMULATED_CONTROLLER,
                     &telegram,
                     &mut input,

@@ -15,6 +15,7 @@ use forcegate::cycle::endpoint::{CycleIo, Pending, RsiEndpoint, SIMULATED_CONTRO
 use forcegate::rsi::RsiConfig;
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
 use forcegate::sim::virtual_env::{VirtualEnvironment, VirtualSensor};
+use forcegate::time::Mono;
 
 use common::alloc;
 
@@ -25,7 +26,7 @@ static GLOBAL: alloc::Counting = alloc::Counting;
 struct Virtual(VirtualSensor);
 
 impl CycleIo for Virtual {
-    fn sensor(&mut self, _now_ns: u64, pending: Option<&Pending>) -> SensorInput {
+    fn sensor(&mut self, _now: Mono, pending: Option<&Pending>) -> SensorInput {
         match pending {
             Some(p) => self.0.sense(&p.state, p.start_pose),
             None => SensorInput::NONE,
@@ -50,7 +51,13 @@ fn the_virtual_environment_cycle_does_not_allocate_and_presses_at_50_n() {
         let now = k * 12_000_000;
         let measure = k >= 1000;
         let answered = alloc::counted(measure, || {
-            endpoint.exchange(now, SIMULATED_CONTROLLER, &telegram, &mut io, &mut reply)
+            endpoint.exchange(
+                Mono::from_ns(now),
+                SIMULATED_CONTROLLER,
+                &telegram,
+                &mut io,
+                &mut reply,
+            )
         });
         counted += u64::from(measure);
         assert!(answered.replied(), "cycle {k}: {answered:?}");

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use forcegate::analysis::metrics::{ExperimentMetrics, SegmentMetrics};
 use forcegate::config::GatewayConfig;
-use forcegate::platform::clock::unix_ns;
+use forcegate::platform::clock;
 use forcegate::record::{LockstepRecorder, Metadata, RecorderConfig};
 use forcegate::report::figures::{Variant, sweep_figure};
 use forcegate::report::plot;
@@ -226,7 +226,7 @@ fn run_recording(
     } else {
         "unstable (experiment runs it anyway)"
     });
-    let mut recorder = LockstepRecorder::create(cfg, meta, unix_ns())?;
+    let mut recorder = LockstepRecorder::create(cfg, meta, clock::unix_now().as_ns())?;
     let outcome = experiment::run_gateway(s, rsi, gw, Some(&mut recorder))?;
     let stats = recorder.finish()?;
     eprintln!(

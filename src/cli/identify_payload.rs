@@ -228,7 +228,11 @@ impl Pairing {
         self.records += 1;
         self.robot_time = self.robot_time.max(r.output.t);
         let (mut sum, mut n) = (Wrench::ZERO, 0u32);
-        while self.samples.front().is_some_and(|s| s.t_ns <= r.rx_ns) {
+        while self
+            .samples
+            .front()
+            .is_some_and(|s| s.t_ns <= r.rx_ns.as_ns())
+        {
             if let Some(s) = self.samples.pop_front() {
                 sum += s.wrench;
                 n += 1;
@@ -340,8 +344,8 @@ mod tests {
 
     fn record(k: u64, pose: [f64; 6]) -> CycleRecord {
         CycleRecord {
-            rx_ns: k * 12_000_000,
-            turnaround_ns: 0,
+            rx_ns: forcegate::time::Mono::from_ns(k * 12_000_000),
+            turnaround_ns: forcegate::time::Nanos::ZERO,
             late: false,
             sent: true,
             session: 1,

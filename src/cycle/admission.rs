@@ -34,6 +34,8 @@
 
 use std::net::{IpAddr, SocketAddr};
 
+use crate::time::{Mono, Nanos};
+
 /// Candidate table size: enough for a robot and a few strangers at once.
 const CANDIDATES: usize = 4;
 
@@ -46,8 +48,8 @@ const CANDIDATE_MAX_STEPS: u64 = 4;
 pub struct AdmissionConfig {
     /// Controller IPs allowed to talk; empty = any (the first sender starts).
     pub allow: Vec<IpAddr>,
-    /// A confirmed peer is alive while it sent within this, ns.
-    pub peer_timeout_ns: u64,
+    /// A confirmed peer is alive while it sent within this.
+    pub peer_timeout_ns: Nanos,
     /// Telegrams that confirm a session, a takeover or a restart (≥ 1).
     pub confirmations: u32,
     /// The expected IPOC step (cycle in ms), for candidate sequences.
@@ -86,7 +88,7 @@ struct Candidate {
     from: SocketAddr,
     last_ipoc: u64,
     count: u32,
-    last_rx_ns: u64,
+    last_rx_ns: Mono,
 }
 
 /// Peer pinning and candidate confirmation.
@@ -95,7 +97,7 @@ pub struct Admission {
     config: AdmissionConfig,
     peer: Option<SocketAddr>,
     peer_telegrams: u64,
-    peer_last_ns: u64,
+    peer_last_ns: Mono,
     peer_closed: bool,
     candidates: [Option<Candidate>; CANDIDATES],
     /// The session peer's own restart sequence (IPOC jumps after a silence).
@@ -111,7 +113,7 @@ impl Admission {
             config,
             peer: None,
             peer_telegrams: 0,
-            peer_last_ns: 0,
+            peer_last_ns: Mono::ZERO,
             peer_closed: false,
             candidates: [None; CANDIDATES],
             restart: None,
@@ -128,8 +130,8 @@ impl Admission {
         self.peer.is_some() && self.peer_telegrams >= u64::from(self.config.confirmations)
     }
 
-    /// Where a datagram from `from` at `now_ns` stands, before it is parsed.
-    pub fn source(&self, now_ns: u64, from: SocketAddr) -> Source {
+    /// Where a datagram from `from` at `now` stands, before it is parsed.
+    pub fn source(&self, now: Mono, from: SocketAddr) -> Source {
         if from.port() == 0 || !self.allowed(from.ip()) {
             return Source::Stranger;
         }
@@ -138,65 +140,65 @@ impl Admission {
             Some(p) if self.config.reconnect_same_ip && same_ip(p.ip(), from.ip()) => {
                 Source::Newcomer
             }
-            Some(_) if self.peer_alive(now_ns) => Source::Stranger,
+            Some(_) if self.peer_alive(now) => Source::Stranger,
             _ => Source::Newcomer,
         }
     }
 
-    /// The session's peer continued the run at `now_ns`: it is alive, and any
+    /// The session's peer continued the run at `now`: it is alive, and any
     /// restart sequence it seemed to start was not one.
-    pub(crate) fn peer_continued(&mut self, now_ns: u64) {
+    pub(crate) fn peer_continued(&mut self, now: Mono) {
         self.peer_telegrams = self.peer_telegrams.saturating_add(1);
-        self.peer_last_ns = now_ns;
+        self.peer_last_ns = now;
         self.restart = None;
     }
 
     /// The session's peer sent an IPOC that may start a new run (after the
     /// restart gap); confirmed when the sequence is long enough.
-    pub(crate) fn restart_candidate(&mut self, now_ns: u64, ipoc: u64) -> Progress {
+    pub(crate) fn restart_candidate(&mut self, now: Mono, ipoc: u64) -> Progress {
         let Some(peer) = self.peer else {
             return Progress::Pending(0);
         };
-        let next = self.advance(self.restart, peer, ipoc, now_ns);
+        let next = self.advance(now, self.restart, peer, ipoc);
         self.restart = Some(next);
         self.progress(next.count)
     }
 
     /// A newcomer's valid telegram: a first session starts at once; otherwise
     /// it counts towards a takeover.
-    pub fn newcomer(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Progress {
+    pub fn newcomer(&mut self, now: Mono, from: SocketAddr, ipoc: u64) -> Progress {
         if self.peer.is_none() {
             return Progress::Confirmed;
         }
         let slot = self.slot_for(from);
         let previous = self.candidates.get(slot).copied().flatten();
-        let next = self.advance(previous, from, ipoc, now_ns);
+        let next = self.advance(now, previous, from, ipoc);
         if let Some(s) = self.candidates.get_mut(slot) {
             *s = Some(next);
         }
         match self.progress(next.count) {
             // A running controller is never replaced (a reconnect waits for
             // the old connection's end).
-            Progress::Confirmed if self.peer_alive(now_ns) => Progress::Pending(next.count),
+            Progress::Confirmed if self.peer_alive(now) => Progress::Pending(next.count),
             p => p,
         }
     }
 
-    /// A new session with `peer` begins at `now_ns` (its first telegram counts).
-    pub(crate) fn start_session(&mut self, now_ns: u64, peer: SocketAddr) {
+    /// A new session with `peer` begins at `now` (its first telegram counts).
+    pub(crate) fn start_session(&mut self, now: Mono, peer: SocketAddr) {
         self.peer = Some(peer);
         self.peer_telegrams = 1;
-        self.peer_last_ns = now_ns;
+        self.peer_last_ns = now;
         self.peer_closed = false;
         self.candidates = [None; CANDIDATES];
         self.restart = None;
     }
 
     /// The session a previous gateway process confirmed with `peer`, last
-    /// heard at `last_ns` (a resume from the state record): confirmed and
+    /// heard at `last` (a resume from the state record): confirmed and
     /// alive, so no other source can take over a running controller.
-    pub fn resume(&mut self, peer: SocketAddr, last_ns: u64) {
-        self.start_session(last_ns, peer);
+    pub fn resume(&mut self, last: Mono, peer: SocketAddr) {
+        self.start_session(last, peer);
         self.peer_telegrams = u64::from(self.config.confirmations);
     }
 
@@ -204,7 +206,7 @@ impl Admission {
     pub fn forget(&mut self) {
         self.peer = None;
         self.peer_telegrams = 0;
-        self.peer_last_ns = 0;
+        self.peer_last_ns = Mono::ZERO;
         self.peer_closed = false;
         self.candidates = [None; CANDIDATES];
         self.restart = None;
@@ -238,10 +240,10 @@ impl Admission {
         self.config.allow.is_empty() || self.config.allow.iter().any(|a| same_ip(*a, ip))
     }
 
-    fn peer_alive(&self, now_ns: u64) -> bool {
+    fn peer_alive(&self, now: Mono) -> bool {
         self.confirmed()
             && !self.peer_closed
-            && now_ns.saturating_sub(self.peer_last_ns) < self.config.peer_timeout_ns
+            && now.saturating_since(self.peer_last_ns) < self.config.peer_timeout_ns
     }
 
     fn progress(&self, count: u32) -> Progress {
@@ -256,10 +258,10 @@ impl Admission {
     /// sequence, a new sequence of one otherwise.
     fn advance(
         &self,
+        now: Mono,
         previous: Option<Candidate>,
         from: SocketAddr,
         ipoc: u64,
-        now_ns: u64,
     ) -> Candidate {
         let max = self.config.prior_step.saturating_mul(CANDIDATE_MAX_STEPS);
         let count = match previous {
@@ -274,7 +276,7 @@ impl Admission {
             from,
             last_ipoc: ipoc,
             count,
-            last_rx_ns: now_ns,
+            last_rx_ns: now,
         }
     }
 
@@ -293,7 +295,7 @@ impl Admission {
         self.candidates
             .iter()
             .enumerate()
-            .min_by_key(|(_, c)| c.map_or(0, |c| c.last_rx_ns))
+            .min_by_key(|(_, c)| c.map_or(Mono::ZERO, |c| c.last_rx_ns))
             .map_or(0, |(i, _)| i)
     }
 }
@@ -321,7 +323,7 @@ mod tests {
     fn admission(allow: &[&str]) -> Admission {
         Admission::new(AdmissionConfig {
             allow: allow.iter().map(|a| a.parse().unwrap()).collect(),
-            peer_timeout_ns: 36 * MS,
+            peer_timeout_ns: Nanos::from_ns(36 * MS),
             confirmations: 3,
             prior_step: 12,
             reconnect_same_ip: false,
@@ -335,11 +337,20 @@ mod tests {
     #[test]
     fn strangers_by_port_zero_and_allow_list() {
         let a = admission(&["10.0.0.5"]);
-        assert_eq!(a.source(0, addr("10.0.0.5:0")), Source::Stranger);
-        assert_eq!(a.source(0, addr("10.0.0.6:5000")), Source::Stranger);
-        assert_eq!(a.source(0, addr("10.0.0.5:5000")), Source::Newcomer);
         assert_eq!(
-            a.source(0, addr("[::ffff:10.0.0.5]:5000")),
+            a.source(Mono::from_ns(0), addr("10.0.0.5:0")),
+            Source::Stranger
+        );
+        assert_eq!(
+            a.source(Mono::from_ns(0), addr("10.0.0.6:5000")),
+            Source::Stranger
+        );
+        assert_eq!(
+            a.source(Mono::from_ns(0), addr("10.0.0.5:5000")),
+            Source::Newcomer
+        );
+        assert_eq!(
+            a.source(Mono::from_ns(0), addr("[::ffff:10.0.0.5]:5000")),
             Source::Newcomer
         );
     }
@@ -349,17 +360,26 @@ mod tests {
         let mut a = admission(&[]);
         let robot = addr("127.0.0.1:40000");
         let other_port = addr("127.0.0.1:40001");
-        assert_eq!(a.newcomer(0, robot, 1_000), Progress::Confirmed);
-        a.start_session(0, robot);
+        assert_eq!(
+            a.newcomer(Mono::from_ns(0), robot, 1_000),
+            Progress::Confirmed
+        );
+        a.start_session(Mono::from_ns(0), robot);
         // Unconfirmed: another source may still take over (after confirming).
-        assert_eq!(a.source(MS, other_port), Source::Newcomer);
-        a.peer_continued(12 * MS);
-        a.peer_continued(24 * MS);
+        assert_eq!(a.source(Mono::from_ns(MS), other_port), Source::Newcomer);
+        a.peer_continued(Mono::from_ns(12 * MS));
+        a.peer_continued(Mono::from_ns(24 * MS));
         assert!(a.confirmed());
-        assert_eq!(a.source(25 * MS, robot), Source::Peer);
-        assert_eq!(a.source(25 * MS, other_port), Source::Stranger);
+        assert_eq!(a.source(Mono::from_ns(25 * MS), robot), Source::Peer);
+        assert_eq!(
+            a.source(Mono::from_ns(25 * MS), other_port),
+            Source::Stranger
+        );
         // Silent for the peer timeout: a newcomer may try.
-        assert_eq!(a.source(24 * MS + 36 * MS, other_port), Source::Newcomer);
+        assert_eq!(
+            a.source(Mono::from_ns(24 * MS + 36 * MS), other_port),
+            Source::Newcomer
+        );
     }
 
     #[test]
@@ -367,35 +387,56 @@ mod tests {
         let mut a = admission(&[]);
         let robot = addr("127.0.0.1:40000");
         let new = addr("127.0.0.1:40002");
-        a.start_session(0, robot);
-        assert_eq!(a.newcomer(MS, new, 500), Progress::Pending(1));
+        a.start_session(Mono::from_ns(0), robot);
+        assert_eq!(
+            a.newcomer(Mono::from_ns(MS), new, 500),
+            Progress::Pending(1)
+        );
         // A jump breaks the sequence.
-        assert_eq!(a.newcomer(2 * MS, new, 5_000), Progress::Pending(1));
-        assert_eq!(a.newcomer(3 * MS, new, 5_012), Progress::Pending(2));
-        assert_eq!(a.newcomer(4 * MS, new, 5_024), Progress::Confirmed);
+        assert_eq!(
+            a.newcomer(Mono::from_ns(2 * MS), new, 5_000),
+            Progress::Pending(1)
+        );
+        assert_eq!(
+            a.newcomer(Mono::from_ns(3 * MS), new, 5_012),
+            Progress::Pending(2)
+        );
+        assert_eq!(
+            a.newcomer(Mono::from_ns(4 * MS), new, 5_024),
+            Progress::Confirmed
+        );
     }
 
     #[test]
     fn a_restart_sequence_is_void_when_the_old_run_goes_on() {
         let mut a = admission(&[]);
         let robot = addr("127.0.0.1:40000");
-        a.start_session(0, robot);
-        assert_eq!(a.restart_candidate(MS, 12), Progress::Pending(1));
-        assert_eq!(a.restart_candidate(2 * MS, 24), Progress::Pending(2));
-        a.peer_continued(3 * MS);
-        assert_eq!(a.restart_candidate(4 * MS, 36), Progress::Pending(1));
+        a.start_session(Mono::from_ns(0), robot);
+        assert_eq!(
+            a.restart_candidate(Mono::from_ns(MS), 12),
+            Progress::Pending(1)
+        );
+        assert_eq!(
+            a.restart_candidate(Mono::from_ns(2 * MS), 24),
+            Progress::Pending(2)
+        );
+        a.peer_continued(Mono::from_ns(3 * MS));
+        assert_eq!(
+            a.restart_candidate(Mono::from_ns(4 * MS), 36),
+            Progress::Pending(1)
+        );
     }
 
     #[test]
     fn a_closed_connection_is_a_gone_peer() {
         let mut a = admission(&[]);
         let robot = addr("127.0.0.1:40000");
-        a.start_session(0, robot);
-        a.peer_continued(MS);
-        a.peer_continued(2 * MS);
+        a.start_session(Mono::from_ns(0), robot);
+        a.peer_continued(Mono::from_ns(MS));
+        a.peer_continued(Mono::from_ns(2 * MS));
         let new = addr("127.0.0.1:40003");
-        assert_eq!(a.source(3 * MS, new), Source::Stranger);
+        assert_eq!(a.source(Mono::from_ns(3 * MS), new), Source::Stranger);
         a.closed(robot);
-        assert_eq!(a.source(3 * MS, new), Source::Newcomer);
+        assert_eq!(a.source(Mono::from_ns(3 * MS), new), Source::Newcomer);
     }
 }

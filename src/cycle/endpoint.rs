@@ -35,6 +35,7 @@ use crate::rsi::session::{Session, SessionStats, SessionTiming, Verdict};
 use crate::rsi::telegram::{
     MAX_IPOC_DIGITS, MAX_TELEGRAM_LEN, Telegram, TelegramEncoder, TelegramError, TelegramParser,
 };
+use crate::time::{Mono, Nanos};
 
 const AXES: [&str; 6] = ["X", "Y", "Z", "A", "B", "C"];
 const JOINTS: [&str; 6] = ["A1", "A2", "A3", "A4", "A5", "A6"];
@@ -46,8 +47,8 @@ const IDLE_MESSAGE: &str = "forcegate";
 const EVENT_QUEUE: usize = 256;
 
 /// A session whose controller has been silent this long is not running
-/// (the controller stopped RSI); ns.
-pub const SESSION_IDLE_NS: u64 = 250_000_000;
+/// (the controller stopped RSI).
+pub const SESSION_IDLE_NS: Nanos = Nanos::from_millis(250);
 
 /// The one simulated controller's address of tests and benchmarks (`sim::lockstep` uses `sim::link`'s).
 pub const SIMULATED_CONTROLLER: SocketAddr =
@@ -118,9 +119,9 @@ impl From<Silent> for Handled {
 /// implements it once for UDP and TCP (`gateway::cycle_io`), lockstep once
 /// (`sim::lockstep`). Nothing here may allocate, block or log.
 pub trait CycleIo {
-    /// The sensor's latest contribution for the reply made at `now_ns` from
+    /// The sensor's latest contribution for the reply made at `now` from
     /// `pending` (`None`: a provisional zero reply, no law runs).
-    fn sensor(&mut self, now_ns: u64, pending: Option<&Pending>) -> SensorInput;
+    fn sensor(&mut self, now: Mono, pending: Option<&Pending>) -> SensorInput;
     /// A new session begins with this reply: the sensor stream should be restarted.
     fn session_started(&mut self) {}
     /// The boot identity restart-state records carry; `None`: no record is kept.
@@ -150,14 +151,14 @@ pub struct Pending {
 
 /// A fixed sensor reading; records and events are dropped.
 impl CycleIo for SensorInput {
-    fn sensor(&mut self, _now_ns: u64, _pending: Option<&Pending>) -> SensorInput {
+    fn sensor(&mut self, _now: Mono, _pending: Option<&Pending>) -> SensorInput {
         *self
     }
 }
 
 /// Tools and tests: a fixed reading, and every event collected.
 impl CycleIo for (SensorInput, Vec<GatewayEvent>) {
-    fn sensor(&mut self, _now_ns: u64, _pending: Option<&Pending>) -> SensorInput {
+    fn sensor(&mut self, _now: Mono, _pending: Option<&Pending>) -> SensorInput {
         self.0
     }
     fn event(&mut self, event: GatewayEvent) {
@@ -219,10 +220,10 @@ impl<I: CycleIo + ?Sized> Reply<'_, I> {
         self.kind
     }
 
-    /// The reply left at `now_ns` (monotonic): turnaround, record, events.
-    pub fn sent(mut self, now_ns: u64) {
+    /// The reply left at `now` (monotonic): turnaround, record, events.
+    pub fn sent(mut self, now: Mono) {
         self.done = true;
-        self.endpoint.finish(Some(now_ns), self.io);
+        self.endpoint.finish(Some(now), self.io);
     }
 
     /// The OS refused the reply (never fatal): counted, the record marked unsent.
@@ -292,7 +293,7 @@ enum Lifecycle {
     /// the restart gap.
     Blind {
         reason: FailStopReason,
-        last_heard_ns: u64,
+        last_heard_ns: Mono,
         announced: bool,
     },
 }
@@ -499,7 +500,7 @@ impl Plan {
 #[derive(Debug, Clone, Copy)]
 struct Chosen {
     from: SocketAddr,
-    rx_ns: u64,
+    rx_ns: Mono,
     reply: Plan,
     state: RobotState,
     ipoc: IpocText,
@@ -541,7 +542,7 @@ pub struct RsiEndpoint {
     new_session: bool,
     events: VecDeque<GatewayEvent>,
     usable_was: Option<bool>,
-    unusable_since_ns: u64,
+    unusable_since_ns: Mono,
     enabled_was: bool,
     /// The previous law telegram's setpoint was refused.
     setpoint_refused_was: bool,
@@ -667,13 +668,9 @@ impl RsiEndpoint {
         if let Some(slot) = estr {
             encoder.set_text(slot, IDLE_MESSAGE);
         }
-        let cycle_ns = u64::try_from(cfg.rsi.cycle.as_nanos())
-            .unwrap_or(u64::MAX)
-            .max(1);
-        let mut timing = SessionTiming::for_cycle(
-            cycle_ns,
-            u64::try_from(cfg.rsi.late_after.as_nanos()).unwrap_or(u64::MAX),
-        );
+        let cycle_ns = Nanos::from_duration(cfg.rsi.cycle).max(Nanos::from_ns(1));
+        let mut timing =
+            SessionTiming::for_cycle(cycle_ns, Nanos::from_duration(cfg.rsi.late_after));
         timing.restart_gap_ns = cycle_ns.saturating_mul(u64::from(cfg.rsi.restart_gap_cycles));
         timing.clock_check = cfg.rsi.clock_check;
         let reconnect_same_ip = rsi.protocol == crate::rsi::config::Protocol::Tcp;
@@ -715,7 +712,7 @@ impl RsiEndpoint {
             new_session: false,
             events: VecDeque::with_capacity(EVENT_QUEUE),
             usable_was: None,
-            unusable_since_ns: 0,
+            unusable_since_ns: Mono::ZERO,
             enabled_was: true,
             setpoint_refused_was: false,
             law: cfg.control.law,
@@ -730,12 +727,12 @@ impl RsiEndpoint {
     /// How this process starts, decided from its predecessor's state record
     /// (`cycle::restart::judge`); call once, before the first offer. Without
     /// a call the endpoint starts normally (lockstep runs, tests).
-    pub fn start(&mut self, now_ns: u64, startup: Startup) {
+    pub fn start(&mut self, now: Mono, startup: Startup) {
         match startup {
             Startup::Normal => self.lifecycle = Lifecycle::Normal,
-            Startup::FailStop(reason) => self.fail_stop(now_ns, reason),
+            Startup::FailStop(reason) => self.fail_stop(now, reason),
             Startup::Resume(s) if s.config_hash != self.config_hash => {
-                self.fail_stop(now_ns, FailStopReason::OtherConfig);
+                self.fail_stop(now, FailStopReason::OtherConfig);
             }
             Startup::Resume(s) => self.resume(&s),
         }
@@ -749,11 +746,11 @@ impl RsiEndpoint {
         }
     }
 
-    /// Whether fail-stop holds at `now_ns`: telegrams are left unanswered
+    /// Whether fail-stop holds at `now`: telegrams are left unanswered
     /// until no allowed source has sent for the restart gap.
-    pub(crate) fn fail_stop_active(&self, now_ns: u64) -> bool {
+    pub(crate) fn fail_stop_active(&self, now: Mono) -> bool {
         matches!(self.lifecycle, Lifecycle::Blind { last_heard_ns, .. }
-            if now_ns.saturating_sub(last_heard_ns) < self.timing.restart_gap_ns)
+            if now.saturating_since(last_heard_ns) < self.timing.restart_gap_ns)
     }
 
     /// The hash state records carry for this config.
@@ -784,7 +781,7 @@ impl RsiEndpoint {
             self.fail_stop(s.last_rx_ns, FailStopReason::Corrupt);
             return;
         }
-        self.admission.resume(s.peer, s.last_rx_ns);
+        self.admission.resume(s.last_rx_ns, s.peer);
         self.session = Session::resumed(self.timing, s.last_ipoc, s.step, s.last_rx_ns);
         self.cycle.resume(s);
         self.cycle_index = s.cycle_index;
@@ -804,7 +801,7 @@ impl RsiEndpoint {
     }
 
     /// Answers nothing until the controller has been silent for the restart gap.
-    fn fail_stop(&mut self, now_ns: u64, reason: FailStopReason) {
+    fn fail_stop(&mut self, now: Mono, reason: FailStopReason) {
         if self.admission.peer().is_some() {
             let carried = self.session.stats();
             self.session = Session::new(self.timing);
@@ -814,7 +811,7 @@ impl RsiEndpoint {
         }
         self.lifecycle = Lifecycle::Blind {
             reason,
-            last_heard_ns: now_ns,
+            last_heard_ns: now,
             announced: false,
         };
     }
@@ -823,7 +820,7 @@ impl RsiEndpoint {
     /// reply, for the state record; `None` when there is nothing to continue
     /// (no session, a provisional reply, fail-stop, axis corrections or a
     /// scripted correction). Plain values: no allocation.
-    pub fn snapshot(&self, boot_id: u64, written_ns: u64) -> Option<Snapshot> {
+    pub fn snapshot(&self, now: Mono, boot_id: u64) -> Option<Snapshot> {
         // Written in every mode: a successor must know a session was running
         // even where it will not resume it (relative and axis corrections,
         // refused in `resume`), so that its start is fail-stop, not normal.
@@ -833,7 +830,7 @@ impl RsiEndpoint {
         Some(Snapshot {
             config_hash: self.config_hash,
             boot_id,
-            written_ns,
+            written_ns: now,
             last_rx_ns: self.session.last_rx_ns(),
             peer: self.admission.peer()?,
             tcp: self.tcp,
@@ -852,7 +849,7 @@ impl RsiEndpoint {
 
     /// Fail-stop's gate on an allowed datagram: `true` while it must not be
     /// answered (or even parsed).
-    fn blind(&mut self, now_ns: u64) -> bool {
+    fn blind(&mut self, now: Mono) -> bool {
         let Lifecycle::Blind {
             reason,
             last_heard_ns,
@@ -861,17 +858,17 @@ impl RsiEndpoint {
         else {
             return false;
         };
-        if now_ns.saturating_sub(last_heard_ns) >= self.timing.restart_gap_ns {
+        if now.saturating_since(last_heard_ns) >= self.timing.restart_gap_ns {
             self.lifecycle = Lifecycle::Normal;
-            self.event(now_ns, EventKind::FailStopEnded);
+            self.event(now, EventKind::FailStopEnded);
             return false;
         }
         if !announced {
-            self.event(now_ns, EventKind::FailStop { reason });
+            self.event(now, EventKind::FailStop { reason });
         }
         self.lifecycle = Lifecycle::Blind {
             reason,
-            last_heard_ns: now_ns,
+            last_heard_ns: now,
             announced: true,
         };
         self.stats.fail_stop += 1;
@@ -879,11 +876,11 @@ impl RsiEndpoint {
     }
 
     /// Offers one received datagram (UDP) or framed document (TCP) from
-    /// `from`, received at `now_ns`. Admission, the size bound and the parse
+    /// `from`, received at `now`. Admission, the size bound and the parse
     /// happen here, once; the session's bookkeeping follows every valid
     /// telegram; the best candidate of the batch is kept for [`answer`](Self::answer).
-    pub fn offer(&mut self, now_ns: u64, from: SocketAddr, bytes: &[u8]) -> Offered {
-        let source = self.admission.source(now_ns, from);
+    pub fn offer(&mut self, now: Mono, from: SocketAddr, bytes: &[u8]) -> Offered {
+        let source = self.admission.source(now, from);
         if source == Source::Stranger
             && matches!(self.lifecycle, Lifecycle::Resuming { .. })
             && self.admission.allows(from)
@@ -891,23 +888,23 @@ impl RsiEndpoint {
             // An allowed source other than the recorded controller speaks
             // first: the recorded session cannot be continued (fail-stop, not
             // a silent drop that would leave the robot guessing).
-            self.fail_stop(now_ns, FailStopReason::NotContinued);
-            let _ = self.blind(now_ns);
+            self.fail_stop(now, FailStopReason::NotContinued);
+            let _ = self.blind(now);
             return Offered::Ignored;
         }
         if source == Source::Stranger {
             self.stats.strangers += 1;
-            self.event(now_ns, EventKind::Stranger { from });
+            self.event(now, EventKind::Stranger { from });
             return Offered::Stranger;
         }
-        if self.blind(now_ns) {
+        if self.blind(now) {
             return Offered::Ignored;
         }
         if bytes.len() > self.max_len {
             self.stats.invalid += 1;
             self.stats.oversize += 1;
             self.event(
-                now_ns,
+                now,
                 EventKind::Oversize {
                     from,
                     len: bytes.len(),
@@ -924,7 +921,7 @@ impl RsiEndpoint {
             Err(error) => {
                 self.stats.invalid += 1;
                 self.last_error = Some(error);
-                self.event(now_ns, EventKind::Invalid { from, error });
+                self.event(now, EventKind::Invalid { from, error });
                 return Offered::Invalid;
             }
         };
@@ -934,7 +931,7 @@ impl RsiEndpoint {
                     && from != peer
                     && crate::cycle::admission::same_ip(from.ip(), peer.ip())
                     && matches!(
-                        self.session.classify(state.ipoc, now_ns),
+                        self.session.classify(now, state.ipoc),
                         Verdict::Fresh { .. }
                     );
                 if reconnected {
@@ -948,8 +945,8 @@ impl RsiEndpoint {
                     // Anyone else first, or the recorded peer beginning a new
                     // RSI run (its first telegram carries only the IPOC): the
                     // recorded session cannot be continued.
-                    self.fail_stop(now_ns, FailStopReason::NotContinued);
-                    let _ = self.blind(now_ns);
+                    self.fail_stop(now, FailStopReason::NotContinued);
+                    let _ = self.blind(now);
                     return Offered::Ignored;
                 } else {
                     source
@@ -958,8 +955,8 @@ impl RsiEndpoint {
             _ => source,
         };
         let reply = match source {
-            Source::Peer => self.peer_telegram(now_ns, from, state.ipoc),
-            _ => self.newcomer_telegram(now_ns, from, state.ipoc),
+            Source::Peer => self.peer_telegram(now, from, state.ipoc),
+            _ => self.newcomer_telegram(now, from, state.ipoc),
         };
         let Some(reply) = reply else {
             return Offered::Ignored;
@@ -977,7 +974,7 @@ impl RsiEndpoint {
         if better {
             self.chosen = Some(Chosen {
                 from,
-                rx_ns: now_ns,
+                rx_ns: now,
                 reply,
                 state,
                 ipoc,
@@ -989,16 +986,16 @@ impl RsiEndpoint {
     }
 
     /// A valid telegram of the session's peer: how it is to be answered, if at all.
-    fn peer_telegram(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Option<Plan> {
+    fn peer_telegram(&mut self, now: Mono, from: SocketAddr, ipoc: u64) -> Option<Plan> {
         let last_ipoc = self.session.last_ipoc().unwrap_or(0);
-        let verdict = self.session.on_telegram(ipoc, now_ns);
+        let verdict = self.session.on_telegram(now, ipoc);
         if let Lifecycle::Resuming { .. } = self.lifecycle {
             match verdict {
                 Verdict::Fresh { missed } => {
                     self.lifecycle = Lifecycle::Normal;
                     self.stats.resumed += 1;
                     self.event(
-                        now_ns,
+                        now,
                         EventKind::Resumed {
                             peer: from,
                             ipoc,
@@ -1007,37 +1004,37 @@ impl RsiEndpoint {
                     );
                 }
                 _ => {
-                    self.fail_stop(now_ns, FailStopReason::NotContinued);
-                    let _ = self.blind(now_ns);
+                    self.fail_stop(now, FailStopReason::NotContinued);
+                    let _ = self.blind(now);
                     return None;
                 }
             }
         }
         match verdict {
             Verdict::First => {
-                self.admission.peer_continued(now_ns);
+                self.admission.peer_continued(now);
                 self.cycle_index = 0;
                 Some(Plan::Advance)
             }
             Verdict::Fresh { missed } => {
-                self.admission.peer_continued(now_ns);
+                self.admission.peer_continued(now);
                 self.cycle_index = self.cycle_index.saturating_add(missed + 1);
                 if missed > 0 {
-                    self.event(now_ns, EventKind::Gap { ipoc, missed });
+                    self.event(now, EventKind::Gap { ipoc, missed });
                 }
                 Some(Plan::Advance)
             }
             v @ Verdict::Duplicate => {
-                self.event(now_ns, EventKind::Duplicate { ipoc });
+                self.event(now, EventKind::Duplicate { ipoc });
                 Some(Plan::Repeat(v))
             }
             v @ Verdict::Stale => {
-                self.event(now_ns, EventKind::Stale { ipoc });
+                self.event(now, EventKind::Stale { ipoc });
                 Some(Plan::Repeat(v))
             }
             Verdict::Suspect => {
                 self.event(
-                    now_ns,
+                    now,
                     EventKind::Suspect {
                         peer: from,
                         ipoc,
@@ -1049,16 +1046,16 @@ impl RsiEndpoint {
             }
             Verdict::Restart => {
                 self.event(
-                    now_ns,
+                    now,
                     EventKind::RestartCandidate {
                         peer: from,
                         ipoc,
                         last_ipoc,
                     },
                 );
-                match self.admission.restart_candidate(now_ns, ipoc) {
+                match self.admission.restart_candidate(now, ipoc) {
                     Progress::Confirmed => {
-                        self.begin_session(now_ns, from, ipoc);
+                        self.begin_session(now, from, ipoc);
                         Some(Plan::Advance)
                     }
                     Progress::Pending(_) => None,
@@ -1068,10 +1065,10 @@ impl RsiEndpoint {
     }
 
     /// A valid telegram from a source that may become the session's peer.
-    fn newcomer_telegram(&mut self, now_ns: u64, from: SocketAddr, ipoc: u64) -> Option<Plan> {
-        match self.admission.newcomer(now_ns, from, ipoc) {
+    fn newcomer_telegram(&mut self, now: Mono, from: SocketAddr, ipoc: u64) -> Option<Plan> {
+        match self.admission.newcomer(now, from, ipoc) {
             Progress::Confirmed => {
-                self.begin_session(now_ns, from, ipoc);
+                self.begin_session(now, from, ipoc);
                 Some(Plan::Advance)
             }
             Progress::Pending(_) => {
@@ -1082,7 +1079,7 @@ impl RsiEndpoint {
     }
 
     /// A new session with `peer`, whose telegram `ipoc` is its first.
-    fn begin_session(&mut self, now_ns: u64, peer: SocketAddr, ipoc: u64) {
+    fn begin_session(&mut self, now: Mono, peer: SocketAddr, ipoc: u64) {
         let restart = self.admission.peer().is_some();
         if restart {
             let carried = self.session.stats();
@@ -1093,17 +1090,17 @@ impl RsiEndpoint {
                 m.new_session();
             }
         }
-        self.admission.start_session(now_ns, peer);
+        self.admission.start_session(now, peer);
         self.lifecycle = Lifecycle::Normal;
         // Counts the telegram and makes it the run's first IPOC.
-        let _ = self.session.on_telegram(ipoc, now_ns);
+        let _ = self.session.on_telegram(now, ipoc);
         self.cycle_index = 0;
         self.epoch = self.epoch.wrapping_add(1);
         self.new_session = true;
         self.usable_was = None;
         self.setpoint_refused_was = false;
         self.event(
-            now_ns,
+            now,
             EventKind::SessionStarted {
                 peer,
                 ipoc,
@@ -1117,15 +1114,15 @@ impl RsiEndpoint {
     /// nothing to send (the batch's events have gone to `io`).
     pub fn answer<'a, I: CycleIo + ?Sized>(
         &'a mut self,
-        now_ns: u64,
+        now: Mono,
         io: &'a mut I,
     ) -> Option<Reply<'a, I>> {
-        let Some((to, kind)) = self.decide(now_ns, io) else {
+        let Some((to, kind)) = self.decide(now, io) else {
             self.flush(io);
             return None;
         };
         if let Some(boot) = io.state_boot()
-            && let Some(snapshot) = self.snapshot(boot, now_ns)
+            && let Some(snapshot) = self.snapshot(now, boot)
         {
             io.persist(&snapshot);
         }
@@ -1141,12 +1138,12 @@ impl RsiEndpoint {
     /// One datagram on its own: [`offer`](Self::offer), then [`answer`](Self::answer).
     pub fn handle<'a, I: CycleIo + ?Sized>(
         &'a mut self,
-        now_ns: u64,
+        now: Mono,
         from: SocketAddr,
         bytes: &[u8],
         io: &'a mut I,
     ) -> Result<Reply<'a, I>, Silent> {
-        let silent = match self.offer(now_ns, from, bytes) {
+        let silent = match self.offer(now, from, bytes) {
             Offered::Answerable => None,
             Offered::Stranger => Some(Silent::Stranger),
             Offered::Invalid => Some(Silent::Invalid),
@@ -1158,45 +1155,45 @@ impl RsiEndpoint {
             self.flush(io);
             return Err(silent);
         }
-        self.answer(now_ns, io).ok_or(Silent::Ignored)
+        self.answer(now, io).ok_or(Silent::Ignored)
     }
 
     /// Lockstep (and tests): [`handle`](Self::handle), the reply copied into
-    /// `out` and on the wire at `now_ns`, the moment it was made.
+    /// `out` and on the wire at `now`, the moment it was made.
     pub fn exchange<I: CycleIo + ?Sized>(
         &mut self,
-        now_ns: u64,
+        now: Mono,
         from: SocketAddr,
         bytes: &[u8],
         io: &mut I,
         out: &mut Vec<u8>,
     ) -> Handled {
-        match self.handle(now_ns, from, bytes, io) {
+        match self.handle(now, from, bytes, io) {
             Ok(reply) => {
                 out.clear();
                 out.extend_from_slice(reply.bytes());
                 let handled = reply.kind().into();
-                reply.sent(now_ns);
+                reply.sent(now);
                 handled
             }
             Err(silent) => silent.into(),
         }
     }
 
-    /// The send's outcome ([`Reply::sent`] at `sent_ns`, or not sent): the
+    /// The send's outcome ([`Reply::sent`] at `sent`, or not sent): the
     /// turnaround, the record and the events go to `io`.
-    fn finish<I: CycleIo + ?Sized>(&mut self, sent_ns: Option<u64>, io: &mut I) {
+    fn finish<I: CycleIo + ?Sized>(&mut self, sent: Option<Mono>, io: &mut I) {
         if let Some(mut record) = self.record.take() {
-            match sent_ns {
-                Some(now_ns) => {
-                    let (turnaround_ns, late) = self.session.on_reply(now_ns);
+            match sent {
+                Some(now) => {
+                    let (turnaround_ns, late) = self.session.on_reply(now);
                     record.turnaround_ns = turnaround_ns;
                     record.late = late;
                     record.sent = true;
                     if late {
                         let ipoc = self.last_state.ipoc;
                         self.event(
-                            now_ns,
+                            now,
                             EventKind::LateReply {
                                 ipoc,
                                 turnaround_ns,
@@ -1231,7 +1228,7 @@ impl RsiEndpoint {
     /// record pending; `None`: nothing to send.
     fn decide<I: CycleIo + ?Sized>(
         &mut self,
-        now_ns: u64,
+        now: Mono,
         io: &mut I,
     ) -> Option<(SocketAddr, ReplyKind)> {
         let answerable = std::mem::take(&mut self.batch_answerable);
@@ -1240,7 +1237,7 @@ impl RsiEndpoint {
         let skipped = answerable.saturating_sub(1);
         self.session.note_backlog(skipped);
         if skipped > 0 {
-            self.event(now_ns, EventKind::Backlog { skipped });
+            self.event(now, EventKind::Backlog { skipped });
         }
         self.session.answering(chosen.rx_ns);
         if chosen.ipoc_only {
@@ -1251,7 +1248,7 @@ impl RsiEndpoint {
             state: chosen.state,
             start_pose: self.cycle.start_pose(),
         });
-        let sensor = io.sensor(now_ns, pending.as_ref());
+        let sensor = io.sensor(now, pending.as_ref());
         if new_session {
             io.session_started();
         }
@@ -1259,13 +1256,13 @@ impl RsiEndpoint {
         let previous = self.cycle.in_force();
         let output = match chosen.reply {
             Plan::Advance => {
-                let output = self.cycle.step(&state, &sensor, now_ns);
-                self.note_setpoint(now_ns, &state, output.setpoint_refused);
+                let output = self.cycle.step(now, &state, &sensor);
+                self.note_setpoint(now, &state, output.setpoint_refused);
                 let (absolute, clipped) = self.guard.bound(previous, output.absolute);
                 self.cycle.commit(absolute);
                 if clipped {
                     self.stats.step_limited += 1;
-                    self.event(now_ns, EventKind::StepLimited { ipoc: state.ipoc });
+                    self.event(now, EventKind::StepLimited { ipoc: state.ipoc });
                 }
                 let correction = match self.axis.as_mut() {
                     None => self.wire(previous, absolute),
@@ -1279,7 +1276,7 @@ impl RsiEndpoint {
                         }
                         if step.clipped {
                             self.stats.step_limited += 1;
-                            self.event(now_ns, EventKind::StepLimited { ipoc: state.ipoc });
+                            self.event(now, EventKind::StepLimited { ipoc: state.ipoc });
                         }
                         step.sent
                     }
@@ -1292,7 +1289,7 @@ impl RsiEndpoint {
             }
             Plan::Repeat(_) => {
                 // The correction in force again (a hold does not move it).
-                let output = self.cycle.hold(&state, &sensor, now_ns);
+                let output = self.cycle.hold(now, &state, &sensor);
                 let correction = match &self.axis {
                     Some(m) => m.hold(),
                     None => self.wire(previous, previous),
@@ -1338,7 +1335,7 @@ impl RsiEndpoint {
             .encode(chosen.ipoc.as_bytes(), &self.values, &mut self.out);
         self.snapshot_ready = chosen.reply != Plan::Provisional;
         if chosen.reply != Plan::Provisional {
-            self.note_transitions(now_ns, &state, &output);
+            self.note_transitions(now, &state, &output);
             self.last_output = output;
             self.last_state = state;
         }
@@ -1350,7 +1347,7 @@ impl RsiEndpoint {
         };
         self.record = Some(CycleRecord {
             rx_ns: chosen.rx_ns,
-            turnaround_ns: 0,
+            turnaround_ns: Nanos::ZERO,
             late: false,
             sent: false,
             session: self.epoch,
@@ -1366,7 +1363,7 @@ impl RsiEndpoint {
     }
 
     /// Counts a refused run-time setpoint; an event when refusals begin or end.
-    fn note_setpoint(&mut self, now_ns: u64, state: &RobotState, refused: bool) {
+    fn note_setpoint(&mut self, now: Mono, state: &RobotState, refused: bool) {
         let ipoc = state.ipoc;
         let value = state.setpoint.unwrap_or(f64::NAN);
         if refused {
@@ -1375,10 +1372,10 @@ impl RsiEndpoint {
         match (self.setpoint_refused_was, refused) {
             (false, true) => {
                 let bound = self.cycle.setpoint_bound();
-                self.event(now_ns, EventKind::SetpointRefused { ipoc, value, bound });
+                self.event(now, EventKind::SetpointRefused { ipoc, value, bound });
             }
             (true, false) if state.setpoint.is_some() => {
-                self.event(now_ns, EventKind::SetpointAccepted { ipoc, value });
+                self.event(now, EventKind::SetpointAccepted { ipoc, value });
             }
             _ => {}
         }
@@ -1386,16 +1383,16 @@ impl RsiEndpoint {
     }
 
     /// Events for changes the control plane should hear about once.
-    fn note_transitions(&mut self, now_ns: u64, state: &RobotState, out: &CycleOutput) {
+    fn note_transitions(&mut self, now: Mono, state: &RobotState, out: &CycleOutput) {
         let ipoc = state.ipoc;
         if out.stop_cleared {
-            self.event(now_ns, EventKind::StopCleared { ipoc });
+            self.event(now, EventKind::StopCleared { ipoc });
         }
         if let Some(reason) = out.stop {
             if self.last_output.stop != Some(reason) {
                 let rsi_stop = self.stop_slot.is_some();
                 self.event(
-                    now_ns,
+                    now,
                     EventKind::SafetyStop {
                         ipoc,
                         reason,
@@ -1407,7 +1404,7 @@ impl RsiEndpoint {
         if out.enabled != self.enabled_was {
             self.enabled_was = out.enabled;
             self.event(
-                now_ns,
+                now,
                 EventKind::LawEnabled {
                     ipoc,
                     enabled: out.enabled,
@@ -1425,12 +1422,12 @@ impl RsiEndpoint {
             let usable = out.force_usable;
             match self.usable_was {
                 Some(true) if !usable => {
-                    self.unusable_since_ns = now_ns;
-                    self.event(now_ns, EventKind::SensorUnusable { ipoc });
+                    self.unusable_since_ns = now;
+                    self.event(now, EventKind::SensorUnusable { ipoc });
                 }
                 Some(false) if usable => {
-                    let outage_ns = now_ns.saturating_sub(self.unusable_since_ns);
-                    self.event(now_ns, EventKind::SensorRecovered { ipoc, outage_ns });
+                    let outage_ns = now.saturating_since(self.unusable_since_ns);
+                    self.event(now, EventKind::SensorRecovered { ipoc, outage_ns });
                 }
                 _ => {}
             }
@@ -1447,23 +1444,23 @@ impl RsiEndpoint {
     /// (e.g. a TCP connection from an address that may not talk).
     pub(crate) fn note_stranger<I: CycleIo + ?Sized>(
         &mut self,
-        now_ns: u64,
+        now: Mono,
         from: SocketAddr,
         io: &mut I,
     ) {
         self.stats.strangers += 1;
-        self.event(now_ns, EventKind::Stranger { from });
+        self.event(now, EventKind::Stranger { from });
         self.flush(io);
     }
 
     /// Whether a connection from `from` may be accepted now (TCP).
-    pub fn admits(&self, now_ns: u64, from: SocketAddr) -> bool {
-        self.admission.source(now_ns, from) != Source::Stranger
+    pub fn admits(&self, now: Mono, from: SocketAddr) -> bool {
+        self.admission.source(now, from) != Source::Stranger
     }
 
-    fn event(&mut self, at_ns: u64, kind: EventKind) {
+    fn event(&mut self, at: Mono, kind: EventKind) {
         if self.events.len() < EVENT_QUEUE {
-            self.events.push_back(GatewayEvent { at_ns, kind });
+            self.events.push_back(GatewayEvent { at_ns: at, kind });
         } else {
             self.stats.events_dropped += 1;
         }
@@ -1479,19 +1476,19 @@ impl RsiEndpoint {
         self.stats
     }
 
-    /// Whether a session is running at `now_ns`: its peer sent a telegram
+    /// Whether a session is running at `now`: its peer sent a telegram
     /// that continued the run within the last [`SESSION_IDLE_NS`].
-    pub(crate) fn session_active(&self, now_ns: u64) -> bool {
-        self.admission.peer().is_some() && !self.session.silent_for(now_ns, SESSION_IDLE_NS)
+    pub(crate) fn session_active(&self, now: Mono) -> bool {
+        self.admission.peer().is_some() && !self.session.silent_for(now, SESSION_IDLE_NS)
     }
 
     /// Whether no session can be running: none began, or its controller has
     /// been silent for the restart gap (a clean stop may then clear the
     /// restart-state record). In fail-stop or while resuming: never.
-    pub(crate) fn controller_silent(&self, now_ns: u64) -> bool {
+    pub(crate) fn controller_silent(&self, now: Mono) -> bool {
         self.lifecycle == Lifecycle::Normal
             && (self.admission.peer().is_none()
-                || self.session.silent_for(now_ns, self.timing.restart_gap_ns))
+                || self.session.silent_for(now, self.timing.restart_gap_ns))
     }
 
     /// The session's peer (IP and port), once a session began.

@@ -11,6 +11,7 @@ use std::net::SocketAddr;
 
 use crate::cycle::StopReason;
 use crate::rsi::telegram::TelegramError;
+use crate::time::{Mono, Nanos};
 
 /// Severity, mapped to `tracing` levels and `foxglove.Log` levels by the consumer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -27,7 +28,7 @@ pub enum EventLevel {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GatewayEvent {
     /// Monotonic ns (the `now` the endpoint was given).
-    pub at_ns: u64,
+    pub at_ns: Mono,
     /// What happened.
     pub kind: EventKind,
 }
@@ -90,7 +91,7 @@ pub enum EventKind {
         /// Its IPOC.
         ipoc: u64,
         /// Receive → send, ns.
-        turnaround_ns: u64,
+        turnaround_ns: Nanos,
     },
     /// Telegrams left unanswered because a newer one was queued behind them.
     Backlog {
@@ -107,7 +108,7 @@ pub enum EventKind {
         /// IPOC of the first usable cycle.
         ipoc: u64,
         /// How long the outage lasted, ns.
-        outage_ns: u64,
+        outage_ns: Nanos,
     },
     /// The gateway asks the controller to stop RSI (latched).
     SafetyStop {
@@ -290,7 +291,7 @@ impl fmt::Display for EventKind {
             } => write!(
                 f,
                 "late reply to IPOC {ipoc}: {:.3} ms",
-                turnaround_ns as f64 * 1e-6
+                turnaround_ns.as_ns() as f64 * 1e-6
             ),
             EventKind::Backlog { skipped } => {
                 write!(f, "{skipped} queued telegram(s) skipped for a newer one")
@@ -304,7 +305,7 @@ impl fmt::Display for EventKind {
             EventKind::SensorRecovered { ipoc, outage_ns } => write!(
                 f,
                 "usable force again at IPOC {ipoc} after {:.0} ms",
-                outage_ns as f64 * 1e-6
+                outage_ns.as_ns() as f64 * 1e-6
             ),
             EventKind::SafetyStop {
                 ipoc,

@@ -36,6 +36,7 @@ use crate::control::{ControlError, ControlInput, Controller, LawKind};
 use crate::ft::Wrench;
 use crate::ft::processing::{ProcessingError, TareAccumulator, WrenchProcessor};
 use crate::ident::{CellEstimate, CellEstimator, Sample};
+use crate::time::{Mono, Nanos};
 
 /// The start-up tare ends after this many cycles of readings even if fewer
 /// than `tare.samples` samples arrived (120 ms at 12 ms).
@@ -335,13 +336,13 @@ impl Learning {
 #[derive(Debug, Clone)]
 enum Source {
     Law,
-    Script(Vec<(u64, [f64; 6])>),
+    Script(Vec<(Nanos, [f64; 6])>),
 }
 
 /// The per-session cycle state.
 pub struct Cycle {
     source: Source,
-    cycle_ns: u64,
+    cycle_ns: Nanos,
     cycle_s: f64,
     controller: Controller,
     processor: WrenchProcessor,
@@ -361,20 +362,20 @@ pub struct Cycle {
     last_index: Option<u64>,
     law: LawKind,
     max_hold_s: f64,
-    max_hold_ns: u64,
+    max_hold_ns: Nanos,
     max_force: f64,
     /// Robot time without usable force, s.
     unusable_for_s: f64,
-    /// Gateway time of the last usable force (or of the session's start), ns.
-    last_usable_ns: Option<u64>,
+    /// Gateway time of the last usable force (or of the session's start).
+    last_usable_ns: Option<Mono>,
     stop: Option<StopReason>,
     /// The stop was latched in an earlier session: it clears as soon as its
     /// condition is gone.
     stop_from_earlier_session: bool,
     /// Consecutive advancing telegrams with the operator's reset set.
     reset_held: u32,
-    /// Gateway time of the first of them, ns.
-    reset_since_ns: u64,
+    /// Gateway time of the first of them.
+    reset_since_ns: Mono,
     /// This press has cleared (or tried to clear) a stop already.
     reset_used: bool,
     learning: Option<Learning>,
@@ -398,7 +399,7 @@ impl Cycle {
             Source::Script(
                 cfg.script
                     .iter()
-                    .map(|s| (s.at.as_nanos() as u64, s.correction))
+                    .map(|s| (Nanos::from_ns(s.at.as_nanos() as u64), s.correction))
                     .collect(),
             )
         };
@@ -413,7 +414,7 @@ impl Cycle {
         controller.set_cell(cfg.cell.t_rob, cfg.cell.t_d, cfg.cell.c_e);
         Ok(Self {
             source,
-            cycle_ns: cfg.rsi.cycle.as_nanos() as u64,
+            cycle_ns: Nanos::from_ns(cfg.rsi.cycle.as_nanos() as u64),
             cycle_s,
             controller,
             processor: WrenchProcessor::new(processing)?,
@@ -432,14 +433,14 @@ impl Cycle {
             last_index: None,
             law: cfg.control.law,
             max_hold_s: cfg.sensor.max_hold.as_secs_f64(),
-            max_hold_ns: u64::try_from(cfg.sensor.max_hold.as_nanos()).unwrap_or(u64::MAX),
+            max_hold_ns: Nanos::from_duration(cfg.sensor.max_hold),
             max_force: cfg.control.limits.max_force,
             unusable_for_s: 0.0,
             last_usable_ns: None,
             stop: None,
             stop_from_earlier_session: false,
             reset_held: 0,
-            reset_since_ns: 0,
+            reset_since_ns: Mono::ZERO,
             reset_used: false,
             learning,
         })
@@ -544,15 +545,15 @@ impl Cycle {
     }
 
     /// One telegram's worth of control.
-    pub fn step(&mut self, state: &RobotState, sensor: &SensorInput, now_ns: u64) -> CycleOutput {
+    pub fn step(&mut self, now: Mono, state: &RobotState, sensor: &SensorInput) -> CycleOutput {
         if self.start_pose.is_none() {
             self.start_pose = state.actual;
         }
         if self.last_usable_ns.is_none() {
-            self.last_usable_ns = Some(now_ns);
+            self.last_usable_ns = Some(now);
         }
-        let elapsed_ns = state.cycle_index.saturating_mul(self.cycle_ns);
-        let t = elapsed_ns as f64 * 1e-9;
+        let elapsed_ns = self.cycle_ns.saturating_mul(state.cycle_index);
+        let t = elapsed_ns.as_ns() as f64 * 1e-9;
         // dt spans an IPOC gap (the robot moved on for every missed cycle),
         // but never more than DT_CAP_CYCLES: a lost burst or a forged jump
         // cannot make the law integrate a second's worth in one reply.
@@ -580,7 +581,7 @@ impl Cycle {
                 .take_while(|(at, _)| *at <= elapsed_ns)
                 .last()
                 .map_or([0.0; 6], |(_, c)| *c),
-            Source::Law => self.run_law(state, sensor, t, dt, now_ns, &mut out),
+            Source::Law => self.run_law(now, state, sensor, t, dt, &mut out),
         };
         // Standalone (no endpoint) what is decided is in force; the endpoint
         // commits what its guard let through instead.
@@ -604,9 +605,9 @@ impl Cycle {
     /// the decided correction again, with every limit evaluated on the
     /// sensor's current reading — the force limit, the hold timer in gateway
     /// time — so a stream of such telegrams cannot hide a rising force.
-    pub fn hold(&mut self, state: &RobotState, sensor: &SensorInput, now_ns: u64) -> CycleOutput {
+    pub fn hold(&mut self, now: Mono, state: &RobotState, sensor: &SensorInput) -> CycleOutput {
         let mut out = CycleOutput {
-            t: state.cycle_index.saturating_mul(self.cycle_ns) as f64 * 1e-9,
+            t: self.cycle_ns.saturating_mul(state.cycle_index).as_ns() as f64 * 1e-9,
             enabled: state.enabled != Some(false),
             absolute: self.in_force,
             ..CycleOutput::default()
@@ -621,13 +622,13 @@ impl Cycle {
                 Some(p) => {
                     out.force = p.contact_force;
                     out.force_usable = true;
-                    self.last_usable_ns = Some(now_ns);
+                    self.last_usable_ns = Some(now);
                     if self.over_force_limit(&p) {
                         self.stop = Some(StopReason::ForceLimit);
                     }
                 }
                 None => {
-                    if self.wall_hold_exceeded(now_ns) {
+                    if self.wall_hold_exceeded(now) {
                         self.stop = Some(StopReason::SensorStale);
                     }
                 }
@@ -639,11 +640,11 @@ impl Cycle {
 
     fn run_law(
         &mut self,
+        now: Mono,
         state: &RobotState,
         sensor: &SensorInput,
         t: f64,
         dt: f64,
-        now_ns: u64,
         out: &mut CycleOutput,
     ) -> [f64; 6] {
         if self.law == LawKind::None {
@@ -655,7 +656,7 @@ impl Cycle {
         let raw = if sensor.usable { sensor.wrench } else { None };
         if state.reset == Some(true) {
             if self.reset_held == 0 {
-                self.reset_since_ns = now_ns;
+                self.reset_since_ns = now;
             }
             self.reset_held = self.reset_held.saturating_add(1);
         } else {
@@ -663,7 +664,7 @@ impl Cycle {
             self.reset_used = false;
         }
         // Fires once per press, when held for the telegrams and the time.
-        let held_ns = now_ns.saturating_sub(self.reset_since_ns) as f64;
+        let held_ns = now.saturating_since(self.reset_since_ns).as_ns() as f64;
         let span_ns = f64::from(RESET_HOLD_TELEGRAMS - 1) * self.cycle_s * 1e9;
         let operator_reset =
             !self.reset_used && self.reset_held >= RESET_HOLD_TELEGRAMS && held_ns >= span_ns * 0.9;
@@ -685,7 +686,7 @@ impl Cycle {
             out.force_usable = false;
             return self.in_force;
         }
-        if raw.is_none() && self.note_unusable(dt, now_ns, out) {
+        if raw.is_none() && self.note_unusable(now, dt, out) {
             return self.in_force;
         }
         if !self.tared {
@@ -720,14 +721,14 @@ impl Cycle {
         };
         if usable {
             self.unusable_for_s = 0.0;
-            self.last_usable_ns = Some(now_ns);
+            self.last_usable_ns = Some(now);
             if over_limit {
                 self.stop = Some(StopReason::ForceLimit);
                 out.stop = self.stop;
                 out.force = force;
                 return self.in_force;
             }
-        } else if raw.is_some() && self.note_unusable(dt, now_ns, out) {
+        } else if raw.is_some() && self.note_unusable(now, dt, out) {
             return self.in_force;
         }
         let offset = match (state.actual, self.start_pose) {
@@ -833,9 +834,9 @@ impl Cycle {
 
     /// Counts time without usable force; `true` once it exceeds `max_hold`
     /// in robot time or in gateway time (the stop is latched and reported).
-    fn note_unusable(&mut self, dt: f64, now_ns: u64, out: &mut CycleOutput) -> bool {
+    fn note_unusable(&mut self, now: Mono, dt: f64, out: &mut CycleOutput) -> bool {
         self.unusable_for_s += dt;
-        if self.unusable_for_s > self.max_hold_s || self.wall_hold_exceeded(now_ns) {
+        if self.unusable_for_s > self.max_hold_s || self.wall_hold_exceeded(now) {
             self.stop = Some(StopReason::SensorStale);
             out.stop = self.stop;
             return true;
@@ -843,9 +844,9 @@ impl Cycle {
         false
     }
 
-    fn wall_hold_exceeded(&self, now_ns: u64) -> bool {
+    fn wall_hold_exceeded(&self, now: Mono) -> bool {
         self.last_usable_ns
-            .is_some_and(|t| now_ns.saturating_sub(t) > self.max_hold_ns)
+            .is_some_and(|t| now.saturating_since(t) > self.max_hold_ns)
     }
 }
 
@@ -862,7 +863,7 @@ mod tests {
     fn zero_law_sends_zero() {
         let mut c = Cycle::new(&cfg("")).unwrap();
         assert_eq!(
-            c.step(&RobotState::default(), &SensorInput::NONE, 5)
+            c.step(Mono::from_ns(5), &RobotState::default(), &SensorInput::NONE)
                 .absolute,
             [0.0; 6]
         );
@@ -885,7 +886,7 @@ mod tests {
         };
         let mut last = 0.0;
         for k in 0..10 {
-            let out = c.step(&st(k), &free, 0);
+            let out = c.step(Mono::from_ns(0), &st(k), &free);
             // Default n = [0,0,-1]: moving towards the surface is −Z.
             assert!(out.absolute[2] <= last);
             last = out.absolute[2];
@@ -895,7 +896,7 @@ mod tests {
             usable: false,
             ..free
         };
-        let held = c.step(&st(10), &stale, 0);
+        let held = c.step(Mono::from_ns(0), &st(10), &stale);
         assert_eq!(held.absolute[2], last);
         assert!(!held.force_usable);
     }
@@ -918,11 +919,11 @@ mod tests {
             usable: false,
             ..free
         };
-        assert_eq!(c.step(&st(0), &free, 0).stop, None);
+        assert_eq!(c.step(Mono::from_ns(0), &st(0), &free).stop, None);
         // 100 ms at 12 ms: the 9th unusable cycle is beyond the hold.
         let mut stopped_at = None;
         for k in 1..20 {
-            if c.step(&st(k), &stale, 0).stop.is_some() {
+            if c.step(Mono::from_ns(0), &st(k), &stale).stop.is_some() {
                 stopped_at = Some(k);
                 break;
             }
@@ -930,18 +931,21 @@ mod tests {
         assert_eq!(stopped_at, Some(9));
         // Latched even when the sensor comes back.
         assert_eq!(
-            c.step(&st(21), &free, 0).stop,
+            c.step(Mono::from_ns(0), &st(21), &free).stop,
             Some(StopReason::SensorStale)
         );
         c.new_session();
         // A new session with the sensor back clears the stop.
-        assert_eq!(c.step(&st(0), &free, 0).stop, None);
+        assert_eq!(c.step(Mono::from_ns(0), &st(0), &free).stop, None);
         // Pressing above 100 N: stop now. Default mounting: sensor Fz = +F.
         let hard = SensorInput {
             wrench: Some(Wrench::from([0.0, 0.0, 150.0, 0.0, 0.0, 0.0])),
             ..free
         };
-        assert_eq!(c.step(&st(1), &hard, 0).stop, Some(StopReason::ForceLimit));
+        assert_eq!(
+            c.step(Mono::from_ns(0), &st(1), &hard).stop,
+            Some(StopReason::ForceLimit)
+        );
     }
 
     #[test]
@@ -961,13 +965,15 @@ mod tests {
             usable: true,
         };
         assert_eq!(
-            c.step(&st(0, false), &at(150.0), 0).stop,
+            c.step(Mono::from_ns(0), &st(0, false), &at(150.0)).stop,
             Some(StopReason::ForceLimit)
         );
         // Force back below the limit; one telegram with the reset set (a
         // forged datagram) and then none: still stopped.
-        let stopped =
-            |c: &mut Cycle, k: u64, reset| c.step(&st(k, reset), &at(10.0), k * CYCLE).stop;
+        let stopped = |c: &mut Cycle, k: u64, reset| {
+            c.step(Mono::from_ns(k * CYCLE), &st(k, reset), &at(10.0))
+                .stop
+        };
         assert!(stopped(&mut c, 1, true).is_some());
         assert!(stopped(&mut c, 2, false).is_some());
         assert!(stopped(&mut c, 3, true).is_some());
@@ -977,9 +983,13 @@ mod tests {
         // burst): not held long enough.
         for k in 0..3u64 {
             assert!(
-                c.step(&st(5, true), &at(10.0), 5 * CYCLE + k * 300_000)
-                    .stop
-                    .is_some()
+                c.step(
+                    Mono::from_ns(5 * CYCLE + k * 300_000),
+                    &st(5, true),
+                    &at(10.0)
+                )
+                .stop
+                .is_some()
             );
         }
         assert!(stopped(&mut c, 5, false).is_some());
@@ -989,7 +999,8 @@ mod tests {
         assert_eq!(stopped(&mut c, 8, true), None);
         // Held on, it does not clear the next stop by itself.
         assert_eq!(
-            c.step(&st(9, true), &at(150.0), 9 * CYCLE).stop,
+            c.step(Mono::from_ns(9 * CYCLE), &st(9, true), &at(150.0))
+                .stop,
             Some(StopReason::ForceLimit)
         );
         assert!(stopped(&mut c, 10, true).is_some());
@@ -1018,7 +1029,7 @@ mod tests {
                 usable: true,
             };
             assert_eq!(
-                c.step(&st(0), &input, 0).stop,
+                c.step(Mono::from_ns(0), &st(0), &input).stop,
                 Some(StopReason::ForceLimit),
                 "{what}"
             );
@@ -1030,7 +1041,7 @@ mod tests {
             samples: 10,
             usable: true,
         };
-        assert_eq!(c.step(&st(0), &input, 0).stop, None);
+        assert_eq!(c.step(Mono::from_ns(0), &st(0), &input).stop, None);
     }
 
     #[test]
@@ -1049,11 +1060,18 @@ mod tests {
             samples: 10,
             usable: true,
         };
-        assert_eq!(c.step(&st(0, 20.0), &free, 0).setpoint, 20.0);
+        assert_eq!(c.step(Mono::from_ns(0), &st(0, 20.0), &free).setpoint, 20.0);
         for bad in [1e308, -1e20, 50.5] {
-            assert_eq!(c.step(&st(1, bad), &free, 0).setpoint, 20.0, "{bad}");
+            assert_eq!(
+                c.step(Mono::from_ns(0), &st(1, bad), &free).setpoint,
+                20.0,
+                "{bad}"
+            );
         }
-        assert_eq!(c.step(&st(2, -50.0), &free, 0).setpoint, -50.0);
+        assert_eq!(
+            c.step(Mono::from_ns(0), &st(2, -50.0), &free).setpoint,
+            -50.0
+        );
     }
 
     #[test]
@@ -1071,7 +1089,9 @@ mod tests {
             actual: Some([0.0; 6]),
             ..RobotState::default()
         };
-        let taring: Vec<bool> = (0..13).map(|k| c.step(&st(k), &input, 0).taring).collect();
+        let taring: Vec<bool> = (0..13)
+            .map(|k| c.step(Mono::from_ns(0), &st(k), &input).taring)
+            .collect();
         // First reading left out, then ten cycles of readings.
         assert_eq!(taring.iter().filter(|t| **t).count(), 10, "{taring:?}");
         assert!(!taring[12]);
@@ -1093,9 +1113,9 @@ mod tests {
             ..RobotState::default()
         };
         // The session's first reading is left out; two more of 10 samples finish it.
-        assert!(c.step(&st(0), &input, 0).taring);
-        assert!(c.step(&st(1), &input, 0).taring);
-        let out = c.step(&st(2), &input, 0);
+        assert!(c.step(Mono::from_ns(0), &st(0), &input).taring);
+        assert!(c.step(Mono::from_ns(0), &st(1), &input).taring);
+        let out = c.step(Mono::from_ns(0), &st(2), &input);
         assert!(!out.taring);
         // The 7 N offset is tared away: free space reads 0 N.
         assert!(out.force.abs() < 1e-9, "{}", out.force);

@@ -11,6 +11,7 @@
 use crate::config::CorrectionMode;
 use crate::control::LawKind;
 use crate::cycle::{CycleOutput, RobotState};
+use crate::time::{Mono, Nanos};
 
 /// How the telegram was answered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -29,10 +30,10 @@ pub enum ReplyKind {
 /// Everything worth recording about one answered telegram.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CycleRecord {
-    /// Monotonic receive time of the telegram, ns.
-    pub rx_ns: u64,
-    /// Receive → send, ns (0 if the reply could not be sent).
-    pub turnaround_ns: u64,
+    /// Monotonic receive time of the telegram.
+    pub rx_ns: Mono,
+    /// Receive → send (0 if the reply could not be sent).
+    pub turnaround_ns: Nanos,
     /// The reply was later than `rsi.late_after`.
     pub late: bool,
     /// The reply left (false: the OS refused it).
@@ -83,16 +84,16 @@ pub trait RecordSink {
 }
 
 /// The sensor sample a lockstep driver records for one cycle: the cycle's
-/// reading (the mean of what the sensor model produced), stamped `t_ns`,
+/// reading (the mean of what the sensor model produced), stamped `t`,
 /// numbered by the cycle `k`. `None` without a wrench.
 pub(crate) fn lockstep_sample(
+    t: Mono,
     input: &crate::cycle::SensorInput,
     k: u64,
-    t_ns: u64,
 ) -> Option<crate::ft::SampleRecord> {
     let seq = u32::try_from(k.wrapping_add(1) & u64::from(u32::MAX)).unwrap_or(0);
     input.wrench.map(|wrench| crate::ft::SampleRecord {
-        t_ns,
+        t_ns: t.as_ns(),
         rdt_sequence: seq,
         ft_sequence: seq,
         status: 0,

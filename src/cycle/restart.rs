@@ -26,6 +26,7 @@ use std::sync::atomic::{Ordering, fence};
 
 use crate::cycle::StopReason;
 use crate::kin::Singularity;
+use crate::time::{Mono, Nanos};
 
 /// Bytes of a whole record (header and both slots).
 pub const RECORD_LEN: usize = 1024;
@@ -43,10 +44,10 @@ pub struct Snapshot {
     pub config_hash: u64,
     /// The boot it was written in (`platform::state_file::boot_id`).
     pub boot_id: u64,
-    /// Monotonic ns of the write (`CLOCK_MONOTONIC`, shared by all processes).
-    pub written_ns: u64,
-    /// Monotonic ns of the last telegram that continued the run.
-    pub last_rx_ns: u64,
+    /// When it was written (`CLOCK_MONOTONIC`, shared by all processes).
+    pub written_ns: Mono,
+    /// When the last telegram that continued the run came.
+    pub last_rx_ns: Mono,
     /// The controller: IP and port (UDP), or the connection's address (TCP).
     pub peer: SocketAddr,
     /// TCP: a reconnect from the peer's IP continues the session.
@@ -158,9 +159,9 @@ impl FailStopReason {
     }
 }
 
-/// Decides how to start from the bytes of the state file (`None`: no file),
-/// the current monotonic time, boot and config.
-pub fn judge(bytes: &[u8], now_ns: u64, boot_id: u64, config_hash: u64, gap_ns: u64) -> Startup {
+/// Decides how to start at `now` from the bytes of the state file (empty: no
+/// file), boot and config; a record `gap` old or older is stale.
+pub fn judge(now: Mono, bytes: &[u8], boot_id: u64, config_hash: u64, gap: Nanos) -> Startup {
     match read(bytes) {
         Err(RecordError::Empty) => Startup::Normal,
         Err(RecordError::Foreign | RecordError::Corrupt) => {
@@ -168,8 +169,10 @@ pub fn judge(bytes: &[u8], now_ns: u64, boot_id: u64, config_hash: u64, gap_ns: 
         }
         Ok(s) if s.boot_id != boot_id => Startup::Normal,
         // Written "in the future" of this boot's clock: not trustworthy.
-        Ok(s) if s.written_ns > now_ns => Startup::FailStop(FailStopReason::Corrupt),
-        Ok(s) if now_ns - s.written_ns >= gap_ns => Startup::FailStop(FailStopReason::Stale),
+        Ok(s) if s.written_ns > now => Startup::FailStop(FailStopReason::Corrupt),
+        Ok(s) if now.saturating_since(s.written_ns) >= gap => {
+            Startup::FailStop(FailStopReason::Stale)
+        }
         Ok(s) if s.config_hash != config_hash => Startup::FailStop(FailStopReason::OtherConfig),
         Ok(s) => Startup::Resume(Box::new(s)),
     }
@@ -351,8 +354,8 @@ fn encode(s: &Snapshot, buf: &mut [u8]) -> usize {
     let mut w = Writer { buf, at: 0 };
     w.u64(s.config_hash);
     w.u64(s.boot_id);
-    w.u64(s.written_ns);
-    w.u64(s.last_rx_ns);
+    w.u64(s.written_ns.as_ns());
+    w.u64(s.last_rx_ns.as_ns());
     let ip = match s.peer.ip() {
         IpAddr::V4(v4) => v4.to_ipv6_mapped(),
         IpAddr::V6(v6) => v6,
@@ -379,8 +382,8 @@ fn decode(buf: &[u8]) -> Option<Snapshot> {
     let mut r = Reader { buf, at: 0 };
     let config_hash = r.u64()?;
     let boot_id = r.u64()?;
-    let written_ns = r.u64()?;
-    let last_rx_ns = r.u64()?;
+    let written_ns = Mono::from_ns(r.u64()?);
+    let last_rx_ns = Mono::from_ns(r.u64()?);
     let v6 = Ipv6Addr::from(r.take::<16>()?);
     let port = u16::from_le_bytes(r.take::<2>()?);
     let ip = v6.to_ipv4_mapped().map_or(IpAddr::V6(v6), IpAddr::V4);
@@ -453,14 +456,14 @@ fn stop_from_code(code: u8, axis: u8, above: u8) -> Option<Option<StopReason>> {
 mod tests {
     use super::*;
 
-    const GAP: u64 = 1_200_000_000;
+    const GAP: Nanos = Nanos::from_ns(1_200_000_000);
 
     fn snap() -> Snapshot {
         Snapshot {
             config_hash: 7,
             boot_id: 9,
-            written_ns: 10_000_000_000,
-            last_rx_ns: 9_999_000_000,
+            written_ns: Mono::from_ns(10_000_000_000),
+            last_rx_ns: Mono::from_ns(9_999_000_000),
             peer: "192.0.2.10:6008".parse().unwrap(),
             tcp: false,
             last_ipoc: 123_456,
@@ -502,9 +505,9 @@ mod tests {
     #[test]
     fn the_fresh_record_of_the_same_config_resumes() {
         let s = snap();
-        let now = s.written_ns + 150_000_000;
+        let now = s.written_ns + Nanos::from_ns(150_000_000);
         assert_eq!(
-            judge(&written(&s), now, 9, 7, GAP),
+            judge(now, &written(&s), 9, 7, GAP),
             Startup::Resume(Box::new(s))
         );
     }
@@ -512,23 +515,26 @@ mod tests {
     #[test]
     fn empty_and_other_boot_records_start_normally_a_stale_one_is_fail_stop() {
         let s = snap();
-        assert_eq!(judge(&[0u8; RECORD_LEN], 0, 9, 7, GAP), Startup::Normal);
-        assert_eq!(judge(&[], 0, 9, 7, GAP), Startup::Normal);
+        assert_eq!(
+            judge(Mono::ZERO, &[0u8; RECORD_LEN], 9, 7, GAP),
+            Startup::Normal
+        );
+        assert_eq!(judge(Mono::ZERO, &[], 9, 7, GAP), Startup::Normal);
         let stale = s.written_ns + GAP;
         assert_eq!(
-            judge(&written(&s), stale, 9, 7, GAP),
+            judge(stale, &written(&s), 9, 7, GAP),
             Startup::FailStop(FailStopReason::Stale)
         );
-        let now = s.written_ns + 1;
-        assert_eq!(judge(&written(&s), now, 8, 7, GAP), Startup::Normal);
+        let now = s.written_ns + Nanos::from_ns(1);
+        assert_eq!(judge(now, &written(&s), 8, 7, GAP), Startup::Normal);
     }
 
     #[test]
     fn a_foreign_config_or_a_damaged_record_is_fail_stop() {
         let s = snap();
-        let now = s.written_ns + 1;
+        let now = s.written_ns + Nanos::from_ns(1);
         assert_eq!(
-            judge(&written(&s), now, 9, 8, GAP),
+            judge(now, &written(&s), 9, 8, GAP),
             Startup::FailStop(FailStopReason::OtherConfig)
         );
         // Flip one payload byte in each slot: no consistent slot is left.
@@ -538,18 +544,18 @@ mod tests {
             buf[o + SLOT_HEADER + 40] ^= 0x5a;
         }
         assert_eq!(
-            judge(&buf, now, 9, 7, GAP),
+            judge(now, &buf, 9, 7, GAP),
             Startup::FailStop(FailStopReason::Corrupt)
         );
         // Not a record at all.
         let junk = vec![0xa5u8; RECORD_LEN];
         assert_eq!(
-            judge(&junk, now, 9, 7, GAP),
+            judge(now, &junk, 9, 7, GAP),
             Startup::FailStop(FailStopReason::Corrupt)
         );
         // Written after "now": the clock says it cannot be this boot's.
         assert_eq!(
-            judge(&written(&s), s.written_ns - 1, 9, 7, GAP),
+            judge(s.written_ns - Nanos::from_ns(1), &written(&s), 9, 7, GAP),
             Startup::FailStop(FailStopReason::Corrupt)
         );
     }

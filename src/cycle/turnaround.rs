@@ -3,6 +3,8 @@
 
 use hdrhistogram::Histogram;
 
+use crate::time::Nanos;
+
 /// Turnaround histogram in nanoseconds, 1 ns … 10 s, 3 significant digits.
 #[derive(Debug, Clone)]
 pub struct Turnaround {
@@ -38,8 +40,8 @@ impl Turnaround {
     }
 
     /// Records one turnaround; values beyond the bounds saturate.
-    pub fn record(&mut self, ns: u64) {
-        self.hist.saturating_record(ns.max(1));
+    pub fn record(&mut self, turnaround: Nanos) {
+        self.hist.saturating_record(turnaround.as_ns().max(1));
     }
 
     /// Merges another histogram (e.g. per-connection into the process total).

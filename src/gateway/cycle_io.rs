@@ -15,6 +15,7 @@ use crate::cycle::restart::Snapshot;
 use crate::cycle::turnaround::Turnaround;
 use crate::gateway::sensor_source::SensorSource;
 use crate::gateway::telemetry::{ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry};
+use crate::time::Mono;
 
 /// What the cycle thread owns: the endpoint and its I/O side. One task uses
 /// it at a time (the UDP task, or the TCP task that owns every connection).
@@ -61,9 +62,9 @@ pub struct StateRecord {
 }
 
 impl CycleIo for GatewayIo {
-    fn sensor(&mut self, now_ns: u64, pending: Option<&Pending>) -> SensorInput {
+    fn sensor(&mut self, now: Mono, pending: Option<&Pending>) -> SensorInput {
         // A virtual environment is evaluated on this very telegram's RIst.
-        let (input, health) = self.sensor.read_for(now_ns, pending);
+        let (input, health) = self.sensor.read_for(now.as_ns(), pending);
         if !input.usable {
             self.sensor_unusable += 1;
         }
@@ -111,7 +112,7 @@ impl CycleIo for GatewayIo {
         }
         if let Some(t) = &self.telemetry {
             if record.sent {
-                t.record_turnaround(record.turnaround_ns);
+                t.record_turnaround(record.turnaround_ns.as_ns());
             }
             if record.reply != ReplyKind::Provisional {
                 let out = &record.output;
@@ -161,9 +162,9 @@ impl GatewayIo {
     /// has been silent for the restart gap), the record is cleared, so the next
     /// start is a normal one; otherwise it stays for a successor to resume (or
     /// to be fail-stop on, once stale).
-    pub(crate) fn close_state(&mut self, endpoint: &RsiEndpoint, now_ns: u64) {
+    pub(crate) fn close_state(&mut self, now: Mono, endpoint: &RsiEndpoint) {
         if let Some(rec) = self.state.as_mut()
-            && endpoint.controller_silent(now_ns)
+            && endpoint.controller_silent(now)
         {
             rec.file.bytes_mut().fill(0);
         }
@@ -172,12 +173,12 @@ impl GatewayIo {
     /// After each wake-up of the cycle thread: the heartbeat advances and the
     /// endpoint's state goes to the telemetry (also while nothing is sent:
     /// fail-stop counts unanswered telegrams).
-    pub fn tick(&mut self, endpoint: &RsiEndpoint, now_ns: u64) {
+    pub fn tick(&mut self, now: Mono, endpoint: &RsiEndpoint) {
         self.heartbeat.fetch_add(1, Ordering::Relaxed);
         if let Some(t) = &self.telemetry {
-            t.beat(now_ns);
-            t.store_session_active(endpoint.session_active(now_ns));
-            t.store_fail_stop(endpoint.fail_stop_active(now_ns));
+            t.beat(now.as_ns());
+            t.store_session_active(endpoint.session_active(now));
+            t.store_fail_stop(endpoint.fail_stop_active(now));
             t.store_rsi(&RsiCounters::from_stats(
                 &endpoint.session_stats(),
                 &endpoint.stats(),
@@ -194,7 +195,6 @@ impl GatewayIo {
 impl CycleSide {
     /// [`GatewayIo::tick`] at the monotonic now.
     pub fn tick(&mut self) {
-        self.io
-            .tick(&self.endpoint, crate::platform::clock::now_ns());
+        self.io.tick(crate::platform::clock::now(), &self.endpoint);
     }
 }

@@ -170,7 +170,7 @@ impl RateLimiter {
 pub(crate) fn log_line(line: &LogLine, window: Duration) {
     let ev = &line.event;
     let kind = ev.kind.name();
-    let at_ns = ev.at_ns;
+    let at_ns = ev.at_ns.as_ns();
     let more = line.more;
     let window_s = window.as_secs_f64();
     macro_rules! emit {
@@ -283,11 +283,11 @@ impl EventLogger {
             tokio::select! {
                 _ = &mut shutdown => break,
                 _ = tick.tick() => {
-                    self.drain(crate::platform::clock::now_ns());
+                    self.drain(crate::platform::clock::now().as_ns());
                 }
             }
         }
-        self.finish(crate::platform::clock::now_ns());
+        self.finish(crate::platform::clock::now().as_ns());
     }
 
     /// The end: drains once more and writes the pending summaries.
@@ -309,7 +309,7 @@ mod tests {
 
     fn gap(at_ns: u64) -> GatewayEvent {
         GatewayEvent {
-            at_ns,
+            at_ns: crate::time::Mono::from_ns(at_ns),
             kind: EventKind::Gap {
                 ipoc: at_ns,
                 missed: 1,
@@ -320,7 +320,7 @@ mod tests {
     fn stranger(at_ns: u64) -> GatewayEvent {
         let from: SocketAddr = "127.0.0.1:9".parse().unwrap();
         GatewayEvent {
-            at_ns,
+            at_ns: crate::time::Mono::from_ns(at_ns),
             kind: EventKind::Stranger { from },
         }
     }

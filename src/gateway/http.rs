@@ -95,7 +95,7 @@ impl Default for HttpConfig {
             connection_lifetime: Duration::from_secs(30),
             shutdown_grace: Duration::from_secs(1),
             health: HealthRules::default(),
-            now_ns: crate::platform::clock::now_ns,
+            now_ns: || crate::platform::clock::now().as_ns(),
         }
     }
 }

@@ -10,9 +10,10 @@ use crate::config::GatewayConfig;
 use crate::cycle::endpoint::RsiEndpoint;
 use crate::cycle::restart::{self, FailStopReason, RECORD_LEN, RecordWriter, Startup};
 use crate::gateway::cycle_io::StateRecord;
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::platform::state_file::{StateFile, boot_id};
 use crate::rsi::config::Protocol;
+use crate::time::{Mono, Nanos};
 
 /// The state file for a gateway listening on `local` (`None`: none).
 ///
@@ -44,13 +45,12 @@ pub fn start(
     configured: SocketAddr,
     endpoint: &mut RsiEndpoint,
 ) -> Option<StateRecord> {
-    let gap_ns = u64::try_from(cfg.rsi.cycle.as_nanos())
-        .unwrap_or(u64::MAX)
-        .saturating_mul(u64::from(cfg.rsi.restart_gap_cycles));
+    let gap =
+        Nanos::from_duration(cfg.rsi.cycle).saturating_mul(u64::from(cfg.rsi.restart_gap_cycles));
     endpoint.bind_listen(configured);
     let path = path_for(cfg, protocol, configured.port());
     let opened = path.as_deref().map(|p| (p, StateFile::open(p, RECORD_LEN)));
-    let now = now_ns();
+    let now = clock::now();
     match opened {
         None if configured.port() == 0 => {
             tracing::debug!(
@@ -76,14 +76,14 @@ pub fn start(
         }
         Some((p, Ok(file))) => {
             let boot = boot_id();
-            let startup = restart::judge(file.bytes(), now, boot, endpoint.config_hash(), gap_ns);
+            let startup = restart::judge(now, file.bytes(), boot, endpoint.config_hash(), gap);
             endpoint.start(now, startup.clone());
             // What the endpoint made of it (it refuses records it cannot resume).
             let decided = match (startup, endpoint.fail_stop_reason()) {
                 (Startup::Resume(_), Some(reason)) => Startup::FailStop(reason),
                 (s, _) => s,
             };
-            log(p, &decided, file.bytes(), now);
+            log(now, p, &decided, file.bytes());
             Some(StateRecord {
                 writer: RecordWriter::after(file.bytes()),
                 file,
@@ -93,7 +93,7 @@ pub fn start(
     }
 }
 
-fn log(path: &Path, startup: &Startup, bytes: &[u8], now: u64) {
+fn log(now: Mono, path: &Path, startup: &Startup, bytes: &[u8]) {
     match startup {
         Startup::Normal => tracing::info!(
             "restart-state file {}: no session of this boot recorded ({})",
@@ -106,7 +106,7 @@ fn log(path: &Path, startup: &Startup, bytes: &[u8], now: u64) {
             s.peer,
             s.last_ipoc,
             s.correction,
-            now.saturating_sub(s.written_ns) / 1_000_000
+            now.saturating_since(s.written_ns).as_ns() / 1_000_000
         ),
         Startup::FailStop(r) => tracing::warn!(
             "restart-state file {}: {} ({}): starting fail-stop (no telegram is answered until the controller has been silent for the restart gap; a robot program starting RSI later than that is answered)",

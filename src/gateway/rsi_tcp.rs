@@ -28,7 +28,7 @@ use tokio::net::{TcpListener, TcpStream};
 use crate::cycle::endpoint::Offered;
 use crate::gateway::cycle_io::CycleSide;
 use crate::gateway::stop::{StopSignal, heartbeat};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::rsi::framing::Framer;
 
 /// Connections kept open at once (the controller's and a few candidates).
@@ -176,7 +176,7 @@ fn accept(
     stream: TcpStream,
     peer: SocketAddr,
 ) {
-    let now = now_ns();
+    let now = clock::now();
     if !side.endpoint.admits(now, peer) || stream.set_nodelay(true).is_err() {
         stats.refused += 1;
         side.endpoint.note_stranger(now, peer, &mut side.io);
@@ -214,7 +214,7 @@ async fn serve_one(
     let Some(c) = conns.get_mut(i) else {
         return true;
     };
-    let t_rx = now_ns();
+    let t_rx = clock::now();
     let mut open = true;
     loop {
         match c.stream.try_read(rx) {
@@ -250,7 +250,7 @@ async fn serve_one(
         debug_assert_eq!(reply.to(), c.peer);
         let written = tokio::time::timeout(WRITE_TIMEOUT, c.stream.write_all(reply.bytes())).await;
         if matches!(written, Ok(Ok(()))) {
-            reply.sent(now_ns());
+            reply.sent(clock::now());
         } else {
             reply.failed();
             open = false;

@@ -16,7 +16,8 @@ use tokio::net::UdpSocket;
 
 use crate::gateway::cycle_io::CycleSide;
 use crate::gateway::stop::{HEARTBEAT, StopSignal};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
+use crate::time::Nanos;
 
 /// Receive buffer: larger than any legal telegram (64 KiB) so oversize shows.
 const RX_BUF: usize = 64 * 1024 + 1;
@@ -24,8 +25,8 @@ const RX_BUF: usize = 64 * 1024 + 1;
 /// Most datagrams drained per wake-up; the rest wait for the next one.
 pub const MAX_DRAIN: usize = 64;
 
-/// Longest time spent draining per wake-up, ns.
-pub const MAX_DRAIN_NS: u64 = 2_000_000;
+/// Longest time spent draining per wake-up.
+pub const MAX_DRAIN_NS: Nanos = Nanos::from_millis(2);
 
 /// Binds the RSI UDP socket: exclusive (no SO_REUSEADDR, so a leftover
 /// server cannot silently share the port), non-blocking, modest buffer.
@@ -71,7 +72,7 @@ pub async fn serve(socket: UdpSocket, side: &mut CycleSide, stop: StopSignal) ->
                 continue;
             }
         };
-        let t_rx = now_ns();
+        let t_rx = clock::now();
         for _ in 0..MAX_DRAIN {
             match socket.get_ref().recv_from(&mut rx) {
                 Ok((n, src)) => {
@@ -88,14 +89,14 @@ pub async fn serve(socket: UdpSocket, side: &mut CycleSide, stop: StopSignal) ->
                 // wake-up drains on.
                 Err(_) => break,
             }
-            if now_ns().saturating_sub(t_rx) > MAX_DRAIN_NS {
+            if clock::now().saturating_since(t_rx) > MAX_DRAIN_NS {
                 break;
             }
         }
         drop(ready);
         if let Some(reply) = side.endpoint.answer(t_rx, &mut side.io) {
             match socket.get_ref().send_to(reply.bytes(), reply.to()) {
-                Ok(_) => reply.sent(now_ns()),
+                Ok(_) => reply.sent(clock::now()),
                 Err(e) if fatal(&e) => return Err(e),
                 Err(_) => reply.failed(),
             }

@@ -37,7 +37,7 @@ use crate::ft::client::{
 use crate::ft::health::{HealthConfig, HealthSnapshot, UsabilityPolicy, usable};
 use crate::ft::rdt::{Calibration, Command};
 use crate::ft::{Sample, Wrench};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 
 /// Errors of the sensor client; each names the sensor address.
 #[derive(Debug, thiserror::Error)]
@@ -393,7 +393,7 @@ impl Task {
     async fn run(mut self) {
         let mut buf = vec![0u8; 65_536];
         loop {
-            let now = now_ns();
+            let now = clock::now().as_ns();
             if self.signals.shutdown.load(Ordering::Acquire) {
                 self.client.stop();
             }
@@ -402,7 +402,7 @@ impl Task {
                 self.client.restart_stream(now);
             }
             self.transmit(now).await;
-            self.publish(now_ns());
+            self.publish(clock::now().as_ns());
             let at = match self.client.poll_timeout() {
                 Some(at) => at,
                 None if self.signals.shutdown.load(Ordering::Acquire) => break, // Stop sent
@@ -410,7 +410,7 @@ impl Task {
                 // re-send deadline); wait for data or a signal only.
                 None => u64::MAX,
             };
-            let wait = Duration::from_nanos(at.saturating_sub(now_ns()));
+            let wait = Duration::from_nanos(at.saturating_sub(clock::now().as_ns()));
             let wake = tokio::select! {
                 biased;
                 () = self.signals.wake.notified() => Wake::Signal,
@@ -422,7 +422,7 @@ impl Task {
                 Wake::Datagram(first) => self.receive(first, &mut buf).await,
             }
         }
-        let last = self.publish(now_ns());
+        let last = self.publish(clock::now().as_ns());
         self.signals.update(|p| {
             p.final_health = Some(last);
             p.ended = true;
@@ -437,7 +437,7 @@ impl Task {
         while let Some(r) = next.take() {
             match r {
                 Ok((len, from)) => {
-                    let now = now_ns();
+                    let now = clock::now().as_ns();
                     if from == self.address {
                         self.on_datagram(now, buf.get(..len).unwrap_or(&[]));
                     } else {

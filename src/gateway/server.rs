@@ -32,7 +32,7 @@ use crate::gateway::rsi_udp;
 use crate::gateway::sensor_source::{self, SensorSource};
 use crate::gateway::stop::StopSignal;
 use crate::gateway::telemetry::Telemetry;
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::rsi::config::{Protocol, RsiConfig};
 use crate::rsi::session::SessionStats;
 
@@ -434,14 +434,14 @@ fn cycle_thread(
     });
     drop(runtime);
     served?;
-    side.io.close_state(&side.endpoint, now_ns());
+    side.io.close_state(clock::now(), &side.endpoint);
     side.tick();
     let CycleSide {
         endpoint: e,
         io: mut r,
     } = side;
     let (state, out): (_, CycleOutput) = e.last();
-    let sensor = r.sensor.read(now_ns()).1;
+    let sensor = r.sensor.read(clock::now().as_ns()).1;
     let peer = e.peer();
     Ok(ServeReport {
         session: e.session_stats(),

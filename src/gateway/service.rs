@@ -35,7 +35,7 @@ use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
 use crate::gateway::systemd::{Notifier, SystemdError};
 use crate::gateway::telemetry::{Identity, Telemetry, TelemetryInfo};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::record::{
     LiveError, LiveServer, LiveStats, Metadata, RecordError, Recorder, RecorderConfig, Target,
 };
@@ -429,7 +429,7 @@ async fn serve_control_plane(
     let _ = shutdown_tx.send(true);
     let _ = notifier.await;
     if let Some(logger) = logger {
-        logger.finish(now_ns());
+        logger.finish(clock::now().as_ns());
     }
     if let Some(h) = http {
         h.shutdown().await;
@@ -503,7 +503,7 @@ async fn wait_for_stop(mut w: Watch) -> (bool, EventLogger) {
                 break false;
             }
             _ = check.tick() => {
-                w.logger.drain(now_ns());
+                w.logger.drain(clock::now().as_ns());
                 if w.stop.load(Ordering::Relaxed) {
                     break false;
                 }

@@ -684,7 +684,10 @@ mod tests {
     fn events_drive_session_stop_and_law_state() {
         let t = test_telemetry("damping", true);
         let peer: SocketAddr = "127.0.0.1:6008".parse().unwrap();
-        let ev = |kind| GatewayEvent { at_ns: 1, kind };
+        let ev = |kind| GatewayEvent {
+            at_ns: crate::time::Mono::from_ns(1),
+            kind,
+        };
         t.observe_event(&ev(EventKind::SessionStarted {
             peer,
             ipoc: 1,

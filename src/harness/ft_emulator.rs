@@ -16,7 +16,7 @@ use std::time::Duration;
 use crate::ft::calibration::{CalInfo, Pages};
 use crate::harness::ft_calibration::{Bound, CalibrationStats};
 pub use crate::harness::shared_wrench::SharedWrench;
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::sim::ft_device::{DeviceConfig, DeviceError, DeviceStats, Fault, FtDevice};
 
 /// Errors of the emulator server.
@@ -210,7 +210,7 @@ impl FtEmulator {
         let mut buf = [0u8; 1500];
         let mut current_timeout = Duration::ZERO;
         while !stop.load(Ordering::Relaxed) {
-            let now = now_ns();
+            let now = clock::now().as_ns();
             while let Ok(f) = self.faults.try_recv() {
                 self.device.inject(f, now);
             }
@@ -219,7 +219,7 @@ impl FtEmulator {
                 // A send failure (peer gone) is the peer's problem; the device keeps going.
                 let _ = self.socket.send_to(out.get(..len).unwrap_or(&[]), peer);
             }
-            let now = now_ns();
+            let now = clock::now().as_ns();
             let wait = self
                 .device
                 .next_deadline()
@@ -227,7 +227,7 @@ impl FtEmulator {
                 .min(MAX_WAIT_NS);
             if wait <= SPIN_MARGIN_NS {
                 let until = now + wait;
-                while now_ns() < until {
+                while clock::now().as_ns() < until {
                     std::hint::spin_loop();
                 }
                 continue;
@@ -243,9 +243,11 @@ impl FtEmulator {
             match self.socket.recv_from(&mut buf) {
                 Ok((len, from)) => {
                     // Malformed requests are counted by the device and otherwise ignored.
-                    let _ = self
-                        .device
-                        .on_request(from, buf.get(..len).unwrap_or(&[]), now_ns());
+                    let _ = self.device.on_request(
+                        from,
+                        buf.get(..len).unwrap_or(&[]),
+                        clock::now().as_ns(),
+                    );
                 }
                 // A signal (Ctrl-C) interrupts a receive with a timeout even with
                 // SA_RESTART; the loop looks at `stop` next.

@@ -21,7 +21,7 @@ use serde::Serialize;
 use crate::ft::client::{ClientConfig, RdtClient, RecordFate};
 use crate::ft::health::{HealthConfig, SensorModel, UsabilityPolicy};
 use crate::ft::rdt::{Calibration, Command};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 
 /// Errors of the probe; each names the sensor address.
 #[derive(Debug, thiserror::Error)]
@@ -380,14 +380,14 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
         set_bias_first: options.bias,
         ..ClientConfig::default()
     });
-    let start = now_ns();
+    let start = clock::now().as_ns();
     let deadline =
         start.saturating_add(u64::try_from(options.timeout.as_nanos()).unwrap_or(u64::MAX));
     let mut samples = Vec::with_capacity(options.count.min(100_000) as usize);
     let (mut first_t, mut last_t) = (None, 0u64);
     let mut buf = vec![0u8; 65_536];
     loop {
-        let now = now_ns();
+        let now = clock::now().as_ns();
         flush(&socket, &mut client, now).map_err(sock("sending a request"))?;
         if client.complete() || now >= deadline {
             break;
@@ -416,7 +416,7 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
             .map_err(sock("setting the timeout"))?;
         match socket.recv(&mut buf) {
             Ok(len) => {
-                let now = now_ns();
+                let now = clock::now().as_ns();
                 // Malformed datagrams are counted by the client's health.
                 let _ = client.handle_datagram_with(now, buf.get(..len).unwrap_or(&[]), |r| {
                     if r.fate != RecordFate::Accepted {
@@ -445,7 +445,7 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
     }
     // The sensor stops by itself after sample_count; Stop covers a partial run.
     client.stop();
-    let _ = flush(&socket, &mut client, now_ns());
+    let _ = flush(&socket, &mut client, clock::now().as_ns());
     if samples.is_empty() {
         return Err(ProbeError::NoData {
             addr,
@@ -453,7 +453,7 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
             requests: client.requests(),
         });
     }
-    let snap = client.snapshot(now_ns());
+    let snap = client.snapshot(clock::now().as_ns());
     // The request defines the end of the stream, so records missing at the end are known
     // losses too (Health only sees gaps between records that arrived).
     let max_rdt = samples.iter().map(|s| s.rdt_sequence).max().unwrap_or(0);

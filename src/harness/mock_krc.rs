@@ -16,12 +16,13 @@ use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use crate::platform::clock::{now_ns, sleep_until};
+use crate::platform::clock::{now, sleep_until};
 use crate::platform::sys;
 use crate::rsi::config::Protocol;
 use crate::rsi::framing::Framer;
 use crate::sim::link::{FaultSpec, Link, LinkStats, Source};
 use crate::sim::mock_krc::{MockKrc, ReplyOutcome};
+use crate::time::Nanos;
 
 /// How the mock runs.
 #[derive(Debug, Clone)]
@@ -364,7 +365,8 @@ pub fn run_faulty(
     let cycle_ns = run.cycle.as_nanos() as u64;
     let mut link = Link::new(faults, cycle_ns);
     let mut arriving = Vec::new();
-    let mut deadline = now_ns();
+    let cycle = Nanos::from_ns(cycle_ns);
+    let mut deadline = now();
     let mut sent = 0u64;
     while !stop.load(Ordering::Relaxed) && run.cycles.is_none_or(|n| sent < n) {
         let Some(ipoc) = mock.tick(&mut out) else {
@@ -379,25 +381,28 @@ pub fn run_faulty(
         sent += 1;
         let replied_before = mock.stats().replies;
         if run.lockstep {
-            let give_up = now_ns() + run.reply_timeout.as_nanos() as u64;
+            let give_up = now() + Nanos::from_ns(run.reply_timeout.as_nanos() as u64);
             while mock.stats().replies == replied_before && !stop.load(Ordering::Relaxed) {
-                let now = now_ns();
+                let now = now();
                 if now >= give_up {
                     break;
                 }
-                let wait_ms = ((give_up - now) / 1_000_000).clamp(1, 50) as i32;
+                let wait_ms =
+                    (give_up.saturating_since(now).as_ns() / 1_000_000).clamp(1, 50) as i32;
                 if sys::poll_readable(&wires.fds(), wait_ms)? != 0 {
                     wires.drain(&mut link, mock, &mut report)?;
                 }
             }
         } else {
-            deadline += cycle_ns;
+            deadline += cycle;
             loop {
-                let now = now_ns();
-                if now + 1_000_000 > deadline {
+                let now = now();
+                if now + Nanos::from_millis(1) > deadline {
                     break;
                 }
-                let wait_ms = ((deadline - now) / 1_000_000).saturating_sub(1).max(1) as i32;
+                let wait_ms = (deadline.saturating_since(now).as_ns() / 1_000_000)
+                    .saturating_sub(1)
+                    .max(1) as i32;
                 if sys::poll_readable(&wires.fds(), wait_ms)? != 0 {
                     wires.drain(&mut link, mock, &mut report)?;
                 }
@@ -406,8 +411,8 @@ pub fn run_faulty(
             wires.drain(&mut link, mock, &mut report)?;
             // Fell behind by more than a cycle (machine stalled): keep the
             // cadence from now instead of bursting telegrams.
-            let now = now_ns();
-            if now > deadline + cycle_ns {
+            let now = now();
+            if now > deadline + cycle {
                 deadline = now;
             }
         }

@@ -20,7 +20,7 @@ use crate::ft::client::RecordFate;
 use crate::ft::rdt::Calibration;
 use crate::harness::ft_emulator::{EmulatorError, FtEmulator, RunningEmulator};
 use crate::harness::mock_krc::{self as mock_io, MockReport, MockRun};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::record::RecorderTaps;
 use crate::rsi::config::RsiConfig;
 use crate::sim::experiment::{self, Recorded};
@@ -242,7 +242,7 @@ fn record_exchange(
     force: f64,
     wrench: crate::ft::Wrench,
 ) {
-    let now = now_ns();
+    let now = clock::now().as_ns();
     let t = k as f64 * s.robot.cycle;
     let c = x.mock.correction();
     let sample = SampleRecord {
@@ -256,8 +256,8 @@ fn record_exchange(
     };
     let _ = taps.sensor_records.push(sample);
     let record = CycleRecord {
-        rx_ns: now,
-        turnaround_ns: 0,
+        rx_ns: crate::time::Mono::from_ns(now),
+        turnaround_ns: crate::time::Nanos::ZERO,
         late: !x.answered,
         sent: x.answered,
         session: 1,

@@ -1,32 +1,38 @@
 //! The one monotonic clock of the process. Sans-IO code receives its readings
-//! as `now_ns` arguments; only the gateway's I/O layer calls this.
+//! as `now` arguments (a [`Mono`]); only the gateway's I/O layer calls this.
 
-/// Monotonic nanoseconds (`CLOCK_MONOTONIC`): the same time base in every
-/// process of this boot, so a restarted gateway can tell how long ago its
-/// predecessor last answered (the state record, `platform::state_file`).
-pub fn now_ns() -> u64 {
-    super::sys::monotonic_ns()
+use crate::time::{Mono, Nanos, UnixNs};
+
+/// Now on the monotonic clock (`CLOCK_MONOTONIC`): the same time base in
+/// every process of this boot, so a restarted gateway can tell how long ago
+/// its predecessor last answered (the state record, `platform::state_file`).
+pub fn now() -> Mono {
+    Mono::from_ns(super::sys::monotonic_ns())
 }
 
-/// Wall-clock Unix-epoch nanoseconds (for recordings' `log_time` only).
-pub fn unix_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
+/// Now on the wall clock (for recordings' `log_time` only); the epoch if the
+/// clock reads before it.
+pub fn unix_now() -> UnixNs {
+    UnixNs::from_ns(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64),
+    )
 }
 
-/// Sleeps until the monotonic deadline `deadline_ns`: a coarse sleep to just
-/// before it, then a short spin. Never tokio timers (1.5–2 ms late measured).
-pub fn sleep_until(deadline_ns: u64) {
-    const SPIN_NS: u64 = 200_000;
+/// Sleeps until the monotonic `deadline`: a coarse sleep to just before it,
+/// then a short spin. Never tokio timers (1.5–2 ms late measured).
+pub fn sleep_until(deadline: Mono) {
+    const SPIN: Nanos = Nanos::from_ns(200_000);
     loop {
-        let now = now_ns();
-        if now >= deadline_ns {
+        let Some(left) = deadline.checked_since(now()) else {
+            return;
+        };
+        if left == Nanos::ZERO {
             return;
         }
-        let left = deadline_ns - now;
-        if left > SPIN_NS {
-            std::thread::sleep(std::time::Duration::from_nanos(left - SPIN_NS));
+        if left > SPIN {
+            std::thread::sleep((left - SPIN).as_duration());
         } else {
             std::hint::spin_loop();
         }

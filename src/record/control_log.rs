@@ -93,7 +93,7 @@ impl<S: tracing::Subscriber> Layer<S> for ControlLogTap {
         let mut text = MessageText::default();
         event.record(&mut text);
         let log = ControlLog {
-            unix_ns: crate::platform::clock::unix_ns(),
+            unix_ns: crate::platform::clock::unix_now().as_ns(),
             level,
             target: meta.target().to_string(),
             file: meta.file().unwrap_or_default().to_string(),

@@ -614,7 +614,7 @@ impl MessageBuilder {
             header: header(""),
             session: r.session,
             ipoc: s.ipoc,
-            turnaround_ns: r.turnaround_ns,
+            turnaround_ns: r.turnaround_ns.as_ns(),
             late: r.late,
             sent: r.sent,
             reply,

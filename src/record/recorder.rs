@@ -26,7 +26,7 @@ use crate::cycle::event::GatewayEvent;
 use crate::cycle::event_ring::{EventSink, EventSource, event_ring};
 use crate::cycle::record::{CycleRecord, RecordSink};
 use crate::ft::SampleRecord;
-use crate::platform::clock::{now_ns, unix_ns};
+use crate::platform::clock;
 use crate::record::control_log::ControlLogSubscription;
 
 /// Cycle records the ring holds: 16 s at 4 ms.
@@ -159,7 +159,7 @@ impl Recorder {
         let (event_tx, events) = event_ring(EVENT_RING);
         let cycle_dropped = Arc::new(AtomicU64::new(0));
         let shared = Arc::new(Shared::new(cycle_dropped.clone(), event_tx.drop_counter()));
-        let offset = i128::from(unix_ns()) - i128::from(now_ns());
+        let offset = i128::from(clock::unix_now().as_ns()) - i128::from(clock::now().as_ns());
         let mut sessions = Sessions::new(cfg, metadata, offset, shared.clone()).with_live(live);
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
@@ -178,7 +178,7 @@ impl Recorder {
                     drain(&mut feeds, &mut sessions);
                     let lost = control_logs.drain(|l| sessions.on_control_log(l));
                     sessions.note_control_logs_dropped(lost);
-                    sessions.tick(now_ns());
+                    sessions.tick(clock::now().as_ns());
                     if stopping {
                         break;
                     }
@@ -289,7 +289,7 @@ impl LockstepRecorder {
 impl RecordSink for LockstepRecorder {
     fn cycle(&mut self, record: &CycleRecord) {
         self.sessions.on_cycle(record);
-        self.sessions.tick(record.rx_ns);
+        self.sessions.tick(record.rx_ns.as_ns());
     }
 
     fn sample(&mut self, sample: &SampleRecord) {

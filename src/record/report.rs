@@ -344,7 +344,8 @@ impl Visitor for FileVisitor {
                 if m.sent {
                     // 0: not measured (lockstep, the robot side of sim, an unsent reply).
                     if m.turnaround_ns > 0 {
-                        a.turnaround.record(m.turnaround_ns);
+                        a.turnaround
+                            .record(crate::time::Nanos::from_ns(m.turnaround_ns));
                     }
                 }
                 let d = m.recorder_dropped;

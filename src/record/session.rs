@@ -182,7 +182,7 @@ impl Metadata {
             host: host_name(),
             version: env!("CARGO_PKG_VERSION").to_string(),
             scenario: None,
-            started_unix_ns: crate::platform::clock::unix_ns(),
+            started_unix_ns: crate::platform::clock::unix_now().as_ns(),
             sensor: if config.sensor.virtual_environment.is_some() {
                 "virtual"
             } else if config.sensor.address.is_some() {
@@ -391,7 +391,7 @@ impl Sessions {
                 return;
             }
         }
-        let log = self.unix(r.rx_ns);
+        let log = self.unix(r.rx_ns.as_ns());
         let new_session = self.session != Some(r.session);
         match &self.cfg.target {
             _ if self.failed() => {}
@@ -433,7 +433,7 @@ impl Sessions {
         self.write_json(CORRECTION, log, publish, &correction);
         self.write_json(CONTROL, log, publish, &control);
         self.write_json(TIMING, log, publish, &timing);
-        self.last_cycle_ns = Some(r.rx_ns);
+        self.last_cycle_ns = Some(r.rx_ns.as_ns());
         if self.file.is_some() {
             self.shared.update(|s| s.cycles += 1);
         }
@@ -658,7 +658,7 @@ impl Sessions {
             }
         }
         self.start_session(r, log);
-        self.last_flush_ns = Some(r.rx_ns);
+        self.last_flush_ns = Some(r.rx_ns.as_ns());
         self.shared.update(|s| {
             s.files.push(path.clone());
             s.current_file = Some(path.clone());
@@ -689,7 +689,7 @@ impl Sessions {
         let samples: Vec<SampleRecord> = self.pending_samples.drain(..).collect();
         let mut before = 0;
         for s in &samples {
-            if s.t_ns >= r.rx_ns {
+            if s.t_ns >= r.rx_ns.as_ns() {
                 self.on_sample(s);
             } else {
                 before += 1;
@@ -780,7 +780,7 @@ impl Sessions {
     }
 
     fn write_event(&mut self, e: &GatewayEvent) {
-        let log = self.unix(e.at_ns);
+        let log = self.unix(e.at_ns.as_ns());
         let msg = message::event_log(e, log);
         self.write_json(LOG, log, log, &msg);
         if self.file.is_some() {

@@ -17,6 +17,7 @@ use crate::cycle::record::{CycleRecord, ReplyKind};
 use crate::cycle::{CycleOutput, RobotState, StopReason};
 use crate::ft::client::RecordFate;
 use crate::ft::{SampleRecord, Wrench};
+use crate::time::{Mono, Nanos};
 
 const CYCLE_NS: u64 = 12_000_000;
 /// 2026-05-01T14:03:07Z
@@ -67,8 +68,8 @@ fn sessions(cfg: RecorderConfig) -> (Sessions, Arc<Shared>) {
 fn record(session: u64, k: u64) -> CycleRecord {
     let kf = k as f64;
     CycleRecord {
-        rx_ns: k * CYCLE_NS,
-        turnaround_ns: 25_000 + k,
+        rx_ns: Mono::from_ns(k * CYCLE_NS),
+        turnaround_ns: Nanos::from_ns(25_000 + k),
         late: k % 50 == 7,
         sent: true,
         session,
@@ -239,7 +240,7 @@ fn every_message_matches_its_schema() {
     let w = serde_json::to_value(message::wrench(&sample(5, 1), START)).unwrap();
     validate(&schema::schema(TOPICS[2]), &w, "/ft/wrench").unwrap();
     let ev = GatewayEvent {
-        at_ns: 1,
+        at_ns: Mono::from_ns(1),
         kind: EventKind::SafetyStop {
             ipoc: 5,
             reason: StopReason::SensorStale,
@@ -286,7 +287,7 @@ fn rotation_and_new_sessions_open_new_files_that_read_back_as_two_runs() {
         s.tick(k * CYCLE_NS);
     }
     let mut r2 = record(2, 0);
-    r2.rx_ns = 300 * CYCLE_NS;
+    r2.rx_ns = Mono::from_ns(300 * CYCLE_NS);
     s.on_cycle(&r2);
     let stats = s.finish();
     assert_eq!(stats.failed, None);
@@ -392,7 +393,7 @@ fn a_silent_session_is_closed_with_its_summary_and_reopened() {
         "closed with its summary"
     );
     let mut later = record(1, 1000);
-    later.rx_ns = 20_000_000_000;
+    later.rx_ns = Mono::from_ns(20_000_000_000);
     s.on_cycle(&later);
     let stats = s.finish();
     assert_eq!(stats.files.len(), 2);
@@ -414,11 +415,11 @@ fn samples_before_the_session_are_left_out_and_per_cycle_keeps_one() {
     }
     for k in 0..20u64 {
         let mut r = record(1, k);
-        r.rx_ns = 100_000_000 + k * CYCLE_NS;
+        r.rx_ns = Mono::from_ns(100_000_000 + k * CYCLE_NS);
         s.on_cycle(&r);
         for i in 0..4 {
             seq += 1;
-            s.on_sample(&sample(r.rx_ns + 1 + i * 3_000_000, seq));
+            s.on_sample(&sample(r.rx_ns.as_ns() + 1 + i * 3_000_000, seq));
         }
     }
     let stats = s.finish();
@@ -633,7 +634,7 @@ fn the_live_feed_gets_each_message_once_with_the_file_s_bytes() {
         s.on_sample(&sample(i, i as u32 + 1));
     }
     s.on_event(&GatewayEvent {
-        at_ns: 1,
+        at_ns: Mono::from_ns(1),
         kind: EventKind::SessionStarted {
             peer: "127.0.0.1:1".parse().unwrap(),
             ipoc: 1000,

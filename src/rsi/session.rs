@@ -42,7 +42,9 @@
 //! paced forger cannot either: the law never runs more than 3 cycles ahead
 //! of the session's clock.
 //!
-//! Time comes in as `now_ns` (monotonic nanoseconds); nothing here reads a clock.
+//! Time comes in as `now` (a [`Mono`] instant, first argument); nothing here reads a clock.
+
+use crate::time::{Mono, Nanos};
 
 /// How a telegram relates to the ones before it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -108,22 +110,22 @@ pub const LEARN_FRESH: u32 = 16;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SessionTiming {
     /// The controller's cycle.
-    pub cycle_ns: u64,
+    pub cycle_ns: Nanos,
     /// A reply slower than this counts as late.
-    pub late_after_ns: u64,
+    pub late_after_ns: Nanos,
     /// Silence after which a jump may be an RSI restart (default 100 cycles:
     /// longer than any controller's late-reply tolerance lets a live run miss).
-    pub restart_gap_ns: u64,
+    pub restart_gap_ns: Nanos,
     /// How far an IPOC may run ahead of our own elapsed time (network jitter).
-    pub ahead_tolerance_ns: u64,
+    pub ahead_tolerance_ns: Nanos,
     /// Whether fresh IPOCs must fit the session's clock (`rsi.clock_check`).
     pub clock_check: bool,
 }
 
 impl SessionTiming {
     /// Defaults for a controller cycle: restart gap 100 cycles, tolerance 3 cycles.
-    pub(crate) fn for_cycle(cycle_ns: u64, late_after_ns: u64) -> Self {
-        let cycle_ns = cycle_ns.max(1);
+    pub(crate) fn for_cycle(cycle_ns: Nanos, late_after_ns: Nanos) -> Self {
+        let cycle_ns = cycle_ns.max(Nanos::from_ns(1));
         Self {
             cycle_ns,
             late_after_ns,
@@ -135,7 +137,7 @@ impl SessionTiming {
 
     /// The expected IPOC step: the cycle in milliseconds (at least 1).
     pub(crate) fn prior_step(&self) -> u64 {
-        (self.cycle_ns / 1_000_000).max(1)
+        (self.cycle_ns.as_ns() / 1_000_000).max(1)
     }
 }
 
@@ -164,8 +166,8 @@ pub struct SessionStats {
     pub ipoc_only: u64,
     /// New sessions after the first one (confirmed restarts and takeovers).
     pub restarts: u64,
-    /// Worst turnaround seen, ns.
-    pub max_turnaround_ns: u64,
+    /// Worst turnaround seen.
+    pub max_turnaround_ns: Nanos,
 }
 
 /// Tracks one controller peer's IPOC stream.
@@ -174,23 +176,23 @@ pub struct Session {
     timing: SessionTiming,
     last_ipoc: Option<u64>,
     /// Receive time of the last telegram that continued the run.
-    last_rx_ns: u64,
+    last_rx_ns: Mono,
     step: u64,
     candidate: Option<(u64, u32)>,
     /// Fresh telegrams so far (saturating at [`LEARN_FRESH`]).
     fresh_seen: u32,
     /// The session's clock reference: the first telegram (or the one at
     /// which the step was learned), IPOC and receive time.
-    anchor: Option<(u64, u64)>,
+    anchor: Option<(u64, Mono)>,
     /// The usual lead of the run's clock over ours since the anchor, ns.
     usual_lead_ns: i128,
     /// Consecutive paced telegrams ahead of the usual lead: the last one's
     /// IPOC and receive time, and how many.
-    ahead_run: Option<(u64, u64, u32)>,
+    ahead_run: Option<(u64, Mono, u32)>,
     /// The last suspect telegram led the session's clock.
     suspect_ahead: bool,
     stats: SessionStats,
-    rx_ns: u64,
+    rx_ns: Mono,
 }
 
 impl Session {
@@ -200,7 +202,7 @@ impl Session {
             step: timing.prior_step(),
             timing,
             last_ipoc: None,
-            last_rx_ns: 0,
+            last_rx_ns: Mono::ZERO,
             candidate: None,
             fresh_seen: 0,
             anchor: None,
@@ -208,7 +210,7 @@ impl Session {
             ahead_run: None,
             suspect_ahead: false,
             stats: SessionStats::default(),
-            rx_ns: 0,
+            rx_ns: Mono::ZERO,
         }
     }
 
@@ -217,7 +219,7 @@ impl Session {
     /// was last continued (monotonic ns, shared by all processes). The step
     /// is not learnt again, and the clock check is anchored on that telegram:
     /// the next one must continue the run by the time that passed.
-    pub fn resumed(timing: SessionTiming, last_ipoc: u64, step: u64, last_rx_ns: u64) -> Self {
+    pub fn resumed(timing: SessionTiming, last_ipoc: u64, step: u64, last_rx_ns: Mono) -> Self {
         Self {
             step: step.max(1),
             last_ipoc: Some(last_ipoc),
@@ -249,44 +251,44 @@ impl Session {
         self.last_ipoc
     }
 
-    /// When the run was last continued (monotonic ns).
-    pub fn last_rx_ns(&self) -> u64 {
+    /// When the run was last continued.
+    pub fn last_rx_ns(&self) -> Mono {
         self.last_rx_ns
     }
 
-    /// Whether the run has been silent for at least `ns` at `now_ns`.
-    pub(crate) fn silent_for(&self, now_ns: u64, ns: u64) -> bool {
-        now_ns.saturating_sub(self.last_rx_ns) >= ns
+    /// Whether the run has been silent for at least `span` at `now`.
+    pub(crate) fn silent_for(&self, now: Mono, span: Nanos) -> bool {
+        now.saturating_since(self.last_rx_ns) >= span
     }
 
-    /// Classifies a telegram of the session's peer received at `now_ns`;
+    /// Classifies a telegram of the session's peer received at `now`;
     /// fresh ones continue the run.
-    pub(crate) fn on_telegram(&mut self, ipoc: u64, now_ns: u64) -> Verdict {
+    pub(crate) fn on_telegram(&mut self, now: Mono, ipoc: u64) -> Verdict {
         self.stats.telegrams += 1;
-        let verdict = self.classify(ipoc, now_ns);
+        let verdict = self.classify(now, ipoc);
         match verdict {
             Verdict::First => {
-                self.anchor = Some((ipoc, now_ns));
+                self.anchor = Some((ipoc, now));
                 self.usual_lead_ns = 0;
-                self.continue_run(ipoc, now_ns);
+                self.continue_run(now, ipoc);
             }
             Verdict::Fresh { missed } => {
                 let step = self.step;
                 if let Some(last) = self.last_ipoc
                     && self.learning()
                 {
-                    self.learn(ipoc - last, now_ns.saturating_sub(self.last_rx_ns));
+                    self.learn(ipoc - last, now.saturating_since(self.last_rx_ns));
                 }
                 if self.step != step {
                     // Leads counted in the old step mean nothing now.
-                    self.anchor = Some((ipoc, now_ns));
+                    self.anchor = Some((ipoc, now));
                     self.usual_lead_ns = 0;
-                } else if self.ahead_of_usual(ipoc, now_ns) {
+                } else if self.ahead_of_usual(now, ipoc) {
                     // A paced run ahead of the usual lead: adopted.
-                    self.usual_lead_ns = self.lead_ns(ipoc, now_ns);
+                    self.usual_lead_ns = self.lead_ns(now, ipoc);
                 } else {
-                    let lead = self.lead_ns(ipoc, now_ns);
-                    let follow = i128::from((self.timing.cycle_ns / 1000).max(1));
+                    let lead = self.lead_ns(now, ipoc);
+                    let follow = i128::from((self.timing.cycle_ns.as_ns() / 1000).max(1));
                     self.usual_lead_ns =
                         lead.clamp(self.usual_lead_ns - follow, self.usual_lead_ns + follow);
                 }
@@ -296,33 +298,32 @@ impl Session {
                     self.stats.gaps += 1;
                     self.stats.missed += missed;
                 }
-                self.continue_run(ipoc, now_ns);
+                self.continue_run(now, ipoc);
             }
             Verdict::Duplicate => self.stats.duplicates += 1,
             Verdict::Stale => self.stats.stale += 1,
             Verdict::Suspect | Verdict::Restart => {
                 self.stats.suspect += 1;
-                self.suspect_ahead =
-                    verdict == Verdict::Suspect && self.ahead_of_usual(ipoc, now_ns);
+                self.suspect_ahead = verdict == Verdict::Suspect && self.ahead_of_usual(now, ipoc);
                 if self.suspect_ahead {
-                    let n = self.paced_ahead_run(ipoc, now_ns);
-                    self.ahead_run = Some((ipoc, now_ns, n + 1));
+                    let n = self.paced_ahead_run(now, ipoc);
+                    self.ahead_run = Some((ipoc, now, n + 1));
                 }
             }
         }
         if verdict.answered() {
-            self.rx_ns = now_ns;
+            self.rx_ns = now;
         }
         verdict
     }
 
-    /// What `ipoc` at `now_ns` would be, without changing anything.
-    pub fn classify(&self, ipoc: u64, now_ns: u64) -> Verdict {
+    /// What `ipoc` at `now` would be, without changing anything.
+    pub fn classify(&self, now: Mono, ipoc: u64) -> Verdict {
         let Some(last) = self.last_ipoc else {
             return Verdict::First;
         };
         let window = self.step.saturating_mul(WINDOW_STEPS);
-        let silent = self.silent_for(now_ns, self.timing.restart_gap_ns);
+        let silent = self.silent_for(now, self.timing.restart_gap_ns);
         if ipoc == last {
             return Verdict::Duplicate;
         }
@@ -346,16 +347,16 @@ impl Session {
         if between_steps {
             return Verdict::Suspect;
         }
-        if self.ahead_of_usual(ipoc, now_ns)
-            && !(self.learning() && self.paced_ahead_run(ipoc, now_ns) + 1 >= PACED_TO_ADOPT)
+        if self.ahead_of_usual(now, ipoc)
+            && !(self.learning() && self.paced_ahead_run(now, ipoc) + 1 >= PACED_TO_ADOPT)
         {
             // Ahead of the session's clock: a burst of forged "next" IPOCs.
             return Verdict::Suspect;
         }
         if far {
             // The run's clock may not get ahead of ours (beyond jitter).
-            let ipoc_ns = (delta / self.step).saturating_mul(self.timing.cycle_ns);
-            let elapsed = now_ns.saturating_sub(self.last_rx_ns);
+            let ipoc_ns = self.timing.cycle_ns.saturating_mul(delta / self.step);
+            let elapsed = now.saturating_since(self.last_rx_ns);
             if ipoc_ns > elapsed.saturating_add(self.timing.ahead_tolerance_ns) {
                 return Verdict::Suspect;
             }
@@ -367,12 +368,13 @@ impl Session {
 
     /// How far `ipoc`, counted in cycles since the anchor, leads the time
     /// that passed on our side since then (negative: it lags), ns.
-    fn lead_ns(&self, ipoc: u64, now_ns: u64) -> i128 {
+    fn lead_ns(&self, now: Mono, ipoc: u64) -> i128 {
         let Some((ipoc0, t0)) = self.anchor else {
             return 0;
         };
         let cycles = (i128::from(ipoc) - i128::from(ipoc0)) / i128::from(self.step.max(1));
-        cycles * i128::from(self.timing.cycle_ns) - (i128::from(now_ns) - i128::from(t0))
+        cycles * i128::from(self.timing.cycle_ns.as_ns())
+            - (i128::from(now.as_ns()) - i128::from(t0.as_ns()))
     }
 
     /// Whether the last suspect telegram was suspect for leading the
@@ -381,21 +383,21 @@ impl Session {
         self.suspect_ahead
     }
 
-    /// Whether `ipoc` at `now_ns` leads our clock by more than the usual
+    /// Whether `ipoc` at `now` leads our clock by more than the usual
     /// lead plus the jitter tolerance.
-    fn ahead_of_usual(&self, ipoc: u64, now_ns: u64) -> bool {
+    fn ahead_of_usual(&self, now: Mono, ipoc: u64) -> bool {
         self.timing.clock_check
-            && self.lead_ns(ipoc, now_ns)
-                > self.usual_lead_ns + i128::from(self.timing.ahead_tolerance_ns)
+            && self.lead_ns(now, ipoc)
+                > self.usual_lead_ns + i128::from(self.timing.ahead_tolerance_ns.as_ns())
     }
 
-    /// How many paced telegrams ahead of the usual lead `ipoc` at `now_ns`
+    /// How many paced telegrams ahead of the usual lead `ipoc` at `now`
     /// would continue (0: it starts a new run of them).
-    fn paced_ahead_run(&self, ipoc: u64, now_ns: u64) -> u32 {
+    fn paced_ahead_run(&self, now: Mono, ipoc: u64) -> u32 {
         match self.ahead_run {
             Some((last, at, n))
                 if ipoc.checked_sub(last) == Some(self.step)
-                    && now_ns.saturating_sub(at) >= self.timing.cycle_ns / 10 * 9 =>
+                    && now.saturating_since(at) >= self.timing.cycle_ns / 10 * 9 =>
             {
                 n
             }
@@ -420,15 +422,15 @@ impl Session {
         self.stats.backlog_skipped += skipped;
     }
 
-    /// The telegram that will be answered next was received at `rx_ns`.
-    pub fn answering(&mut self, rx_ns: u64) {
-        self.rx_ns = rx_ns;
+    /// The telegram that will be answered next was received at `rx`.
+    pub fn answering(&mut self, rx: Mono) {
+        self.rx_ns = rx;
     }
 
-    /// Records that the reply to the telegram being answered left at `now_ns`;
-    /// returns the turnaround in ns and whether it was late.
-    pub fn on_reply(&mut self, now_ns: u64) -> (u64, bool) {
-        let turnaround = now_ns.saturating_sub(self.rx_ns);
+    /// Records that the reply to the telegram being answered left at `now`;
+    /// returns the turnaround and whether it was late.
+    pub fn on_reply(&mut self, now: Mono) -> (Nanos, bool) {
+        let turnaround = now.saturating_since(self.rx_ns);
         self.stats.answered += 1;
         self.stats.max_turnaround_ns = self.stats.max_turnaround_ns.max(turnaround);
         let late = turnaround > self.timing.late_after_ns;
@@ -438,20 +440,20 @@ impl Session {
         (turnaround, late)
     }
 
-    fn continue_run(&mut self, ipoc: u64, now_ns: u64) {
+    fn continue_run(&mut self, now: Mono, ipoc: u64) {
         self.last_ipoc = Some(ipoc);
-        self.last_rx_ns = now_ns;
+        self.last_rx_ns = now;
     }
 
     /// Adopts a new step once the same difference was seen three times in a
     /// row, each within about one cycle of our time since the one before (a
     /// difference that took several cycles to arrive is a gap, not a step).
-    fn learn(&mut self, delta: u64, elapsed_ns: u64) {
+    fn learn(&mut self, delta: u64, elapsed: Nanos) {
         let one_cycle = self
             .timing
             .cycle_ns
             .saturating_add(self.timing.cycle_ns / 2);
-        if elapsed_ns > one_cycle {
+        if elapsed > one_cycle {
             self.candidate = None;
             return;
         }
@@ -473,17 +475,26 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn krc2() -> Session {
-        Session::new(SessionTiming::for_cycle(12 * MS, 10 * MS))
+        Session::new(SessionTiming::for_cycle(
+            Nanos::from_ns(12 * MS),
+            Nanos::from_ns(10 * MS),
+        ))
     }
 
     #[test]
     fn millisecond_step_and_gaps() {
         let mut s = krc2();
-        assert_eq!(s.on_telegram(1_000, 0), Verdict::First);
-        assert_eq!(s.on_telegram(1_012, 12 * MS), Verdict::Fresh { missed: 0 });
+        assert_eq!(s.on_telegram(Mono::from_ns(0), 1_000), Verdict::First);
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(12 * MS), 1_012),
+            Verdict::Fresh { missed: 0 }
+        );
         assert_eq!(s.step(), 12);
         // Two lost telegrams: 36 ms later on both clocks.
-        assert_eq!(s.on_telegram(1_048, 48 * MS), Verdict::Fresh { missed: 2 });
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(48 * MS), 1_048),
+            Verdict::Fresh { missed: 2 }
+        );
         assert_eq!(s.stats().missed, 2);
         assert_eq!(s.stats().gaps, 1);
     }
@@ -492,22 +503,28 @@ mod tests {
     fn a_different_step_is_learned_after_three_confirmations() {
         // Configured for 12 ms, the controller runs at 4 ms (KR C4 #IPO_FAST).
         let mut s = krc2();
-        s.on_telegram(100, 0);
+        s.on_telegram(Mono::from_ns(0), 100);
         for k in 1..=3u64 {
             assert_eq!(
-                s.on_telegram(100 + 4 * k, 4 * k * MS),
+                s.on_telegram(Mono::from_ns(4 * k * MS), 100 + 4 * k),
                 Verdict::Fresh { missed: 0 }
             );
         }
         assert_eq!(s.step(), 4);
-        assert_eq!(s.on_telegram(124, 24 * MS), Verdict::Fresh { missed: 2 });
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(24 * MS), 124),
+            Verdict::Fresh { missed: 2 }
+        );
     }
 
     #[test]
     fn step_of_one_works_too() {
-        let mut s = Session::new(SessionTiming::for_cycle(12 * MS, 1));
+        let mut s = Session::new(SessionTiming::for_cycle(
+            Nanos::from_ns(12 * MS),
+            Nanos::from_ns(1),
+        ));
         for i in 0..100u64 {
-            let v = s.on_telegram(i, i * 12 * MS);
+            let v = s.on_telegram(Mono::from_ns(i * 12 * MS), i);
             assert!(v.advances());
         }
         assert_eq!(s.step(), 1);
@@ -517,13 +534,22 @@ mod tests {
     #[test]
     fn one_stray_telegram_does_not_change_the_step() {
         let mut s = krc2();
-        s.on_telegram(1_000, 0);
-        s.on_telegram(1_012, 12 * MS);
+        s.on_telegram(Mono::from_ns(0), 1_000);
+        s.on_telegram(Mono::from_ns(12 * MS), 1_012);
         // An extra telegram one ms later (a duplicate sender, a test tool)...
-        assert_eq!(s.on_telegram(1_013, 13 * MS), Verdict::Fresh { missed: 0 });
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(13 * MS), 1_013),
+            Verdict::Fresh { missed: 0 }
+        );
         // ...and the real ones keep their 12 ms step: no phantom gaps.
-        assert_eq!(s.on_telegram(1_024, 24 * MS), Verdict::Fresh { missed: 0 });
-        assert_eq!(s.on_telegram(1_036, 36 * MS), Verdict::Fresh { missed: 0 });
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(24 * MS), 1_024),
+            Verdict::Fresh { missed: 0 }
+        );
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(36 * MS), 1_036),
+            Verdict::Fresh { missed: 0 }
+        );
         assert_eq!(s.step(), 12);
         assert_eq!(s.stats().missed, 0);
     }
@@ -533,7 +559,7 @@ mod tests {
         let mut s = krc2();
         let (mut ipoc, mut t) = (81_000_000, 0);
         for _ in 0..=LEARN_FRESH {
-            assert!(s.on_telegram(ipoc, t).advances());
+            assert!(s.on_telegram(Mono::from_ns(t), ipoc).advances());
             ipoc += 12;
             t += 12 * MS;
         }
@@ -548,13 +574,16 @@ mod tests {
         // step 1, and every genuine +12 after them was "ahead of time".
         let (mut s, last, t) = settled_krc2();
         for d in 1..=3u64 {
-            assert_eq!(s.on_telegram(last + d, t + d * MS), Verdict::Suspect);
+            assert_eq!(
+                s.on_telegram(Mono::from_ns(t + d * MS), last + d),
+                Verdict::Suspect
+            );
         }
         assert_eq!(s.step(), 12);
         assert_eq!(s.last_ipoc(), Some(last));
         for k in 1..=50u64 {
             assert_eq!(
-                s.on_telegram(last + 12 * k, t + 12 * k * MS),
+                s.on_telegram(Mono::from_ns(t + 12 * k * MS), last + 12 * k),
                 Verdict::Fresh { missed: 0 }
             );
         }
@@ -564,11 +593,11 @@ mod tests {
     #[test]
     fn a_link_that_loses_two_of_three_telegrams_does_not_teach_a_triple_step() {
         let mut s = krc2();
-        s.on_telegram(1_000, 0);
+        s.on_telegram(Mono::from_ns(0), 1_000);
         for k in 1..=10u64 {
             // Every third telegram arrives: +36 IPOC, 36 ms later.
             assert_eq!(
-                s.on_telegram(1_000 + 36 * k, 36 * k * MS),
+                s.on_telegram(Mono::from_ns(36 * k * MS), 1_000 + 36 * k),
                 Verdict::Fresh { missed: 2 }
             );
         }
@@ -582,7 +611,7 @@ mod tests {
         // Three equal differences of 24 arriving a cycle apart are gaps now.
         for k in 1..=3u64 {
             assert_eq!(
-                s.on_telegram(last + 24 * k, t + 12 * k * MS),
+                s.on_telegram(Mono::from_ns(t + 12 * k * MS), last + 24 * k),
                 Verdict::Fresh { missed: 1 }
             );
         }
@@ -594,14 +623,14 @@ mod tests {
         // The residual: forged IPOC + 1, + 2, + 3 inside the learning phase
         // teach step 1; the genuine +12 telegrams then look ahead of time.
         let mut s = krc2();
-        s.on_telegram(1_000, 0);
+        s.on_telegram(Mono::from_ns(0), 1_000);
         for d in 1..=3u64 {
-            assert!(s.on_telegram(1_000 + d, d * MS).advances());
+            assert!(s.on_telegram(Mono::from_ns(d * MS), 1_000 + d).advances());
         }
         assert_eq!(s.step(), 1);
         let mut verdicts = Vec::new();
         for k in 1..=120u64 {
-            verdicts.push(s.on_telegram(1_000 + 12 * k, 12 * k * MS));
+            verdicts.push(s.on_telegram(Mono::from_ns(12 * k * MS), 1_000 + 12 * k));
         }
         // Unanswered (suspect) until the restart gap passed, then the
         // robot's telegrams are a restart candidate the endpoint can confirm.
@@ -615,15 +644,24 @@ mod tests {
         // all within a millisecond after a genuine telegram.
         let (mut s, last, t) = settled_krc2();
         let accepted = (1..=40u64)
-            .filter(|&j| s.on_telegram(last + 12 * j, t + j * 25_000).advances())
+            .filter(|&j| {
+                s.on_telegram(Mono::from_ns(t + j * 25_000), last + 12 * j)
+                    .advances()
+            })
             .count();
         assert_eq!(accepted, 3);
         // The genuine telegrams: the three forged IPOCs were "answered" already
         // (duplicates, not integrated again), then the run goes on.
-        assert_eq!(s.on_telegram(last + 12, t + 12 * MS), Verdict::Stale);
-        assert_eq!(s.on_telegram(last + 36, t + 36 * MS), Verdict::Duplicate);
         assert_eq!(
-            s.on_telegram(last + 48, t + 48 * MS),
+            s.on_telegram(Mono::from_ns(t + 12 * MS), last + 12),
+            Verdict::Stale
+        );
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(t + 36 * MS), last + 36),
+            Verdict::Duplicate
+        );
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(t + 48 * MS), last + 48),
             Verdict::Fresh { missed: 0 }
         );
     }
@@ -633,7 +671,10 @@ mod tests {
         let (mut s, mut ipoc, mut t) = settled_krc2();
         // A 62 ms stall of the gateway: five telegrams read at once, then on time.
         for k in 1..=5u64 {
-            assert!(s.on_telegram(ipoc + 12 * k, t + 62 * MS + k).advances());
+            assert!(
+                s.on_telegram(Mono::from_ns(t + 62 * MS + k), ipoc + 12 * k)
+                    .advances()
+            );
         }
         ipoc += 60;
         t += 60 * MS;
@@ -644,14 +685,17 @@ mod tests {
             } else {
                 (k % 5) * MS / 2
             };
-            let v = s.on_telegram(ipoc + 12 * k, t + 12 * k * MS + jitter);
+            let v = s.on_telegram(Mono::from_ns(t + 12 * k * MS + jitter), ipoc + 12 * k);
             assert!(v.advances(), "telegram {k}: {v:?}");
         }
         // A controller clock 100 ppm fast for 4 minutes (20,000 cycles).
         let (mut s, ipoc, t) = settled_krc2();
         for k in 1..=20_000u64 {
             let rx = t + 12 * k * MS - 12 * k * MS / 10_000;
-            assert!(s.on_telegram(ipoc + 12 * k, rx).advances(), "telegram {k}");
+            assert!(
+                s.on_telegram(Mono::from_ns(rx), ipoc + 12 * k).advances(),
+                "telegram {k}"
+            );
         }
     }
 
@@ -661,17 +705,23 @@ mod tests {
         // t = 0. The first is the anchor, the fifth leads it by 4 cycles.
         let mut s = krc2();
         let verdicts: Vec<Verdict> = (0..5u64)
-            .map(|k| s.on_telegram(1_000 + 12 * k, 0))
+            .map(|k| s.on_telegram(Mono::from_ns(0), 1_000 + 12 * k))
             .collect();
         assert!(verdicts[..4].iter().all(|v| v.advances()), "{verdicts:?}");
         assert_eq!(verdicts[4], Verdict::Suspect);
         // The controller goes on at its pace, 4 cycles ahead of the anchor:
         // the third paced telegram in a row makes that lead the usual one.
-        assert_eq!(s.on_telegram(1_060, 12 * MS), Verdict::Suspect);
-        assert_eq!(s.on_telegram(1_072, 24 * MS), Verdict::Fresh { missed: 2 });
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(12 * MS), 1_060),
+            Verdict::Suspect
+        );
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(24 * MS), 1_072),
+            Verdict::Fresh { missed: 2 }
+        );
         for k in 1..=100u64 {
             assert_eq!(
-                s.on_telegram(1_072 + 12 * k, (24 + 12 * k) * MS),
+                s.on_telegram(Mono::from_ns((24 + 12 * k) * MS), 1_072 + 12 * k),
                 Verdict::Fresh { missed: 0 }
             );
         }
@@ -692,13 +742,17 @@ mod tests {
                 // The robot's telegrams due by now, then the forger's.
                 while next_robot_ms <= now_ms {
                     robot += 12;
-                    if s.on_telegram(robot, t + next_robot_ms * MS).advances() {
+                    if s.on_telegram(Mono::from_ns(t + next_robot_ms * MS), robot)
+                        .advances()
+                    {
                         top = top.max(robot);
                     }
                     next_robot_ms += 12;
                 }
                 forged += 12;
-                if s.on_telegram(forged, t + now_ms * MS).advances() {
+                if s.on_telegram(Mono::from_ns(t + now_ms * MS), forged)
+                    .advances()
+                {
                     top = top.max(forged);
                 }
                 let clock = last + 12 * (now_ms / 12);
@@ -713,10 +767,10 @@ mod tests {
     #[test]
     fn duplicates_and_stale_do_not_advance() {
         let mut s = krc2();
-        s.on_telegram(24, 0);
-        s.on_telegram(36, 0);
-        assert_eq!(s.on_telegram(36, 0), Verdict::Duplicate);
-        assert_eq!(s.on_telegram(24, 0), Verdict::Stale);
+        s.on_telegram(Mono::from_ns(0), 24);
+        s.on_telegram(Mono::from_ns(0), 36);
+        assert_eq!(s.on_telegram(Mono::from_ns(0), 36), Verdict::Duplicate);
+        assert_eq!(s.on_telegram(Mono::from_ns(0), 24), Verdict::Stale);
         assert!(!Verdict::Duplicate.advances());
         assert!(!Verdict::Stale.advances());
         assert_eq!(s.stats().duplicates, 1);
@@ -727,13 +781,19 @@ mod tests {
     #[test]
     fn a_forged_jump_ahead_of_time_is_suspect_and_changes_nothing() {
         let mut s = krc2();
-        s.on_telegram(1_000, 0);
-        s.on_telegram(1_012, 12 * MS);
+        s.on_telegram(Mono::from_ns(0), 1_000);
+        s.on_telegram(Mono::from_ns(12 * MS), 1_012);
         // IPOC + 99 cycles one millisecond later: the run cannot be 1.2 s ahead.
-        assert_eq!(s.on_telegram(1_012 + 99 * 12, 13 * MS), Verdict::Suspect);
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(13 * MS), 1_012 + 99 * 12),
+            Verdict::Suspect
+        );
         assert_eq!(s.last_ipoc(), Some(1_012));
         // The genuine stream goes on as if nothing happened.
-        assert_eq!(s.on_telegram(1_024, 24 * MS), Verdict::Fresh { missed: 0 });
+        assert_eq!(
+            s.on_telegram(Mono::from_ns(24 * MS), 1_024),
+            Verdict::Fresh { missed: 0 }
+        );
         assert_eq!(s.stats().suspect, 1);
         assert_eq!(s.stats().gaps, 0);
     }
@@ -741,11 +801,11 @@ mod tests {
     #[test]
     fn a_replay_from_far_back_is_suspect_while_the_run_is_alive() {
         let mut s = krc2();
-        s.on_telegram(5_000_000, 0);
-        s.on_telegram(5_000_012, 12 * MS);
-        assert_eq!(s.on_telegram(12, 13 * MS), Verdict::Suspect);
+        s.on_telegram(Mono::from_ns(0), 5_000_000);
+        s.on_telegram(Mono::from_ns(12 * MS), 5_000_012);
+        assert_eq!(s.on_telegram(Mono::from_ns(13 * MS), 12), Verdict::Suspect);
         assert_eq!(
-            s.on_telegram(5_000_024, 24 * MS),
+            s.on_telegram(Mono::from_ns(24 * MS), 5_000_024),
             Verdict::Fresh { missed: 0 }
         );
     }
@@ -753,34 +813,43 @@ mod tests {
     #[test]
     fn a_real_gap_is_a_gap_and_a_long_silence_a_restart_candidate() {
         let mut s = krc2();
-        s.on_telegram(1_000, 0);
-        s.on_telegram(1_012, 12 * MS);
+        s.on_telegram(Mono::from_ns(0), 1_000);
+        s.on_telegram(Mono::from_ns(12 * MS), 1_012);
         // 90 cycles lost, and 90 cycles of time passed: still the same run.
         let t = 12 * MS + 91 * 12 * MS;
         assert_eq!(
-            s.on_telegram(1_012 + 91 * 12, t),
+            s.on_telegram(Mono::from_ns(t), 1_012 + 91 * 12),
             Verdict::Fresh { missed: 90 }
         );
         // 5 s of silence, then a jump: maybe RSI was restarted (confirmed elsewhere).
         let later = t + 5_000 * MS;
         assert_eq!(
-            s.on_telegram(1_012 + 91 * 12 + 5_000, later),
+            s.on_telegram(Mono::from_ns(later), 1_012 + 91 * 12 + 5_000),
             Verdict::Restart
         );
-        assert_eq!(s.on_telegram(12, later), Verdict::Restart);
+        assert_eq!(s.on_telegram(Mono::from_ns(later), 12), Verdict::Restart);
         // Neither moved the run.
         assert_eq!(s.last_ipoc(), Some(1_012 + 91 * 12));
     }
 
     #[test]
     fn turnaround_and_late_accounting() {
-        let mut s = Session::new(SessionTiming::for_cycle(12 * MS, 1_000));
-        s.on_telegram(1, 10_000);
-        assert_eq!(s.on_reply(10_500), (500, false));
-        s.on_telegram(13, 20_000);
-        assert_eq!(s.on_reply(21_500), (1_500, true));
+        let mut s = Session::new(SessionTiming::for_cycle(
+            Nanos::from_ns(12 * MS),
+            Nanos::from_ns(1_000),
+        ));
+        s.on_telegram(Mono::from_ns(10_000), 1);
+        assert_eq!(
+            s.on_reply(Mono::from_ns(10_500)),
+            (Nanos::from_ns(500), false)
+        );
+        s.on_telegram(Mono::from_ns(20_000), 13);
+        assert_eq!(
+            s.on_reply(Mono::from_ns(21_500)),
+            (Nanos::from_ns(1_500), true)
+        );
         assert_eq!(s.stats().late, 1);
         assert_eq!(s.stats().answered, 2);
-        assert_eq!(s.stats().max_turnaround_ns, 1_500);
+        assert_eq!(s.stats().max_turnaround_ns, Nanos::from_ns(1_500));
     }
 }

@@ -23,6 +23,7 @@ use crate::sim::lockstep::Lockstep;
 pub use crate::sim::lockstep::{Delivered, ETHERNET_CONFIG, Exchange, ExperimentError, Observer};
 use crate::sim::mock_krc::{MockParams, MockStats};
 use crate::sim::scenario::Scenario;
+use crate::time::Mono;
 
 /// One sample per cycle.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -191,7 +192,7 @@ impl Observer for Recording<'_, '_> {
     fn sense(&mut self, cycle: u64, input: &mut SensorInput) {
         self.observer.sense(cycle, input);
         if let Some(r) = self.recorder.as_deref_mut()
-            && let Some(x) = lockstep_sample(input, cycle, cycle * self.cycle_ns)
+            && let Some(x) = lockstep_sample(Mono::from_ns(cycle * self.cycle_ns), input, cycle)
         {
             r.sample(&x);
         }

@@ -17,6 +17,7 @@ use crate::sim::link::{Addresses, Applied, Datagram, Link, Source};
 use crate::sim::mock_krc::{MockError, MockKrc, MockParams, ReplyOutcome};
 use crate::sim::scenario::Scenario;
 use crate::sim::world::World;
+use crate::time::{Mono, Nanos};
 
 /// The boot identity lockstep state records carry (one simulated boot).
 const LOCKSTEP_BOOT: u64 = 1;
@@ -106,7 +107,7 @@ struct Io<'a> {
 impl CycleIo for Io<'_> {
     fn sensor(
         &mut self,
-        _now_ns: u64,
+        _now: Mono,
         _pending: Option<&crate::cycle::endpoint::Pending>,
     ) -> SensorInput {
         self.sensor
@@ -220,8 +221,13 @@ impl Lockstep {
                     state: keep_state.then_some((self.state.as_mut_slice(), &mut self.writer)),
                     observer: &mut *observer,
                 };
-                self.endpoint
-                    .exchange(d.at_ns, from, &d.bytes, &mut io, &mut self.reply)
+                self.endpoint.exchange(
+                    Mono::from_ns(d.at_ns),
+                    from,
+                    &d.bytes,
+                    &mut io,
+                    &mut self.reply,
+                )
             };
             let answered = handled.replied();
             if answered {
@@ -263,15 +269,15 @@ impl Lockstep {
             }
             if until == Some(k) {
                 self.endpoint = RsiEndpoint::new(&self.rsi, &self.gw)?;
-                let now = k * self.cycle_ns;
+                let now = Mono::from_ns(k * self.cycle_ns);
                 // `cold`: the new process has no state file (`rsi.state_file = ""`).
                 let startup = if resume {
                     restart::judge(
-                        &self.state,
                         now,
+                        &self.state,
                         LOCKSTEP_BOOT,
                         self.endpoint.config_hash(),
-                        self.gap_ns,
+                        Nanos::from_ns(self.gap_ns),
                     )
                 } else {
                     Startup::FailStop(FailStopReason::NoStateFile)

@@ -56,7 +56,7 @@ fn run_robot(e: &mut RsiEndpoint, from: u64, cycles: u64, f: f64, out: &mut Vec<
     (from..from + cycles)
         .map(|k| {
             let h = e.exchange(
-                k * 12 * MS,
+                Mono::from_ns(k * 12 * MS),
                 robot(),
                 &telegram(10_000 + 12 * k),
                 &mut force(f),
@@ -75,7 +75,7 @@ fn a_forged_jump_ahead_is_not_answered_and_moves_nothing() {
     let z = run_robot(&mut e, 0, 50, 0.0, &mut out);
     // IPOC + 99 cycles, 1 ms after the last telegram, from the robot's own address.
     let h = e.exchange(
-        49 * 12 * MS + MS,
+        Mono::from_ns(49 * 12 * MS + MS),
         robot(),
         &telegram(10_000 + 12 * 148),
         &mut force(0.0),
@@ -96,7 +96,7 @@ fn a_replay_from_far_back_neither_restarts_nor_clears_a_stop() {
     run_robot(&mut e, 0, 30, 0.0, &mut out);
     // Over the force limit: the stop latches.
     let h = e.exchange(
-        30 * 12 * MS,
+        Mono::from_ns(30 * 12 * MS),
         robot(),
         &telegram(10_000 + 360),
         &mut force(500.0),
@@ -106,7 +106,7 @@ fn a_replay_from_far_back_neither_restarts_nor_clears_a_stop() {
     assert!(String::from_utf8_lossy(&out).contains("<Stop>1</Stop>"));
     // A replayed telegram from an old run, then the robot goes on.
     let h = e.exchange(
-        30 * 12 * MS + MS,
+        Mono::from_ns(30 * 12 * MS + MS),
         robot(),
         &telegram(12),
         &mut force(0.0),
@@ -115,7 +115,7 @@ fn a_replay_from_far_back_neither_restarts_nor_clears_a_stop() {
     assert_eq!(h, Handled::Ignored);
     for k in 31..40u64 {
         e.exchange(
-            k * 12 * MS,
+            Mono::from_ns(k * 12 * MS),
             robot(),
             &telegram(10_000 + 12 * k),
             &mut force(0.0),
@@ -138,7 +138,7 @@ fn stale_and_duplicate_telegrams_still_evaluate_the_force_limit() {
     // the force rises past the limit: the stop must come on a repeated reply.
     let last = 10_000 + 12 * 19;
     let h = e.exchange(
-        20 * 12 * MS,
+        Mono::from_ns(20 * 12 * MS),
         robot(),
         &telegram(last),
         &mut force(450.0),
@@ -172,7 +172,7 @@ fn another_port_is_a_stranger_once_the_session_is_confirmed() {
     run_robot(&mut e, 0, 5, 0.0, &mut out);
     let other: SocketAddr = "10.0.0.5:40002".parse().unwrap();
     let h = e.exchange(
-        5 * 12 * MS,
+        Mono::from_ns(5 * 12 * MS),
         other,
         &telegram(10_000 + 60),
         &mut force(0.0),
@@ -191,14 +191,20 @@ fn one_datagram_before_the_robot_does_not_lock_it_out() {
     let mut out = Vec::new();
     let squatter: SocketAddr = "10.0.0.9:5555".parse().unwrap();
     assert_eq!(
-        e.exchange(0, squatter, &telegram(777), &mut force(0.0), &mut out),
+        e.exchange(
+            Mono::from_ns(0),
+            squatter,
+            &telegram(777),
+            &mut force(0.0),
+            &mut out
+        ),
         Handled::Reply
     );
     // The robot's first telegrams are answered with zeros, then it takes over.
     let mut handled = Vec::new();
     for k in 1..6u64 {
         handled.push(e.exchange(
-            k * 12 * MS,
+            Mono::from_ns(k * 12 * MS),
             robot(),
             &telegram(10_000 + 12 * k),
             &mut force(0.0),
@@ -212,7 +218,7 @@ fn one_datagram_before_the_robot_does_not_lock_it_out() {
     // And now the squatter is the stranger.
     assert_eq!(
         e.exchange(
-            6 * 12 * MS,
+            Mono::from_ns(6 * 12 * MS),
             squatter,
             &telegram(800),
             &mut force(0.0),
@@ -228,7 +234,7 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
     let mut out = Vec::new();
     run_robot(&mut e, 0, 10, 0.0, &mut out);
     e.exchange(
-        10 * 12 * MS,
+        Mono::from_ns(10 * 12 * MS),
         robot(),
         &telegram(10_120),
         &mut force(500.0),
@@ -241,7 +247,7 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
     let mut hs = Vec::new();
     for k in 0..3u64 {
         hs.push(e.exchange(
-            t0 + k * 12 * MS,
+            Mono::from_ns(t0 + k * 12 * MS),
             robot(),
             &telegram(10_120 + 5_000 + 12 * k),
             &mut force(500.0),
@@ -257,7 +263,7 @@ fn a_restart_after_silence_needs_confirmation_and_keeps_a_stop_until_the_conditi
     let t1 = t0 + 5_000 * MS;
     for k in 0..3u64 {
         e.exchange(
-            t1 + k * 12 * MS,
+            Mono::from_ns(t1 + k * 12 * MS),
             robot(),
             &telegram(12 + 12 * k),
             &mut force(0.0),
@@ -275,7 +281,7 @@ struct Started(bool);
 impl CycleIo for Started {
     fn sensor(
         &mut self,
-        _now_ns: u64,
+        _now: Mono,
         _pending: Option<&crate::cycle::endpoint::Pending>,
     ) -> SensorInput {
         force(0.0)
@@ -289,26 +295,32 @@ impl CycleIo for Started {
 fn a_batch_answers_the_newest_fresh_telegram_of_the_peer() {
     let mut e = damping("");
     // Queued while the gateway was busy: read at once, 48 ms after the first.
-    assert_eq!(e.offer(0, robot(), &telegram(1_000)), Offered::Answerable);
+    assert_eq!(
+        e.offer(Mono::from_ns(0), robot(), &telegram(1_000)),
+        Offered::Answerable
+    );
     for k in 1..5u64 {
         assert_eq!(
-            e.offer(48 * MS, robot(), &telegram(1_000 + 12 * k)),
+            e.offer(Mono::from_ns(48 * MS), robot(), &telegram(1_000 + 12 * k)),
             Offered::Answerable
         );
     }
-    assert_eq!(e.offer(48 * MS, robot(), b"junk"), Offered::Invalid);
     assert_eq!(
-        e.offer(48 * MS, robot(), &telegram(1_012)),
+        e.offer(Mono::from_ns(48 * MS), robot(), b"junk"),
+        Offered::Invalid
+    );
+    assert_eq!(
+        e.offer(Mono::from_ns(48 * MS), robot(), &telegram(1_012)),
         Offered::Answerable
     );
     let mut io = Started(false);
-    let a = e.answer(48 * MS, &mut io).unwrap();
+    let a = e.answer(Mono::from_ns(48 * MS), &mut io).unwrap();
     assert_eq!(a.to(), robot());
     assert!(String::from_utf8_lossy(a.bytes()).contains("<IPOC>1048</IPOC>"));
-    a.sent(48 * MS);
+    a.sent(Mono::from_ns(48 * MS));
     assert!(io.0, "a new session restarts the sensor stream");
     assert_eq!(e.session_stats().backlog_skipped, 5);
-    assert!(e.answer(0, &mut io).is_none());
+    assert!(e.answer(Mono::from_ns(0), &mut io).is_none());
 }
 
 #[test]
@@ -317,7 +329,7 @@ fn oversize_datagrams_are_dropped_unparsed() {
     let mut out = Vec::new();
     let big = vec![b' '; e.max_datagram() + 1];
     assert_eq!(
-        e.exchange(0, robot(), &big, &mut force(0.0), &mut out),
+        e.exchange(Mono::from_ns(0), robot(), &big, &mut force(0.0), &mut out),
         Handled::Invalid
     );
     assert_eq!(e.stats().oversize, 1);
@@ -330,7 +342,7 @@ fn events_tell_what_happened() {
     let mut io = (force(0.0), Vec::new());
     for k in 0..3u64 {
         let h = e.exchange(
-            k * 12 * MS,
+            Mono::from_ns(k * 12 * MS),
             robot(),
             &telegram(10_000 + 12 * k),
             &mut io,
@@ -360,11 +372,11 @@ fn script_absolute_and_relative() {
         let (now, t) = (k * 12 * MS, telegram(10_000 + 12 * k));
         let none = &mut { SensorInput::NONE };
         assert_eq!(
-            abs.exchange(now, robot(), &t, none, &mut out_a),
+            abs.exchange(Mono::from_ns(now), robot(), &t, none, &mut out_a),
             Handled::Reply
         );
         assert_eq!(
-            rel.exchange(now, robot(), &t, none, &mut out_r),
+            rel.exchange(Mono::from_ns(now), robot(), &t, none, &mut out_r),
             Handled::Reply
         );
         rel_sum += z_of(&out_r);
@@ -373,7 +385,7 @@ fn script_absolute_and_relative() {
     }
     let late = telegram(10_000 + 12 * 40);
     abs.exchange(
-        40 * 12 * MS,
+        Mono::from_ns(40 * 12 * MS),
         robot(),
         &late,
         &mut { SensorInput::NONE },
