@@ -175,7 +175,7 @@ pub fn rdt_health(data: &[u8]) {
                             let raw = bytes.get(i * rdt::RECORD_LEN..(i + 1) * rdt::RECORD_LEN);
                             assert_eq!(Some(rec.encode().as_slice()), raw);
                             assert_eq!(Record::from_bytes(&rec.encode()), rec);
-                            health.on_record(&rec, now);
+                            health.on_record(Mono::from_ns(now), &rec);
                             decoded += 1;
                         }
                     }
@@ -186,7 +186,7 @@ pub fn rdt_health(data: &[u8]) {
                 }
             }
         }
-        let s = health.snapshot(now);
+        let s = health.snapshot(Mono::from_ns(now));
         assert_eq!(s.received, decoded, "{s:?}");
         assert_eq!(s.malformed, malformed, "{s:?}");
         assert!(s.rate_hz.is_finite() && s.rate_hz >= 0.0, "{s:?}");

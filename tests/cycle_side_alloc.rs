@@ -158,7 +158,7 @@ fn the_recorder_hand_off_never_allocates() {
         }
         for s in 0..4u32 {
             let sample = SampleRecord {
-                t_ns: now + u64::from(s) * 3_000_000,
+                t_ns: Mono::from_ns(now + u64::from(s) * 3_000_000),
                 rdt_sequence: i as u32 * 4 + s,
                 ft_sequence: i as u32 * 4 + s,
                 status: 0,

@@ -13,6 +13,7 @@ use forcegate::gateway::sensor::{
 };
 use forcegate::platform::clock;
 use forcegate::sim::ft_device::{DeviceConfig, Fault};
+use forcegate::time::Nanos;
 use tokio::runtime::Runtime;
 
 mod common;
@@ -44,7 +45,7 @@ fn client(addr: SocketAddr) -> SensorConfig {
         // loopback under a loaded CI box: be lenient about freshness
         health: HealthConfig {
             policy: UsabilityPolicy {
-                stale_after_ns: 100_000_000,
+                stale_after_ns: Nanos::from_millis(100),
                 ..Default::default()
             },
             ..Default::default()
@@ -61,14 +62,14 @@ fn wait_for(
     what: &str,
     mut pred: impl FnMut(&SensorReading) -> bool,
 ) -> SensorReading {
-    let deadline = clock::now().as_ns() + 5_000_000_000;
+    let deadline = clock::now() + Nanos::from_millis(5_000);
     loop {
-        let r = h.read(clock::now().as_ns());
+        let r = h.read(clock::now());
         if pred(&r) {
             return r;
         }
         assert!(
-            clock::now().as_ns() < deadline,
+            clock::now() < deadline,
             "timed out waiting for {what}; last {r:?}"
         );
         std::thread::sleep(Duration::from_millis(1));
@@ -91,20 +92,20 @@ fn streams_exact_values_mean_and_reader_never_blocks() {
     let r = wait_for(&mut h, "a usable sample", |r| r.usable);
     assert!(close(&r.latest.unwrap().wrench, &W, 1e-6));
     // mean since previous read
-    h.read(clock::now().as_ns());
+    h.read(clock::now());
     let r = wait_for(&mut h, "samples in the mean", |r| r.count > 0);
     assert!(close(&r.mean.unwrap(), &W, 1e-6), "{:?}", r.mean);
     // The reader loops freely; every sample is counted exactly once across reads.
-    let start = h.read(clock::now().as_ns()).health.received;
+    let start = h.read(clock::now()).health.received;
     let mut total = 0u64;
     for _ in 0..200_000 {
-        let r = h.read(clock::now().as_ns());
+        let r = h.read(clock::now());
         total += u64::from(r.count);
         if let Some(m) = r.mean {
             assert!(close(&m, &W, 1e-6));
         }
     }
-    let r = h.read(clock::now().as_ns());
+    let r = h.read(clock::now());
     total += u64::from(r.count);
     let end = r.health.received;
     assert_eq!(
@@ -208,7 +209,7 @@ fn silence_goes_stale_then_recovers() {
         duration_ns: 400_000_000,
     });
     let r = wait_for(&mut h, "stale", |r| {
-        !r.usable && r.health.age_ns.is_some_and(|a| a > 100_000_000)
+        !r.usable && r.health.age_ns.is_some_and(|a| a > Nanos::from_millis(100))
     });
     assert!(
         r.latest.is_some(),
@@ -300,7 +301,7 @@ fn device_restart_after_hardware_bias_latches_unusable() {
     let r = wait_for(&mut h, "bias lost", |r| r.bias_lost);
     assert!(!r.usable);
     let r = wait_for(&mut h, "fresh data after the restart", |r| {
-        r.health.age_ns.is_some_and(|a| a < 50_000_000) && r.health.device_restarts >= 1
+        r.health.age_ns.is_some_and(|a| a < Nanos::from_millis(50)) && r.health.device_restarts >= 1
     });
     assert!(!r.usable && r.bias_lost, "stays unusable");
     c.stop().unwrap();
@@ -480,7 +481,7 @@ fn stop_sends_stop_to_the_sensor() {
     let (sensor, to, c, mut h, _ring) = scripted(&rt);
     sensor.send(to, &[record(1, 1.0)]);
     c.wait_streaming(Duration::from_secs(5)).unwrap();
-    assert!(h.read(clock::now().as_ns()).latest.is_some());
+    assert!(h.read(clock::now()).latest.is_some());
     c.stop().unwrap();
     until_stop(&sensor);
 }
@@ -514,7 +515,10 @@ fn silent_for_1_2_s_then_back_and_a_new_session_restarts_the_stream() {
         duration_ns: 1_200_000_000,
     });
     wait_for(&mut h, "silence past 1 s", |r| {
-        !r.usable && r.health.age_ns.is_some_and(|a| a > 1_000_000_000)
+        !r.usable
+            && r.health
+                .age_ns
+                .is_some_and(|a| a > Nanos::from_millis(1_000))
     });
     let r = wait_for(&mut h, "the stream back", |r| r.usable);
     let hs = r.health;
@@ -616,7 +620,7 @@ fn waiting_for_the_stream_is_bounded_and_names_the_sensor() {
     let emu = start_emu(device());
     let (c, mut h) = start(&rt, client(emu.addr)).unwrap();
     rt.block_on(c.streaming(Duration::from_secs(5))).unwrap();
-    assert!(h.read(clock::now().as_ns()).latest.is_some());
+    assert!(h.read(clock::now()).latest.is_some());
     c.stop().unwrap();
 }
 
@@ -645,7 +649,7 @@ fn read_and_request_restart_allocate_nothing() {
     let mut samples = 0u64;
     let allocations = common::alloc::during(|| {
         for i in 0..20_000 {
-            let r = h.read(clock::now().as_ns());
+            let r = h.read(clock::now());
             samples += u64::from(r.count);
             if i % 5_000 == 0 {
                 h.request_restart();

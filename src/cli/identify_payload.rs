@@ -228,11 +228,7 @@ impl Pairing {
         self.records += 1;
         self.robot_time = self.robot_time.max(r.output.t);
         let (mut sum, mut n) = (Wrench::ZERO, 0u32);
-        while self
-            .samples
-            .front()
-            .is_some_and(|s| s.t_ns <= r.rx_ns.as_ns())
-        {
+        while self.samples.front().is_some_and(|s| s.t_ns <= r.rx_ns) {
             if let Some(s) = self.samples.pop_front() {
                 sum += s.wrench;
                 n += 1;
@@ -369,7 +365,7 @@ mod tests {
 
     fn sample(t_ns: u64, fz: f64, usable: bool) -> SampleRecord {
         SampleRecord {
-            t_ns,
+            t_ns: forcegate::time::Mono::from_ns(t_ns),
             rdt_sequence: 0,
             ft_sequence: 0,
             status: 0,

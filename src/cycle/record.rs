@@ -93,7 +93,7 @@ pub(crate) fn lockstep_sample(
 ) -> Option<crate::ft::SampleRecord> {
     let seq = u32::try_from(k.wrapping_add(1) & u64::from(u32::MAX)).unwrap_or(0);
     input.wrench.map(|wrench| crate::ft::SampleRecord {
-        t_ns: t.as_ns(),
+        t_ns: t,
         rdt_sequence: seq,
         ft_sequence: seq,
         status: 0,

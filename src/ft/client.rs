@@ -1,6 +1,6 @@
 //! The sans-IO RDT client: one state machine for everything that keeps an ATI RDT stream
 //! alive, shared by the gateway's sensor task and `ft-probe` (quinn-proto style: no
-//! socket, no clock; `now_ns` comes in as an argument, requests come out).
+//! socket, no clock; `now` comes in as an argument, requests come out).
 //!
 //! - [`RdtClient::poll_transmit`] hands out the requests to send: optional set-bias, the
 //!   start command, re-sends of it while the sensor is silent (exponential backoff,
@@ -23,14 +23,15 @@
 use super::health::{HealthConfig, HealthSnapshot, SequenceStep, StreamHealth};
 use super::rdt::{Calibration, Command, RdtError, Record, Request, decode_datagram};
 use super::{Sample, Wrench};
+use crate::time::{Mono, Nanos};
 
 /// Default first re-send interval: 50 ms of silence. It must exceed the datagram period
 /// (buffered mode: records per datagram / output rate, e.g. 40 ms for 40 records at 1 kHz),
 /// or a healthy stream is restarted over and over.
-pub const DEFAULT_BACKOFF_INITIAL_NS: u64 = 50_000_000;
+pub const DEFAULT_BACKOFF_INITIAL_NS: Nanos = Nanos::from_millis(50);
 /// Default longest re-send interval: 100 ms (below `max_hold / 4` = 125 ms for the shipped
 /// 500 ms).
-pub const DEFAULT_BACKOFF_MAX_NS: u64 = 100_000_000;
+pub const DEFAULT_BACKOFF_MAX_NS: Nanos = Nanos::from_millis(100);
 /// Consecutive out-of-order / suspect records that make the client resync (≈ 50 ms at
 /// 1 kHz): long enough not to react to a few late datagrams, short enough to be well
 /// inside `max_hold`.
@@ -53,13 +54,13 @@ pub struct ClientConfig {
     /// then makes every later reading offset by the lost bias ([`RdtClient::bias_lost`]).
     pub set_bias_first: bool,
     /// First re-send interval, ns (see [`DEFAULT_BACKOFF_INITIAL_NS`]).
-    pub backoff_initial_ns: u64,
+    pub backoff_initial_ns: Nanos,
     /// Configured longest re-send interval, ns; the effective cap is
     /// [`ClientConfig::backoff_cap_ns`].
-    pub backoff_max_ns: u64,
+    pub backoff_max_ns: Nanos,
     /// `sensor.max_hold` of the cycle that reads this sensor, ns, if any: the cap is at
     /// most a quarter of it.
-    pub max_hold_ns: Option<u64>,
+    pub max_hold_ns: Option<Nanos>,
     /// Consecutive out-of-order / suspect records that trigger a resync (0 = never).
     pub restart_after_rejected: u32,
     /// Good samples averaged into the software tare (0 = no tare).
@@ -85,14 +86,14 @@ impl Default for ClientConfig {
 
 impl ClientConfig {
     /// The first re-send interval actually used (at least 1 ms, so a zero cannot spin).
-    pub fn backoff_initial(&self) -> u64 {
-        self.backoff_initial_ns.max(1_000_000)
+    pub fn backoff_initial(&self) -> Nanos {
+        self.backoff_initial_ns.max(Nanos::from_millis(1))
     }
 
     /// The longest re-send interval: `min(backoff_max, max_hold / 4)`, never below the
     /// initial interval.
-    pub fn backoff_cap_ns(&self) -> u64 {
-        let by_hold = self.max_hold_ns.map_or(u64::MAX, |h| h / 4);
+    pub fn backoff_cap_ns(&self) -> Nanos {
+        let by_hold = self.max_hold_ns.map_or(Nanos::MAX, |h| h / 4);
         self.backoff_max_ns.min(by_hold).max(self.backoff_initial())
     }
 }
@@ -114,8 +115,8 @@ pub enum RecordFate {
 /// One decoded record as the recorder keeps it: every record, whatever its fate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SampleRecord {
-    /// Arrival time, ns of the monotonic gateway clock.
-    pub t_ns: u64,
+    /// Arrival time on the monotonic gateway clock.
+    pub t_ns: Mono,
     /// The record's RDT sequence number (per record sent by the device).
     pub rdt_sequence: u32,
     /// The device's internal sample number (advances per measurement).
@@ -153,7 +154,7 @@ pub struct Published {
     /// Health counters; `age_ns` as of the publication.
     pub health: HealthSnapshot,
     /// Arrival time of the newest accepted record.
-    pub last_rx_ns: Option<u64>,
+    pub last_rx_ns: Option<Mono>,
     /// The device restarted after `set_bias_first`: latched (see `RdtClient::bias_lost`).
     pub bias_lost: bool,
     /// The software tare subtracted from `latest` (zero when none was asked or not yet
@@ -181,10 +182,10 @@ pub struct RdtClient {
     pending_bias: bool,
     pending_start: bool,
     /// Time of the last start command handed out.
-    last_send_ns: Option<u64>,
+    last_send_ns: Option<Mono>,
     /// Time of the last datagram with at least one accepted record.
-    last_data_ns: Option<u64>,
-    backoff_ns: u64,
+    last_data_ns: Option<Mono>,
+    backoff_ns: Nanos,
     rejected_run: u32,
     requests: u32,
     latest: Option<Sample>,
@@ -230,10 +231,10 @@ impl RdtClient {
         &self.config
     }
 
-    /// The next request to send at `now_ns`, if any; call until `None`, then again at
-    /// [`RdtClient::poll_timeout`]. A returned start command counts as sent at `now_ns`
+    /// The next request to send at `now`, if any; call until `None`, then again at
+    /// [`RdtClient::poll_timeout`]. A returned start command counts as sent at `now`
     /// (a failed send is retried by the backoff like a lost one).
-    pub fn poll_transmit(&mut self, now_ns: u64) -> Option<Request> {
+    pub fn poll_transmit(&mut self, now: Mono) -> Option<Request> {
         match self.phase {
             Phase::Stopped => return None,
             Phase::Stopping => {
@@ -246,7 +247,7 @@ impl RdtClient {
             self.pending_bias = false;
             return Some(Request::new(Command::SetSoftwareBias, 0));
         }
-        if !self.pending_start && self.resend_due(now_ns) {
+        if !self.pending_start && self.resend_due(now) {
             // Silence: ask again, and wait longer next time (up to the cap).
             self.health.on_reconnect();
             self.backoff_ns = self
@@ -260,7 +261,7 @@ impl RdtClient {
         }
         self.pending_start = false;
         self.health.on_stream_restart();
-        self.last_send_ns = Some(now_ns);
+        self.last_send_ns = Some(now);
         self.rejected_run = 0;
         self.requests = self.requests.saturating_add(1);
         Some(Request::new(
@@ -272,16 +273,16 @@ impl RdtClient {
     /// When `poll_transmit` has something to send next (absolute ns); `None` when nothing
     /// is pending and nothing will be by time alone (stopped, or a finite request that
     /// streams or is complete).
-    pub fn poll_timeout(&self) -> Option<u64> {
+    pub fn poll_timeout(&self) -> Option<Mono> {
         match self.phase {
             Phase::Stopped => None,
-            Phase::Stopping => Some(0),
-            Phase::Running if self.pending_bias || self.pending_start => Some(0),
+            Phase::Stopping => Some(Mono::ZERO),
+            Phase::Running if self.pending_bias || self.pending_start => Some(Mono::ZERO),
             Phase::Running => self.resend_at(),
         }
     }
 
-    fn resend_at(&self) -> Option<u64> {
+    fn resend_at(&self) -> Option<Mono> {
         if self.complete || (self.config.sample_count != 0 && self.accepted > 0) {
             return None;
         }
@@ -289,14 +290,14 @@ impl RdtClient {
         Some(quiet_since.saturating_add(self.backoff_ns))
     }
 
-    fn resend_due(&self, now_ns: u64) -> bool {
-        self.resend_at().is_some_and(|t| now_ns >= t)
+    fn resend_due(&self, now: Mono) -> bool {
+        self.resend_at().is_some_and(|t| now >= t)
     }
 
     /// Re-sends the start command at the next `poll_transmit` (at once), with the backoff
     /// back at its first interval. Why: a new RSI session must not wait for a backoff
     /// that grew while nobody needed the sensor.
-    pub fn restart_stream(&mut self, _now_ns: u64) {
+    pub fn restart_stream(&mut self, _now: Mono) {
         if self.phase == Phase::Running {
             self.pending_start = true;
             self.backoff_ns = self.config.backoff_initial();
@@ -324,18 +325,18 @@ impl RdtClient {
     /// [`RdtClient::handle_datagram_with`] without looking at the records.
     pub fn handle_datagram(
         &mut self,
-        now_ns: u64,
+        now: Mono,
         bytes: &[u8],
     ) -> Result<DatagramSummary, RdtError> {
-        self.handle_datagram_with(now_ns, bytes, |_| {})
+        self.handle_datagram_with(now, bytes, |_| {})
     }
 
-    /// Decodes one datagram received at `now_ns` and classifies its records; `each` sees
+    /// Decodes one datagram received at `now` and classifies its records; `each` sees
     /// every decoded record (for the recorder). A malformed datagram is counted and
     /// returned as the error. Allocates nothing.
     pub fn handle_datagram_with(
         &mut self,
-        now_ns: u64,
+        now: Mono,
         bytes: &[u8],
         mut each: impl FnMut(&SampleRecord),
     ) -> Result<DatagramSummary, RdtError> {
@@ -343,7 +344,7 @@ impl RdtClient {
         let mut summary = DatagramSummary::default();
         for r in records {
             summary.records = summary.records.saturating_add(1);
-            let rec = self.on_record(&r, now_ns);
+            let rec = self.on_record(now, &r);
             if rec.fate == RecordFate::Accepted {
                 summary.accepted = summary.accepted.saturating_add(1);
             }
@@ -351,14 +352,14 @@ impl RdtClient {
         }
         if summary.accepted > 0 {
             // Only accepted data proves the sensor streams to us.
-            self.last_data_ns = Some(now_ns);
+            self.last_data_ns = Some(now);
             self.backoff_ns = self.config.backoff_initial();
         }
         Ok(summary)
     }
 
-    fn on_record(&mut self, r: &Record, now_ns: u64) -> SampleRecord {
-        let v = self.health.on_record(r, now_ns);
+    fn on_record(&mut self, now: Mono, r: &Record) -> SampleRecord {
+        let v = self.health.on_record(now, r);
         let raw = r.wrench(&self.config.calibration);
         let fate = match (v.accept, v.suspect, v.step) {
             (true, _, _) => RecordFate::Accepted,
@@ -369,7 +370,7 @@ impl RdtClient {
         let policy = &self.config.health.policy;
         let status_ok = policy.status_ok(r.status);
         let record = SampleRecord {
-            t_ns: now_ns,
+            t_ns: now,
             rdt_sequence: r.rdt_sequence,
             ft_sequence: r.ft_sequence,
             status: r.status,
@@ -398,7 +399,7 @@ impl RdtClient {
         }
         let tare = self.tare.unwrap_or(Wrench::ZERO);
         self.latest = Some(Sample {
-            t_ns: now_ns,
+            t_ns: now,
             rdt_sequence: r.rdt_sequence,
             ft_sequence: r.ft_sequence,
             status: r.status,
@@ -489,7 +490,7 @@ impl RdtClient {
 
     /// The current re-send interval, ns.
     #[cfg(test)]
-    pub(crate) fn backoff_ns(&self) -> u64 {
+    pub(crate) fn backoff_ns(&self) -> Nanos {
         self.backoff_ns
     }
 
@@ -498,18 +499,18 @@ impl RdtClient {
         &self.health
     }
 
-    /// The health counters at `now_ns`.
-    pub fn snapshot(&self, now_ns: u64) -> HealthSnapshot {
-        self.health.snapshot(now_ns)
+    /// The health counters at `now`.
+    pub fn snapshot(&self, now: Mono) -> HealthSnapshot {
+        self.health.snapshot(now)
     }
 
-    /// Everything the cycle needs, as of `now_ns`.
-    pub fn published(&self, now_ns: u64) -> Published {
+    /// Everything the cycle needs, as of `now`.
+    pub fn published(&self, now: Mono) -> Published {
         Published {
             latest: self.latest,
             sums: self.sums,
             sum_count: self.sum_count,
-            health: self.health.snapshot(now_ns),
+            health: self.health.snapshot(now),
             last_rx_ns: self.health.last_rx_ns(),
             bias_lost: self.bias_lost,
             tare: self.tare.unwrap_or(Wrench::ZERO),

@@ -10,6 +10,7 @@
 #![allow(missing_docs)]
 use super::Sample;
 use super::rdt::Record;
+use crate::time::{Mono, Nanos};
 
 /// Which status bit map the sensor uses (config `sensor.model`: `"net_ft"` or `"axia"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -209,7 +210,7 @@ pub struct UsabilityPolicy {
     /// Status bit map.
     pub model: SensorModel,
     /// A sample older than this is stale (default 20 ms: under two 12 ms RSI cycles).
-    pub stale_after_ns: u64,
+    pub stale_after_ns: Nanos,
     /// Whether Net F/T 0x80010000 (latched monitor condition) is usable. Default true: the
     /// latch records that a *user-configured threshold* was crossed at some point; the
     /// gauges, ADC and calibration are fine, so the value is a valid measurement. forcegate
@@ -221,7 +222,7 @@ impl Default for UsabilityPolicy {
     fn default() -> Self {
         UsabilityPolicy {
             model: SensorModel::NetFt,
-            stale_after_ns: 20_000_000,
+            stale_after_ns: Nanos::from_millis(20),
             accept_latched_monitor: true,
         }
     }
@@ -238,14 +239,14 @@ impl UsabilityPolicy {
     }
 }
 
-/// A sample is usable only when fresh (age ≤ `stale_after_ns` at `now_ns`), status-clean
+/// A sample is usable only when fresh (age ≤ `stale_after_ns` at `now`), status-clean
 /// per the policy and all six values finite — the definition. An ft_sequence
 /// stall (a frozen sensor, or a device or emulator that never advances ft_sequence)
 /// is counted and shown (`ft_stalls`, `ft_stalled`) but does not by itself make the
 /// value unusable: a robot at rest against a noise-free sensor reads constant values
 /// too, and refusing them would stall the tare and the law for good.
-pub fn usable(sample: &Sample, _ft_stalled: bool, policy: &UsabilityPolicy, now_ns: u64) -> bool {
-    let age = now_ns.saturating_sub(sample.t_ns);
+pub fn usable(now: Mono, sample: &Sample, _ft_stalled: bool, policy: &UsabilityPolicy) -> bool {
+    let age = now.saturating_since(sample.t_ns);
     age <= policy.stale_after_ns && policy.status_ok(sample.status) && sample.wrench.is_finite()
 }
 
@@ -255,7 +256,7 @@ pub struct HealthConfig {
     /// Usability rule (model, staleness).
     pub policy: UsabilityPolicy,
     /// Window of the rate estimate (default 250 ms).
-    pub rate_window_ns: u64,
+    pub rate_window_ns: Nanos,
     /// The fastest any genuine stream can advance rdt_sequence, records/s (default
     /// [`DEFAULT_MAX_RATE_HZ`]: above the Net F/T's 7000 Hz and the Axia's 7912 Hz). A
     /// forward jump larger than `elapsed × max_rate_hz + suspect_margin` since the previous
@@ -278,7 +279,7 @@ impl Default for HealthConfig {
     fn default() -> Self {
         HealthConfig {
             policy: UsabilityPolicy::default(),
-            rate_window_ns: 250_000_000,
+            rate_window_ns: Nanos::from_millis(250),
             max_rate_hz: DEFAULT_MAX_RATE_HZ,
             suspect_margin: DEFAULT_SUSPECT_MARGIN,
         }
@@ -288,14 +289,14 @@ impl Default for HealthConfig {
 impl HealthConfig {
     /// The largest forward rdt_sequence step (records) that is plausible `elapsed_ns`
     /// after the previous accepted record.
-    pub(crate) fn max_plausible_step(&self, elapsed_ns: u64) -> u64 {
+    pub(crate) fn max_plausible_step(&self, elapsed: Nanos) -> u64 {
         let rate = if self.max_rate_hz.is_finite() && self.max_rate_hz > 0.0 {
             self.max_rate_hz
         } else {
             DEFAULT_MAX_RATE_HZ
         };
         // f64 → u64 saturates; a day at 8 kHz is 7e8, far inside both types.
-        let by_time = (elapsed_ns as f64 * rate / 1e9).ceil() as u64;
+        let by_time = (elapsed.as_ns() as f64 * rate / 1e9).ceil() as u64;
         by_time.saturating_add(u64::from(self.suspect_margin))
     }
 }
@@ -331,7 +332,7 @@ pub struct HealthSnapshot {
     /// True while the newest accepted record repeated the previous ft_sequence.
     pub ft_stalled: bool,
     /// Age of the newest accepted record at snapshot time; None before the first.
-    pub age_ns: Option<u64>,
+    pub age_ns: Option<Nanos>,
     /// Accepted records per second over the last rate window.
     pub rate_hz: f64,
     /// Times the client re-sent the start command after silence.
@@ -367,8 +368,8 @@ pub struct StreamHealth {
     /// two new streams (both from 1) follow each other.
     pending_restarts: u32,
     prev_ft: Option<u32>,
-    last_rx_ns: Option<u64>,
-    window_start_ns: Option<u64>,
+    last_rx_ns: Option<Mono>,
+    window_start_ns: Option<Mono>,
     window_count: u64,
 }
 
@@ -433,8 +434,8 @@ impl StreamHealth {
         self.snap.resyncs += 1;
     }
 
-    /// Classifies one record received at `now_ns` and updates the counters.
-    pub fn on_record(&mut self, rec: &Record, now_ns: u64) -> Verdict {
+    /// Classifies one record received at `now` and updates the counters.
+    pub fn on_record(&mut self, now: Mono, rec: &Record) -> Verdict {
         self.snap.received += 1;
         let seq = rec.rdt_sequence;
         // After a restart command a small rdt_sequence may start the new stream, or be the
@@ -474,7 +475,7 @@ impl StreamHealth {
         // record of a new stream is bounded by NEW_STREAM_WINDOW already.
         let suspect = match (step, compared, self.last_rx_ns) {
             (SequenceStep::Gap { lost }, true, Some(t)) => {
-                u64::from(lost) + 1 > self.config.max_plausible_step(now_ns.saturating_sub(t))
+                u64::from(lost) + 1 > self.config.max_plausible_step(now.saturating_since(t))
             }
             _ => false,
         };
@@ -515,8 +516,8 @@ impl StreamHealth {
             StatusClass::Error => self.snap.status_errors += 1,
         }
         self.snap.last_status = rec.status;
-        self.last_rx_ns = Some(now_ns);
-        self.count_rate(now_ns);
+        self.last_rx_ns = Some(now);
+        self.count_rate(now);
         Verdict {
             step,
             accept,
@@ -553,38 +554,38 @@ impl StreamHealth {
         }
     }
 
-    fn count_rate(&mut self, now_ns: u64) {
-        let start = *self.window_start_ns.get_or_insert(now_ns);
+    fn count_rate(&mut self, now: Mono) {
+        let start = *self.window_start_ns.get_or_insert(now);
         self.window_count += 1;
-        let elapsed = now_ns.saturating_sub(start);
-        if elapsed >= self.config.rate_window_ns && elapsed > 0 {
-            self.snap.rate_hz = self.window_count as f64 * 1e9 / elapsed as f64;
-            self.window_start_ns = Some(now_ns);
+        let elapsed = now.saturating_since(start);
+        if elapsed >= self.config.rate_window_ns && elapsed > Nanos::ZERO {
+            self.snap.rate_hz = self.window_count as f64 * 1e9 / elapsed.as_ns() as f64;
+            self.window_start_ns = Some(now);
             self.window_count = 0;
         }
     }
 
     /// Time of the newest accepted record.
-    pub fn last_rx_ns(&self) -> Option<u64> {
+    pub fn last_rx_ns(&self) -> Option<Mono> {
         self.last_rx_ns
     }
 
-    /// The counters at `now_ns`; the rate decays towards 0 while nothing arrives.
-    pub fn snapshot(&self, now_ns: u64) -> HealthSnapshot {
+    /// The counters at `now`; the rate decays towards 0 while nothing arrives.
+    pub fn snapshot(&self, now: Mono) -> HealthSnapshot {
         let mut s = self.snap;
-        s.age_ns = self.last_rx_ns.map(|t| now_ns.saturating_sub(t));
+        s.age_ns = self.last_rx_ns.map(|t| now.saturating_since(t));
         if let Some(start) = self.window_start_ns {
-            let elapsed = now_ns.saturating_sub(start);
-            if elapsed >= self.config.rate_window_ns && elapsed > 0 {
-                s.rate_hz = self.window_count as f64 * 1e9 / elapsed as f64;
+            let elapsed = now.saturating_since(start);
+            if elapsed >= self.config.rate_window_ns && elapsed > Nanos::ZERO {
+                s.rate_hz = self.window_count as f64 * 1e9 / elapsed.as_ns() as f64;
             }
         }
         s
     }
 
     /// [`usable`] with this tracker's policy and current stall state.
-    pub fn usable(&self, sample: &Sample, now_ns: u64) -> bool {
-        usable(sample, self.snap.ft_stalled, &self.config.policy, now_ns)
+    pub fn usable(&self, now: Mono, sample: &Sample) -> bool {
+        usable(now, sample, self.snap.ft_stalled, &self.config.policy)
     }
 }
 
@@ -605,7 +606,7 @@ mod tests {
         pairs
             .iter()
             .enumerate()
-            .map(|(i, &(r, f))| h.on_record(&rec(r, f), i as u64 * 1_000_000))
+            .map(|(i, &(r, f))| h.on_record(Mono::from_ns(i as u64 * 1_000_000), &rec(r, f)))
             .collect()
     }
 
@@ -639,7 +640,7 @@ mod tests {
         );
         assert!(v[0].accept && v[1].accept && v[2].accept);
         assert!(!v[3].accept && !v[4].accept && v[5].accept);
-        let s = h.snapshot(10_000_000);
+        let s = h.snapshot(Mono::from_ns(10_000_000));
         assert_eq!(
             (s.received, s.lost, s.duplicates, s.out_of_order),
             (6, 2, 1, 1)
@@ -651,7 +652,7 @@ mod tests {
         let mut h = StreamHealth::new(HealthConfig::default());
         h.on_stream_restart();
         feed(&mut h, &[(3, 100)]);
-        assert_eq!(h.snapshot(0).lost, 2);
+        assert_eq!(h.snapshot(Mono::from_ns(0)).lost, 2);
     }
 
     #[test]
@@ -670,7 +671,7 @@ mod tests {
         );
         assert!(v[2].accept, "wrap to 0 is contiguous");
         assert!(!v[3].accept);
-        let s = h.snapshot(0);
+        let s = h.snapshot(Mono::from_ns(0));
         assert_eq!((s.out_of_order, s.lost, s.duplicates), (1, 1, 0));
     }
 
@@ -683,7 +684,7 @@ mod tests {
         // a late record of the old stream, then the new stream from 1
         let v = feed(&mut h, &[(4, 13), (1, 14), (2, 15)]);
         assert!(v.iter().all(|v| v.accept));
-        let s = h.snapshot(0);
+        let s = h.snapshot(Mono::from_ns(0));
         assert_eq!((s.lost, s.out_of_order, s.duplicates), (0, 0, 0));
         assert_eq!(s.stream_restarts, 2);
     }
@@ -702,7 +703,7 @@ mod tests {
             &[(4, 13), (1, 14), (2, 15), (1, 16), (2, 17), (3, 18)],
         );
         assert!(v.iter().all(|v| v.accept), "{v:?}");
-        let s = h.snapshot(0);
+        let s = h.snapshot(Mono::from_ns(0));
         assert_eq!((s.out_of_order, s.duplicates, s.lost), (0, 0, 0));
     }
 
@@ -714,12 +715,12 @@ mod tests {
         h.on_stream_restart(); // re-sent during the outage, never arrived
         h.on_stream_restart();
         feed(&mut h, &[(450, 459), (451, 460)]);
-        assert_eq!(h.snapshot(0).lost, 48 + 399);
+        assert_eq!(h.snapshot(Mono::from_ns(0)).lost, 48 + 399);
         // the next real restart is still recognised
         h.on_stream_restart();
         let v = feed(&mut h, &[(1, 470)]);
         assert!(v[0].accept);
-        assert_eq!(h.snapshot(0).lost, 48 + 399);
+        assert_eq!(h.snapshot(Mono::from_ns(0)).lost, 48 + 399);
     }
 
     #[test]
@@ -729,7 +730,7 @@ mod tests {
         feed(&mut h, &[(5000, 10), (5001, 11)]);
         h.on_stream_restart();
         feed(&mut h, &[(5010, 20)]);
-        assert_eq!(h.snapshot(0).lost, 8);
+        assert_eq!(h.snapshot(Mono::from_ns(0)).lost, 8);
     }
 
     #[test]
@@ -739,9 +740,12 @@ mod tests {
         // 1 kHz; one record claims rdt_sequence 2^30 one millisecond after record 10.
         let t = |i: u64| i * 1_000_000;
         for i in 1..=10u32 {
-            assert!(h.on_record(&rec(i, i), t(u64::from(i))).accept);
+            assert!(
+                h.on_record(Mono::from_ns(t(u64::from(i))), &rec(i, i))
+                    .accept
+            );
         }
-        let v = h.on_record(&rec(1 << 30, 11), t(11));
+        let v = h.on_record(Mono::from_ns(t(11)), &rec(1 << 30, 11));
         assert!(v.suspect && !v.accept, "{v:?}");
         assert_eq!(
             v.step,
@@ -750,10 +754,10 @@ mod tests {
             }
         );
         for i in 11..=20u32 {
-            let v = h.on_record(&rec(i, i + 1), t(u64::from(i) + 1));
+            let v = h.on_record(Mono::from_ns(t(u64::from(i) + 1)), &rec(i, i + 1));
             assert!(v.accept && v.step == SequenceStep::Contiguous, "{i}: {v:?}");
         }
-        let s = h.snapshot(t(21));
+        let s = h.snapshot(Mono::from_ns(t(21)));
         assert_eq!((s.suspect, s.out_of_order, s.lost), (1, 0, 0));
         assert_eq!(s.received, 21);
     }
@@ -763,26 +767,31 @@ mod tests {
         let cfg = HealthConfig::default();
         let mut h = StreamHealth::new(cfg);
         h.on_stream_restart();
-        h.on_record(&rec(1, 1), 0);
+        h.on_record(Mono::from_ns(0), &rec(1, 1));
         // 1.2 s of silence at 1 kHz: 1,200 records lost, well inside 1.2 s × 8 kHz.
-        let v = h.on_record(&rec(1202, 1202), 1_200_000_000);
+        let v = h.on_record(Mono::from_ns(1_200_000_000), &rec(1202, 1202));
         assert!(v.accept && !v.suspect, "{v:?}");
-        assert_eq!(h.snapshot(0).lost, 1200);
+        assert_eq!(h.snapshot(Mono::from_ns(0)).lost, 1200);
         // The allowance is time × rate + margin, exactly.
-        assert_eq!(cfg.max_plausible_step(0), u64::from(DEFAULT_SUSPECT_MARGIN));
         assert_eq!(
-            cfg.max_plausible_step(1_000_000_000),
+            cfg.max_plausible_step(Nanos::from_ns(0)),
+            u64::from(DEFAULT_SUSPECT_MARGIN)
+        );
+        assert_eq!(
+            cfg.max_plausible_step(Nanos::from_ns(1_000_000_000)),
             8000 + u64::from(DEFAULT_SUSPECT_MARGIN)
         );
         let mut h = StreamHealth::new(cfg);
-        h.on_record(&rec(1, 1), 0);
-        let limit = cfg.max_plausible_step(1_000_000) as u32;
+        h.on_record(Mono::from_ns(0), &rec(1, 1));
+        let limit = cfg.max_plausible_step(Nanos::from_ns(1_000_000)) as u32;
         assert!(
-            h.on_record(&rec(1 + limit, 2), 1_000_000).accept,
+            h.on_record(Mono::from_ns(1_000_000), &rec(1 + limit, 2))
+                .accept,
             "at the limit"
         );
         assert!(
-            h.on_record(&rec(1 + 2 * limit + 1, 3), 1_000_000).suspect,
+            h.on_record(Mono::from_ns(1_000_000), &rec(1 + 2 * limit + 1, 3))
+                .suspect,
             "one past it"
         );
     }
@@ -793,14 +802,14 @@ mod tests {
         h.on_stream_restart();
         feed(&mut h, &[(1, 1), (2, 2), (900, 3)]); // 900: inside the margin, accepted
         assert!(
-            !h.on_record(&rec(3, 4), 0).accept,
+            !h.on_record(Mono::from_ns(0), &rec(3, 4)).accept,
             "genuine 3 now out of order"
         );
         h.reset_sequence();
-        let v = h.on_record(&rec(4, 5), 0);
+        let v = h.on_record(Mono::from_ns(0), &rec(4, 5));
         assert!(v.accept, "{v:?}");
-        assert!(h.on_record(&rec(5, 6), 0).accept);
-        assert_eq!(h.snapshot(0).resyncs, 1);
+        assert!(h.on_record(Mono::from_ns(0), &rec(5, 6)).accept);
+        assert_eq!(h.snapshot(Mono::from_ns(0)).resyncs, 1);
     }
 
     #[test]
@@ -822,7 +831,7 @@ mod tests {
         );
         let nm: Vec<bool> = v.iter().map(|v| v.new_measurement).collect();
         assert_eq!(nm, [true, false, false, true, false, true, true, true]);
-        let s = h.snapshot(0);
+        let s = h.snapshot(Mono::from_ns(0));
         assert_eq!((s.ft_stalls, s.ft_backward, s.device_restarts), (1, 1, 1));
         assert!(!s.ft_stalled);
     }
@@ -832,7 +841,7 @@ mod tests {
         let mut h = StreamHealth::new(HealthConfig::default());
         let v = feed(&mut h, &[(1, u32::MAX), (2, 0), (3, 1)]);
         assert!(v.iter().all(|v| v.new_measurement));
-        let s = h.snapshot(0);
+        let s = h.snapshot(Mono::from_ns(0));
         assert_eq!((s.ft_backward, s.device_restarts), (0, 0));
     }
 
@@ -840,48 +849,51 @@ mod tests {
     fn staleness_and_usable() {
         let policy = UsabilityPolicy::default();
         let mut s = Sample {
-            t_ns: 1_000_000_000,
+            t_ns: Mono::from_ns(1_000_000_000),
             ..Sample::default()
         };
-        assert!(usable(&s, false, &policy, 1_000_000_000));
-        assert!(usable(&s, false, &policy, 1_020_000_000));
-        assert!(!usable(&s, false, &policy, 1_020_000_001), "stale");
+        assert!(usable(Mono::from_ns(1_000_000_000), &s, false, &policy));
+        assert!(usable(Mono::from_ns(1_020_000_000), &s, false, &policy));
+        assert!(
+            !usable(Mono::from_ns(1_020_000_001), &s, false, &policy),
+            "stale"
+        );
         // A stall is reported in the health, not a reason to refuse the value.
         assert!(
-            usable(&s, true, &policy, 1_000_000_000),
+            usable(Mono::from_ns(1_000_000_000), &s, true, &policy),
             "ft stalled but fresh"
         );
         s.status = NETFT_LATCHED_MONITOR;
         assert!(
-            usable(&s, false, &policy, 1_000_000_000),
+            usable(Mono::from_ns(1_000_000_000), &s, false, &policy),
             "warning accepted"
         );
         let strict = UsabilityPolicy {
             accept_latched_monitor: false,
             ..policy
         };
-        assert!(!usable(&s, false, &strict, 1_000_000_000));
+        assert!(!usable(Mono::from_ns(1_000_000_000), &s, false, &strict));
         s.status = 0x8002_0000;
-        assert!(!usable(&s, false, &policy, 1_000_000_000));
+        assert!(!usable(Mono::from_ns(1_000_000_000), &s, false, &policy));
         s.status = 0;
         s.wrench = Wrench::from([0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0]);
-        assert!(!usable(&s, false, &policy, 1_000_000_000));
+        assert!(!usable(Mono::from_ns(1_000_000_000), &s, false, &policy));
     }
 
     #[test]
     fn age_and_rate() {
         let mut h = StreamHealth::new(HealthConfig::default());
-        assert_eq!(h.snapshot(5).age_ns, None);
+        assert_eq!(h.snapshot(Mono::from_ns(5)).age_ns, None);
         // 1 kHz for 0.5 s
         for i in 0..=500u32 {
-            h.on_record(&rec(i + 1, i), u64::from(i) * 1_000_000);
+            h.on_record(Mono::from_ns(u64::from(i) * 1_000_000), &rec(i + 1, i));
         }
-        let s = h.snapshot(500_000_000);
-        assert_eq!(s.age_ns, Some(0));
+        let s = h.snapshot(Mono::from_ns(500_000_000));
+        assert_eq!(s.age_ns, Some(Nanos::from_ns(0)));
         assert!((s.rate_hz - 1000.0).abs() < 10.0, "{}", s.rate_hz);
         // silence: rate decays, age grows
-        let s = h.snapshot(2_000_000_000);
-        assert_eq!(s.age_ns, Some(1_500_000_000));
+        let s = h.snapshot(Mono::from_ns(2_000_000_000));
+        assert_eq!(s.age_ns, Some(Nanos::from_ns(1_500_000_000)));
         assert!(s.rate_hz < 1.0, "{}", s.rate_hz);
     }
 
@@ -929,14 +941,14 @@ mod tests {
         let mut h = StreamHealth::new(HealthConfig::default());
         h.on_malformed();
         h.on_record(
+            Mono::ZERO,
             &Record {
                 rdt_sequence: 1,
                 status: 0x8002_0000,
                 ..Record::default()
             },
-            0,
         );
-        let s = h.snapshot(0);
+        let s = h.snapshot(Mono::from_ns(0));
         assert_eq!(
             (s.malformed, s.status_errors, s.last_status),
             (1, 1, 0x8002_0000)
@@ -956,11 +968,11 @@ mod tests {
                     1 => h.on_malformed(),
                     _ => {}
                 }
-                if h.on_record(&rec(rdt, ft), i as u64).accept {
+                if h.on_record(Mono::from_ns(i as u64), &rec(rdt, ft)).accept {
                     accepted += 1;
                 }
             }
-            let s = h.snapshot(u64::MAX);
+            let s = h.snapshot(Mono::from_ns(u64::MAX));
             proptest::prop_assert_eq!(s.received, recs.len() as u64);
             proptest::prop_assert_eq!(
                 accepted + s.duplicates + s.out_of_order + s.suspect,

@@ -18,12 +18,14 @@ mod wrench;
 pub use client::SampleRecord;
 pub use wrench::Wrench;
 
+use crate::time::Mono;
+
 /// One decoded RDT record with the time it arrived (monotonic ns), converted to N / N·m
 /// (after the software tare, when a client applies one).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Sample {
-    /// Arrival time, ns of the monotonic gateway clock.
-    pub t_ns: u64,
+    /// Arrival time on the monotonic gateway clock.
+    pub t_ns: Mono,
     /// Position in the current request's stream (starts at 1).
     pub rdt_sequence: u32,
     /// The sensor's internal sample number (7000/s, not reset by requests).

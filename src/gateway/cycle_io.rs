@@ -15,7 +15,7 @@ use crate::cycle::restart::Snapshot;
 use crate::cycle::turnaround::Turnaround;
 use crate::gateway::sensor_source::SensorSource;
 use crate::gateway::telemetry::{ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry};
-use crate::time::Mono;
+use crate::time::{Mono, Nanos};
 
 /// What the cycle thread owns: the endpoint and its I/O side. One task uses
 /// it at a time (the UDP task, or the TCP task that owns every connection).
@@ -64,7 +64,7 @@ pub struct StateRecord {
 impl CycleIo for GatewayIo {
     fn sensor(&mut self, now: Mono, pending: Option<&Pending>) -> SensorInput {
         // A virtual environment is evaluated on this very telegram's RIst.
-        let (input, health) = self.sensor.read_for(now.as_ns(), pending);
+        let (input, health) = self.sensor.read_for(now, pending);
         if !input.usable {
             self.sensor_unusable += 1;
         }
@@ -74,7 +74,7 @@ impl CycleIo for GatewayIo {
                     samples: h.received,
                     lost: h.lost,
                     stale: self.sensor_unusable,
-                    age_ns: h.age_ns,
+                    age_ns: h.age_ns.map(Nanos::as_ns),
                     fresh: input.usable,
                 });
             } else if let SensorSource::Virtual(_) = self.sensor {

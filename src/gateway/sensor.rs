@@ -38,6 +38,7 @@ use crate::ft::health::{HealthConfig, HealthSnapshot, UsabilityPolicy, usable};
 use crate::ft::rdt::{Calibration, Command};
 use crate::ft::{Sample, Wrench};
 use crate::platform::clock;
+use crate::time::{Mono, Nanos};
 
 /// Errors of the sensor client; each names the sensor address.
 #[derive(Debug, thiserror::Error)]
@@ -147,8 +148,8 @@ impl SensorConfig {
             address,
             calibration: Calibration::default(),
             health: HealthConfig::default(),
-            backoff_initial: Duration::from_nanos(DEFAULT_BACKOFF_INITIAL_NS),
-            backoff_max: Duration::from_nanos(DEFAULT_BACKOFF_MAX_NS),
+            backoff_initial: DEFAULT_BACKOFF_INITIAL_NS.as_duration(),
+            backoff_max: DEFAULT_BACKOFF_MAX_NS.as_duration(),
             max_hold: None,
             restart_after_rejected: DEFAULT_RESTART_AFTER_REJECTED,
             tare_samples: 0,
@@ -165,17 +166,13 @@ impl SensorConfig {
             stream_command: self.stream_command,
             sample_count: 0,
             set_bias_first: self.hardware_bias,
-            backoff_initial_ns: ns(self.backoff_initial),
-            backoff_max_ns: ns(self.backoff_max),
-            max_hold_ns: self.max_hold.map(ns),
+            backoff_initial_ns: Nanos::from_duration(self.backoff_initial),
+            backoff_max_ns: Nanos::from_duration(self.backoff_max),
+            max_hold_ns: self.max_hold.map(Nanos::from_duration),
             restart_after_rejected: self.restart_after_rejected,
             tare_samples: self.tare_samples,
         }
     }
-}
-
-fn ns(d: Duration) -> u64 {
-    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
 }
 
 /// What the RSI cycle gets from one [`SensorHandle::read`].
@@ -188,7 +185,7 @@ pub struct SensorReading {
     pub mean: Option<Wrench>,
     /// Number of samples in `mean`.
     pub count: u32,
-    /// Stream health; `age_ns` is computed at the read's `now_ns`.
+    /// Stream health; `age_ns` is computed at the read's `now`.
     pub health: HealthSnapshot,
     /// `latest` is fresh, status-acceptable and finite, and no device-side bias was lost.
     pub usable: bool,
@@ -299,9 +296,9 @@ pub struct SensorHandle {
 }
 
 impl SensorHandle {
-    /// The newest sample, the mean since the previous call, and the health at `now_ns`.
+    /// The newest sample, the mean since the previous call, and the health at `now`.
     /// Wait-free: one atomic swap in the triple buffer, then arithmetic on a copy.
-    pub fn read(&mut self, now_ns: u64) -> SensorReading {
+    pub fn read(&mut self, now: Mono) -> SensorReading {
         let p = *self.output.read();
         let mut diff = [0i64; 6];
         for ((d, &s), &prev) in diff.iter_mut().zip(&p.sums).zip(&self.prev_sums) {
@@ -325,10 +322,10 @@ impl SensorHandle {
             Wrench::from(w) - self.tare
         });
         let mut health = p.health;
-        health.age_ns = p.last_rx_ns.map(|t| now_ns.saturating_sub(t));
+        health.age_ns = p.last_rx_ns.map(|t| now.saturating_since(t));
         let usable = !p.bias_lost
             && p.latest
-                .is_some_and(|s| usable(&s, health.ft_stalled, &self.policy, now_ns));
+                .is_some_and(|s| usable(now, &s, health.ft_stalled, &self.policy));
         SensorReading {
             latest: p.latest,
             mean,
@@ -370,7 +367,7 @@ struct Task {
     ready: bool,
     /// Counters and newest arrival as of the last publication, to log transitions only.
     logged: HealthSnapshot,
-    logged_rx: Option<u64>,
+    logged_rx: Option<Mono>,
     /// Re-sending after silence (logged once per silent spell).
     silent: bool,
 }
@@ -393,7 +390,7 @@ impl Task {
     async fn run(mut self) {
         let mut buf = vec![0u8; 65_536];
         loop {
-            let now = clock::now().as_ns();
+            let now = clock::now();
             if self.signals.shutdown.load(Ordering::Acquire) {
                 self.client.stop();
             }
@@ -402,27 +399,29 @@ impl Task {
                 self.client.restart_stream(now);
             }
             self.transmit(now).await;
-            self.publish(clock::now().as_ns());
+            self.publish(clock::now());
             let at = match self.client.poll_timeout() {
-                Some(at) => at,
+                Some(at) => Some(at),
                 None if self.signals.shutdown.load(Ordering::Acquire) => break, // Stop sent
                 // Nothing timed is pending (a client streaming until stopped always has a
                 // re-send deadline); wait for data or a signal only.
-                None => u64::MAX,
+                None => None,
             };
-            let wait = Duration::from_nanos(at.saturating_sub(clock::now().as_ns()));
+            let wait = at.map_or(Duration::ZERO, |at| {
+                at.saturating_since(clock::now()).as_duration()
+            });
             let wake = tokio::select! {
                 biased;
                 () = self.signals.wake.notified() => Wake::Signal,
                 r = self.socket.recv_from(&mut buf) => Wake::Datagram(r),
-                () = tokio::time::sleep(wait), if at != u64::MAX => Wake::Timer,
+                () = tokio::time::sleep(wait), if at.is_some() => Wake::Timer,
             };
             match wake {
                 Wake::Signal | Wake::Timer => {}
                 Wake::Datagram(first) => self.receive(first, &mut buf).await,
             }
         }
-        let last = self.publish(clock::now().as_ns());
+        let last = self.publish(clock::now());
         self.signals.update(|p| {
             p.final_health = Some(last);
             p.ended = true;
@@ -437,7 +436,7 @@ impl Task {
         while let Some(r) = next.take() {
             match r {
                 Ok((len, from)) => {
-                    let now = clock::now().as_ns();
+                    let now = clock::now();
                     if from == self.address {
                         self.on_datagram(now, buf.get(..len).unwrap_or(&[]));
                     } else {
@@ -461,7 +460,7 @@ impl Task {
         }
     }
 
-    fn on_datagram(&mut self, now: u64, bytes: &[u8]) {
+    fn on_datagram(&mut self, now: Mono, bytes: &[u8]) {
         let recorder = &mut self.recorder;
         let dropped = &mut self.recorder_dropped;
         let result = self.client.handle_datagram_with(now, bytes, |rec| {
@@ -476,7 +475,7 @@ impl Task {
         }
     }
 
-    async fn transmit(&mut self, now: u64) {
+    async fn transmit(&mut self, now: Mono) {
         while let Some(req) = self.client.poll_transmit(now) {
             match self.socket.send(&req.encode()).await {
                 Ok(_) => {}
@@ -490,7 +489,7 @@ impl Task {
     }
 
     /// Hands the stream's state to the cycle thread; returns its counters.
-    fn publish(&mut self, now: u64) -> HealthSnapshot {
+    fn publish(&mut self, now: Mono) -> HealthSnapshot {
         let mut p = self.client.published(now);
         p.health.recorder_dropped = self.recorder_dropped;
         self.log_transitions(&p);

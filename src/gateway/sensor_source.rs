@@ -13,6 +13,7 @@ use crate::ft::SampleRecord;
 use crate::ft::health::{HealthConfig, HealthSnapshot, UsabilityPolicy};
 use crate::ft::rdt::Calibration;
 use crate::gateway::sensor::{SensorClient, SensorConfig, SensorError, SensorHandle};
+use crate::time::{Mono, Nanos};
 
 /// The cycle's view of the sensor.
 pub enum SensorSource {
@@ -28,11 +29,11 @@ impl SensorSource {
     /// This cycle's contribution: the mean of the samples since the previous
     /// cycle (or the newest sample when none arrived), with its usability.
     /// A virtual environment has no reading without a telegram: see [`read_for`](Self::read_for).
-    pub fn read(&mut self, now_ns: u64) -> (SensorInput, Option<HealthSnapshot>) {
+    pub fn read(&mut self, now: Mono) -> (SensorInput, Option<HealthSnapshot>) {
         match self {
             SensorSource::None | SensorSource::Virtual(_) => (SensorInput::NONE, None),
             SensorSource::Rdt(h) => {
-                let r = h.read(now_ns);
+                let r = h.read(now);
                 let wrench = r.mean.or(r.latest.map(|s| s.wrench));
                 (
                     SensorInput {
@@ -52,12 +53,12 @@ impl SensorSource {
     /// [`read`](Self::read).
     pub fn read_for(
         &mut self,
-        now_ns: u64,
+        now: Mono,
         pending: Option<&Pending>,
     ) -> (SensorInput, Option<HealthSnapshot>) {
         match (self, pending) {
             (SensorSource::Virtual(v), Some(p)) => (v.sense(&p.state, p.start_pose), None),
-            (s, _) => s.read(now_ns),
+            (s, _) => s.read(now),
         }
     }
 
@@ -84,7 +85,7 @@ pub fn start(
     };
     let policy = UsabilityPolicy {
         model: s.model,
-        stale_after_ns: u64::try_from(s.stale_after.as_nanos()).unwrap_or(u64::MAX),
+        stale_after_ns: Nanos::from_duration(s.stale_after),
         ..UsabilityPolicy::default()
     };
     let config = SensorConfig {

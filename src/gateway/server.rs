@@ -441,7 +441,7 @@ fn cycle_thread(
         io: mut r,
     } = side;
     let (state, out): (_, CycleOutput) = e.last();
-    let sensor = r.sensor.read(clock::now().as_ns()).1;
+    let sensor = r.sensor.read(clock::now()).1;
     let peer = e.peer();
     Ok(ServeReport {
         session: e.session_stats(),

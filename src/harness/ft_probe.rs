@@ -22,6 +22,7 @@ use crate::ft::client::{ClientConfig, RdtClient, RecordFate};
 use crate::ft::health::{HealthConfig, SensorModel, UsabilityPolicy};
 use crate::ft::rdt::{Calibration, Command};
 use crate::platform::clock;
+use crate::time::{Mono, Nanos};
 
 /// Errors of the probe; each names the sensor address.
 #[derive(Debug, thiserror::Error)]
@@ -248,7 +249,7 @@ pub fn read_calibration(
 }
 
 /// Shortest quiet spell after which a running probe stops waiting for lost tail records.
-const IDLE_MIN_NS: u64 = 100_000_000;
+const IDLE_MIN_NS: Nanos = Nanos::from_millis(100);
 
 /// What to read.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -380,14 +381,13 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
         set_bias_first: options.bias,
         ..ClientConfig::default()
     });
-    let start = clock::now().as_ns();
-    let deadline =
-        start.saturating_add(u64::try_from(options.timeout.as_nanos()).unwrap_or(u64::MAX));
+    let start = clock::now();
+    let deadline = start.saturating_add(Nanos::from_duration(options.timeout));
     let mut samples = Vec::with_capacity(options.count.min(100_000) as usize);
-    let (mut first_t, mut last_t) = (None, 0u64);
+    let (mut first_t, mut last_t) = (None, Mono::ZERO);
     let mut buf = vec![0u8; 65_536];
     loop {
-        let now = clock::now().as_ns();
+        let now = clock::now();
         flush(&socket, &mut client, now).map_err(sock("sending a request"))?;
         if client.complete() || now >= deadline {
             break;
@@ -396,8 +396,8 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
         // lost: finish instead of waiting for the whole timeout.
         let idle_at = match (first_t, samples.len()) {
             (Some(t0), n @ 2..) => {
-                let period = last_t.saturating_sub(t0) / (n as u64 - 1);
-                Some(last_t.saturating_add((20 * period).max(IDLE_MIN_NS)))
+                let period = last_t.saturating_since(t0) / (n as u64 - 1);
+                Some(last_t.saturating_add((period * 20).max(IDLE_MIN_NS)))
             }
             _ => None,
         };
@@ -410,13 +410,16 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
             .min()
             .unwrap_or(deadline);
         // A zero timeout means "block forever" to the OS: wait at least 100 µs.
-        let wait = Duration::from_nanos(wake.saturating_sub(now).max(100_000));
+        let wait = wake
+            .saturating_since(now)
+            .max(Nanos::from_ns(100_000))
+            .as_duration();
         socket
             .set_read_timeout(Some(wait))
             .map_err(sock("setting the timeout"))?;
         match socket.recv(&mut buf) {
             Ok(len) => {
-                let now = clock::now().as_ns();
+                let now = clock::now();
                 // Malformed datagrams are counted by the client's health.
                 let _ = client.handle_datagram_with(now, buf.get(..len).unwrap_or(&[]), |r| {
                     if r.fate != RecordFate::Accepted {
@@ -445,7 +448,7 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
     }
     // The sensor stops by itself after sample_count; Stop covers a partial run.
     client.stop();
-    let _ = flush(&socket, &mut client, clock::now().as_ns());
+    let _ = flush(&socket, &mut client, clock::now());
     if samples.is_empty() {
         return Err(ProbeError::NoData {
             addr,
@@ -453,13 +456,15 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
             requests: client.requests(),
         });
     }
-    let snap = client.snapshot(clock::now().as_ns());
+    let snap = client.snapshot(clock::now());
     // The request defines the end of the stream, so records missing at the end are known
     // losses too (Health only sees gaps between records that arrived).
     let max_rdt = samples.iter().map(|s| s.rdt_sequence).max().unwrap_or(0);
     let trailing = u64::from(options.count.saturating_sub(max_rdt));
     let rate_hz = match (first_t, samples.len()) {
-        (Some(t0), n) if n >= 2 && last_t > t0 => (n - 1) as f64 * 1e9 / (last_t - t0) as f64,
+        (Some(t0), n) if n >= 2 && last_t > t0 => {
+            (n - 1) as f64 * 1e9 / last_t.saturating_since(t0).as_ns() as f64
+        }
         _ => 0.0,
     };
     Ok(ProbeReport {
@@ -494,7 +499,7 @@ pub fn probe(addr: SocketAddr, options: &ProbeOptions) -> Result<ProbeReport, Pr
 
 /// Sends everything the client has to send now. "Connection refused" (an ICMP answer to
 /// an earlier request) is counted, not fatal: the backoff asks again.
-fn flush(socket: &UdpSocket, client: &mut RdtClient, now: u64) -> std::io::Result<()> {
+fn flush(socket: &UdpSocket, client: &mut RdtClient, now: Mono) -> std::io::Result<()> {
     while let Some(req) = client.poll_transmit(now) {
         match socket.send(&req.encode()) {
             Ok(_) => {}

@@ -242,7 +242,7 @@ fn record_exchange(
     force: f64,
     wrench: crate::ft::Wrench,
 ) {
-    let now = clock::now().as_ns();
+    let now = clock::now();
     let t = k as f64 * s.robot.cycle;
     let c = x.mock.correction();
     let sample = SampleRecord {
@@ -256,7 +256,7 @@ fn record_exchange(
     };
     let _ = taps.sensor_records.push(sample);
     let record = CycleRecord {
-        rx_ns: crate::time::Mono::from_ns(now),
+        rx_ns: now,
         turnaround_ns: crate::time::Nanos::ZERO,
         late: !x.answered,
         sent: x.answered,

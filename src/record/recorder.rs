@@ -178,7 +178,7 @@ impl Recorder {
                     drain(&mut feeds, &mut sessions);
                     let lost = control_logs.drain(|l| sessions.on_control_log(l));
                     sessions.note_control_logs_dropped(lost);
-                    sessions.tick(clock::now().as_ns());
+                    sessions.tick(clock::now());
                     if stopping {
                         break;
                     }
@@ -289,7 +289,7 @@ impl LockstepRecorder {
 impl RecordSink for LockstepRecorder {
     fn cycle(&mut self, record: &CycleRecord) {
         self.sessions.on_cycle(record);
-        self.sessions.tick(record.rx_ns.as_ns());
+        self.sessions.tick(record.rx_ns);
     }
 
     fn sample(&mut self, sample: &SampleRecord) {

@@ -22,6 +22,7 @@ use crate::cycle::event::GatewayEvent;
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
 use crate::record::control_log::ControlLog;
+use crate::time::{Mono, Nanos};
 
 /// Index of each topic in [`TOPICS`].
 const STATE: usize = 0;
@@ -311,15 +312,15 @@ pub(crate) struct Sessions {
     /// publish_time = base + cycle_index × cycle.
     publish_base_ns: u64,
     part: u32,
-    last_cycle_ns: Option<u64>,
-    last_flush_ns: Option<u64>,
+    last_cycle_ns: Option<Mono>,
+    last_flush_ns: Option<Mono>,
     pending_samples: VecDeque<SampleRecord>,
     pending_events: VecDeque<GatewayEvent>,
     pending_logs: VecDeque<ControlLog>,
     latest_sample: Option<SampleRecord>,
     first_error: Option<RecordError>,
     noted: Dropped,
-    last_note_ns: u64,
+    last_note_ns: Mono,
     shared: Arc<Shared>,
     /// Bytes of the files already finished.
     closed_bytes: u64,
@@ -351,7 +352,7 @@ impl Sessions {
             latest_sample: None,
             first_error: None,
             noted: Dropped::default(),
-            last_note_ns: 0,
+            last_note_ns: Mono::ZERO,
             shared,
             closed_bytes: 0,
             buf: Vec::with_capacity(2048),
@@ -371,8 +372,8 @@ impl Sessions {
         !matches!(self.cfg.target, Target::LiveOnly) && !self.failed()
     }
 
-    fn unix(&self, mono_ns: u64) -> u64 {
-        u64::try_from((i128::from(mono_ns) + self.offset_ns).max(0)).unwrap_or(u64::MAX)
+    fn unix(&self, mono: Mono) -> u64 {
+        u64::try_from((i128::from(mono.as_ns()) + self.offset_ns).max(0)).unwrap_or(u64::MAX)
     }
 
     fn failed(&self) -> bool {
@@ -391,7 +392,7 @@ impl Sessions {
                 return;
             }
         }
-        let log = self.unix(r.rx_ns.as_ns());
+        let log = self.unix(r.rx_ns);
         let new_session = self.session != Some(r.session);
         match &self.cfg.target {
             _ if self.failed() => {}
@@ -433,7 +434,7 @@ impl Sessions {
         self.write_json(CORRECTION, log, publish, &correction);
         self.write_json(CONTROL, log, publish, &control);
         self.write_json(TIMING, log, publish, &timing);
-        self.last_cycle_ns = Some(r.rx_ns.as_ns());
+        self.last_cycle_ns = Some(r.rx_ns);
         if self.file.is_some() {
             self.shared.update(|s| s.cycles += 1);
         }
@@ -514,37 +515,39 @@ impl Sessions {
         }
     }
 
-    /// Housekeeping at monotonic `now_ns`: flush the open chunk when due,
+    /// Housekeeping at monotonic `now`: flush the open chunk when due,
     /// close a file whose session went silent, note new ring drops.
-    pub fn tick(&mut self, now_ns: u64) {
+    pub fn tick(&mut self, now: Mono) {
         if self.failed() || self.file.is_none() {
             return;
         }
         let dropped = self.shared.dropped();
-        if dropped != self.noted && now_ns.saturating_sub(self.last_note_ns) >= 1_000_000_000 {
+        if dropped != self.noted
+            && now.saturating_since(self.last_note_ns) >= Nanos::from_millis(1_000)
+        {
             let text = format!(
                 "recorder: rings full, dropped so far: {} cycle records, {} sensor samples, {} events",
                 dropped.cycles, dropped.samples, dropped.events
             );
             self.noted = dropped;
-            self.last_note_ns = now_ns;
-            let log = self.unix(now_ns);
+            self.last_note_ns = now;
+            let log = self.unix(now);
             self.write_json(LOG, log, log, &message::recorder_log(3, text, log));
         }
         let idle = matches!(self.cfg.target, Target::Dir(_))
-            && self.last_cycle_ns.is_some_and(|t| {
-                now_ns.saturating_sub(t) >= u64::try_from(IDLE_CLOSE.as_nanos()).unwrap_or(u64::MAX)
-            });
+            && self
+                .last_cycle_ns
+                .is_some_and(|t| now.saturating_since(t) >= Nanos::from_duration(IDLE_CLOSE));
         if idle {
             self.close();
             self.session = None;
             return;
         }
-        let period = u64::try_from(FLUSH_PERIOD.as_nanos()).unwrap_or(u64::MAX);
+        let period = Nanos::from_duration(FLUSH_PERIOD);
         match self.last_flush_ns {
-            Some(t) if now_ns.saturating_sub(t) < period => {}
+            Some(t) if now.saturating_since(t) < period => {}
             _ => {
-                self.last_flush_ns = Some(now_ns);
+                self.last_flush_ns = Some(now);
                 if let Some(f) = self.file.as_mut() {
                     let r = f.flush();
                     self.check(r);
@@ -658,7 +661,7 @@ impl Sessions {
             }
         }
         self.start_session(r, log);
-        self.last_flush_ns = Some(r.rx_ns.as_ns());
+        self.last_flush_ns = Some(r.rx_ns);
         self.shared.update(|s| {
             s.files.push(path.clone());
             s.current_file = Some(path.clone());
@@ -689,7 +692,7 @@ impl Sessions {
         let samples: Vec<SampleRecord> = self.pending_samples.drain(..).collect();
         let mut before = 0;
         for s in &samples {
-            if s.t_ns >= r.rx_ns.as_ns() {
+            if s.t_ns >= r.rx_ns {
                 self.on_sample(s);
             } else {
                 before += 1;
@@ -780,7 +783,7 @@ impl Sessions {
     }
 
     fn write_event(&mut self, e: &GatewayEvent) {
-        let log = self.unix(e.at_ns.as_ns());
+        let log = self.unix(e.at_ns);
         let msg = message::event_log(e, log);
         self.write_json(LOG, log, log, &msg);
         if self.file.is_some() {

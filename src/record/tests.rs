@@ -128,7 +128,7 @@ fn estimate() -> crate::ident::CellEstimate {
 
 fn sample(t_ns: u64, seq: u32) -> SampleRecord {
     SampleRecord {
-        t_ns,
+        t_ns: Mono::from_ns(t_ns),
         rdt_sequence: seq,
         ft_sequence: seq * 7,
         status: 0,
@@ -284,7 +284,7 @@ fn rotation_and_new_sessions_open_new_files_that_read_back_as_two_runs() {
     for k in 0..209 {
         s.on_cycle(&record(1, k));
         s.on_sample(&sample(k * CYCLE_NS + 1, k as u32 + 1));
-        s.tick(k * CYCLE_NS);
+        s.tick(Mono::from_ns(k * CYCLE_NS));
     }
     let mut r2 = record(2, 0);
     r2.rx_ns = Mono::from_ns(300 * CYCLE_NS);
@@ -366,7 +366,7 @@ fn a_full_disk_stops_recording_and_later_records_are_discarded() {
     let (mut s, shared) = sessions(config(Target::File(full.to_path_buf())));
     for k in 0..5 {
         s.on_cycle(&record(1, k));
-        s.tick(k * CYCLE_NS);
+        s.tick(Mono::from_ns(k * CYCLE_NS));
     }
     let stats = s.finish();
     assert_eq!(stats.errors, 1);
@@ -384,7 +384,7 @@ fn a_silent_session_is_closed_with_its_summary_and_reopened() {
     for k in 0..10 {
         s.on_cycle(&record(1, k));
     }
-    s.tick(10 * CYCLE_NS + 6_000_000_000);
+    s.tick(Mono::from_ns(10 * CYCLE_NS + 6_000_000_000));
     let closed = files_in(&dir);
     assert_eq!(closed.len(), 1);
     let rep = report::read(&closed).unwrap();
@@ -484,7 +484,7 @@ fn damaged_recordings_never_panic_the_reader() {
     for k in 0..120 {
         s.on_cycle(&record(1, k));
         s.on_sample(&sample(k * CYCLE_NS + 1, k as u32 + 1));
-        s.tick(k * CYCLE_NS);
+        s.tick(Mono::from_ns(k * CYCLE_NS));
     }
     s.finish();
     let good = std::fs::read(&path).unwrap();
@@ -690,7 +690,7 @@ fn the_live_view_alone_writes_no_file_and_keeps_nothing() {
     }
     for k in 1..=4 {
         s.on_cycle(&record(1, k));
-        s.tick(k * CYCLE_NS);
+        s.tick(Mono::from_ns(k * CYCLE_NS));
     }
     let stats = s.finish();
     assert!(stats.files.is_empty(), "{stats:?}");

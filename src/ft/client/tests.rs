@@ -1,6 +1,7 @@
 //! The client with synthetic time: backoff, rejected datagrams, suspects, resync, restart.
 use super::*;
 use crate::ft::rdt::encode_records;
+use crate::time::{Mono, Nanos};
 
 const MS: u64 = 1_000_000;
 
@@ -43,16 +44,19 @@ fn run(
     let mut t = from;
     while t < to {
         if let Some(d) = data(t) {
-            c.handle_datagram(t, &d).unwrap();
+            c.handle_datagram(Mono::from_ns(t), &d).unwrap();
         }
-        while let Some(r) = c.poll_transmit(t) {
+        while let Some(r) = c.poll_transmit(Mono::from_ns(t)) {
             if is_start(&r) {
                 starts.push(t);
             }
         }
         // poll_timeout is exact: nothing is due before it.
         if let Some(next) = c.poll_timeout() {
-            assert!(next > t, "due at {next} but not sent at {t}");
+            assert!(
+                next > Mono::from_ns(t),
+                "due at {next:?} but not sent at {t}"
+            );
         }
         t += MS;
     }
@@ -72,24 +76,27 @@ fn backoff_doubles_from_the_initial_interval_up_to_the_cap() {
     let g = gaps(&starts);
     assert_eq!(g[0], 50);
     assert!(g[1..].iter().all(|&d| d == 100), "{g:?}");
-    assert_eq!(c.snapshot(0).reconnects, starts.len() as u64 - 1);
+    assert_eq!(
+        c.snapshot(Mono::from_ns(0)).reconnects,
+        starts.len() as u64 - 1
+    );
 }
 
 #[test]
 fn the_cap_is_a_quarter_of_max_hold_at_most() {
     let cfg = ClientConfig {
-        backoff_max_ns: 1_000 * MS,
-        max_hold_ns: Some(500 * MS),
+        backoff_max_ns: Nanos::from_ns(1_000 * MS),
+        max_hold_ns: Some(Nanos::from_ns(500 * MS)),
         ..ClientConfig::default()
     };
-    assert_eq!(cfg.backoff_cap_ns(), 125 * MS);
+    assert_eq!(cfg.backoff_cap_ns(), Nanos::from_ns(125 * MS));
     let mut c = RdtClient::new(cfg);
     let g = gaps(&run(&mut c, 0, 2_000 * MS, |_| None));
     assert_eq!(&g[..3], &[50, 100, 125]);
     assert!(g[2..].iter().all(|&d| d == 125), "{g:?}");
     // Never below the first interval, whatever max_hold says.
     let tight = ClientConfig {
-        max_hold_ns: Some(40 * MS),
+        max_hold_ns: Some(Nanos::from_ns(40 * MS)),
         ..ClientConfig::default()
     };
     assert_eq!(tight.backoff_cap_ns(), DEFAULT_BACKOFF_INITIAL_NS);
@@ -144,7 +151,7 @@ fn datagrams_with_only_rejected_records_never_reset_the_backoff() {
     assert!(resends.len() >= 4, "{starts:?}");
     assert_eq!(resends[0], 69 * MS);
     assert!(gaps(&resends).iter().all(|&d| d == 100), "{resends:?}");
-    let h = c.snapshot(600 * MS);
+    let h = c.snapshot(Mono::from_ns(600 * MS));
     assert!(
         h.duplicates > 0 && h.suspect > 0 && h.out_of_order > 0,
         "{h:?}"
@@ -154,16 +161,16 @@ fn datagrams_with_only_rejected_records_never_reset_the_backoff() {
 #[test]
 fn a_suspect_jump_is_counted_not_used_and_keeps_the_expectation() {
     let mut c = RdtClient::new(ClientConfig::default());
-    c.poll_transmit(0);
+    c.poll_transmit(Mono::from_ns(0));
     for i in 1..=10u32 {
-        c.handle_datagram(u64::from(i) * MS, &dgram(&[rec(i, i)]))
+        c.handle_datagram(Mono::from_ns(u64::from(i) * MS), &dgram(&[rec(i, i)]))
             .unwrap();
     }
     let mut forged = rec(1 << 30, 11);
     forged.counts = [0; 6];
     let mut seen = Vec::new();
     let s = c
-        .handle_datagram_with(11 * MS, &dgram(&[forged]), |r| seen.push(*r))
+        .handle_datagram_with(Mono::from_ns(11 * MS), &dgram(&[forged]), |r| seen.push(*r))
         .unwrap();
     assert_eq!(
         s,
@@ -182,11 +189,14 @@ fn a_suspect_jump_is_counted_not_used_and_keeps_the_expectation() {
     );
     for i in 11..=100u32 {
         let s = c
-            .handle_datagram(u64::from(i + 1) * MS, &dgram(&[rec(i, i + 1)]))
+            .handle_datagram(
+                Mono::from_ns(u64::from(i + 1) * MS),
+                &dgram(&[rec(i, i + 1)]),
+            )
             .unwrap();
         assert_eq!(s.accepted, 1, "genuine record {i}");
     }
-    let h = c.snapshot(101 * MS);
+    let h = c.snapshot(Mono::from_ns(101 * MS));
     assert_eq!((h.suspect, h.out_of_order, h.lost, h.resyncs), (1, 0, 0, 0));
     assert_eq!(c.latest().unwrap().rdt_sequence, 100);
     assert_eq!(c.latest().unwrap().wrench.force[0], 1000.0 / 1e6);
@@ -195,34 +205,45 @@ fn a_suspect_jump_is_counted_not_used_and_keeps_the_expectation() {
 #[test]
 fn a_run_of_out_of_order_records_restarts_the_stream() {
     let mut c = RdtClient::new(ClientConfig::default());
-    assert!(c.poll_transmit(0).is_some_and(|r| is_start(&r)));
+    assert!(
+        c.poll_transmit(Mono::from_ns(0))
+            .is_some_and(|r| is_start(&r))
+    );
     for i in 1..=10u32 {
-        c.handle_datagram(u64::from(i) * MS, &dgram(&[rec(i, i)]))
+        c.handle_datagram(Mono::from_ns(u64::from(i) * MS), &dgram(&[rec(i, i)]))
             .unwrap();
     }
     // A forged record inside the plausibility margin moves the expectation ahead ...
-    c.handle_datagram(11 * MS, &dgram(&[rec(800, 11)])).unwrap();
+    c.handle_datagram(Mono::from_ns(11 * MS), &dgram(&[rec(800, 11)]))
+        .unwrap();
     // ... so the genuine stream is "out of order": 49 records are tolerated ...
     for i in 11..60u32 {
-        let s = c.handle_datagram(u64::from(i + 1) * MS, &dgram(&[rec(i, i + 1)]));
+        let s = c.handle_datagram(
+            Mono::from_ns(u64::from(i + 1) * MS),
+            &dgram(&[rec(i, i + 1)]),
+        );
         assert_eq!(s.unwrap().accepted, 0);
-        assert_eq!(c.poll_transmit(u64::from(i + 1) * MS), None);
+        assert_eq!(c.poll_transmit(Mono::from_ns(u64::from(i + 1) * MS)), None);
     }
     // ... the 50th resets the tracking and re-sends the start command at once.
-    c.handle_datagram(61 * MS, &dgram(&[rec(60, 61)])).unwrap();
-    assert_eq!(c.poll_timeout(), Some(0));
-    assert!(c.poll_transmit(61 * MS).is_some_and(|r| is_start(&r)));
-    let h = c.snapshot(61 * MS);
+    c.handle_datagram(Mono::from_ns(61 * MS), &dgram(&[rec(60, 61)]))
+        .unwrap();
+    assert_eq!(c.poll_timeout(), Some(Mono::ZERO));
+    assert!(
+        c.poll_transmit(Mono::from_ns(61 * MS))
+            .is_some_and(|r| is_start(&r))
+    );
+    let h = c.snapshot(Mono::from_ns(61 * MS));
     assert_eq!((h.out_of_order, h.resyncs, h.stream_restarts), (50, 1, 2));
     // The genuine stream is accepted again: the device's new stream from 1 ...
     let mut answered = c.clone();
     for (i, t) in [(1, 62), (2, 63)] {
-        let s = answered.handle_datagram(t * MS, &dgram(&[rec(i, t as u32)]));
+        let s = answered.handle_datagram(Mono::from_ns(t * MS), &dgram(&[rec(i, t as u32)]));
         assert_eq!(s.unwrap().accepted, 1);
     }
     // ... or, if the start command was lost, the old stream going on.
     for (i, t) in [(61, 62), (62, 63)] {
-        let s = c.handle_datagram(t * MS, &dgram(&[rec(i, t as u32)]));
+        let s = c.handle_datagram(Mono::from_ns(t * MS), &dgram(&[rec(i, t as u32)]));
         assert_eq!(s.unwrap().accepted, 1);
     }
 }
@@ -230,35 +251,37 @@ fn a_run_of_out_of_order_records_restarts_the_stream() {
 #[test]
 fn a_replayed_record_after_a_start_command_is_not_a_new_stream() {
     let mut c = RdtClient::new(ClientConfig::default());
-    c.poll_transmit(0);
+    c.poll_transmit(Mono::from_ns(0));
     for i in 1..=20u32 {
-        c.handle_datagram(u64::from(i) * MS, &dgram(&[rec(i, i)]))
+        c.handle_datagram(Mono::from_ns(u64::from(i) * MS), &dgram(&[rec(i, i)]))
             .unwrap();
     }
     // A new session asks for a new stream; before the device answers, an old datagram
     // is replayed (same ft_sequence): it must not be taken as the new stream's start.
-    c.restart_stream(21 * MS);
-    c.poll_transmit(21 * MS);
+    c.restart_stream(Mono::from_ns(21 * MS));
+    c.poll_transmit(Mono::from_ns(21 * MS));
     for old in [rec(20, 20), rec(7, 7)] {
         assert_eq!(
-            c.handle_datagram(21 * MS, &dgram(&[old])).unwrap().accepted,
+            c.handle_datagram(Mono::from_ns(21 * MS), &dgram(&[old]))
+                .unwrap()
+                .accepted,
             0
         );
     }
     // The device's new stream, with a newer ft_sequence, is.
     assert_eq!(
-        c.handle_datagram(22 * MS, &dgram(&[rec(1, 22)]))
+        c.handle_datagram(Mono::from_ns(22 * MS), &dgram(&[rec(1, 22)]))
             .unwrap()
             .accepted,
         1
     );
     assert_eq!(
-        c.handle_datagram(23 * MS, &dgram(&[rec(2, 23)]))
+        c.handle_datagram(Mono::from_ns(23 * MS), &dgram(&[rec(2, 23)]))
             .unwrap()
             .accepted,
         1
     );
-    let h = c.snapshot(23 * MS);
+    let h = c.snapshot(Mono::from_ns(23 * MS));
     assert_eq!((h.duplicates, h.out_of_order, h.lost), (1, 1, 0));
 }
 
@@ -269,15 +292,23 @@ fn duplicates_do_not_count_towards_the_run() {
         ..ClientConfig::default()
     };
     let mut c = RdtClient::new(cfg);
-    c.poll_transmit(0);
-    c.handle_datagram(MS, &dgram(&[rec(5, 5)])).unwrap();
-    for _ in 0..10 {
-        c.handle_datagram(MS, &dgram(&[rec(5, 5)])).unwrap();
-    }
-    assert_eq!(c.poll_transmit(MS), None);
-    c.handle_datagram(MS, &dgram(&[rec(4, 4), rec(3, 3), rec(2, 2)]))
+    c.poll_transmit(Mono::from_ns(0));
+    c.handle_datagram(Mono::from_ns(MS), &dgram(&[rec(5, 5)]))
         .unwrap();
-    assert!(c.poll_transmit(MS).is_some(), "three out of order: resync");
+    for _ in 0..10 {
+        c.handle_datagram(Mono::from_ns(MS), &dgram(&[rec(5, 5)]))
+            .unwrap();
+    }
+    assert_eq!(c.poll_transmit(Mono::from_ns(MS)), None);
+    c.handle_datagram(
+        Mono::from_ns(MS),
+        &dgram(&[rec(4, 4), rec(3, 3), rec(2, 2)]),
+    )
+    .unwrap();
+    assert!(
+        c.poll_transmit(Mono::from_ns(MS)).is_some(),
+        "three out of order: resync"
+    );
 }
 
 #[test]
@@ -285,21 +316,24 @@ fn restart_on_demand_sends_at_once_and_resets_the_backoff() {
     let mut c = RdtClient::new(ClientConfig::default());
     run(&mut c, 0, 500 * MS, |_| None);
     assert_eq!(c.backoff_ns(), DEFAULT_BACKOFF_MAX_NS);
-    let before = c.snapshot(0).stream_restarts;
-    c.restart_stream(500 * MS);
-    assert_eq!(c.poll_timeout(), Some(0));
-    assert!(c.poll_transmit(500 * MS).is_some_and(|r| is_start(&r)));
-    assert_eq!(c.poll_transmit(500 * MS), None, "once");
-    assert_eq!(c.snapshot(0).stream_restarts, before + 1);
+    let before = c.snapshot(Mono::from_ns(0)).stream_restarts;
+    c.restart_stream(Mono::from_ns(500 * MS));
+    assert_eq!(c.poll_timeout(), Some(Mono::ZERO));
+    assert!(
+        c.poll_transmit(Mono::from_ns(500 * MS))
+            .is_some_and(|r| is_start(&r))
+    );
+    assert_eq!(c.poll_transmit(Mono::from_ns(500 * MS)), None, "once");
+    assert_eq!(c.snapshot(Mono::from_ns(0)).stream_restarts, before + 1);
     assert_eq!(c.backoff_ns(), DEFAULT_BACKOFF_INITIAL_NS);
-    assert_eq!(c.poll_timeout(), Some(550 * MS));
+    assert_eq!(c.poll_timeout(), Some(Mono::from_ns(550 * MS)));
 }
 
 #[test]
 fn silent_for_1_2_s_then_back_and_a_new_session_restarts_at_once() {
     let cfg = ClientConfig {
-        backoff_max_ns: 1_000 * MS,
-        max_hold_ns: Some(500 * MS),
+        backoff_max_ns: Nanos::from_ns(1_000 * MS),
+        max_hold_ns: Some(Nanos::from_ns(500 * MS)),
         ..ClientConfig::default()
     };
     let mut c = RdtClient::new(cfg);
@@ -329,13 +363,19 @@ fn silent_for_1_2_s_then_back_and_a_new_session_restarts_at_once() {
             .all(|&t| !(2_200 * MS..2_300 * MS).contains(&t)),
         "back: quiet"
     );
-    let h = c.snapshot(2_300 * MS);
+    let h = c.snapshot(Mono::from_ns(2_300 * MS));
     assert_eq!(h.lost, 1200, "the gap of the silence, not suspect: {h:?}");
     assert_eq!(h.suspect, 0);
-    assert!(c.latest().is_some_and(|s| s.t_ns == 2_299 * MS));
+    assert!(
+        c.latest()
+            .is_some_and(|s| s.t_ns == Mono::from_ns(2_299 * MS))
+    );
     // A new RSI session: the start command goes out at once.
-    c.restart_stream(2_300 * MS);
-    assert!(c.poll_transmit(2_300 * MS).is_some_and(|r| is_start(&r)));
+    c.restart_stream(Mono::from_ns(2_300 * MS));
+    assert!(
+        c.poll_transmit(Mono::from_ns(2_300 * MS))
+            .is_some_and(|r| is_start(&r))
+    );
 }
 
 #[test]
@@ -345,21 +385,28 @@ fn bias_goes_first_and_stop_is_final() {
         ..ClientConfig::default()
     });
     assert_eq!(
-        c.poll_transmit(0).map(|r| r.command),
+        c.poll_transmit(Mono::from_ns(0)).map(|r| r.command),
         Some(Command::SetSoftwareBias)
     );
     assert_eq!(
-        c.poll_transmit(0).map(|r| r.command),
+        c.poll_transmit(Mono::from_ns(0)).map(|r| r.command),
         Some(Command::StartRealtime)
     );
-    assert_eq!(c.poll_transmit(0), None);
+    assert_eq!(c.poll_transmit(Mono::from_ns(0)), None);
     c.stop();
-    assert_eq!(c.poll_timeout(), Some(0));
-    assert_eq!(c.poll_transmit(0).map(|r| r.command), Some(Command::Stop));
-    assert_eq!(c.poll_transmit(10_000 * MS), None);
+    assert_eq!(c.poll_timeout(), Some(Mono::ZERO));
+    assert_eq!(
+        c.poll_transmit(Mono::from_ns(0)).map(|r| r.command),
+        Some(Command::Stop)
+    );
+    assert_eq!(c.poll_transmit(Mono::from_ns(10_000 * MS)), None);
     assert_eq!(c.poll_timeout(), None);
-    c.restart_stream(0);
-    assert_eq!(c.poll_transmit(0), None, "stopped stays stopped");
+    c.restart_stream(Mono::from_ns(0));
+    assert_eq!(
+        c.poll_transmit(Mono::from_ns(0)),
+        None,
+        "stopped stays stopped"
+    );
 }
 
 #[test]
@@ -368,14 +415,15 @@ fn a_device_restart_after_bias_latches_bias_lost() {
         set_bias_first: true,
         ..ClientConfig::default()
     });
-    c.poll_transmit(0);
-    c.poll_transmit(0);
-    c.handle_datagram(MS, &dgram(&[rec(1, 0), rec(2, 1)]))
+    c.poll_transmit(Mono::from_ns(0));
+    c.poll_transmit(Mono::from_ns(0));
+    c.handle_datagram(Mono::from_ns(MS), &dgram(&[rec(1, 0), rec(2, 1)]))
         .unwrap();
     assert!(!c.bias_lost());
-    c.handle_datagram(2 * MS, &dgram(&[raw(3, 5)])).unwrap();
+    c.handle_datagram(Mono::from_ns(2 * MS), &dgram(&[raw(3, 5)]))
+        .unwrap();
     assert!(c.bias_lost());
-    assert!(c.published(2 * MS).bias_lost);
+    assert!(c.published(Mono::from_ns(2 * MS)).bias_lost);
 }
 
 #[test]
@@ -384,15 +432,19 @@ fn a_finite_request_is_not_restarted_once_it_streams() {
         sample_count: 5,
         ..ClientConfig::default()
     });
-    assert_eq!(c.poll_transmit(0).map(|r| r.sample_count), Some(5));
-    c.handle_datagram(MS, &dgram(&[rec(1, 1), rec(2, 2)]))
+    assert_eq!(
+        c.poll_transmit(Mono::from_ns(0)).map(|r| r.sample_count),
+        Some(5)
+    );
+    c.handle_datagram(Mono::from_ns(MS), &dgram(&[rec(1, 1), rec(2, 2)]))
         .unwrap();
     assert_eq!(c.poll_timeout(), None);
-    assert_eq!(c.poll_transmit(10_000 * MS), None);
+    assert_eq!(c.poll_transmit(Mono::from_ns(10_000 * MS)), None);
     assert!(!c.complete());
-    c.handle_datagram(2 * MS, &dgram(&[rec(5, 5)])).unwrap();
+    c.handle_datagram(Mono::from_ns(2 * MS), &dgram(&[rec(5, 5)]))
+        .unwrap();
     assert!(c.complete());
-    assert_eq!(c.snapshot(0).lost, 2);
+    assert_eq!(c.snapshot(Mono::from_ns(0)).lost, 2);
 }
 
 #[test]
@@ -401,18 +453,22 @@ fn software_tare_from_good_samples() {
         tare_samples: 4,
         ..ClientConfig::default()
     });
-    c.poll_transmit(0);
+    c.poll_transmit(Mono::from_ns(0));
     assert_eq!(c.tare(), None);
     let mut bad = rec(2, 2);
     bad.status = 0x8002_0000; // saturation: not a tare sample
-    c.handle_datagram(MS, &dgram(&[rec(1, 1), bad, rec(3, 3), rec(4, 4)]))
-        .unwrap();
+    c.handle_datagram(
+        Mono::from_ns(MS),
+        &dgram(&[rec(1, 1), bad, rec(3, 3), rec(4, 4)]),
+    )
+    .unwrap();
     assert_eq!((c.tare(), c.tare_progress()), (None, 3));
-    c.handle_datagram(2 * MS, &dgram(&[rec(5, 5)])).unwrap();
+    c.handle_datagram(Mono::from_ns(2 * MS), &dgram(&[rec(5, 5)]))
+        .unwrap();
     let tare = c.tare().unwrap();
     assert_eq!(tare.force[0], 1000.0 / 1e6);
     assert_eq!(c.latest().unwrap().wrench, Wrench::ZERO, "latest is tared");
-    let p = c.published(2 * MS);
+    let p = c.published(Mono::from_ns(2 * MS));
     assert_eq!((p.sum_count, p.sums[0], p.tare), (4, 4000, tare));
 }
 
@@ -420,10 +476,10 @@ fn software_tare_from_good_samples() {
 fn malformed_datagrams_are_counted_and_reported() {
     let mut c = RdtClient::new(ClientConfig::default());
     assert!(matches!(
-        c.handle_datagram(0, &[0u8; 35]),
+        c.handle_datagram(Mono::from_ns(0), &[0u8; 35]),
         Err(RdtError::DatagramLength { len: 35 })
     ));
-    assert_eq!(c.snapshot(0).malformed, 1);
+    assert_eq!(c.snapshot(Mono::from_ns(0)).malformed, 1);
     assert!(!c.streaming());
 }
 
@@ -442,22 +498,22 @@ proptest::proptest! {
         for (dt, bytes, op) in events {
             t += dt;
             match op {
-                0 => c.restart_stream(t),
-                1 => { let _ = c.handle_datagram(t, &bytes); }
+                0 => c.restart_stream(Mono::from_ns(t)),
+                1 => { let _ = c.handle_datagram(Mono::from_ns(t), &bytes); }
                 _ => {
                     let len = bytes.len() / 36 * 36;
-                    let _ = c.handle_datagram(t, bytes.get(..len).unwrap_or(&[]));
+                    let _ = c.handle_datagram(Mono::from_ns(t), bytes.get(..len).unwrap_or(&[]));
                 }
             }
             let mut starts = 0;
-            while let Some(r) = c.poll_transmit(t) {
+            while let Some(r) = c.poll_transmit(Mono::from_ns(t)) {
                 starts += usize::from(r.command.starts_stream());
                 proptest::prop_assert!(starts <= 1);
             }
             if let Some(next) = c.poll_timeout() {
-                proptest::prop_assert!(next > t);
+                proptest::prop_assert!(next > Mono::from_ns(t));
             }
-            let h = c.snapshot(t);
+            let h = c.snapshot(Mono::from_ns(t));
             proptest::prop_assert!(h.duplicates + h.out_of_order + h.suspect <= h.received);
             proptest::prop_assert!(c.backoff_ns() <= c.config().backoff_cap_ns());
         }
