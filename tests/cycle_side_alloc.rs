@@ -52,13 +52,13 @@ fn publishing_cycle_state_never_allocates() {
 
     alloc::set_counting(true);
     for i in 0..1_000u64 {
-        telemetry.beat(i * 4_000_000);
+        telemetry.beat(forcegate::time::Mono::from_ns(i * 4_000_000));
         telemetry.store_rsi(&RsiCounters {
             telegrams: i,
             answered: i,
             ..RsiCounters::default()
         });
-        telemetry.record_turnaround(i * 20_000);
+        telemetry.record_turnaround(forcegate::time::Nanos::from_ns(i * 20_000));
         telemetry.store_sensor(&SensorTelemetry {
             samples: i * 4,
             lost: 0,

@@ -89,7 +89,7 @@ fn ready_status_watchdog_and_stopping_over_a_fake_notify_socket() {
     assert_eq!(drain(&sock), ["READY=1\n"]);
 
     for step in 1..=5 {
-        telemetry.beat(step);
+        telemetry.beat(forcegate::time::Mono::from_ns(step));
         assert!(n.watchdog_tick().unwrap(), "step {step}");
         assert_eq!(drain(&sock), ["WATCHDOG=1\n"], "step {step}");
     }
@@ -98,7 +98,7 @@ fn ready_status_watchdog_and_stopping_over_a_fake_notify_socket() {
         assert!(!n.watchdog_tick().unwrap());
     }
     assert!(drain(&sock).is_empty());
-    telemetry.beat(6);
+    telemetry.beat(forcegate::time::Mono::from_ns(6));
     assert!(n.watchdog_tick().unwrap());
     assert_eq!(pings(&drain(&sock)), 1);
 
@@ -136,7 +136,7 @@ fn ready_status_watchdog_and_stopping_over_a_fake_notify_socket() {
         let mut beat = 100;
         for step in 0..10 {
             beat += 1;
-            telemetry.beat(beat);
+            telemetry.beat(forcegate::time::Mono::from_ns(beat));
             tokio::time::sleep(period).await;
             assert_eq!(pings(&drain(&sock)), 1, "step {step}");
         }
@@ -145,7 +145,7 @@ fn ready_status_watchdog_and_stopping_over_a_fake_notify_socket() {
         let stalled = drain(&sock);
         assert_eq!(pings(&stalled), 0, "{stalled:?}");
         // It recovers: pings resume.
-        telemetry.beat(beat + 1);
+        telemetry.beat(forcegate::time::Mono::from_ns(beat + 1));
         tokio::time::sleep(period).await;
         assert_eq!(pings(&drain(&sock)), 1);
 

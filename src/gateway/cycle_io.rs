@@ -112,7 +112,7 @@ impl CycleIo for GatewayIo {
         }
         if let Some(t) = &self.telemetry {
             if record.sent {
-                t.record_turnaround(record.turnaround_ns.as_ns());
+                t.record_turnaround(record.turnaround_ns);
             }
             if record.reply != ReplyKind::Provisional {
                 let out = &record.output;
@@ -176,7 +176,7 @@ impl GatewayIo {
     pub fn tick(&mut self, now: Mono, endpoint: &RsiEndpoint) {
         self.heartbeat.fetch_add(1, Ordering::Relaxed);
         if let Some(t) = &self.telemetry {
-            t.beat(now.as_ns());
+            t.beat(now);
             t.store_session_active(endpoint.session_active(now));
             t.store_fail_stop(endpoint.fail_stop_active(now));
             t.store_rsi(&RsiCounters::from_stats(

@@ -25,6 +25,7 @@ use std::time::Duration;
 use crate::cycle::event::{EventKind, EventLevel, GatewayEvent};
 use crate::cycle::event_ring::{EventSink, EventSource};
 use crate::gateway::telemetry::Telemetry;
+use crate::time::{Mono, Nanos};
 
 /// How often the logger drains the ring. `serve` drains it on the control
 /// plane's one periodic tick (`gateway::service`), which also checks the stop
@@ -81,7 +82,7 @@ pub struct LogLine {
 #[derive(Debug, Clone, Copy, Default)]
 struct Slot {
     /// End of the current window; `None` = idle (the next event is shown at once).
-    until: Option<u64>,
+    until: Option<Mono>,
     /// Events suppressed in the current window.
     suppressed: u64,
     /// The latest of them.
@@ -96,7 +97,7 @@ struct Slot {
 /// window. A window that ends with nothing counted leaves the kind idle.
 #[derive(Debug, Clone)]
 pub struct RateLimiter {
-    window_ns: u64,
+    window: Nanos,
     slots: [Slot; KINDS],
 }
 
@@ -104,16 +105,16 @@ impl RateLimiter {
     /// A limiter with the given window (the logger uses [`RATE_WINDOW`]).
     pub fn new(window: Duration) -> Self {
         Self {
-            window_ns: u64::try_from(window.as_nanos()).unwrap_or(u64::MAX),
+            window: Nanos::from_duration(window),
             slots: [Slot::default(); KINDS],
         }
     }
 
-    /// An event arrived at `now_ns`: the line to write now, if any.
-    pub fn offer(&mut self, event: GatewayEvent, now_ns: u64) -> Option<LogLine> {
-        let window_ns = self.window_ns;
+    /// An event arrived at `now`: the line to write now, if any.
+    pub fn offer(&mut self, now: Mono, event: GatewayEvent) -> Option<LogLine> {
+        let window = self.window;
         let slot = self.slots.get_mut(kind_index(&event.kind))?;
-        if slot.until.is_some_and(|until| now_ns < until) {
+        if slot.until.is_some_and(|until| now < until) {
             slot.suppressed += 1;
             slot.latest = Some(event);
             return None;
@@ -122,20 +123,20 @@ impl RateLimiter {
         // with whatever that window had counted.
         let more = slot.suppressed;
         *slot = Slot {
-            until: Some(now_ns.saturating_add(window_ns)),
+            until: Some(now.saturating_add(window)),
             suppressed: 0,
             latest: None,
         };
         Some(LogLine { event, more })
     }
 
-    /// Closes the windows that ended by `now_ns`, calling `out` with the
+    /// Closes the windows that ended by `now`, calling `out` with the
     /// summary line of each that counted something.
-    pub fn poll(&mut self, now_ns: u64, mut out: impl FnMut(LogLine)) {
-        let window_ns = self.window_ns;
+    pub fn poll(&mut self, now: Mono, mut out: impl FnMut(LogLine)) {
+        let window = self.window;
         for slot in &mut self.slots {
             let Some(until) = slot.until else { continue };
-            if now_ns < until {
+            if now < until {
                 continue;
             }
             match slot.latest.take() {
@@ -144,7 +145,7 @@ impl RateLimiter {
                         event,
                         more: slot.suppressed.saturating_sub(1),
                     });
-                    slot.until = Some(now_ns.saturating_add(window_ns));
+                    slot.until = Some(now.saturating_add(window));
                 }
                 None => slot.until = None,
             }
@@ -203,7 +204,7 @@ pub struct EventLogger {
     forward: Option<EventSink>,
     telemetry: Option<Arc<Telemetry>>,
     drops_reported: u64,
-    drops_next_report_ns: u64,
+    drops_next_report_ns: Mono,
 }
 
 impl EventLogger {
@@ -216,7 +217,7 @@ impl EventLogger {
             forward: None,
             telemetry: None,
             drops_reported: 0,
-            drops_next_report_ns: 0,
+            drops_next_report_ns: Mono::ZERO,
         }
     }
 
@@ -233,43 +234,43 @@ impl EventLogger {
         self
     }
 
-    /// Drains everything queued at `now_ns`, handing each line to `out`;
+    /// Drains everything queued at `now`, handing each line to `out`;
     /// returns how many events were drained.
-    pub fn drain_with(&mut self, now_ns: u64, mut out: impl FnMut(&LogLine)) -> usize {
+    pub fn drain_with(&mut self, now: Mono, mut out: impl FnMut(&LogLine)) -> usize {
         let mut n = 0;
         while let Some(event) = self.source.pop() {
             n += 1;
             if let Some(fwd) = self.forward.as_mut() {
                 fwd.emit(event);
             }
-            if let Some(line) = self.limiter.offer(event, now_ns) {
+            if let Some(line) = self.limiter.offer(now, event) {
                 out(&line);
             }
         }
-        self.limiter.poll(now_ns, |line| out(&line));
-        self.account_drops(now_ns);
+        self.limiter.poll(now, |line| out(&line));
+        self.account_drops(now);
         n
     }
 
     /// [`drain_with`](Self::drain_with) writing `tracing` lines.
-    pub fn drain(&mut self, now_ns: u64) -> usize {
+    pub fn drain(&mut self, now: Mono) -> usize {
         let window = self.window;
-        self.drain_with(now_ns, |line| log_line(line, window))
+        self.drain_with(now, |line| log_line(line, window))
     }
 
-    fn account_drops(&mut self, now_ns: u64) {
+    fn account_drops(&mut self, now: Mono) {
         let dropped = self.source.dropped();
         if let Some(t) = &self.telemetry {
             t.store_event_drops(dropped);
         }
-        if dropped > self.drops_reported && now_ns >= self.drops_next_report_ns {
+        if dropped > self.drops_reported && now >= self.drops_next_report_ns {
             tracing::warn!(
                 dropped = dropped - self.drops_reported,
                 total = dropped,
                 "gateway events dropped: the event ring was full"
             );
             self.drops_reported = dropped;
-            self.drops_next_report_ns = now_ns.saturating_add(self.limiter.window_ns);
+            self.drops_next_report_ns = now.saturating_add(self.limiter.window);
         }
     }
 
@@ -283,16 +284,16 @@ impl EventLogger {
             tokio::select! {
                 _ = &mut shutdown => break,
                 _ = tick.tick() => {
-                    self.drain(crate::platform::clock::now().as_ns());
+                    self.drain(crate::platform::clock::now());
                 }
             }
         }
-        self.finish(crate::platform::clock::now().as_ns());
+        self.finish(crate::platform::clock::now());
     }
 
     /// The end: drains once more and writes the pending summaries.
-    pub fn finish(mut self, now_ns: u64) {
-        self.drain(now_ns);
+    pub fn finish(mut self, now: Mono) {
+        self.drain(now);
         let window = self.window;
         self.limiter.flush(|line| log_line(&line, window));
     }
@@ -327,7 +328,7 @@ mod tests {
 
     fn collect(l: &mut RateLimiter, now: u64) -> Vec<LogLine> {
         let mut v = Vec::new();
-        l.poll(now, |line| v.push(line));
+        l.poll(Mono::from_ns(now), |line| v.push(line));
         v
     }
 
@@ -335,14 +336,14 @@ mod tests {
     fn first_event_shows_then_a_burst_is_one_line_with_a_count() {
         let mut l = RateLimiter::new(RATE_WINDOW);
         assert_eq!(
-            l.offer(gap(0), 0),
+            l.offer(Mono::from_ns(0), gap(0)),
             Some(LogLine {
                 event: gap(0),
                 more: 0
             })
         );
         for i in 1..=42 {
-            assert_eq!(l.offer(gap(i * 10 * MS), i * 10 * MS), None);
+            assert_eq!(l.offer(Mono::from_ns(i * 10 * MS), gap(i * 10 * MS)), None);
         }
         assert!(collect(&mut l, S - 1).is_empty(), "window still open");
         let lines = collect(&mut l, S);
@@ -356,7 +357,10 @@ mod tests {
         // The summary opened a new window: nothing counted in it → idle …
         assert!(collect(&mut l, 2 * S).is_empty());
         // … so the next event shows at once.
-        assert_eq!(l.offer(gap(3 * S), 3 * S).map(|x| x.more), Some(0));
+        assert_eq!(
+            l.offer(Mono::from_ns(3 * S), gap(3 * S)).map(|x| x.more),
+            Some(0)
+        );
     }
 
     #[test]
@@ -366,11 +370,11 @@ mod tests {
         // 10 s of one event every 4 ms, polled every 25 ms.
         let mut t = 0;
         while t < 10 * S {
-            if l.offer(gap(t), t).is_some() {
+            if l.offer(Mono::from_ns(t), gap(t)).is_some() {
                 lines += 1;
             }
             if t % (25 * MS) == 0 {
-                l.poll(t, |_| lines += 1);
+                l.poll(Mono::from_ns(t), |_| lines += 1);
             }
             t += 4 * MS;
         }
@@ -380,10 +384,10 @@ mod tests {
     #[test]
     fn kinds_are_limited_independently() {
         let mut l = RateLimiter::new(RATE_WINDOW);
-        assert!(l.offer(gap(0), 0).is_some());
-        assert!(l.offer(stranger(1), 1).is_some());
-        assert!(l.offer(gap(2), 2).is_none());
-        assert!(l.offer(stranger(3), 3).is_none());
+        assert!(l.offer(Mono::from_ns(0), gap(0)).is_some());
+        assert!(l.offer(Mono::from_ns(1), stranger(1)).is_some());
+        assert!(l.offer(Mono::from_ns(2), gap(2)).is_none());
+        assert!(l.offer(Mono::from_ns(3), stranger(3)).is_none());
         let lines = collect(&mut l, S + 5);
         assert_eq!(lines.len(), 2);
     }
@@ -391,17 +395,20 @@ mod tests {
     #[test]
     fn an_unpolled_window_reports_its_count_with_the_next_event() {
         let mut l = RateLimiter::new(RATE_WINDOW);
-        l.offer(gap(0), 0);
-        l.offer(gap(1), 1);
-        l.offer(gap(2), 2);
-        assert_eq!(l.offer(gap(5 * S), 5 * S).map(|x| x.more), Some(2));
+        l.offer(Mono::from_ns(0), gap(0));
+        l.offer(Mono::from_ns(1), gap(1));
+        l.offer(Mono::from_ns(2), gap(2));
+        assert_eq!(
+            l.offer(Mono::from_ns(5 * S), gap(5 * S)).map(|x| x.more),
+            Some(2)
+        );
     }
 
     #[test]
     fn flush_writes_pending_counts() {
         let mut l = RateLimiter::new(RATE_WINDOW);
-        l.offer(gap(0), 0);
-        l.offer(gap(1), 1);
+        l.offer(Mono::from_ns(0), gap(0));
+        l.offer(Mono::from_ns(1), gap(1));
         let mut v = Vec::new();
         l.flush(|x| v.push(x));
         assert_eq!(
@@ -426,7 +433,7 @@ mod tests {
             .with_telemetry(telemetry.clone())
             .forward_to(fwd);
         let mut lines = Vec::new();
-        assert_eq!(logger.drain_with(0, |l| lines.push(*l)), 4);
+        assert_eq!(logger.drain_with(Mono::ZERO, |l| lines.push(*l)), 4);
         assert_eq!(lines.len(), 1, "one gap line, three suppressed");
         assert_eq!(telemetry.snapshot().event_drops, 6);
         // The recorder's tap got the first two, and counted the other two.

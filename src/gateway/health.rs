@@ -21,6 +21,7 @@ use std::time::Duration;
 use serde::Serialize;
 
 use crate::gateway::telemetry::{Identity, TelemetryInfo, TelemetrySnapshot, stop_reason_label};
+use crate::time::{Mono, Nanos};
 
 /// Thresholds of the rules.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -76,24 +77,24 @@ impl Health {
     }
 }
 
-/// Applies the rules (see the module doc). `now_ns` is on the clock the
-/// heartbeat was stamped with (`platform::clock::now_ns`).
+/// Applies the rules (see the module doc). `now` is on the clock the
+/// heartbeat was stamped with (`platform::clock::now`).
 pub(crate) fn evaluate(
+    now: Mono,
     info: &TelemetryInfo,
     snap: &TelemetrySnapshot,
-    now_ns: u64,
     rules: &HealthRules,
 ) -> Health {
     let mut reasons = Vec::new();
-    let stall_ns = u64::try_from(rules.stall_after.as_nanos()).unwrap_or(u64::MAX);
-    let since_beat = now_ns.saturating_sub(snap.heartbeat_ns);
+    let stall_ns = Nanos::from_duration(rules.stall_after);
+    let since_beat = now.saturating_since(snap.heartbeat_ns);
     let cycle_alive = snap.heartbeat > 0 && since_beat <= stall_ns;
     if snap.heartbeat == 0 {
         reasons.push("cycle thread has not started".to_string());
     } else if !cycle_alive {
         reasons.push(format!(
             "cycle thread heartbeat stalled for {:.3} s",
-            since_beat as f64 * 1e-9
+            since_beat.as_secs_f64()
         ));
     }
     if snap.fail_stop {
@@ -143,7 +144,12 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn check(t: &Telemetry, now_ns: u64) -> Health {
-        evaluate(t.info(), &t.snapshot(), now_ns, &HealthRules::default())
+        evaluate(
+            Mono::from_ns(now_ns),
+            t.info(),
+            &t.snapshot(),
+            &HealthRules::default(),
+        )
     }
 
     fn fresh(t: &Telemetry, fresh: bool) {
@@ -161,7 +167,7 @@ mod tests {
         let h = check(&t, 5 * MS);
         assert!(!h.is_ok());
         assert_eq!(h.reasons, ["cycle thread has not started"]);
-        t.beat(10 * MS);
+        t.beat(Mono::from_ns(10 * MS));
         let h = check(&t, 1_010 * MS);
         assert!(h.is_ok(), "{h:?}");
         assert_eq!(h.status, "ok");
@@ -173,7 +179,7 @@ mod tests {
     #[test]
     fn short_outage_is_unhealthy_only_while_it_lasts() {
         let t = test_telemetry("damping", true);
-        t.beat(0);
+        t.beat(Mono::from_ns(0));
         t.record_session_started();
         fresh(&t, true);
         assert!(check(&t, 0).is_ok());
@@ -188,7 +194,7 @@ mod tests {
     #[test]
     fn long_outage_latches_until_a_new_session() {
         let t = test_telemetry("damping", true);
-        t.beat(0);
+        t.beat(Mono::from_ns(0));
         t.record_session_started();
         fresh(&t, false);
         // Past sensor.max_hold the cycle latches the stop.
@@ -211,10 +217,10 @@ mod tests {
     #[test]
     fn sensor_only_matters_in_a_session_of_a_force_law() {
         let t = test_telemetry("damping", true);
-        t.beat(0);
+        t.beat(Mono::from_ns(0));
         assert!(check(&t, 0).is_ok(), "no session: no sensor needed");
         let none = test_telemetry("none", false);
-        none.beat(0);
+        none.beat(Mono::from_ns(0));
         none.record_session_started();
         assert!(check(&none, 0).is_ok(), "law none needs no sensor");
     }
@@ -222,7 +228,7 @@ mod tests {
     #[test]
     fn every_reason_is_listed() {
         let t = test_telemetry("damping", true);
-        t.beat(0);
+        t.beat(Mono::from_ns(0));
         t.record_session_started();
         t.store_safety_stop(Some(StopReason::ForceLimit));
         let h = check(&t, 2_000 * MS);

@@ -43,6 +43,7 @@ use tokio::task::JoinHandle;
 use crate::gateway::health::{self, HealthRules};
 use crate::gateway::metrics::{self, Exporter};
 use crate::gateway::telemetry::Telemetry;
+use crate::time::Mono;
 
 /// The conventional address (`127.0.0.1:9464`, the Prometheus exporter port range).
 pub const DEFAULT_LISTEN: SocketAddr = SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 9464);
@@ -81,9 +82,9 @@ pub struct HttpConfig {
     pub shutdown_grace: Duration,
     /// `/health` rules.
     pub health: HealthRules,
-    /// The clock the heartbeat is stamped with (`platform::clock::now_ns`;
+    /// The clock the heartbeat is stamped with (`platform::clock::now`;
     /// tests pass a fixed one).
-    pub now_ns: fn() -> u64,
+    pub now: fn() -> Mono,
 }
 
 impl Default for HttpConfig {
@@ -95,7 +96,7 @@ impl Default for HttpConfig {
             connection_lifetime: Duration::from_secs(30),
             shutdown_grace: Duration::from_secs(1),
             health: HealthRules::default(),
-            now_ns: || crate::platform::clock::now().as_ns(),
+            now: crate::platform::clock::now,
         }
     }
 }
@@ -192,7 +193,7 @@ pub async fn serve_http(
     let counters = Arc::new(Counters::default());
     let (stop, stop_rx) = watch::channel(false);
     let state = Arc::new(State {
-        exporter: Exporter::new(telemetry.clone(), config.now_ns),
+        exporter: Exporter::new(telemetry.clone(), config.now),
         telemetry,
         config,
     });
@@ -337,9 +338,9 @@ impl State {
             };
         }
         let h = health::evaluate(
+            (self.config.now)(),
             self.telemetry.info(),
             &self.telemetry.snapshot(),
-            (self.config.now_ns)(),
             &self.config.health,
         )
         .with_identity(self.telemetry.identity());

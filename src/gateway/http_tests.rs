@@ -11,17 +11,18 @@ use tokio::net::TcpStream;
 
 use super::*;
 use crate::gateway::telemetry::{ControlTelemetry, SensorTelemetry, test_telemetry};
+use crate::time::Mono;
 
 const GUARD: Duration = Duration::from_secs(30);
 const NOW: u64 = 1_000_000_000_000;
 
-fn fixed_clock() -> u64 {
-    NOW
+fn fixed_clock() -> Mono {
+    Mono::from_ns(NOW)
 }
 
 fn config() -> HttpConfig {
     HttpConfig {
-        now_ns: fixed_clock,
+        now: fixed_clock,
         ..HttpConfig::default()
     }
 }
@@ -122,7 +123,7 @@ async fn routes_methods_and_health() {
     assert_eq!(h["reasons"][0], "cycle thread has not started");
 
     // Alive, session with fresh force: 200; the sensor stops: 503; back: 200.
-    t.beat(NOW - 1_000_000);
+    t.beat(Mono::from_ns(NOW - 1_000_000));
     t.record_session_started();
     let fresh = |fresh| SensorTelemetry {
         samples: 1,

@@ -32,6 +32,7 @@ use prometheus_client::registry::{Registry, Unit};
 use crate::gateway::telemetry::{
     STOP_REASONS, TURNAROUND_BOUNDS_NS, Telemetry, TelemetrySnapshot, stop_reason_label,
 };
+use crate::time::Mono;
 
 /// The `Content-Type` of what [`Exporter::render`] returns.
 pub const CONTENT_TYPE: &str = prometheus_client::encoding::prometheus_text::CONTENT_TYPE;
@@ -52,9 +53,9 @@ pub struct Exporter {
 
 impl Exporter {
     /// A registry (prefix `forcegate`) that collects from `telemetry` at every
-    /// scrape; `now_ns` is the clock the heartbeat is stamped with
-    /// (`platform::clock::now_ns`).
-    pub fn new(telemetry: Arc<Telemetry>, now_ns: fn() -> u64) -> Self {
+    /// scrape; `now` is the clock the heartbeat is stamped with
+    /// (`platform::clock::now`).
+    pub fn new(telemetry: Arc<Telemetry>, now: fn() -> Mono) -> Self {
         // The root has no prefix, so the info metric is `forcegate_info` (the
         // Prometheus convention: `<namespace>_info`); everything else is
         // `forcegate_<name>` from the prefixed sub-registry.
@@ -64,7 +65,7 @@ impl Exporter {
         }));
         registry
             .sub_registry_with_prefix("forcegate")
-            .register_collector(Box::new(TelemetryCollector { telemetry, now_ns }));
+            .register_collector(Box::new(TelemetryCollector { telemetry, now }));
         Self { registry }
     }
 
@@ -110,7 +111,7 @@ impl Collector for InfoCollector {
 
 struct TelemetryCollector {
     telemetry: Arc<Telemetry>,
-    now_ns: fn() -> u64,
+    now: fn() -> Mono,
 }
 
 impl fmt::Debug for TelemetryCollector {
@@ -145,8 +146,8 @@ const NS: f64 = 1e-9;
 impl TelemetryCollector {
     fn encode_snapshot(
         &self,
+        now: Mono,
         s: &TelemetrySnapshot,
-        now_ns: u64,
         enc: &mut DescriptorEncoder,
     ) -> fmt::Result {
         let info = self.telemetry.info();
@@ -401,7 +402,7 @@ impl TelemetryCollector {
             if s.heartbeat == 0 {
                 f64::NAN
             } else {
-                now_ns.saturating_sub(s.heartbeat_ns) as f64 * NS
+                now.saturating_since(s.heartbeat_ns).as_ns() as f64 * NS
             },
         )
     }
@@ -410,7 +411,7 @@ impl TelemetryCollector {
 impl Collector for TelemetryCollector {
     fn encode(&self, mut encoder: DescriptorEncoder) -> Result<(), fmt::Error> {
         let snap = self.telemetry.snapshot();
-        self.encode_snapshot(&snap, (self.now_ns)(), &mut encoder)
+        self.encode_snapshot((self.now)(), &snap, &mut encoder)
     }
 }
 
@@ -448,10 +449,10 @@ mod tests {
         );
         let t = Arc::new(test_telemetry("damping", true));
         t.store_rsi(&test_counters());
-        t.record_turnaround(15_000);
+        t.record_turnaround(crate::time::Nanos::from_ns(15_000));
         t.store_sensor(&test_sensor());
         t.store_safety_stop(Some(StopReason::ForceLimit));
-        let text = Exporter::new(t, || 1).render().unwrap();
+        let text = Exporter::new(t, || Mono::from_ns(1)).render().unwrap();
         let exported: std::collections::BTreeSet<&str> = text
             .lines()
             .filter(|l| !l.starts_with('#'))
@@ -482,9 +483,9 @@ mod tests {
         let t = Arc::new(test_telemetry("damping", true));
         t.store_rsi(&test_counters());
         t.record_session_started();
-        t.record_turnaround(15_000);
-        t.record_turnaround(11_000_000);
-        t.record_turnaround(60_000_000);
+        t.record_turnaround(crate::time::Nanos::from_ns(15_000));
+        t.record_turnaround(crate::time::Nanos::from_ns(11_000_000));
+        t.record_turnaround(crate::time::Nanos::from_ns(60_000_000));
         t.store_sensor(&test_sensor());
         t.store_control(&ControlTelemetry {
             force_n: 49.8,
@@ -498,8 +499,10 @@ mod tests {
             published: 1234,
             ring_dropped: 3,
         });
-        t.beat(1_000_000_000);
-        let text = Exporter::new(t, || 1_250_000_000).render().unwrap();
+        t.beat(Mono::from_ns(1_000_000_000));
+        let text = Exporter::new(t, || Mono::from_ns(1_250_000_000))
+            .render()
+            .unwrap();
 
         assert!(
             text.contains("forcegate_gateway_info{law=\"damping\",version="),
@@ -583,7 +586,9 @@ mod tests {
             config_file: "/etc/forcegate/robot1.toml".into(),
             sensor: "virtual",
         });
-        let text = Exporter::new(Arc::new(t), || 1).render().unwrap();
+        let text = Exporter::new(Arc::new(t), || Mono::from_ns(1))
+            .render()
+            .unwrap();
         let want = format!(
             "forcegate_info{{version=\"{}\",law=\"damping\",robot_model=\"kr16_2\",config_file=\"/etc/forcegate/robot1.toml\",sensor=\"virtual\"}} 1",
             env!("CARGO_PKG_VERSION")
@@ -595,7 +600,7 @@ mod tests {
             "{text}"
         );
         // A tool's telemetry without an identity: empty labels, sensor none.
-        let text = Exporter::new(Arc::new(test_telemetry("none", false)), || 1)
+        let text = Exporter::new(Arc::new(test_telemetry("none", false)), || Mono::from_ns(1))
             .render()
             .unwrap();
         assert!(
@@ -607,7 +612,7 @@ mod tests {
     #[test]
     fn fresh_telemetry_exports_nan_for_unknowns() {
         let t = Arc::new(test_telemetry("none", false));
-        let text = Exporter::new(t, || 0).render().unwrap();
+        let text = Exporter::new(t, || Mono::from_ns(0)).render().unwrap();
         assert!(value(&text, "forcegate_force_newtons").is_nan());
         assert!(value(&text, "forcegate_sensor_sample_age_seconds").is_nan());
         assert!(value(&text, "forcegate_cycle_heartbeat_age_seconds").is_nan());

@@ -429,7 +429,7 @@ async fn serve_control_plane(
     let _ = shutdown_tx.send(true);
     let _ = notifier.await;
     if let Some(logger) = logger {
-        logger.finish(clock::now().as_ns());
+        logger.finish(clock::now());
     }
     if let Some(h) = http {
         h.shutdown().await;
@@ -503,7 +503,7 @@ async fn wait_for_stop(mut w: Watch) -> (bool, EventLogger) {
                 break false;
             }
             _ = check.tick() => {
-                w.logger.drain(clock::now().as_ns());
+                w.logger.drain(clock::now());
                 if w.stop.load(Ordering::Relaxed) {
                     break false;
                 }

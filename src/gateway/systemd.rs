@@ -305,11 +305,11 @@ mod tests {
         assert!(!n.is_active());
         assert_eq!(n.watchdog_period(), None);
         assert!(!n.watchdog_tick().unwrap());
-        t.beat(1);
+        t.beat(crate::time::Mono::from_ns(1));
         assert!(n.watchdog_tick().unwrap());
         assert!(!n.watchdog_tick().unwrap(), "stalled: no second ping");
-        t.beat(2);
-        t.beat(3);
+        t.beat(crate::time::Mono::from_ns(2));
+        t.beat(crate::time::Mono::from_ns(3));
         assert!(n.watchdog_tick().unwrap());
         n.ready().unwrap();
         n.stopping().unwrap();

@@ -26,6 +26,7 @@ use crate::cycle::StopReason;
 use crate::cycle::endpoint::EndpointStats;
 use crate::cycle::event::{EventKind, GatewayEvent};
 use crate::rsi::session::SessionStats;
+use crate::time::{Mono, Nanos};
 
 /// Upper bounds of the turnaround histogram's buckets, ns: from 10 µs to past
 /// the KR C2's 12 ms deadline. A turnaround above the last bound lands in the
@@ -203,8 +204,8 @@ pub struct TelemetrySnapshot {
     pub live: LiveTelemetry,
     /// Cycle-thread wake-ups counted so far.
     pub heartbeat: u64,
-    /// Monotonic time of the latest wake-up (`platform::clock::now_ns`), ns.
-    pub heartbeat_ns: u64,
+    /// Monotonic time of the latest wake-up (`platform::clock::now`).
+    pub heartbeat_ns: Mono,
 }
 
 impl TelemetrySnapshot {
@@ -398,9 +399,9 @@ impl Telemetry {
     // ---- cycle side: stores and increments only -------------------------
 
     /// The cycle thread is alive: call on every wake-up (a telegram or the
-    /// ≤ 100 ms idle timeout), with `platform::clock::now_ns()`.
-    pub fn beat(&self, now_ns: u64) {
-        self.heartbeat_ns.store(now_ns, Relaxed);
+    /// ≤ 100 ms idle timeout), with `platform::clock::now()`.
+    pub fn beat(&self, now: Mono) {
+        self.heartbeat_ns.store(now.as_ns(), Relaxed);
         self.heartbeat.fetch_add(1, Relaxed);
     }
 
@@ -422,7 +423,8 @@ impl Telemetry {
     }
 
     /// One reply's receive → send time.
-    pub fn record_turnaround(&self, turnaround_ns: u64) {
+    pub fn record_turnaround(&self, turnaround: Nanos) {
+        let turnaround_ns = turnaround.as_ns();
         let i = TURNAROUND_BOUNDS_NS.partition_point(|&bound| bound < turnaround_ns);
         if let Some(bucket) = self.turnaround.get(i) {
             bucket.fetch_add(1, Relaxed);
@@ -571,7 +573,7 @@ impl Telemetry {
                 ring_dropped: self.live_ring_dropped.load(Relaxed),
             },
             heartbeat: self.heartbeat.load(Relaxed),
-            heartbeat_ns: self.heartbeat_ns.load(Relaxed),
+            heartbeat_ns: Mono::from_ns(self.heartbeat_ns.load(Relaxed)),
         }
     }
 }
@@ -639,7 +641,7 @@ mod tests {
             50_000_001,
             u64::MAX / 2,
         ] {
-            t.record_turnaround(ns);
+            t.record_turnaround(crate::time::Nanos::from_ns(ns));
         }
         let h = t.snapshot().turnaround;
         assert_eq!(h.buckets[0], 2, "0 and 10 µs");
@@ -663,7 +665,7 @@ mod tests {
             setpoint: 50.0,
             correction_norm_mm: 1.25,
         });
-        t.beat(77);
+        t.beat(Mono::from_ns(77));
         t.store_event_drops(4);
         t.store_recorder_drops(5);
         t.store_preflight_stable(false);
@@ -673,7 +675,7 @@ mod tests {
         assert_eq!(snap.control.force_n, 49.8);
         assert_eq!(snap.control.setpoint, 50.0);
         assert_eq!(snap.control.correction_norm_mm, 1.25);
-        assert_eq!((snap.heartbeat, snap.heartbeat_ns), (1, 77));
+        assert_eq!((snap.heartbeat, snap.heartbeat_ns), (1, Mono::from_ns(77)));
         assert_eq!((snap.event_drops, snap.recorder_drops), (4, 5));
         assert!(!snap.preflight_stable);
         t.store_sensor(&SensorTelemetry::default());
