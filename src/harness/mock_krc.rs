@@ -22,7 +22,7 @@ use crate::rsi::config::Protocol;
 use crate::rsi::framing::Framer;
 use crate::sim::link::{FaultSpec, Link, LinkStats, Source};
 use crate::sim::mock_krc::{MockKrc, ReplyOutcome};
-use crate::time::Nanos;
+use crate::time::{Mono, Nanos};
 
 /// How the mock runs.
 #[derive(Debug, Clone)]
@@ -356,16 +356,15 @@ pub fn run_faulty(
     let stranger_first = faults
         .faults
         .iter()
-        .any(|f| f.kind.injects() && f.from.cycle(1) == 0);
+        .any(|f| f.kind.injects() && f.from.cycle(Nanos::from_ns(1)) == 0);
     if !stranger_first {
         wires.wire(run, Source::Robot)?;
     }
     let mut report = MockReport::default();
     let mut out = Vec::with_capacity(64 * 1024);
-    let cycle_ns = run.cycle.as_nanos() as u64;
-    let mut link = Link::new(faults, cycle_ns);
+    let cycle = Nanos::from_ns(run.cycle.as_nanos() as u64);
+    let mut link = Link::new(faults, cycle);
     let mut arriving = Vec::new();
-    let cycle = Nanos::from_ns(cycle_ns);
     let mut deadline = now();
     let mut sent = 0u64;
     while !stop.load(Ordering::Relaxed) && run.cycles.is_none_or(|n| sent < n) {
@@ -374,7 +373,11 @@ pub fn run_faulty(
         };
         on_tick(mock);
         link.recycle(&mut arriving);
-        link.transmit(sent.saturating_mul(cycle_ns), &out, &mut arriving);
+        link.transmit(
+            Mono::ZERO.saturating_add(cycle.saturating_mul(sent)),
+            &out,
+            &mut arriving,
+        );
         for d in &arriving {
             wires.wire(run, d.source)?.send(&d.bytes)?;
         }

@@ -23,7 +23,7 @@ use crate::sim::lockstep::Lockstep;
 pub use crate::sim::lockstep::{Delivered, ETHERNET_CONFIG, Exchange, ExperimentError, Observer};
 use crate::sim::mock_krc::{MockParams, MockStats};
 use crate::sim::scenario::Scenario;
-use crate::time::Mono;
+use crate::time::{Mono, Nanos};
 
 /// One sample per cycle.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -185,14 +185,14 @@ pub fn run_on(
 struct Recording<'a, 'b> {
     observer: &'a mut dyn Observer,
     recorder: Option<&'b mut dyn RecordSink>,
-    cycle_ns: u64,
+    cycle_ns: Nanos,
 }
 
 impl Observer for Recording<'_, '_> {
     fn sense(&mut self, cycle: u64, input: &mut SensorInput) {
         self.observer.sense(cycle, input);
         if let Some(r) = self.recorder.as_deref_mut()
-            && let Some(x) = lockstep_sample(Mono::from_ns(cycle * self.cycle_ns), input, cycle)
+            && let Some(x) = lockstep_sample(Mono::ZERO + self.cycle_ns * cycle, input, cycle)
         {
             r.sample(&x);
         }
@@ -248,7 +248,7 @@ fn run_on_recorded(
         let (_, out) = run.endpoint.last();
         let along = |v: [f64; 6]| (v[0] * n[0] + v[1] * n[1] + v[2] * n[2]) / norm;
         // Robot time, not the endpoint's (which restarts with a session).
-        rec.t.push((k * cycle_ns) as f64 * 1e-9);
+        rec.t.push((cycle_ns * k).as_ns() as f64 * 1e-9);
         rec.force.push(out.force);
         rec.true_force.push(true_force);
         rec.setpoint.push(out.setpoint);

@@ -24,6 +24,7 @@ use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use serde::{Deserialize, Serialize};
 
 use crate::sim::noise::Gaussian;
+use crate::time::{Mono, Nanos};
 pub use spec::{At, Direction, Fault, FaultSpec, Kind, SpecError};
 
 /// Who a datagram on the robot side of the link comes from (or goes to).
@@ -94,9 +95,9 @@ pub struct LinkParams {
 pub struct Datagram {
     /// Who sent it.
     pub source: Source,
-    /// When it arrives, robot time ns (injections and late ones half a cycle
-    /// before the cycle's own telegram).
-    pub at_ns: u64,
+    /// When it arrives, on the lockstep's clock (injections and late ones half
+    /// a cycle before the cycle's own telegram).
+    pub at_ns: Mono,
     /// What arrives.
     pub bytes: Vec<u8>,
     /// What the link did to it (`None`: the robot's telegram as sent).
@@ -184,7 +185,7 @@ const MAX_HISTORY: usize = 100_000;
 pub struct Link {
     faults: Vec<Active>,
     dice: Gaussian,
-    cycle_ns: u64,
+    cycle_ns: Nanos,
     ipoc_step: u64,
     /// Index of the current cycle (incremented by `transmit`).
     cycle: u64,
@@ -222,8 +223,8 @@ struct Fate {
 impl Link {
     /// A link for a controller cycle of `cycle_ns` (its IPOC advances by the
     /// cycle in ms, as on a real controller).
-    pub fn new(spec: &FaultSpec, cycle_ns: u64) -> Self {
-        let cycle_ns = cycle_ns.max(1);
+    pub fn new(spec: &FaultSpec, cycle_ns: Nanos) -> Self {
+        let cycle_ns = cycle_ns.max(Nanos::from_ns(1));
         let faults: Vec<Active> = spec
             .faults
             .iter()
@@ -254,7 +255,7 @@ impl Link {
             faults,
             dice: Gaussian::new(spec.seed),
             cycle_ns,
-            ipoc_step: (cycle_ns / 1_000_000).max(1),
+            ipoc_step: (cycle_ns.as_ns() / 1_000_000).max(1),
             cycle: 0,
             started: false,
             history: VecDeque::with_capacity(history_len),
@@ -370,16 +371,15 @@ impl Link {
         }
     }
 
-    /// The robot sends `bytes` (its telegram of this cycle) at robot time
-    /// `now_ns`; what reaches the gateway in this cycle is appended to `out`,
-    /// in arrival order.
-    pub fn transmit(&mut self, now_ns: u64, bytes: &[u8], out: &mut Vec<Datagram>) {
+    /// The robot sends `bytes` (its telegram of this cycle) at `now`; what
+    /// reaches the gateway in this cycle is appended to `out`, in arrival order.
+    pub fn transmit(&mut self, now: Mono, bytes: &[u8], out: &mut Vec<Datagram>) {
         if self.started {
             self.cycle += 1;
         }
         self.started = true;
         self.stats.sent += 1;
-        let early = now_ns.saturating_sub(self.cycle_ns / 2);
+        let early = now.saturating_sub(self.cycle_ns / 2);
         let first = out.len();
         // Late ones due now arrived during the previous cycle.
         let cycle = self.cycle;
@@ -400,7 +400,7 @@ impl Link {
         // The robot's own telegram.
         let mut own = Datagram {
             source: Source::Robot,
-            at_ns: now_ns,
+            at_ns: now,
             bytes: self.copy_of(bytes),
             fault: None,
         };
@@ -440,7 +440,7 @@ impl Link {
             out.insert(at, own);
         }
         if let Some(mut r) = released {
-            r.at_ns = now_ns;
+            r.at_ns = now;
             out.push(r);
         }
         // Remember what the robot really sent, for replays.
@@ -454,7 +454,7 @@ impl Link {
     }
 
     /// Injections of this cycle, derived from the robot's current telegram.
-    fn inject(&mut self, at_ns: u64, current: &[u8], out: &mut Vec<Datagram>) {
+    fn inject(&mut self, at_ns: Mono, current: &[u8], out: &mut Vec<Datagram>) {
         let cycle = self.cycle;
         let now: Vec<Kind> = self
             .faults

@@ -138,8 +138,8 @@ pub struct Lockstep {
     pub world: World,
     /// The link between the two (`LinkStats`: what it did).
     pub link: Link,
-    /// The controller cycle as the gateway counts it (`gw.rsi.cycle`), ns.
-    pub cycle_ns: u64,
+    /// The controller cycle as the gateway counts it (`gw.rsi.cycle`).
+    pub cycle_ns: Nanos,
     rsi: RsiConfig,
     gw: GatewayConfig,
     addresses: Addresses,
@@ -149,7 +149,7 @@ pub struct Lockstep {
     state: Vec<u8>,
     writer: RecordWriter,
     down: bool,
-    gap_ns: u64,
+    gap_ns: Nanos,
     cycle_s: f64,
     telegram: Vec<u8>,
     reply: Vec<u8>,
@@ -167,7 +167,7 @@ impl Lockstep {
         gw: &GatewayConfig,
         robot: MockParams,
     ) -> Result<Self, ExperimentError> {
-        let cycle_ns = u64::try_from(gw.rsi.cycle.as_nanos()).unwrap_or(u64::MAX);
+        let cycle_ns = Nanos::from_duration(gw.rsi.cycle);
         let crashes = s.link.faults.gateway_crashes(cycle_ns);
         Ok(Self {
             endpoint: RsiEndpoint::new(rsi, gw)?,
@@ -207,7 +207,7 @@ impl Lockstep {
         let mut sensor = self.world.sense(pose, self.cycle_s);
         observer.sense(k, &mut sensor);
         let true_force = self.world.true_force();
-        let now = k * self.cycle_ns;
+        let now = Mono::ZERO + self.cycle_ns * k;
         self.link.recycle(&mut self.arriving);
         self.link.transmit(now, &self.telegram, &mut self.arriving);
         let keep_state = !self.crashes.is_empty();
@@ -221,13 +221,8 @@ impl Lockstep {
                     state: keep_state.then_some((self.state.as_mut_slice(), &mut self.writer)),
                     observer: &mut *observer,
                 };
-                self.endpoint.exchange(
-                    Mono::from_ns(d.at_ns),
-                    from,
-                    &d.bytes,
-                    &mut io,
-                    &mut self.reply,
-                )
+                self.endpoint
+                    .exchange(d.at_ns, from, &d.bytes, &mut io, &mut self.reply)
             };
             let answered = handled.replied();
             if answered {
@@ -236,7 +231,7 @@ impl Lockstep {
             }
             observer.exchange(&Exchange {
                 cycle: k,
-                t: now as f64 * 1e-9,
+                t: now.as_ns() as f64 * 1e-9,
                 source: d.source,
                 from,
                 fault: d.fault,
@@ -269,7 +264,7 @@ impl Lockstep {
             }
             if until == Some(k) {
                 self.endpoint = RsiEndpoint::new(&self.rsi, &self.gw)?;
-                let now = Mono::from_ns(k * self.cycle_ns);
+                let now = Mono::ZERO + self.cycle_ns * k;
                 // `cold`: the new process has no state file (`rsi.state_file = ""`).
                 let startup = if resume {
                     restart::judge(
@@ -277,7 +272,7 @@ impl Lockstep {
                         &self.state,
                         LOCKSTEP_BOOT,
                         self.endpoint.config_hash(),
-                        Nanos::from_ns(self.gap_ns),
+                        self.gap_ns,
                     )
                 } else {
                     Startup::FailStop(FailStopReason::NoStateFile)

@@ -35,6 +35,8 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::time::Nanos;
+
 /// A point in robot time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum At {
@@ -45,11 +47,11 @@ pub enum At {
 }
 
 impl At {
-    /// The cycle index this time falls in (rounded up), for a cycle of `cycle_ns`.
-    pub fn cycle(self, cycle_ns: u64) -> u64 {
+    /// The cycle index this time falls in (rounded up), for a cycle of `cycle`.
+    pub fn cycle(self, cycle: Nanos) -> u64 {
         match self {
             At::Cycles(c) => c,
-            At::Ns(ns) => ns.div_ceil(cycle_ns.max(1)),
+            At::Ns(ns) => ns.div_ceil(cycle.as_ns().max(1)),
         }
     }
 }
@@ -186,7 +188,7 @@ impl Default for FaultSpec {
 impl FaultSpec {
     /// The gateway crashes of the spec: the cycle the process dies in, the
     /// cycle a new one starts in (`None`: never), and whether it resumes.
-    pub(crate) fn gateway_crashes(&self, cycle_ns: u64) -> Vec<(u64, Option<u64>, bool)> {
+    pub(crate) fn gateway_crashes(&self, cycle_ns: Nanos) -> Vec<(u64, Option<u64>, bool)> {
         self.faults
             .iter()
             .filter_map(|f| match f.kind {

@@ -11,12 +11,16 @@ type Cycle = Vec<(Source, Option<u64>, Option<Applied>)>;
 /// (source, IPOC, fault) of what reached the gateway.
 fn run(spec: &str, cycles: u64) -> Vec<Cycle> {
     let spec: FaultSpec = spec.parse().unwrap();
-    let mut link = Link::new(&spec, 12_000_000);
+    let mut link = Link::new(&spec, Nanos::from_ns(12_000_000));
     let mut out = Vec::new();
     (0..cycles)
         .map(|k| {
             out.clear();
-            link.transmit(k * 12_000_000, &telegram(1_000 + 12 * k), &mut out);
+            link.transmit(
+                Mono::from_ns(k * 12_000_000),
+                &telegram(1_000 + 12 * k),
+                &mut out,
+            );
             out.iter()
                 .map(|d| (d.source, ipoc_of(&d.bytes), d.fault))
                 .collect()
@@ -192,10 +196,10 @@ fn probabilities_follow_the_seed() {
 #[test]
 fn corruption_flips_bytes_of_a_copy() {
     let spec: FaultSpec = "corrupt@1c..2c:3".parse().unwrap();
-    let mut link = Link::new(&spec, 12_000_000);
+    let mut link = Link::new(&spec, Nanos::from_ns(12_000_000));
     let mut out = Vec::new();
-    link.transmit(0, &telegram(5), &mut out);
-    link.transmit(12_000_000, &telegram(17), &mut out);
+    link.transmit(Mono::from_ns(0), &telegram(5), &mut out);
+    link.transmit(Mono::from_ns(12_000_000), &telegram(17), &mut out);
     assert_eq!(out[0].bytes, telegram(5));
     assert_ne!(out[1].bytes, telegram(17));
     assert_eq!(out[1].bytes.len(), telegram(17).len());
@@ -207,12 +211,12 @@ fn replies_to_strangers_vanish_and_reply_faults_apply() {
     let spec: FaultSpec = "reply-drop@1c..2c,reply-delay@2c..3c:2,reply-duplicate@3c..4c"
         .parse()
         .unwrap();
-    let mut link = Link::new(&spec, 12_000_000);
+    let mut link = Link::new(&spec, Nanos::from_ns(12_000_000));
     let mut sent = Vec::new();
     let mut got = Vec::new();
     for k in 0..6u64 {
         sent.clear();
-        link.transmit(k * 12_000_000, &telegram(k), &mut sent);
+        link.transmit(Mono::from_ns(k * 12_000_000), &telegram(k), &mut sent);
         link.reply(Source::StrangerPort, b"<Sen>x</Sen>");
         link.reply(Source::Robot, format!("r{k}").as_bytes());
         let mut now = Vec::new();
