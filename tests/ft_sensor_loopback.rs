@@ -206,7 +206,7 @@ fn silence_goes_stale_then_recovers() {
     let (c, mut h) = start(&rt, client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::Silence {
-        duration_ns: 400_000_000,
+        duration_ns: Nanos::from_ns(400_000_000),
     });
     let r = wait_for(&mut h, "stale", |r| {
         !r.usable && r.health.age_ns.is_some_and(|a| a > Nanos::from_millis(100))
@@ -228,7 +228,7 @@ fn status_error_is_flagged_and_unusable() {
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::StatusError {
         status: 0x8000_0004,
-        duration_ns: 300_000_000,
+        duration_ns: Nanos::from_ns(300_000_000),
     });
     let r = wait_for(&mut h, "status flagged", |r| {
         r.health.last_status == 0x8000_0004
@@ -256,7 +256,7 @@ fn freeze_is_an_ft_stall() {
     let (c, mut h) = start(&rt, client(emu.addr)).unwrap();
     wait_for(&mut h, "usable", |r| r.usable);
     emu.control.inject(Fault::Freeze {
-        duration_ns: 300_000_000,
+        duration_ns: Nanos::from_ns(300_000_000),
     });
     let r = wait_for(&mut h, "stall", |r| r.health.ft_stalled);
     // Reported, but fresh records stay usable (fresh + clean + finite).
@@ -512,7 +512,7 @@ fn silent_for_1_2_s_then_back_and_a_new_session_restarts_the_stream() {
     .unwrap();
     c.wait_streaming(Duration::from_secs(5)).unwrap();
     emu.control.inject(Fault::Silence {
-        duration_ns: 1_200_000_000,
+        duration_ns: Nanos::from_ns(1_200_000_000),
     });
     wait_for(&mut h, "silence past 1 s", |r| {
         !r.usable

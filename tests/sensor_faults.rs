@@ -35,6 +35,7 @@ use forcegate::harness::mock_krc::{self as mock_io, Exchange, MockRun};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::ft_device::{DeviceConfig, DeviceStats, Fault};
 use forcegate::sim::mock_krc::{MockKrc, MockParams, MockStats};
+use forcegate::time::Nanos;
 
 /// Robot cycle of the shipped config, s (the law integrates per IPOC cycle).
 const CYCLE_S: f64 = 0.012;
@@ -406,7 +407,7 @@ fn drop_fraction_is_counted_as_lost_and_the_law_keeps_running() {
 fn silence_holds_the_law_and_reconnects() {
     let (seen, served, device) = run_fault(&[
         Step::Inject(Fault::Silence {
-            duration_ns: FAULT_NS,
+            duration_ns: Nanos::from_ns(FAULT_NS),
         }),
         Step::Await(Motion::Hold),
     ]);
@@ -428,7 +429,7 @@ fn status_error_holds_the_law_and_is_counted() {
     let (seen, served, _) = run_fault(&[
         Step::Inject(Fault::StatusError {
             status: STATUS_ERROR,
-            duration_ns: FAULT_NS,
+            duration_ns: Nanos::from_ns(FAULT_NS),
         }),
         Step::Await(Motion::Hold),
     ]);
@@ -448,7 +449,7 @@ fn freeze_is_counted_as_a_stall_and_the_fresh_values_stay_in_use() {
     // ft_sequence is reported (ft_stalls) but its fresh records are still used,
     // so the law keeps following the force through the freeze.
     let mut script = vec![Step::Inject(Fault::Freeze {
-        duration_ns: FAULT_NS,
+        duration_ns: Nanos::from_ns(FAULT_NS),
     })];
     script.extend(marker_rounds(3));
     let (seen, served, _) = run_fault(&script);

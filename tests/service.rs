@@ -19,6 +19,7 @@ use forcegate::gateway::service::{self, RecorderTaps, ServiceHooks, ServiceOptio
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::ft_device::{DeviceConfig, Fault};
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
+use forcegate::time::Nanos;
 
 fn get(addr: SocketAddr, path: &str) -> (u16, String) {
     let mut s = TcpStream::connect(addr).expect("metrics server accepts");
@@ -179,7 +180,7 @@ fn metrics_move_and_health_follows_the_sensor_during_a_served_law() {
     // The sensor flags its records: unusable force, /health 503 …
     emu.control.inject(Fault::StatusError {
         status: 0x8000_0000,
-        duration_ns: 400_000_000,
+        duration_ns: Nanos::from_ns(400_000_000),
     });
     let mut saw_503 = false;
     for _ in 0..2_000 {

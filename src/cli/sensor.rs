@@ -10,6 +10,7 @@ use forcegate::ft::Wrench;
 use forcegate::harness::ft_emulator::{DEFAULT_SEED, FtEmulator};
 use forcegate::harness::ft_probe::{self, CalibrationMode, ProbeOptions};
 use forcegate::sim::ft_device::{DeviceConfig, Fault};
+use forcegate::time::Nanos;
 
 use super::flags::{CalibrationArgs, LogArgs, duration};
 
@@ -128,10 +129,10 @@ pub fn parse_fault(spec: &str) -> Result<(Duration, Fault)> {
         None => (rest, None),
     };
     let at = forcegate::units::duration::parse(at).map_err(|_| anyhow::anyhow!(usage()))?;
-    let dur = |a: Option<&str>| -> Result<u64> {
+    let dur = |a: Option<&str>| -> Result<Nanos> {
         let d = forcegate::units::duration::parse(a.unwrap_or("1s"))
             .map_err(|_| anyhow::anyhow!(usage()))?;
-        Ok(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+        Ok(Nanos::from_duration(d))
     };
     let fault = match kind.trim() {
         "silence" => Fault::Silence {
@@ -286,7 +287,7 @@ mod tests {
     #[test]
     fn fault_specs() {
         assert!(
-            matches!(parse_fault("silence@5s:2s").unwrap(), (at, Fault::Silence { duration_ns: 2_000_000_000 }) if at == Duration::from_secs(5))
+            matches!(parse_fault("silence@5s:2s").unwrap(), (at, Fault::Silence { duration_ns }) if at == Duration::from_secs(5) && duration_ns == Nanos::from_millis(2_000))
         );
         assert!(matches!(
             parse_fault("restart@1s").unwrap().1,

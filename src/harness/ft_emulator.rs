@@ -18,6 +18,7 @@ use crate::harness::ft_calibration::{Bound, CalibrationStats};
 pub use crate::harness::shared_wrench::SharedWrench;
 use crate::platform::clock;
 use crate::sim::ft_device::{DeviceConfig, DeviceError, DeviceStats, Fault, FtDevice};
+use crate::time::Nanos;
 
 /// Errors of the emulator server.
 #[derive(Debug, thiserror::Error)]
@@ -69,9 +70,9 @@ impl EmulatorControl {
 pub const DEFAULT_SEED: u64 = 0x5EED_F0CE;
 
 /// Waiting shorter than this is done by spinning (sleep overshoots by ~50–100 µs).
-const SPIN_MARGIN_NS: u64 = 200_000;
+const SPIN_MARGIN_NS: Nanos = Nanos::from_ns(200_000);
 /// Longest single wait, so `stop` and faults are noticed promptly.
-const MAX_WAIT_NS: u64 = 10_000_000;
+const MAX_WAIT_NS: Nanos = Nanos::from_millis(10);
 
 /// A bound emulator, not yet running.
 pub struct FtEmulator {
@@ -210,29 +211,29 @@ impl FtEmulator {
         let mut buf = [0u8; 1500];
         let mut current_timeout = Duration::ZERO;
         while !stop.load(Ordering::Relaxed) {
-            let now = clock::now().as_ns();
+            let now = clock::now();
             while let Ok(f) = self.faults.try_recv() {
-                self.device.inject(f, now);
+                self.device.inject(now, f);
             }
             let wrench = &self.wrench;
             while let Some((peer, len)) = self.device.poll(now, |_| wrench.get(), &mut out) {
                 // A send failure (peer gone) is the peer's problem; the device keeps going.
                 let _ = self.socket.send_to(out.get(..len).unwrap_or(&[]), peer);
             }
-            let now = clock::now().as_ns();
+            let now = clock::now();
             let wait = self
                 .device
                 .next_deadline()
-                .map_or(MAX_WAIT_NS, |d| d.saturating_sub(now))
+                .map_or(MAX_WAIT_NS, |d| d.saturating_since(now))
                 .min(MAX_WAIT_NS);
             if wait <= SPIN_MARGIN_NS {
                 let until = now + wait;
-                while clock::now().as_ns() < until {
+                while clock::now() < until {
                     std::hint::spin_loop();
                 }
                 continue;
             }
-            let timeout = Duration::from_nanos(wait - SPIN_MARGIN_NS);
+            let timeout = (wait - SPIN_MARGIN_NS).as_duration();
             // Skip the syscall when the timeout barely changed.
             if timeout.abs_diff(current_timeout) > Duration::from_micros(50) {
                 self.socket
@@ -243,11 +244,9 @@ impl FtEmulator {
             match self.socket.recv_from(&mut buf) {
                 Ok((len, from)) => {
                     // Malformed requests are counted by the device and otherwise ignored.
-                    let _ = self.device.on_request(
-                        from,
-                        buf.get(..len).unwrap_or(&[]),
-                        clock::now().as_ns(),
-                    );
+                    let _ =
+                        self.device
+                            .on_request(clock::now(), from, buf.get(..len).unwrap_or(&[]));
                 }
                 // A signal (Ctrl-C) interrupts a receive with a timeout even with
                 // SA_RESTART; the loop looks at `stop` next.

@@ -15,6 +15,7 @@ use crate::ft::Wrench;
 use crate::ft::health::{NETFT_LATCHED_MONITOR, SensorModel};
 use crate::ft::rdt::{Calibration, Command, MAX_RECORDS_PER_DATAGRAM, RdtError, Record, Request};
 use crate::sim::noise::Gaussian;
+use crate::time::{Mono, Nanos};
 
 /// Errors of the device model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -147,20 +148,20 @@ pub enum Fault {
     DropFraction(f64),
     /// Link down: send nothing and ignore requests; the stream keeps counting internally.
     Silence {
-        /// How long, ns.
-        duration_ns: u64,
+        /// How long.
+        duration_ns: Nanos,
     },
     /// OR `status` into every record's status word.
     StatusError {
         /// Status word reported meanwhile.
         status: u32,
-        /// How long, ns.
-        duration_ns: u64,
+        /// How long.
+        duration_ns: Nanos,
     },
     /// ft_sequence and values stop changing (records keep coming with new rdt_sequence).
     Freeze {
-        /// How long, ns.
-        duration_ns: u64,
+        /// How long.
+        duration_ns: Nanos,
     },
     /// Device reboot: ft_sequence restarts from 0, bias and latch are lost, the stream
     /// stops until a new start command.
@@ -191,7 +192,7 @@ struct Stream<P> {
     peer: P,
     per_packet: u32,
     sample_count: u32,
-    base_ns: u64,
+    base_ns: Mono,
     base_index: u64,
     next_index: u64,
     rdt_next: u32,
@@ -199,7 +200,7 @@ struct Stream<P> {
 
 /// If the I/O loop fell further behind than this, the schedule restarts at `now` instead of
 /// bursting out the backlog (the rdt_sequence stays contiguous).
-const MAX_CATCH_UP_NS: u64 = 1_000_000_000;
+const MAX_CATCH_UP_NS: Nanos = Nanos::from_millis(1_000);
 
 /// The device; `P` is the peer address type (a `SocketAddr` in the gateway, anything
 /// `Copy + Eq` in tests).
@@ -208,15 +209,15 @@ pub struct FtDevice<P> {
     config: DeviceConfig,
     rng: Gaussian,
     stream: Option<Stream<P>>,
-    epoch_ns: u64,
+    epoch_ns: Mono,
     ft_base: u32,
     bias: [i64; 6],
     pending_bias: bool,
     latched: bool,
     drop_fraction: f64,
-    silent_until: u64,
-    status_fault: Option<(u32, u64)>,
-    freeze_until: u64,
+    silent_until: Mono,
+    status_fault: Option<(u32, Mono)>,
+    freeze_until: Mono,
     frozen: Option<(u32, [i32; 6])>,
     stats: DeviceStats,
 }
@@ -229,15 +230,15 @@ impl<P: Copy + Eq> FtDevice<P> {
             config,
             rng: Gaussian::new(seed),
             stream: None,
-            epoch_ns: 0,
+            epoch_ns: Mono::ZERO,
             ft_base: config.initial_ft_sequence,
             bias: [0; 6],
             pending_bias: false,
             latched: false,
             drop_fraction: 0.0,
-            silent_until: 0,
+            silent_until: Mono::ZERO,
             status_fault: None,
-            freeze_until: 0,
+            freeze_until: Mono::ZERO,
             frozen: None,
             stats: DeviceStats::default(),
         })
@@ -262,12 +263,12 @@ impl<P: Copy + Eq> FtDevice<P> {
     /// Handles one received request. `Ok(None)`: ignored (link down); `Err`: malformed.
     pub(crate) fn on_request(
         &mut self,
+        now: Mono,
         from: P,
         bytes: &[u8],
-        now_ns: u64,
     ) -> Result<Option<Command>, RdtError> {
         self.stats.requests += 1;
-        if now_ns < self.silent_until {
+        if now < self.silent_until {
             self.stats.ignored_requests += 1;
             return Ok(None);
         }
@@ -287,7 +288,7 @@ impl<P: Copy + Eq> FtDevice<P> {
                     peer: from,
                     per_packet,
                     sample_count: req.sample_count,
-                    base_ns: now_ns,
+                    base_ns: now,
                     base_index: 0,
                     next_index: 0,
                     rdt_next: 1,
@@ -297,40 +298,38 @@ impl<P: Copy + Eq> FtDevice<P> {
         Ok(Some(req.command))
     }
 
-    /// Applies a fault at `now_ns`.
-    pub fn inject(&mut self, fault: Fault, now_ns: u64) {
+    /// Applies a fault at `now`.
+    pub fn inject(&mut self, now: Mono, fault: Fault) {
         match fault {
             Fault::DropFraction(f) => self.drop_fraction = if f.is_nan() { 0.0 } else { f },
-            Fault::Silence { duration_ns } => {
-                self.silent_until = now_ns.saturating_add(duration_ns)
-            }
+            Fault::Silence { duration_ns } => self.silent_until = now.saturating_add(duration_ns),
             Fault::StatusError {
                 status,
                 duration_ns,
-            } => self.status_fault = Some((status, now_ns.saturating_add(duration_ns))),
+            } => self.status_fault = Some((status, now.saturating_add(duration_ns))),
             Fault::Freeze { duration_ns } => {
-                self.freeze_until = now_ns.saturating_add(duration_ns);
+                self.freeze_until = now.saturating_add(duration_ns);
                 self.frozen = None;
             }
             Fault::Restart => {
-                self.epoch_ns = now_ns;
+                self.epoch_ns = now;
                 self.ft_base = 0;
                 self.stream = None;
                 self.bias = [0; 6];
                 self.pending_bias = false;
                 self.latched = false;
                 self.frozen = None;
-                self.freeze_until = 0;
+                self.freeze_until = Mono::ZERO;
             }
             Fault::LatchMonitor => self.latched = true,
         }
     }
 
-    fn record_time(&self, s: &Stream<P>, index: u64) -> u64 {
+    fn record_time(&self, s: &Stream<P>, index: u64) -> Mono {
         let k = u128::from(index.saturating_sub(s.base_index));
         let dt = k * 1_000_000_000 / u128::from(self.config.output_rate_hz);
         s.base_ns
-            .saturating_add(u64::try_from(dt).unwrap_or(u64::MAX))
+            .saturating_add(Nanos::from_ns(u64::try_from(dt).unwrap_or(u64::MAX)))
     }
 
     fn group_len(s: &Stream<P>) -> u64 {
@@ -343,19 +342,19 @@ impl<P: Copy + Eq> FtDevice<P> {
     }
 
     /// Absolute time the next datagram is due, for the I/O loop to sleep to.
-    pub(crate) fn next_deadline(&self) -> Option<u64> {
+    pub(crate) fn next_deadline(&self) -> Option<Mono> {
         let s = self.stream.as_ref()?;
         let n = Self::group_len(s).max(1);
         Some(self.record_time(s, s.next_index + n - 1))
     }
 
-    /// Writes the next datagram due at `now_ns` into `out` (cleared first) and returns its
+    /// Writes the next datagram due at `now` into `out` (cleared first) and returns its
     /// destination and length; `None` when nothing is due. Call until `None`.
-    /// `wrench_source(t_ns)` gives the true wrench at a record's sampling time.
+    /// `wrench_source(t)` gives the true wrench at a record's sampling time.
     pub fn poll(
         &mut self,
-        now_ns: u64,
-        mut wrench_source: impl FnMut(u64) -> Wrench,
+        now: Mono,
+        mut wrench_source: impl FnMut(Mono) -> Wrench,
         out: &mut Vec<u8>,
     ) -> Option<(P, usize)> {
         out.clear();
@@ -367,11 +366,11 @@ impl<P: Copy + Eq> FtDevice<P> {
                 return None;
             }
             let due = self.record_time(&s, s.next_index + n - 1);
-            if due > now_ns {
+            if due > now {
                 return None;
             }
-            if now_ns - due > MAX_CATCH_UP_NS {
-                s.base_ns = now_ns;
+            if now.saturating_since(due) > MAX_CATCH_UP_NS {
+                s.base_ns = now;
                 s.base_index = s.next_index;
             }
             let mut kept = 0;
@@ -381,7 +380,7 @@ impl<P: Copy + Eq> FtDevice<P> {
                 s.next_index += 1;
                 s.rdt_next = s.rdt_next.wrapping_add(1);
                 self.stats.records_generated += 1;
-                let silent = t < self.silent_until || now_ns < self.silent_until;
+                let silent = t < self.silent_until || now < self.silent_until;
                 let dropped = silent || self.rng.uniform() < self.drop_fraction;
                 if dropped {
                     self.stats.records_dropped += 1;
@@ -399,8 +398,8 @@ impl<P: Copy + Eq> FtDevice<P> {
         }
     }
 
-    fn ft_at(&self, t_ns: u64) -> u32 {
-        let ticks = u128::from(t_ns.saturating_sub(self.epoch_ns))
+    fn ft_at(&self, t_ns: Mono) -> u32 {
+        let ticks = u128::from(t_ns.saturating_since(self.epoch_ns).as_ns())
             * u128::from(self.config.internal_rate_hz)
             / 1_000_000_000;
         self.ft_base.wrapping_add(ticks as u32)
@@ -408,9 +407,9 @@ impl<P: Copy + Eq> FtDevice<P> {
 
     fn sample(
         &mut self,
-        t_ns: u64,
+        t_ns: Mono,
         rdt_sequence: u32,
-        wrench_source: &mut impl FnMut(u64) -> Wrench,
+        wrench_source: &mut impl FnMut(Mono) -> Wrench,
     ) -> Record {
         let mut status = 0;
         if self.latched {

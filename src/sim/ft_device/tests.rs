@@ -18,10 +18,10 @@ fn run(d: &mut FtDevice<u8>, until_ns: u64, w: impl Fn(u64) -> Wrench) -> Vec<(u
     let mut got = Vec::new();
     for _ in 0..100_000 {
         let Some(t) = d.next_deadline() else { break };
-        if t > until_ns {
+        if t > Mono::from_ns(until_ns) {
             break;
         }
-        while let Some((peer, len)) = d.poll(t, &w, &mut out) {
+        while let Some((peer, len)) = d.poll(t, |m| w(m.as_ns()), &mut out) {
             assert_eq!(len, out.len());
             got.push((peer, decode_datagram(&out).unwrap().collect()));
         }
@@ -42,7 +42,8 @@ fn rdts(d: &[(u8, Vec<Record>)]) -> Vec<u32> {
 #[test]
 fn realtime_one_record_per_datagram_and_ft_rate() {
     let mut d = device(DeviceConfig::default());
-    d.on_request(1, &req(Command::StartRealtime, 0), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 0))
+        .unwrap();
     let got = run(&mut d, 9 * MS, fx(0.0));
     assert_eq!(got.len(), 10);
     assert!(got.iter().all(|(p, r)| *p == 1 && r.len() == 1));
@@ -55,10 +56,11 @@ fn realtime_one_record_per_datagram_and_ft_rate() {
 #[test]
 fn second_client_takes_over() {
     let mut d = device(DeviceConfig::default());
-    d.on_request(1, &req(Command::StartRealtime, 0), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 0))
+        .unwrap();
     let a = run(&mut d, 4 * MS, fx(0.0));
     assert_eq!(rdts(&a), [1, 2, 3, 4, 5]);
-    d.on_request(2, &req(Command::StartRealtime, 0), 5 * MS)
+    d.on_request(Mono::from_ns(5 * MS), 2, &req(Command::StartRealtime, 0))
         .unwrap();
     let b = run(&mut d, 9 * MS, fx(0.0));
     assert!(b.iter().all(|(p, _)| *p == 2), "old client gets nothing");
@@ -75,7 +77,8 @@ fn second_client_takes_over() {
 #[test]
 fn sample_count_stops_after_n() {
     let mut d = device(DeviceConfig::default());
-    d.on_request(1, &req(Command::StartRealtime, 5), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 5))
+        .unwrap();
     let got = run(&mut d, 100 * MS, fx(0.0));
     assert_eq!(rdts(&got), [1, 2, 3, 4, 5]);
     assert_eq!(d.next_deadline(), None);
@@ -85,8 +88,10 @@ fn sample_count_stops_after_n() {
 #[test]
 fn stop_ends_stream() {
     let mut d = device(DeviceConfig::default());
-    d.on_request(1, &req(Command::StartRealtime, 0), 0).unwrap();
-    d.on_request(3, &req(Command::Stop, 0), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 0))
+        .unwrap();
+    d.on_request(Mono::from_ns(0), 3, &req(Command::Stop, 0))
+        .unwrap();
     assert_eq!(d.next_deadline(), None);
     assert!(run(&mut d, 100 * MS, fx(0.0)).is_empty());
 }
@@ -98,12 +103,15 @@ fn buffered_packs_records_per_packet() {
         ..DeviceConfig::default()
     };
     let mut d = device(config);
-    d.on_request(1, &req(Command::StartBuffered, 25), 0)
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartBuffered, 25))
         .unwrap();
     // the first datagram is due when its 10th record is sampled
-    assert_eq!(d.next_deadline(), Some(9 * MS));
+    assert_eq!(d.next_deadline(), Some(Mono::from_ns(9 * MS)));
     let mut out = Vec::new();
-    assert!(d.poll(9 * MS - 1, fx(0.0), &mut out).is_none());
+    assert!(
+        d.poll(Mono::from_ns(9 * MS - 1), |m| fx(0.0)(m.as_ns()), &mut out)
+            .is_none()
+    );
     let got = run(&mut d, 100 * MS, fx(0.0));
     let lens: Vec<usize> = got.iter().map(|(_, r)| r.len()).collect();
     assert_eq!(lens, [10, 10, 5]);
@@ -118,14 +126,15 @@ fn calibrated_counts_offset_and_bias() {
         ..DeviceConfig::default()
     };
     let mut d = device(config);
-    d.on_request(1, &req(Command::StartRealtime, 1), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 1))
+        .unwrap();
     let w = |_| Wrench::from([1.0, -2.0, 3.0, 0.1, -0.2, 0.3]);
     let got = run(&mut d, 10 * MS, w);
     assert_eq!(got[0].1[0].counts, [1500, -2000, 3000, 50, -100, 275]);
     // bias: subsequent output subtracts the raw reading at bias time
-    d.on_request(1, &req(Command::SetSoftwareBias, 0), 20 * MS)
+    d.on_request(Mono::from_ns(20 * MS), 1, &req(Command::SetSoftwareBias, 0))
         .unwrap();
-    d.on_request(1, &req(Command::StartRealtime, 0), 20 * MS)
+    d.on_request(Mono::from_ns(20 * MS), 1, &req(Command::StartRealtime, 0))
         .unwrap();
     let got = run(&mut d, 20 * MS, w);
     assert_eq!(got[0].1[0].counts, [0; 6]);
@@ -142,7 +151,8 @@ fn saturation_clamps_and_flags() {
         ..DeviceConfig::default()
     };
     let mut d = device(config);
-    d.on_request(1, &req(Command::StartRealtime, 2), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 2))
+        .unwrap();
     let got = run(&mut d, 10 * MS, |t| {
         let f = if t == 0 { -5.0 } else { 0.0005 };
         Wrench::from([f, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -163,7 +173,7 @@ fn noise_is_seeded_and_gaussian_sized() {
     };
     let collect = |seed| {
         let mut d: FtDevice<u8> = FtDevice::new(config, seed).unwrap();
-        d.on_request(1, &req(Command::StartRealtime, 4000), 0)
+        d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 4000))
             .unwrap();
         run(&mut d, u64::MAX, fx(0.0))
             .into_iter()
@@ -189,8 +199,8 @@ fn noise_is_seeded_and_gaussian_sized() {
 #[test]
 fn drop_fraction_leaves_gaps() {
     let mut d = device(DeviceConfig::default());
-    d.inject(Fault::DropFraction(0.5), 0);
-    d.on_request(1, &req(Command::StartRealtime, 1000), 0)
+    d.inject(Mono::from_ns(0), Fault::DropFraction(0.5));
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 1000))
         .unwrap();
     let got = rdts(&run(&mut d, u64::MAX, fx(0.0)));
     assert!(got.len() > 350 && got.len() < 650, "{}", got.len());
@@ -201,17 +211,18 @@ fn drop_fraction_leaves_gaps() {
 #[test]
 fn silence_sends_nothing_ignores_requests_then_resumes() {
     let mut d = device(DeviceConfig::default());
-    d.on_request(1, &req(Command::StartRealtime, 0), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 0))
+        .unwrap();
     run(&mut d, 9 * MS, fx(0.0));
     d.inject(
+        Mono::from_ns(10 * MS),
         Fault::Silence {
-            duration_ns: 20 * MS,
+            duration_ns: Nanos::from_ns(20 * MS),
         },
-        10 * MS,
     );
     assert!(run(&mut d, 29 * MS, fx(0.0)).is_empty());
     assert_eq!(
-        d.on_request(2, &req(Command::StartRealtime, 0), 15 * MS),
+        d.on_request(Mono::from_ns(15 * MS), 2, &req(Command::StartRealtime, 0)),
         Ok(None)
     );
     let after = run(&mut d, 32 * MS, fx(0.0));
@@ -222,13 +233,14 @@ fn silence_sends_nothing_ignores_requests_then_resumes() {
 #[test]
 fn status_error_for_a_while() {
     let mut d = device(DeviceConfig::default());
-    d.on_request(1, &req(Command::StartRealtime, 0), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 0))
+        .unwrap();
     d.inject(
+        Mono::from_ns(0),
         Fault::StatusError {
             status: 0x8000_0004,
-            duration_ns: 3 * MS,
+            duration_ns: Nanos::from_ns(3 * MS),
         },
-        0,
     );
     let st: Vec<u32> = run(&mut d, 5 * MS, fx(0.0))
         .iter()
@@ -240,12 +252,13 @@ fn status_error_for_a_while() {
 #[test]
 fn freeze_holds_ft_and_values() {
     let mut d = device(DeviceConfig::default());
-    d.on_request(1, &req(Command::StartRealtime, 0), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 0))
+        .unwrap();
     d.inject(
+        Mono::from_ns(0),
         Fault::Freeze {
-            duration_ns: 3 * MS,
+            duration_ns: Nanos::from_ns(3 * MS),
         },
-        0,
     );
     let got = run(&mut d, 4 * MS, |t| {
         Wrench::from([t as f64 * 1e-9, 0.0, 0.0, 0.0, 0.0, 0.0])
@@ -264,12 +277,13 @@ fn restart_stops_stream_and_resets_ft() {
         ..DeviceConfig::default()
     };
     let mut d = device(config);
-    d.on_request(1, &req(Command::StartRealtime, 0), 0).unwrap();
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 0))
+        .unwrap();
     let before = run(&mut d, 10 * MS, fx(0.0));
     assert_eq!(before.last().unwrap().1[0].ft_sequence, 1_000_070);
-    d.inject(Fault::Restart, 11 * MS);
+    d.inject(Mono::from_ns(11 * MS), Fault::Restart);
     assert_eq!(d.next_deadline(), None);
-    d.on_request(1, &req(Command::StartRealtime, 0), 12 * MS)
+    d.on_request(Mono::from_ns(12 * MS), 1, &req(Command::StartRealtime, 0))
         .unwrap();
     let after = run(&mut d, 12 * MS, fx(0.0));
     assert_eq!(after[0].1[0].rdt_sequence, 1);
@@ -279,12 +293,17 @@ fn restart_stops_stream_and_resets_ft() {
 #[test]
 fn latch_and_reset() {
     let mut d = device(DeviceConfig::default());
-    d.inject(Fault::LatchMonitor, 0);
-    d.on_request(1, &req(Command::StartRealtime, 1), 0).unwrap();
-    assert_eq!(run(&mut d, MS, fx(0.0))[0].1[0].status, 0x8001_0000);
-    d.on_request(1, &req(Command::ResetThresholdLatch, 0), 2 * MS)
+    d.inject(Mono::from_ns(0), Fault::LatchMonitor);
+    d.on_request(Mono::from_ns(0), 1, &req(Command::StartRealtime, 1))
         .unwrap();
-    d.on_request(1, &req(Command::StartRealtime, 1), 2 * MS)
+    assert_eq!(run(&mut d, MS, fx(0.0))[0].1[0].status, 0x8001_0000);
+    d.on_request(
+        Mono::from_ns(2 * MS),
+        1,
+        &req(Command::ResetThresholdLatch, 0),
+    )
+    .unwrap();
+    d.on_request(Mono::from_ns(2 * MS), 1, &req(Command::StartRealtime, 1))
         .unwrap();
     assert_eq!(run(&mut d, 3 * MS, fx(0.0))[0].1[0].status, 0);
 }
@@ -292,8 +311,14 @@ fn latch_and_reset() {
 #[test]
 fn malformed_requests_rejected() {
     let mut d = device(DeviceConfig::default());
-    assert!(d.on_request(1, &[0x12, 0x34, 0, 2], 0).is_err());
-    assert!(d.on_request(1, &[0, 0, 0, 2, 0, 0, 0, 0], 0).is_err());
+    assert!(
+        d.on_request(Mono::from_ns(0), 1, &[0x12, 0x34, 0, 2])
+            .is_err()
+    );
+    assert!(
+        d.on_request(Mono::from_ns(0), 1, &[0, 0, 0, 2, 0, 0, 0, 0])
+            .is_err()
+    );
     assert_eq!(d.stats().rejected_requests, 2);
     assert_eq!(d.next_deadline(), None);
 }
