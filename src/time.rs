@@ -107,6 +107,11 @@ impl UnixNs {
     pub const fn saturating_add(self, span: Nanos) -> Self {
         Self(self.0.saturating_add(span.0))
     }
+
+    /// `span` earlier, the epoch at least.
+    pub const fn saturating_sub(self, span: Nanos) -> Self {
+        Self(self.0.saturating_sub(span.0))
+    }
 }
 
 impl Nanos {

@@ -226,7 +226,7 @@ fn run_recording(
     } else {
         "unstable (experiment runs it anyway)"
     });
-    let mut recorder = LockstepRecorder::create(cfg, meta, clock::unix_now().as_ns())?;
+    let mut recorder = LockstepRecorder::create(cfg, meta, clock::unix_now())?;
     let outcome = experiment::run_gateway(s, rsi, gw, Some(&mut recorder))?;
     let stats = recorder.finish()?;
     eprintln!(

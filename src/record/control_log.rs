@@ -14,6 +14,8 @@ use tracing::field::{Field, Visit};
 use tracing_subscriber::Layer;
 use tracing_subscriber::layer::Context;
 
+use crate::time::UnixNs;
+
 /// Warnings and errors the tap keeps per recorder (older ones are dropped
 /// and counted when a recorder falls this far behind).
 pub const TAP_CAPACITY: usize = 256;
@@ -32,7 +34,7 @@ const NOT_TAPPED: [&str; 3] = [
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ControlLog {
     /// Unix time, ns.
-    pub unix_ns: u64,
+    pub unix_ns: UnixNs,
     /// `foxglove.Log` level: 3 WARNING, 4 ERROR.
     pub level: u8,
     /// The `tracing` target (module path), e.g. `forcegate::gateway::sensor`.
@@ -93,7 +95,7 @@ impl<S: tracing::Subscriber> Layer<S> for ControlLogTap {
         let mut text = MessageText::default();
         event.record(&mut text);
         let log = ControlLog {
-            unix_ns: crate::platform::clock::unix_now().as_ns(),
+            unix_ns: crate::platform::clock::unix_now(),
             level,
             target: meta.target().to_string(),
             file: meta.file().unwrap_or_default().to_string(),

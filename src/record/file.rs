@@ -14,6 +14,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::RecordError;
 use super::schema::{self, SCHEMA_VERSION, TOPICS};
+use crate::time::UnixNs;
 
 /// Uncompressed bytes after which a chunk is closed before its flush is due
 /// (half a second of a 7 kHz sensor stays below it, so the four messages of
@@ -60,13 +61,15 @@ impl<W: Seek> Seek for Counting<W> {
 }
 
 /// UTC `yyyymmddThhmmssZ` of Unix-epoch nanoseconds.
-pub(crate) fn utc_stamp(unix_ns: u64) -> String {
+pub(crate) fn utc_stamp(t: UnixNs) -> String {
+    let unix_ns = t.as_ns();
     let (y, mo, d, h, mi, s) = civil(unix_ns);
     format!("{y:04}{mo:02}{d:02}T{h:02}{mi:02}{s:02}Z")
 }
 
 /// RFC 3339 UTC with milliseconds, e.g. `2026-05-01T14:03:07.123Z`.
-pub(crate) fn rfc3339(unix_ns: u64) -> String {
+pub(crate) fn rfc3339(t: UnixNs) -> String {
+    let unix_ns = t.as_ns();
     let (y, mo, d, h, mi, s) = civil(unix_ns);
     let ms = (unix_ns / 1_000_000) % 1000;
     format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{ms:03}Z")
@@ -98,7 +101,7 @@ fn civil(unix_ns: u64) -> (i64, u32, u32, u32, u32, u32) {
 }
 
 /// `forcegate-<stamp>-<law>.mcap` in `dir`, or with `-2`, `-3`, … if taken.
-pub(crate) fn session_path(dir: &Path, unix_ns: u64, law: &str) -> PathBuf {
+pub(crate) fn session_path(dir: &Path, unix_ns: UnixNs, law: &str) -> PathBuf {
     let stem = format!("forcegate-{}-{law}", utc_stamp(unix_ns));
     let first = dir.join(format!("{stem}.mcap"));
     if !first.exists() {
@@ -200,8 +203,8 @@ pub struct McapFile {
     channels: [u16; TOPICS.len()],
     sequence: [u32; TOPICS.len()],
     len: Arc<AtomicU64>,
-    /// log_time of the first message (Unix ns).
-    pub start_ns: u64,
+    /// log_time of the first message.
+    pub start_ns: UnixNs,
     /// Messages written, per topic (in [`TOPICS`] order).
     pub counts: [u64; TOPICS.len()],
 }
@@ -211,7 +214,7 @@ impl McapFile {
     /// records, and flushes them so even a file killed at once is readable.
     pub fn create(
         path: &Path,
-        start_ns: u64,
+        start_ns: UnixNs,
         metadata: &BTreeMap<String, BTreeMap<String, String>>,
     ) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|source| RecordError::Create {
@@ -287,8 +290,8 @@ impl McapFile {
     pub fn write(
         &mut self,
         topic: usize,
-        log_time: u64,
-        publish_time: u64,
+        log_time: UnixNs,
+        publish_time: UnixNs,
         data: &[u8],
     ) -> Result<(), RecordError> {
         let (Some(&channel_id), Some(seq)) =
@@ -300,8 +303,8 @@ impl McapFile {
         let header = mcap::records::MessageHeader {
             channel_id,
             sequence: *seq,
-            log_time,
-            publish_time,
+            log_time: log_time.as_ns(),
+            publish_time: publish_time.as_ns(),
         };
         let result = match self.writer.as_mut() {
             Some(w) => w.write_to_known_channel(&header, data),
@@ -390,11 +393,17 @@ mod tests {
     fn utc_names() {
         // 2026-05-01T14:03:07Z
         let ns = 1_777_644_187_000_000_000u64;
-        assert_eq!(utc_stamp(ns), "20260501T140307Z");
-        assert_eq!(rfc3339(ns + 123_000_000), "2026-05-01T14:03:07.123Z");
-        assert_eq!(utc_stamp(0), "19700101T000000Z");
+        assert_eq!(utc_stamp(UnixNs::from_ns(ns)), "20260501T140307Z");
+        assert_eq!(
+            rfc3339(UnixNs::from_ns(ns + 123_000_000)),
+            "2026-05-01T14:03:07.123Z"
+        );
+        assert_eq!(utc_stamp(UnixNs::from_ns(0)), "19700101T000000Z");
         // a leap day
-        assert_eq!(utc_stamp(951_782_400_000_000_000), "20000229T000000Z");
+        assert_eq!(
+            utc_stamp(UnixNs::from_ns(951_782_400_000_000_000)),
+            "20000229T000000Z"
+        );
     }
 
     #[test]

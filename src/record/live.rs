@@ -32,6 +32,7 @@ use foxglove::{
 use thiserror::Error;
 
 use super::schema::{self, SCHEMA_VERSION, TOPICS};
+use crate::time::UnixNs;
 
 /// Messages each client's queue holds before its oldest are dropped: about
 /// 3 s of every topic with a 1 kHz sensor (one telegram: 4 messages; one
@@ -114,7 +115,7 @@ impl LiveFeed {
     /// One message of topic `topic` (index in [`TOPICS`]) with its `log_time`
     /// (Unix ns): queued for every subscribed client, never waiting. Nothing
     /// happens while nobody subscribed to the topic.
-    pub fn publish(&self, topic: usize, log_time: u64, json: &[u8]) {
+    pub fn publish(&self, topic: usize, log_time: UnixNs, json: &[u8]) {
         let Some(ch) = self.channels.get(topic) else {
             return;
         };
@@ -122,7 +123,7 @@ impl LiveFeed {
             ch.log_with_meta(
                 json,
                 PartialMetadata {
-                    log_time: Some(log_time),
+                    log_time: Some(log_time.as_ns()),
                 },
             );
             self.published.fetch_add(1, Ordering::Relaxed);

@@ -16,6 +16,7 @@ use crate::cycle::event::{EventLevel, GatewayEvent};
 use crate::cycle::record::{CycleRecord, ReplyKind};
 use crate::ft::SampleRecord;
 use crate::ft::client::RecordFate;
+use crate::time::UnixNs;
 
 /// `{sec, nsec}` as Foxglove's `time`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -27,8 +28,9 @@ pub struct Time {
 }
 
 impl Time {
-    /// From Unix-epoch nanoseconds (saturating in 2106).
-    pub(crate) fn from_ns(ns: u64) -> Self {
+    /// From a Unix-epoch instant (saturating in 2106).
+    pub(crate) fn from_unix(t: UnixNs) -> Self {
+        let ns = t.as_ns();
         Self {
             sec: u32::try_from(ns / 1_000_000_000).unwrap_or(u32::MAX),
             nsec: (ns % 1_000_000_000) as u32,
@@ -508,17 +510,17 @@ impl MessageBuilder {
         v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
     }
 
-    /// The four per-telegram messages of `r`, stamped `stamp_ns` (Unix).
+    /// The four per-telegram messages of `r`, stamped `stamp`.
     pub fn cycle(
         &mut self,
         r: &CycleRecord,
-        stamp_ns: u64,
+        stamp: UnixNs,
         dropped: Dropped,
     ) -> (RsiState, RsiCorrection, ControlState, Timing) {
         let s = &r.state;
         let o = &r.output;
         let header = |frame: &str| Header {
-            stamp: Time::from_ns(stamp_ns),
+            stamp: Time::from_unix(stamp),
             frame_id: frame.to_string(),
         };
         if let Some(p) = s.actual
@@ -624,13 +626,13 @@ impl MessageBuilder {
     }
 }
 
-/// `/ft/wrench` of one sample, stamped `stamp_ns` (Unix).
-pub fn wrench(s: &SampleRecord, stamp_ns: u64) -> WrenchStamped {
+/// `/ft/wrench` of one sample, stamped `stamp`.
+pub fn wrench(s: &SampleRecord, stamp: UnixNs) -> WrenchStamped {
     let f = s.wrench.force;
     let t = s.wrench.torque;
     WrenchStamped {
         header: Header {
-            stamp: Time::from_ns(stamp_ns),
+            stamp: Time::from_unix(stamp),
             frame_id: "sensor".into(),
         },
         force: Vector3::from(f.x, f.y, f.z).unwrap_or_default(),
@@ -643,10 +645,10 @@ pub fn wrench(s: &SampleRecord, stamp_ns: u64) -> WrenchStamped {
     }
 }
 
-/// `/gateway/log` of one gateway event, stamped `stamp_ns` (Unix).
-pub(crate) fn event_log(e: &GatewayEvent, stamp_ns: u64) -> Log {
+/// `/gateway/log` of one gateway event, stamped `stamp`.
+pub(crate) fn event_log(e: &GatewayEvent, stamp: UnixNs) -> Log {
     Log {
-        timestamp: Time::from_ns(stamp_ns),
+        timestamp: Time::from_unix(stamp),
         level: log_level(e.kind.level()),
         message: e.kind.to_string(),
         name: format!("forcegate.{}", e.kind.name()),
@@ -660,7 +662,7 @@ pub(crate) fn event_log(e: &GatewayEvent, stamp_ns: u64) -> Log {
 pub fn control_log(l: &crate::record::control_log::ControlLog) -> Log {
     let module = l.target.strip_prefix("forcegate::").unwrap_or(&l.target);
     Log {
-        timestamp: Time::from_ns(l.unix_ns),
+        timestamp: Time::from_unix(l.unix_ns),
         level: l.level,
         message: l.message.clone(),
         name: format!("forcegate.{}", module.replace("::", ".")),
@@ -670,9 +672,9 @@ pub fn control_log(l: &crate::record::control_log::ControlLog) -> Log {
 }
 
 /// `/gateway/log` of the recorder's own notes (rotation, drops, failure).
-pub(crate) fn recorder_log(level: u8, message: String, stamp_ns: u64) -> Log {
+pub(crate) fn recorder_log(level: u8, message: String, stamp: UnixNs) -> Log {
     Log {
-        timestamp: Time::from_ns(stamp_ns),
+        timestamp: Time::from_unix(stamp),
         level,
         message,
         name: "forcegate.recorder".into(),

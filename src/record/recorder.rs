@@ -28,6 +28,7 @@ use crate::cycle::record::{CycleRecord, RecordSink};
 use crate::ft::SampleRecord;
 use crate::platform::clock;
 use crate::record::control_log::ControlLogSubscription;
+use crate::time::UnixNs;
 
 /// Cycle records the ring holds: 16 s at 4 ms.
 pub const CYCLE_RING: usize = 4096;
@@ -264,7 +265,7 @@ impl LockstepRecorder {
     pub fn create(
         cfg: RecorderConfig,
         metadata: Metadata,
-        start_unix_ns: u64,
+        start_unix_ns: UnixNs,
     ) -> Result<Self, RecordError> {
         check_target(&cfg.target, cfg.overwrite)?;
         let shared = Arc::new(Shared::new(
@@ -272,7 +273,7 @@ impl LockstepRecorder {
             Arc::new(AtomicU64::new(0)),
         ));
         Ok(Self {
-            sessions: Sessions::new(cfg, metadata, i128::from(start_unix_ns), shared),
+            sessions: Sessions::new(cfg, metadata, i128::from(start_unix_ns.as_ns()), shared),
         })
     }
 

@@ -518,7 +518,7 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
         if stop.is_some() && *stop != was {
             stops.push(SafetyStop {
                 t_s: row.t,
-                time: rfc3339(row.log_time),
+                time: rfc3339(crate::time::UnixNs::from_ns(row.log_time)),
                 ipoc: *ipoc,
                 reason: stop.clone().unwrap_or_default(),
             });
@@ -562,8 +562,8 @@ fn finish(session: u64, mut a: Acc) -> RunReport {
         source: a.source,
         session,
         restarts: session.saturating_sub(1),
-        start: a.first.map(rfc3339),
-        end: a.last.map(rfc3339),
+        start: a.first.map(|t| rfc3339(crate::time::UnixNs::from_ns(t))),
+        end: a.last.map(|t| rfc3339(crate::time::UnixNs::from_ns(t))),
         end_unix_ns: a.last,
         telegrams: a.states.len() as u64,
         late: a.late,

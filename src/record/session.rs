@@ -22,7 +22,7 @@ use crate::cycle::event::GatewayEvent;
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
 use crate::record::control_log::ControlLog;
-use crate::time::{Mono, Nanos};
+use crate::time::{Mono, Nanos, UnixNs};
 
 /// Index of each topic in [`TOPICS`].
 const STATE: usize = 0;
@@ -152,7 +152,7 @@ pub struct Metadata {
     /// The scenario, for simulated runs.
     pub scenario: Option<String>,
     /// When the process started recording, Unix ns.
-    pub started_unix_ns: u64,
+    pub started_unix_ns: UnixNs,
     /// Where the wrench came from: `"ati"`, `"virtual"` or `"none"`.
     pub sensor: String,
     /// The virtual environment (`serve --virtual-environment`): its file, its
@@ -183,7 +183,7 @@ impl Metadata {
             host: host_name(),
             version: env!("CARGO_PKG_VERSION").to_string(),
             scenario: None,
-            started_unix_ns: crate::platform::clock::unix_now().as_ns(),
+            started_unix_ns: crate::platform::clock::unix_now(),
             sensor: if config.sensor.virtual_environment.is_some() {
                 "virtual"
             } else if config.sensor.address.is_some() {
@@ -310,7 +310,7 @@ pub(crate) struct Sessions {
     /// Session of the open file.
     session: Option<u64>,
     /// publish_time = base + cycle_index × cycle.
-    publish_base_ns: u64,
+    publish_base_ns: UnixNs,
     part: u32,
     last_cycle_ns: Option<Mono>,
     last_flush_ns: Option<Mono>,
@@ -342,7 +342,7 @@ impl Sessions {
             offset_ns,
             file: None,
             session: None,
-            publish_base_ns: 0,
+            publish_base_ns: UnixNs::EPOCH,
             part: 0,
             last_cycle_ns: None,
             last_flush_ns: None,
@@ -372,16 +372,18 @@ impl Sessions {
         !matches!(self.cfg.target, Target::LiveOnly) && !self.failed()
     }
 
-    fn unix(&self, mono: Mono) -> u64 {
-        u64::try_from((i128::from(mono.as_ns()) + self.offset_ns).max(0)).unwrap_or(u64::MAX)
+    fn unix(&self, mono: Mono) -> UnixNs {
+        UnixNs::from_ns(
+            u64::try_from((i128::from(mono.as_ns()) + self.offset_ns).max(0)).unwrap_or(u64::MAX),
+        )
     }
 
     fn failed(&self) -> bool {
         self.first_error.is_some()
     }
 
-    fn cycle_ns(&self) -> u64 {
-        u64::try_from(self.cfg.cycle.as_nanos()).unwrap_or(u64::MAX)
+    fn cycle_ns(&self) -> Nanos {
+        Nanos::from_duration(self.cfg.cycle)
     }
 
     /// One answered telegram.
@@ -427,7 +429,7 @@ impl Sessions {
         }
         let publish = self
             .publish_base_ns
-            .saturating_add(r.state.cycle_index.saturating_mul(self.cycle_ns()));
+            .saturating_add(self.cycle_ns().saturating_mul(r.state.cycle_index));
         let dropped = self.shared.dropped();
         let (state, correction, control, timing) = self.builder.cycle(r, log, dropped);
         self.write_json(STATE, log, publish, &state);
@@ -568,19 +570,19 @@ impl Sessions {
         self.first_error.take()
     }
 
-    fn rotation_due(&self, log: u64) -> bool {
+    fn rotation_due(&self, log: UnixNs) -> bool {
         let Some(f) = &self.file else { return false };
-        let max_ns = u64::try_from(self.cfg.max_duration.as_nanos()).unwrap_or(u64::MAX);
-        f.bytes() >= self.cfg.max_file_size || log.saturating_sub(f.start_ns) >= max_ns
+        let max = Nanos::from_duration(self.cfg.max_duration);
+        f.bytes() >= self.cfg.max_file_size || log.saturating_since(f.start_ns) >= max
     }
 
-    fn start_session(&mut self, r: &CycleRecord, log: u64) {
+    fn start_session(&mut self, r: &CycleRecord, log: UnixNs) {
         self.session = Some(r.session);
         self.publish_base_ns =
-            log.saturating_sub(r.state.cycle_index.saturating_mul(self.cycle_ns()));
+            log.saturating_sub(self.cycle_ns().saturating_mul(r.state.cycle_index));
     }
 
-    fn metadata(&self, session: u64, start: u64) -> BTreeMap<String, BTreeMap<String, String>> {
+    fn metadata(&self, session: u64, start: UnixNs) -> BTreeMap<String, BTreeMap<String, String>> {
         let m = &self.meta;
         let mut info = BTreeMap::from([
             ("version".to_string(), m.version.clone()),
@@ -589,11 +591,11 @@ impl Sessions {
             ("host".into(), m.host.clone()),
             ("law".into(), self.cfg.control.law.name().into()),
             ("started".into(), file::rfc3339(m.started_unix_ns)),
-            ("run_id".into(), m.started_unix_ns.to_string()),
+            ("run_id".into(), m.started_unix_ns.as_ns().to_string()),
             ("file_start".into(), file::rfc3339(start)),
             ("session".into(), session.to_string()),
             ("part".into(), self.part.to_string()),
-            ("cycle_ns".into(), self.cycle_ns().to_string()),
+            ("cycle_ns".into(), self.cycle_ns().as_ns().to_string()),
             (
                 "wrench".into(),
                 match self.cfg.wrench {
@@ -641,7 +643,7 @@ impl Sessions {
         out
     }
 
-    fn open(&mut self, r: &CycleRecord, log: u64) {
+    fn open(&mut self, r: &CycleRecord, log: UnixNs) {
         let rotated = self.file.is_some() && self.session == Some(r.session);
         self.close();
         if self.failed() {
@@ -801,7 +803,7 @@ impl Sessions {
     }
 
     /// One message, serialised once: into the open file and to the live view.
-    fn write_json(&mut self, topic: usize, log: u64, publish: u64, value: &impl Serialize) {
+    fn write_json(&mut self, topic: usize, log: UnixNs, publish: UnixNs, value: &impl Serialize) {
         let live = self.live.as_ref().filter(|_| !self.replaying);
         let to_file = !self.failed() && self.file.is_some();
         if !to_file && live.is_none() {

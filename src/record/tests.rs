@@ -17,7 +17,7 @@ use crate::cycle::record::{CycleRecord, ReplyKind};
 use crate::cycle::{CycleOutput, RobotState, StopReason};
 use crate::ft::client::RecordFate;
 use crate::ft::{SampleRecord, Wrench};
-use crate::time::{Mono, Nanos};
+use crate::time::{Mono, Nanos, UnixNs};
 
 const CYCLE_NS: u64 = 12_000_000;
 /// 2026-05-01T14:03:07Z
@@ -206,7 +206,7 @@ fn every_message_matches_its_schema() {
     let mut b = MessageBuilder::new(&control());
     let mut checked = [0; TOPICS.len()];
     for k in [0, 12, 99] {
-        let (st, co, cs, ti) = b.cycle(&record(1, k), START, Dropped::default());
+        let (st, co, cs, ti) = b.cycle(&record(1, k), UnixNs::from_ns(START), Dropped::default());
         let values = [
             (0, serde_json::to_value(&st).unwrap()),
             (1, serde_json::to_value(&co).unwrap()),
@@ -237,7 +237,7 @@ fn every_message_matches_its_schema() {
             );
         }
     }
-    let w = serde_json::to_value(message::wrench(&sample(5, 1), START)).unwrap();
+    let w = serde_json::to_value(message::wrench(&sample(5, 1), UnixNs::from_ns(START))).unwrap();
     validate(&schema::schema(TOPICS[2]), &w, "/ft/wrench").unwrap();
     let ev = GatewayEvent {
         at_ns: Mono::from_ns(1),
@@ -247,7 +247,7 @@ fn every_message_matches_its_schema() {
             rsi_stop: true,
         },
     };
-    let l = serde_json::to_value(message::event_log(&ev, START)).unwrap();
+    let l = serde_json::to_value(message::event_log(&ev, UnixNs::from_ns(START))).unwrap();
     validate(&schema::schema(TOPICS[5]), &l, "/gateway/log").unwrap();
     assert_eq!(l["level"], 4);
     assert_eq!(l["name"], "forcegate.safety_stop");
