@@ -63,7 +63,7 @@ fn publishing_cycle_state_never_allocates() {
             samples: i * 4,
             lost: 0,
             stale: 0,
-            age_ns: Some(300_000),
+            age_ns: Some(forcegate::time::Nanos::from_ns(300_000)),
             fresh: true,
         });
         telemetry.store_control(&ControlTelemetry {

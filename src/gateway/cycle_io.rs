@@ -74,7 +74,7 @@ impl CycleIo for GatewayIo {
                     samples: h.received,
                     lost: h.lost,
                     stale: self.sensor_unusable,
-                    age_ns: h.age_ns.map(Nanos::as_ns),
+                    age_ns: h.age_ns,
                     fresh: input.usable,
                 });
             } else if let SensorSource::Virtual(_) = self.sensor {
@@ -84,7 +84,7 @@ impl CycleIo for GatewayIo {
                     samples: self.virtual_samples,
                     lost: 0,
                     stale: self.sensor_unusable,
-                    age_ns: Some(0),
+                    age_ns: Some(Nanos::ZERO),
                     fresh: input.usable,
                 });
             }

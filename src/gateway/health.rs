@@ -113,7 +113,7 @@ pub(crate) fn evaluate(
         reasons.push(match snap.sensor.age_ns {
             Some(age) => format!(
                 "sensor not fresh (newest sample {:.1} ms old)",
-                age as f64 * 1e-6
+                age.as_ns() as f64 * 1e-6
             ),
             None => "sensor not fresh (no sample yet)".to_string(),
         });
@@ -155,7 +155,7 @@ mod tests {
     fn fresh(t: &Telemetry, fresh: bool) {
         t.store_sensor(&SensorTelemetry {
             samples: 1,
-            age_ns: Some(if fresh { MS } else { 600 * MS }),
+            age_ns: Some(Nanos::from_ns(if fresh { MS } else { 600 * MS })),
             fresh,
             ..SensorTelemetry::default()
         });

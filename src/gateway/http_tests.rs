@@ -127,7 +127,7 @@ async fn routes_methods_and_health() {
     t.record_session_started();
     let fresh = |fresh| SensorTelemetry {
         samples: 1,
-        age_ns: Some(1_000_000),
+        age_ns: Some(crate::time::Nanos::from_ns(1_000_000)),
         fresh,
         ..SensorTelemetry::default()
     };

@@ -270,7 +270,7 @@ impl TelemetryCollector {
             MetricType::Histogram,
         )?;
         h.encode_histogram::<NoLabelSet>(
-            t.sum_ns as f64 * NS,
+            t.sum_ns.as_ns() as f64 * NS,
             t.count(),
             &buckets,
             None::<&HashMap<usize, Exemplar<NoLabelSet, f64>>>,
@@ -300,7 +300,7 @@ impl TelemetryCollector {
             "sensor_sample_age",
             "Age of the newest sample when the cycle read it (NaN before the first).",
             Some(&Unit::Seconds),
-            sensor.age_ns.map_or(f64::NAN, |a| a as f64 * NS),
+            sensor.age_ns.map_or(f64::NAN, |a| a.as_ns() as f64 * NS),
         )?;
         flag(
             enc,

@@ -128,7 +128,7 @@ pub struct SensorTelemetry {
     /// Cycles whose newest sample was not usable (stale, flagged) (cumulative).
     pub stale: u64,
     /// Age of the newest sample when the cycle read it, ns; `None` before the first.
-    pub age_ns: Option<u64>,
+    pub age_ns: Option<Nanos>,
     /// The cycle had usable force.
     pub fresh: bool,
 }
@@ -159,8 +159,8 @@ impl Default for ControlTelemetry {
 pub struct TurnaroundCounts {
     /// Counts per bucket of [`TURNAROUND_BOUNDS_NS`], then the overflow bucket.
     pub buckets: [u64; TURNAROUND_BUCKETS],
-    /// Sum of all recorded turnarounds, ns.
-    pub sum_ns: u64,
+    /// Sum of all recorded turnarounds.
+    pub sum_ns: Nanos,
 }
 
 impl TurnaroundCounts {
@@ -438,7 +438,7 @@ impl Telemetry {
         self.sensor_lost.store(s.lost, Relaxed);
         self.sensor_stale.store(s.stale, Relaxed);
         self.sensor_age_ns
-            .store(s.age_ns.unwrap_or(NO_AGE), Relaxed);
+            .store(s.age_ns.map_or(NO_AGE, Nanos::as_ns), Relaxed);
         self.sensor_fresh.store(s.fresh, Relaxed);
     }
 
@@ -546,13 +546,13 @@ impl Telemetry {
                 buckets: std::array::from_fn(|i| {
                     self.turnaround.get(i).map_or(0, |b| b.load(Relaxed))
                 }),
-                sum_ns: self.turnaround_sum_ns.load(Relaxed),
+                sum_ns: Nanos::from_ns(self.turnaround_sum_ns.load(Relaxed)),
             },
             sensor: SensorTelemetry {
                 samples: self.sensor_samples.load(Relaxed),
                 lost: self.sensor_lost.load(Relaxed),
                 stale: self.sensor_stale.load(Relaxed),
-                age_ns: (age != NO_AGE).then_some(age),
+                age_ns: (age != NO_AGE).then_some(Nanos::from_ns(age)),
                 fresh: self.sensor_fresh.load(Relaxed),
             },
             control: ControlTelemetry {
@@ -617,7 +617,7 @@ pub(crate) fn test_sensor() -> SensorTelemetry {
         samples: 100,
         lost: 2,
         stale: 3,
-        age_ns: Some(1_500_000),
+        age_ns: Some(Nanos::from_ns(1_500_000)),
         fresh: true,
     }
 }
