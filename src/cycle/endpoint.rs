@@ -172,26 +172,29 @@ impl CycleIo for (SensorInput, Vec<GatewayEvent>) {
 ///
 /// ```
 /// # use forcegate::cycle::{SensorInput, endpoint::RsiEndpoint};
+/// # use forcegate::time::Mono;
 /// fn serve(e: &mut RsiEndpoint, io: &mut SensorInput) {
-///     if let Some(reply) = e.answer(0, io) {
-///         reply.sent(1);
+///     if let Some(reply) = e.answer(Mono::ZERO, io) {
+///         reply.sent(Mono::from_ns(1));
 ///     }
-///     let _ = e.answer(2, io);
+///     let _ = e.answer(Mono::from_ns(2), io);
 /// }
 /// ```
 /// ```compile_fail,E0499
 /// # use forcegate::cycle::{SensorInput, endpoint::RsiEndpoint};
+/// # use forcegate::time::Mono;
 /// fn twice(e: &mut RsiEndpoint, io: &mut SensorInput) {
-///     let first = e.answer(0, io); // still out: no second answer, no offer
-///     let _ = e.answer(0, io);
+///     let first = e.answer(Mono::ZERO, io); // still out: no second answer, no offer
+///     let _ = e.answer(Mono::ZERO, io);
 ///     drop(first);
 /// }
 /// ```
 /// ```compile_fail,E0382
 /// # use forcegate::cycle::{SensorInput, endpoint::RsiEndpoint};
+/// # use forcegate::time::Mono;
 /// fn two_outcomes(e: &mut RsiEndpoint, io: &mut SensorInput) {
-///     let reply = e.answer(0, io).unwrap();
-///     reply.sent(1);
+///     let reply = e.answer(Mono::ZERO, io).unwrap();
+///     reply.sent(Mono::from_ns(1));
 ///     reply.failed(); // the outcome consumed it
 /// }
 /// ```
