@@ -33,6 +33,7 @@ use forcegate::ft::rdt::{self, Record};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::rsi::framing::Framer;
 use forcegate::rsi::telegram::{TelegramEncoder, TelegramParser};
+use forcegate::time::Mono;
 
 /// A target body.
 pub type Body = fn(&[u8]);
@@ -174,7 +175,7 @@ pub fn rdt_health(data: &[u8]) {
                             let raw = bytes.get(i * rdt::RECORD_LEN..(i + 1) * rdt::RECORD_LEN);
                             assert_eq!(Some(rec.encode().as_slice()), raw);
                             assert_eq!(Record::from_bytes(&rec.encode()), rec);
-                            health.on_record(&rec, now);
+                            health.on_record(Mono::from_ns(now), &rec);
                             decoded += 1;
                         }
                     }
@@ -185,7 +186,7 @@ pub fn rdt_health(data: &[u8]) {
                 }
             }
         }
-        let s = health.snapshot(now);
+        let s = health.snapshot(Mono::from_ns(now));
         assert_eq!(s.received, decoded, "{s:?}");
         assert_eq!(s.malformed, malformed, "{s:?}");
         assert!(s.rate_hz.is_finite() && s.rate_hz >= 0.0, "{s:?}");
@@ -493,7 +494,7 @@ impl AnswerCheck {
         } = self;
         let (law, rounding) = (*law, *rounding);
         let mut io = (*sensor, Vec::new());
-        let handled = ep.exchange(now, from, datagram, &mut io, reply);
+        let handled = ep.exchange(Mono::from_ns(now), from, datagram, &mut io, reply);
         for ev in io.1 {
             if let forcegate::cycle::event::EventKind::SessionStarted { peer, .. } = ev.kind {
                 last.retain(|(a, _)| *a != peer);

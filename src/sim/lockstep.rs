@@ -17,6 +17,7 @@ use crate::sim::link::{Addresses, Applied, Datagram, Link, Source};
 use crate::sim::mock_krc::{MockError, MockKrc, MockParams, ReplyOutcome};
 use crate::sim::scenario::Scenario;
 use crate::sim::world::World;
+use crate::time::{Mono, Nanos};
 
 /// The boot identity lockstep state records carry (one simulated boot).
 const LOCKSTEP_BOOT: u64 = 1;
@@ -106,7 +107,7 @@ struct Io<'a> {
 impl CycleIo for Io<'_> {
     fn sensor(
         &mut self,
-        _now_ns: u64,
+        _now: Mono,
         _pending: Option<&crate::cycle::endpoint::Pending>,
     ) -> SensorInput {
         self.sensor
@@ -137,8 +138,8 @@ pub struct Lockstep {
     pub world: World,
     /// The link between the two (`LinkStats`: what it did).
     pub link: Link,
-    /// The controller cycle as the gateway counts it (`gw.rsi.cycle`), ns.
-    pub cycle_ns: u64,
+    /// The controller cycle as the gateway counts it (`gw.rsi.cycle`).
+    pub cycle_ns: Nanos,
     rsi: RsiConfig,
     gw: GatewayConfig,
     addresses: Addresses,
@@ -148,7 +149,7 @@ pub struct Lockstep {
     state: Vec<u8>,
     writer: RecordWriter,
     down: bool,
-    gap_ns: u64,
+    gap_ns: Nanos,
     cycle_s: f64,
     telegram: Vec<u8>,
     reply: Vec<u8>,
@@ -166,7 +167,7 @@ impl Lockstep {
         gw: &GatewayConfig,
         robot: MockParams,
     ) -> Result<Self, ExperimentError> {
-        let cycle_ns = u64::try_from(gw.rsi.cycle.as_nanos()).unwrap_or(u64::MAX);
+        let cycle_ns = Nanos::from_duration(gw.rsi.cycle);
         let crashes = s.link.faults.gateway_crashes(cycle_ns);
         Ok(Self {
             endpoint: RsiEndpoint::new(rsi, gw)?,
@@ -206,7 +207,7 @@ impl Lockstep {
         let mut sensor = self.world.sense(pose, self.cycle_s);
         observer.sense(k, &mut sensor);
         let true_force = self.world.true_force();
-        let now = k * self.cycle_ns;
+        let now = Mono::ZERO + self.cycle_ns * k;
         self.link.recycle(&mut self.arriving);
         self.link.transmit(now, &self.telegram, &mut self.arriving);
         let keep_state = !self.crashes.is_empty();
@@ -230,7 +231,7 @@ impl Lockstep {
             }
             observer.exchange(&Exchange {
                 cycle: k,
-                t: now as f64 * 1e-9,
+                t: now.as_ns() as f64 * 1e-9,
                 source: d.source,
                 from,
                 fault: d.fault,
@@ -263,12 +264,12 @@ impl Lockstep {
             }
             if until == Some(k) {
                 self.endpoint = RsiEndpoint::new(&self.rsi, &self.gw)?;
-                let now = k * self.cycle_ns;
+                let now = Mono::ZERO + self.cycle_ns * k;
                 // `cold`: the new process has no state file (`rsi.state_file = ""`).
                 let startup = if resume {
                     restart::judge(
-                        &self.state,
                         now,
+                        &self.state,
                         LOCKSTEP_BOOT,
                         self.endpoint.config_hash(),
                         self.gap_ns,
