@@ -271,3 +271,27 @@ fn held_replies_during_a_pass_keep_the_setpoint_and_the_contact_state() {
         );
     }
 }
+
+/// The gateway process dies in the middle of the pass over the rising pad and a
+/// new one resumes 0.1 s later (a `gateway-crash … :resume` of the lockstep link).
+/// The restart record carries the cell the law used, so the new process's tracker
+/// does not start on the config's 82 N/mm against the 20 N/mm pad it had
+/// identified (that retracted the tool: contact lost for 2.16 s, max error 105 N).
+/// Its surface gradient is learnt again over the next travel, so the pass's error
+/// is larger than without a crash, but the press holds.
+#[test]
+fn a_gateway_restart_mid_pass_keeps_the_identified_cell_and_the_contact() {
+    let mut s = Scenario::load(
+        &repo("rsi_configs/scenarios/pass_pad_rising_5deg.toml"),
+        &["link.faults=\"gateway-crash@4.5s..4.6s:resume\"".into()],
+    )
+    .unwrap();
+    let gw = GatewayConfig::load(&repo("rsi_configs/gateway/follow_surface.toml"), &[]).unwrap();
+    let (gw, _) = experiment::own_gateway(&mut s, gw);
+    let out = experiment::run_gateway(&s, None, &gw, None).unwrap();
+    let p = out.metrics.pass.clone().expect("pass metrics");
+    let line = show("crash mid-pass", &p);
+    assert!(out.stopped.is_none(), "{line}: stopped {:?}", out.stopped);
+    assert_eq!(p.contact_losses, 0, "{line}");
+    assert!(p.max_error_n <= 30.0, "{line}");
+}

@@ -333,6 +333,7 @@ fn state_path(name: &str) -> PathBuf {
         in_contact: false,
         gain: 0.0,
         setpoint: None,
+        cell: None,
     };
     RecordWriter::default().write(&mut record, &old);
     std::fs::write(&path, &record).unwrap();

@@ -847,6 +847,7 @@ impl RsiEndpoint {
             in_contact: self.last_output.in_contact,
             gain: self.last_output.gain,
             setpoint: self.cycle.external_setpoint(),
+            cell: self.cycle.cell_in_use(),
         })
     }
 

@@ -534,6 +534,28 @@ impl Cycle {
             in_contact: s.in_contact,
             gain: s.gain,
         };
+        // The predecessor's cell becomes this process's prior until it identifies
+        // its own (the online identification starts empty).
+        if let (Some(l), Some([c_e, t_rob, t_d])) = (&mut self.learning, s.cell)
+            && [c_e, t_rob, t_d].iter().all(|v| v.is_finite())
+            && c_e > 0.0
+            && t_rob >= 0.0
+            && t_d >= 0.0
+        {
+            l.prior.c_e = c_e;
+            l.prior.t_rob = t_rob;
+            l.prior.t_d = t_d;
+            l.told = (c_e, t_rob, t_d);
+            self.controller.set_cell(t_rob, t_d, c_e);
+        }
+    }
+
+    /// The cell the law uses (`[c_E, T_Rob, T_d]`: identified, else the config's)
+    /// when the cycle identifies online, for the restart record.
+    pub fn cell_in_use(&self) -> Option<[f64; 3]> {
+        self.learning
+            .as_ref()
+            .map(|l| [l.told.0, l.told.1, l.told.2])
     }
 
     /// The last run-time setpoint from the telegram in effect.

@@ -31,7 +31,7 @@ use crate::time::{Mono, Nanos};
 /// Bytes of a whole record (header and both slots).
 pub const RECORD_LEN: usize = 1024;
 const MAGIC: &[u8; 8] = b"FGSTATE\0";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 const SLOT: usize = 448;
 const SLOT_OFFSETS: [usize; 2] = [64, 64 + SLOT];
 /// Slot header: seqlock counter (u64), payload CRC (u32), payload length (u32).
@@ -72,6 +72,12 @@ pub struct Snapshot {
     pub gain: f64,
     /// The last run-time setpoint from the telegram.
     pub setpoint: Option<f64>,
+    /// The cell the law used — `[c_E N/mm, T_Rob s, T_d s]`, the online
+    /// identification's where it had identified them, else the config's — when
+    /// it identifies online: a successor goes on with them, since the path may
+    /// never stand still again to relearn `c_E` (a resumed surface tracker on the
+    /// config's 82 N/mm against a 20 N/mm pad retracted 27 mm and lost contact).
+    pub cell: Option<[f64; 3]>,
 }
 
 /// Why a record cannot be used.
@@ -375,6 +381,10 @@ fn encode(s: &Snapshot, buf: &mut [u8]) -> usize {
     w.f64(s.gain);
     w.u8(u8::from(s.setpoint.is_some()));
     w.f64(s.setpoint.unwrap_or(0.0));
+    w.u8(u8::from(s.cell.is_some()));
+    for v in s.cell.unwrap_or_default() {
+        w.f64(v);
+    }
     w.at
 }
 
@@ -400,6 +410,8 @@ fn decode(buf: &[u8]) -> Option<Snapshot> {
     let gain = r.f64()?;
     let has_setpoint = r.flag()?;
     let setpoint = r.f64()?;
+    let has_cell = r.flag()?;
+    let cell = [r.f64()?, r.f64()?, r.f64()?];
     (r.at == buf.len() && step > 0 && port != 0).then_some(Snapshot {
         config_hash,
         boot_id,
@@ -417,6 +429,7 @@ fn decode(buf: &[u8]) -> Option<Snapshot> {
         in_contact,
         gain,
         setpoint: has_setpoint.then_some(setpoint),
+        cell: has_cell.then_some(cell),
     })
 }
 
@@ -489,6 +502,7 @@ mod tests {
             in_contact: true,
             gain: 33.0,
             setpoint: Some(1.5),
+            cell: Some([20.0, 0.5, 0.036]),
         }
     }
 
