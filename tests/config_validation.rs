@@ -334,7 +334,7 @@ fn cases() -> Vec<Case> {
         },
         Case {
             sets: &["control.tracking.hold=\"20s\""],
-            expect: "--set: control.tracking.hold = 20: must be 0s..=10s",
+            expect: "--set: control.tracking.hold = 20s: must be 0s..=10s",
             ..C
         },
         Case {
@@ -406,6 +406,42 @@ fn cases() -> Vec<Case> {
         Case {
             sets: &["sensor.processing.tool_load.mass=-1"],
             expect: "--set: sensor.processing.tool_load.mass = -1: must be finite and ≥ 0",
+            ..C
+        },
+        Case {
+            // Issue 18's tool load: a hostile 1e300 kg was accepted, and its weight
+            // swamped every contact force in rounding (the law pressed blind).
+            sets: &["sensor.processing.tool_load.mass=1e300"],
+            expect: "--set: sensor.processing.tool_load.mass = 1e300: must be ≤ 10000 kg (no robot carries more; a larger weight drowns the contact force in rounding)",
+            ..C
+        },
+        Case {
+            sets: &["sensor.processing.tool_load.cog=[0, 0, 1e9]"],
+            expect: "--set: sensor.processing.tool_load.cog = [0.0, 0.0, 1000000000.0]: every component must be within ±10000 mm of the sensor",
+            ..C
+        },
+        Case {
+            // A finite 1e300 turned every processed wrench into inf or NaN.
+            sets: &["sensor.processing.gravity=[0, 0, -1e6]"],
+            expect: "--set: sensor.processing.gravity = [0.0, 0.0, -1000000.0]: its magnitude must be ≤ 20 m/s² (Earth's is 9.81)",
+            ..C
+        },
+        Case {
+            sets: &[
+                "sensor.processing.gravity=[0, 0, 0]",
+                "sensor.processing.tool_load.mass=2",
+            ],
+            expect: "--set: sensor.processing.gravity = [0.0, 0.0, 0.0]: its magnitude must be ≥ 1 m/s² with a tool_load.mass (Earth's is 9.81; without it the load is not compensated)",
+            ..C
+        },
+        Case {
+            sets: &["sensor.processing.sensor_to_tool.abc=[0, 1e6, 0]"],
+            expect: "--set: sensor.processing.sensor_to_tool.abc = [0.0, 1000000.0, 0.0]: every angle must be within ±360°",
+            ..C
+        },
+        Case {
+            sets: &["sensor.processing.tare.bias=[0, 0, 1e6, 0, 0, 0]"],
+            expect: "--set: sensor.processing.tare.bias = [0.0, 0.0, 1000000.0, 0.0, 0.0, 0.0]: every component must be within ±100000 N (N·m): beyond any sensor's range",
             ..C
         },
         Case {

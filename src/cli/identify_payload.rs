@@ -278,18 +278,23 @@ fn served(
     };
     let mut gw = Gateway::start_with(cfg, rsi, a.listen, stop.clone(), attach)
         .context("starting the gateway")?;
-    eprintln!(
-        "identify-payload: serving {} on {} ({:?}); start RSI on the controller and hold the tool still in {} orientations for {:?} each (Ctrl-C stops)",
-        if end.is_some() {
-            "the tilt sequence"
-        } else {
-            "zero correction"
-        },
-        gw.local_addr(),
-        rsi.protocol,
-        a.orientations,
-        a.hold
-    );
+    let what = if end.is_some() {
+        format!(
+            "the tilt sequence on {} ({:?}); start RSI on the controller with the tool in free space: the gateway tilts it by {tilt}° and holds each orientation for {:?} (Ctrl-C stops)",
+            gw.local_addr(),
+            rsi.protocol,
+            a.hold
+        )
+    } else {
+        format!(
+            "zero correction on {} ({:?}); start RSI on the controller and hold the tool still in {} orientations for {:?} each (Ctrl-C stops)",
+            gw.local_addr(),
+            rsi.protocol,
+            a.orientations,
+            a.hold
+        )
+    };
+    eprintln!("identify-payload: serving {what}");
     let mut pairing = Pairing {
         samples: VecDeque::new(),
         holds: HoldDetector::new(HoldConfig::for_hold(a.hold.as_secs_f64(), h)),
@@ -340,8 +345,8 @@ mod tests {
 
     fn record(k: u64, pose: [f64; 6]) -> CycleRecord {
         CycleRecord {
-            rx_ns: k * 12_000_000,
-            turnaround_ns: 0,
+            rx_ns: forcegate::time::Mono::from_ns(k * 12_000_000),
+            turnaround_ns: forcegate::time::Nanos::ZERO,
             late: false,
             sent: true,
             session: 1,
@@ -365,7 +370,7 @@ mod tests {
 
     fn sample(t_ns: u64, fz: f64, usable: bool) -> SampleRecord {
         SampleRecord {
-            t_ns,
+            t_ns: forcegate::time::Mono::from_ns(t_ns),
             rdt_sequence: 0,
             ft_sequence: 0,
             status: 0,

@@ -26,6 +26,7 @@ use crate::cycle::StopReason;
 use crate::cycle::endpoint::EndpointStats;
 use crate::cycle::event::{EventKind, GatewayEvent};
 use crate::rsi::session::SessionStats;
+use crate::time::{Mono, Nanos};
 
 /// Upper bounds of the turnaround histogram's buckets, ns: from 10 µs to past
 /// the KR C2's 12 ms deadline. A turnaround above the last bound lands in the
@@ -127,7 +128,7 @@ pub struct SensorTelemetry {
     /// Cycles whose newest sample was not usable (stale, flagged) (cumulative).
     pub stale: u64,
     /// Age of the newest sample when the cycle read it, ns; `None` before the first.
-    pub age_ns: Option<u64>,
+    pub age_ns: Option<Nanos>,
     /// The cycle had usable force.
     pub fresh: bool,
 }
@@ -158,8 +159,8 @@ impl Default for ControlTelemetry {
 pub struct TurnaroundCounts {
     /// Counts per bucket of [`TURNAROUND_BOUNDS_NS`], then the overflow bucket.
     pub buckets: [u64; TURNAROUND_BUCKETS],
-    /// Sum of all recorded turnarounds, ns.
-    pub sum_ns: u64,
+    /// Sum of all recorded turnarounds.
+    pub sum_ns: Nanos,
 }
 
 impl TurnaroundCounts {
@@ -203,8 +204,8 @@ pub struct TelemetrySnapshot {
     pub live: LiveTelemetry,
     /// Cycle-thread wake-ups counted so far.
     pub heartbeat: u64,
-    /// Monotonic time of the latest wake-up (`platform::clock::now_ns`), ns.
-    pub heartbeat_ns: u64,
+    /// Monotonic time of the latest wake-up (`platform::clock::now`).
+    pub heartbeat_ns: Mono,
 }
 
 impl TelemetrySnapshot {
@@ -398,9 +399,9 @@ impl Telemetry {
     // ---- cycle side: stores and increments only -------------------------
 
     /// The cycle thread is alive: call on every wake-up (a telegram or the
-    /// ≤ 100 ms idle timeout), with `platform::clock::now_ns()`.
-    pub fn beat(&self, now_ns: u64) {
-        self.heartbeat_ns.store(now_ns, Relaxed);
+    /// ≤ 100 ms idle timeout), with `platform::clock::now()`.
+    pub fn beat(&self, now: Mono) {
+        self.heartbeat_ns.store(now.as_ns(), Relaxed);
         self.heartbeat.fetch_add(1, Relaxed);
     }
 
@@ -422,7 +423,8 @@ impl Telemetry {
     }
 
     /// One reply's receive → send time.
-    pub fn record_turnaround(&self, turnaround_ns: u64) {
+    pub fn record_turnaround(&self, turnaround: Nanos) {
+        let turnaround_ns = turnaround.as_ns();
         let i = TURNAROUND_BOUNDS_NS.partition_point(|&bound| bound < turnaround_ns);
         if let Some(bucket) = self.turnaround.get(i) {
             bucket.fetch_add(1, Relaxed);
@@ -436,7 +438,7 @@ impl Telemetry {
         self.sensor_lost.store(s.lost, Relaxed);
         self.sensor_stale.store(s.stale, Relaxed);
         self.sensor_age_ns
-            .store(s.age_ns.unwrap_or(NO_AGE), Relaxed);
+            .store(s.age_ns.map_or(NO_AGE, Nanos::as_ns), Relaxed);
         self.sensor_fresh.store(s.fresh, Relaxed);
     }
 
@@ -544,13 +546,13 @@ impl Telemetry {
                 buckets: std::array::from_fn(|i| {
                     self.turnaround.get(i).map_or(0, |b| b.load(Relaxed))
                 }),
-                sum_ns: self.turnaround_sum_ns.load(Relaxed),
+                sum_ns: Nanos::from_ns(self.turnaround_sum_ns.load(Relaxed)),
             },
             sensor: SensorTelemetry {
                 samples: self.sensor_samples.load(Relaxed),
                 lost: self.sensor_lost.load(Relaxed),
                 stale: self.sensor_stale.load(Relaxed),
-                age_ns: (age != NO_AGE).then_some(age),
+                age_ns: (age != NO_AGE).then_some(Nanos::from_ns(age)),
                 fresh: self.sensor_fresh.load(Relaxed),
             },
             control: ControlTelemetry {
@@ -571,7 +573,7 @@ impl Telemetry {
                 ring_dropped: self.live_ring_dropped.load(Relaxed),
             },
             heartbeat: self.heartbeat.load(Relaxed),
-            heartbeat_ns: self.heartbeat_ns.load(Relaxed),
+            heartbeat_ns: Mono::from_ns(self.heartbeat_ns.load(Relaxed)),
         }
     }
 }
@@ -615,7 +617,7 @@ pub(crate) fn test_sensor() -> SensorTelemetry {
         samples: 100,
         lost: 2,
         stale: 3,
-        age_ns: Some(1_500_000),
+        age_ns: Some(Nanos::from_ns(1_500_000)),
         fresh: true,
     }
 }
@@ -639,7 +641,7 @@ mod tests {
             50_000_001,
             u64::MAX / 2,
         ] {
-            t.record_turnaround(ns);
+            t.record_turnaround(crate::time::Nanos::from_ns(ns));
         }
         let h = t.snapshot().turnaround;
         assert_eq!(h.buckets[0], 2, "0 and 10 µs");
@@ -663,7 +665,7 @@ mod tests {
             setpoint: 50.0,
             correction_norm_mm: 1.25,
         });
-        t.beat(77);
+        t.beat(Mono::from_ns(77));
         t.store_event_drops(4);
         t.store_recorder_drops(5);
         t.store_preflight_stable(false);
@@ -673,7 +675,7 @@ mod tests {
         assert_eq!(snap.control.force_n, 49.8);
         assert_eq!(snap.control.setpoint, 50.0);
         assert_eq!(snap.control.correction_norm_mm, 1.25);
-        assert_eq!((snap.heartbeat, snap.heartbeat_ns), (1, 77));
+        assert_eq!((snap.heartbeat, snap.heartbeat_ns), (1, Mono::from_ns(77)));
         assert_eq!((snap.event_drops, snap.recorder_drops), (4, 5));
         assert!(!snap.preflight_stable);
         t.store_sensor(&SensorTelemetry::default());
@@ -684,7 +686,10 @@ mod tests {
     fn events_drive_session_stop_and_law_state() {
         let t = test_telemetry("damping", true);
         let peer: SocketAddr = "127.0.0.1:6008".parse().unwrap();
-        let ev = |kind| GatewayEvent { at_ns: 1, kind };
+        let ev = |kind| GatewayEvent {
+            at_ns: crate::time::Mono::from_ns(1),
+            kind,
+        };
         t.observe_event(&ev(EventKind::SessionStarted {
             peer,
             ipoc: 1,

@@ -26,8 +26,9 @@ use crate::cycle::event::GatewayEvent;
 use crate::cycle::event_ring::{EventSink, EventSource, event_ring};
 use crate::cycle::record::{CycleRecord, RecordSink};
 use crate::ft::SampleRecord;
-use crate::platform::clock::{now_ns, unix_ns};
+use crate::platform::clock;
 use crate::record::control_log::ControlLogSubscription;
+use crate::time::UnixNs;
 
 /// Cycle records the ring holds: 16 s at 4 ms.
 pub const CYCLE_RING: usize = 4096;
@@ -159,7 +160,7 @@ impl Recorder {
         let (event_tx, events) = event_ring(EVENT_RING);
         let cycle_dropped = Arc::new(AtomicU64::new(0));
         let shared = Arc::new(Shared::new(cycle_dropped.clone(), event_tx.drop_counter()));
-        let offset = i128::from(unix_ns()) - i128::from(now_ns());
+        let offset = i128::from(clock::unix_now().as_ns()) - i128::from(clock::now().as_ns());
         let mut sessions = Sessions::new(cfg, metadata, offset, shared.clone()).with_live(live);
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
@@ -178,7 +179,7 @@ impl Recorder {
                     drain(&mut feeds, &mut sessions);
                     let lost = control_logs.drain(|l| sessions.on_control_log(l));
                     sessions.note_control_logs_dropped(lost);
-                    sessions.tick(now_ns());
+                    sessions.tick(clock::now());
                     if stopping {
                         break;
                     }
@@ -264,7 +265,7 @@ impl LockstepRecorder {
     pub fn create(
         cfg: RecorderConfig,
         metadata: Metadata,
-        start_unix_ns: u64,
+        start_unix_ns: UnixNs,
     ) -> Result<Self, RecordError> {
         check_target(&cfg.target, cfg.overwrite)?;
         let shared = Arc::new(Shared::new(
@@ -272,7 +273,7 @@ impl LockstepRecorder {
             Arc::new(AtomicU64::new(0)),
         ));
         Ok(Self {
-            sessions: Sessions::new(cfg, metadata, i128::from(start_unix_ns), shared),
+            sessions: Sessions::new(cfg, metadata, i128::from(start_unix_ns.as_ns()), shared),
         })
     }
 
