@@ -210,9 +210,21 @@ fn handle_datagram_status(b: Bencher, variant: &str) {
     let mut now = 0u64;
     for _ in 0..200 {
         now += CYCLE_NS;
-        endpoint.exchange(now, from, stream.next(), &mut sensor, &mut out);
+        endpoint.exchange(
+            Mono::from_ns(now),
+            from,
+            stream.next(),
+            &mut sensor,
+            &mut out,
+        );
     }
-    let handled = endpoint.exchange(now + CYCLE_NS, from, stream.next(), &mut sensor, &mut out);
+    let handled = endpoint.exchange(
+        Mono::from_ns(now + CYCLE_NS),
+        from,
+        stream.next(),
+        &mut sensor,
+        &mut out,
+    );
     assert_eq!(handled, Handled::Reply, "steady state answers with the law");
     let reply = String::from_utf8_lossy(&out).into_owned();
     assert_eq!(
@@ -229,7 +241,13 @@ fn handle_datagram_status(b: Bencher, variant: &str) {
     b.bench_local(|| {
         now += CYCLE_NS;
         let bytes = stream.next();
-        black_box(endpoint.exchange(now, from, black_box(bytes), &mut sensor, &mut out))
+        black_box(endpoint.exchange(
+            Mono::from_ns(now),
+            from,
+            black_box(bytes),
+            &mut sensor,
+            &mut out,
+        ))
     });
 }
 
