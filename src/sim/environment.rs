@@ -87,43 +87,46 @@ impl Profile {
         }
     }
 
-    /// Whether the parameters are usable (finite, radius and wavelength > 0,
-    /// slopes within ±80°); the reason otherwise.
-    pub fn check(&self) -> Result<(), &'static str> {
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    /// The checks of the profile's parameters, each under its own key
+    /// (`environment.profile.<name>`): finite, slopes within ±80°, lengths within
+    /// ±100 m, radius and wavelength > 0 and ≤ 1 km, heights and amplitudes within
+    /// ±1 m (a finite 1e308 made the force infinite).
+    pub fn check(&self, f: &mut crate::config::Findings) {
+        // `positive`: the value must also be > 0 (a radius, a wavelength).
+        let mut bound = |name: &str, v: f64, max: f64, positive: bool, rule: &str| {
+            let ok = v.is_finite() && v.abs() <= max && (!positive || v > 0.0);
+            f.require(&format!("environment.profile.{name}"), v, ok, rule);
+        };
         match *self {
-            Profile::Flat => Ok(()),
+            Profile::Flat => {}
             Profile::Plane { slope, tilt } => {
-                if finite(&[slope, tilt]) && slope.abs() <= 80.0 && tilt.abs() <= 80.0 {
-                    Ok(())
-                } else {
-                    Err("slope and tilt must be finite, within ±80°")
-                }
+                bound("slope", slope, 80.0, false, "must be within ±80°");
+                bound("tilt", tilt, 80.0, false, "must be within ±80°");
             }
             Profile::Cylinder { crest, radius } => {
-                if finite(&[crest, radius]) && radius > 0.0 {
-                    Ok(())
-                } else {
-                    Err("crest must be finite and radius > 0 mm")
-                }
+                bound("crest", crest, 1e5, false, "must be within ±100000 mm");
+                let rule = "must be > 0 mm and ≤ 1000000 mm";
+                bound("radius", radius, 1e6, true, rule);
             }
             Profile::Sinusoid {
                 amplitude,
                 wavelength,
                 phase,
             } => {
-                if finite(&[amplitude, wavelength, phase]) && wavelength > 0.0 {
-                    Ok(())
-                } else {
-                    Err("amplitude and phase must be finite and wavelength > 0 mm")
-                }
+                bound(
+                    "amplitude",
+                    amplitude,
+                    1000.0,
+                    false,
+                    "must be within ±1000 mm",
+                );
+                let rule = "must be > 0 mm and ≤ 1000000 mm";
+                bound("wavelength", wavelength, 1e6, true, rule);
+                bound("phase", phase, 360.0, false, "must be within ±360°");
             }
             Profile::Step { at, height } => {
-                if finite(&[at, height]) {
-                    Ok(())
-                } else {
-                    Err("at and height must be finite")
-                }
+                bound("at", at, 1e5, false, "must be within ±100000 mm");
+                bound("height", height, 1000.0, false, "must be within ±1000 mm");
             }
         }
     }
@@ -166,13 +169,23 @@ impl EnvironmentParams {
     /// The checks of the moving-surface keys (`environment.profile`,
     /// `environment.friction`, `environment.along`), for scenarios and virtual
     /// environments alike.
-    pub fn check_shape(&self, f: &mut crate::config::Findings) {
-        if let Err(why) = self.profile.check() {
+    /// With the pressing direction `n` (a scenario's `control.contact_direction`)
+    /// a shaped profile's `along` must not be parallel to it.
+    pub fn check_shape(&self, f: &mut crate::config::Findings, n: Option<[f64; 3]>) {
+        self.profile.check(f);
+        if let Some(n) = n
+            && self.profile != Profile::Flat
+            && let Some(n) = unit(n)
+            && self.along.iter().all(|v| v.is_finite())
+        {
+            let a = self.along;
+            let k = dot(a, n);
+            let perp = [a[0] - k * n[0], a[1] - k * n[1], a[2] - k * n[2]];
             f.require(
-                "environment.profile",
-                format!("{:?}", self.profile),
-                false,
-                why,
+                "environment.along",
+                format!("{:?}", self.along),
+                dot(perp, perp).sqrt() > 1e-6 * dot(a, a).sqrt(),
+                "must not be parallel to control.contact_direction (the profile runs along its part perpendicular to n)",
             );
         }
         f.require(
@@ -411,15 +424,14 @@ mod tests {
         assert!((c.height(450.0, 3.0).is_none()));
         let h = c.height(0.0, 0.0).unwrap();
         assert!((h - ((400f64 * 400.0 - 2500.0).sqrt() - 400.0)).abs() < 1e-12);
-        assert!(
-            Profile::Sinusoid {
-                amplitude: 1.0,
-                wavelength: 0.0,
-                phase: 0.0
-            }
-            .check()
-            .is_err()
-        );
+        let mut f = crate::config::Findings::default();
+        Profile::Sinusoid {
+            amplitude: 1.0,
+            wavelength: 0.0,
+            phase: 0.0,
+        }
+        .check(&mut f);
+        assert!(f.refuses());
         let e = Environment::new(EnvironmentParams::default(), [0.0, 0.0, -1.0], [0.0; 3]);
         assert_eq!(e.surface_at([123.0, -45.0, 7.0]), Some(0.0));
     }

@@ -263,27 +263,56 @@ impl PathParams {
         [d[0] * s, d[1] * s, d[2] * s]
     }
 
-    /// Whether the parameters are usable; the reason otherwise.
-    pub fn check(&self) -> Result<(), &'static str> {
+    /// The checks of the path's keys (`robot.path.<name>`): a non-zero finite
+    /// direction, distance within 100 m, speed within 10 m/s (beyond any robot's
+    /// TCP), ramp within 60 s and delay within 1 h.
+    pub fn check(&self, f: &mut crate::config::Findings) {
         let d = self.direction;
         let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        if !(len > 1e-9 && len.is_finite()) {
-            return Err("direction must be finite and non-zero");
-        }
-        if !(self.distance.is_finite() && self.distance > 0.0) {
-            return Err("distance must be > 0 mm");
-        }
-        if !(self.speed.is_finite() && self.speed > 0.0) {
-            return Err("speed must be > 0 mm/s");
-        }
-        if !(self.ramp.is_finite()
-            && self.ramp >= 0.0
-            && self.delay.is_finite()
-            && self.delay >= 0.0)
-        {
-            return Err("ramp and delay must be ≥ 0s");
-        }
-        Ok(())
+        f.require(
+            "robot.path.direction",
+            format!("{d:?}"),
+            len > 1e-9 && len.is_finite(),
+            "must be finite and non-zero",
+        );
+        let secs = crate::units::duration::format_seconds;
+        let mut range = |key: &str, v: f64, shown: String, lo_open: bool, hi: f64, rule: &str| {
+            let lo_ok = if lo_open { v > 0.0 } else { v >= 0.0 };
+            f.require(key, shown, v.is_finite() && lo_ok && v <= hi, rule);
+        };
+        let (distance, speed) = (self.distance, self.speed);
+        range(
+            "robot.path.distance",
+            distance,
+            distance.to_string(),
+            true,
+            1e5,
+            "must be > 0 mm and ≤ 100000 mm",
+        );
+        range(
+            "robot.path.speed",
+            speed,
+            speed.to_string(),
+            true,
+            1e4,
+            "must be > 0 mm/s and ≤ 10000 mm/s",
+        );
+        range(
+            "robot.path.ramp",
+            self.ramp,
+            secs(self.ramp),
+            false,
+            60.0,
+            "must be ≥ 0s and ≤ 60s",
+        );
+        range(
+            "robot.path.delay",
+            self.delay,
+            secs(self.delay),
+            false,
+            3600.0,
+            "must be ≥ 0s and ≤ 1h",
+        );
     }
 }
 

@@ -274,11 +274,10 @@ impl Scenario {
         );
         f.non_negative("environment.stiffness", self.environment.stiffness);
         f.non_negative("environment.damping", self.environment.damping);
-        self.environment.check_shape(f);
+        self.environment
+            .check_shape(f, Some(self.control.contact_direction));
         if let Some(p) = &self.robot.path {
-            if let Err(why) = p.check() {
-                f.require("robot.path", format!("{p:?}"), false, why);
-            }
+            p.check(f);
         }
         f.require(
             "environment.surface",

@@ -124,7 +124,7 @@ impl VirtualEnvironment {
                 "must be > 0 and finite (mm along control.contact_direction from the session's start pose): a wall at or behind the start pose would be in contact when the start-up tare is taken",
             );
         }
-        e.check_shape(&mut f);
+        e.check_shape(&mut f, None);
         f.non_negative("noise.force", value.noise.force);
         f.non_negative("noise.torque", value.noise.torque);
         let doc = toml::Table::try_from(&value).ok();
@@ -305,7 +305,7 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(
-            e.contains("environment.profile") && e.contains("wavelength > 0"),
+            e.contains("wall.toml:6: environment.profile.wavelength = 0") && e.contains("> 0 mm"),
             "{e}"
         );
         // A wall at or behind the start pose, or one not written out, is refused.
