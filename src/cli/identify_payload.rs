@@ -295,6 +295,12 @@ fn served(
         )
     };
     eprintln!("identify-payload: serving {what}");
+    // The gateway's events (a fail-stop start after a killed predecessor, sensor
+    // outages, the session) as serve logs them: without it a fail-stop successor
+    // sat silent until Ctrl-C.
+    let mut events = gw
+        .take_events()
+        .map(forcegate::gateway::events::EventLogger::new);
     let mut pairing = Pairing {
         samples: VecDeque::new(),
         holds: HoldDetector::new(HoldConfig::for_hold(a.hold.as_secs_f64(), h)),
@@ -312,6 +318,9 @@ fn served(
     };
     while !stop.load(Ordering::Relaxed) && !gw.finished() {
         drain(&mut pairing);
+        if let Some(e) = &mut events {
+            e.drain(forcegate::platform::clock::now());
+        }
         if end.is_some_and(|e| pairing.robot_time >= e) {
             break;
         }
@@ -328,6 +337,9 @@ fn served(
     }
     gw.request_stop();
     gw.join()?;
+    if let Some(e) = events {
+        e.finish(forcegate::platform::clock::now());
+    }
     drain(&mut pairing);
     pairing.holds.close();
     let lost = dropped.load(Ordering::Relaxed);
