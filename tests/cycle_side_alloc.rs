@@ -11,7 +11,7 @@ use std::time::Duration;
 use forcegate::cycle::StopReason;
 use forcegate::cycle::event::{EventKind, GatewayEvent};
 use forcegate::cycle::event_ring::event_ring;
-use forcegate::gateway::telemetry::{
+use forcegate::gateway::control_plane::telemetry::{
     ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry, TelemetryInfo,
 };
 

@@ -12,11 +12,11 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use forcegate::cycle::endpoint::RsiEndpoint;
-use forcegate::gateway::cycle_io::{CycleSide, GatewayIo};
-use forcegate::gateway::rsi_udp;
-use forcegate::gateway::sensor_source::SensorSource;
+use forcegate::gateway::cycle_thread::cycle_io::{CycleSide, GatewayIo};
+use forcegate::gateway::cycle_thread::rsi_udp;
+use forcegate::gateway::cycle_thread::stop::StopSignal;
+use forcegate::gateway::sensor::source::SensorSource;
 use forcegate::gateway::server::Gateway;
-use forcegate::gateway::stop::StopSignal;
 use forcegate::rsi::config::RsiConfig;
 
 use common::unprivileged_config;

@@ -15,7 +15,9 @@ use std::time::Duration;
 
 use common::Emu;
 use forcegate::config::GatewayConfig;
-use forcegate::gateway::service::{self, RecorderTaps, ServiceHooks, ServiceOptions};
+use forcegate::gateway::control_plane::service::{
+    self, RecorderTaps, ServiceHooks, ServiceOptions,
+};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::ft_device::{DeviceConfig, Fault};
 use forcegate::sim::mock_krc::{MockKrc, MockParams};

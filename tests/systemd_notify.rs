@@ -18,8 +18,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use forcegate::gateway::systemd::Notifier;
-use forcegate::gateway::telemetry::{Telemetry, TelemetryInfo};
+use forcegate::gateway::control_plane::systemd::Notifier;
+use forcegate::gateway::control_plane::telemetry::{Telemetry, TelemetryInfo};
 
 /// Every datagram queued on the fake socket, as text.
 fn drain(sock: &UnixDatagram) -> Vec<String> {

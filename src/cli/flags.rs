@@ -9,7 +9,7 @@ use anyhow::Result;
 
 use forcegate::config::{ConfigError, ServeInputs, Serving};
 use forcegate::ft::rdt::Calibration;
-use forcegate::gateway::logging::{self, LogFormat};
+use forcegate::gateway::control_plane::logging::{self, LogFormat};
 
 /// `--set KEY=VALUE`, repeatable.
 #[derive(Debug, Clone, Default, clap::Args)]

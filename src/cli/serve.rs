@@ -1,5 +1,5 @@
 //! `forcegate serve`: the gateway as a production service (see
-//! `gateway::service`): validated exactly as `check-config` validates, then
+//! `gateway::control_plane::service`): validated exactly as `check-config` validates, then
 //! served on the tokio runtime until SIGINT/SIGTERM; the session report goes
 //! to stdout as a table (`--json`: one JSON document; under systemd stdout is the
 //! journal).
@@ -11,7 +11,9 @@ use anyhow::Result;
 
 use forcegate::config::CorrectionMode;
 use forcegate::config::GatewayConfig;
-use forcegate::gateway::service::{self, RecorderTaps, Recording, ServiceHooks, ServiceOptions};
+use forcegate::gateway::control_plane::service::{
+    self, RecorderTaps, Recording, ServiceHooks, ServiceOptions,
+};
 use forcegate::record::{Metadata, RecorderConfig, VirtualEnvironmentInfo};
 
 use super::flags::{LogArgs, ServeFlags};
@@ -117,12 +119,12 @@ pub fn run(a: ServeArgs) -> Result<ExitCode> {
     };
     let outcome =
         service::run_recording(cfg, rsi, options, RecorderTaps::default(), recording, hooks)?;
-    let dropped = forcegate::gateway::logging::peer_lines_dropped();
+    let dropped = forcegate::gateway::control_plane::logging::peer_lines_dropped();
     if dropped > 0 {
         tracing::warn!(
             "{dropped} log line(s) of the live view's WebSocket server (its clients' connection errors) were not written: more than {} in {} s",
-            forcegate::gateway::logging::PEER_LINES_PER_WINDOW,
-            forcegate::gateway::logging::PEER_WINDOW_MS / 1000
+            forcegate::gateway::control_plane::logging::PEER_LINES_PER_WINDOW,
+            forcegate::gateway::control_plane::logging::PEER_WINDOW_MS / 1000
         );
     }
     if a.json {

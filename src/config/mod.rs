@@ -307,7 +307,7 @@ pub enum WrenchRecording {
     PerCycle,
 }
 
-/// `[metrics]`: the `/metrics` and `/health` HTTP endpoint (`gateway::http`).
+/// `[metrics]`: the `/metrics` and `/health` HTTP endpoint (`gateway::control_plane::http`).
 #[derive(Debug, Clone, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct MetricsSection {

@@ -115,7 +115,7 @@ impl From<Silent> for Handled {
 /// [`session_started`](Self::session_started), [`persist`](Self::persist)
 /// (before the reply leaves), then, once the send's outcome is reported,
 /// [`record`](Self::record) and the queued [`event`](Self::event)s. `serve`
-/// implements it once for UDP and TCP (`gateway::cycle_io`), lockstep once
+/// implements it once for UDP and TCP (`gateway::cycle_thread::cycle_io`), lockstep once
 /// (`sim::lockstep`). Nothing here may allocate, block or log.
 pub trait CycleIo {
     /// The sensor's latest contribution for the reply made at `now_ns` from

@@ -2,7 +2,7 @@
 //! SPSC ring whose producer ([`EventSink`]) the cycle thread owns —
 //! [`EventSink::emit`] is one wait-free push of a `Copy` value, dropped and
 //! counted when the ring is full, never waited for — and whose consumer
-//! ([`EventSource`]) the control plane (`gateway::events`) or the recorder
+//! ([`EventSource`]) the control plane (`gateway::control_plane::events`) or the recorder
 //! drains.
 
 use std::sync::Arc;

@@ -7,20 +7,7 @@
 //! `metrics` + `health` + `http` (`/metrics`, `/health`), `systemd`
 //! (`READY`, `STATUS`, the heartbeat-gated watchdog, `STOPPING`).
 
-pub mod cycle_io;
-pub mod events;
-pub mod health;
-pub mod http;
-pub mod logging;
-pub mod metrics;
-pub mod realtime;
-pub mod restart_state;
-pub mod rsi_tcp;
-pub mod rsi_udp;
+pub mod control_plane;
+pub mod cycle_thread;
 pub mod sensor;
-pub mod sensor_source;
 pub mod server;
-pub mod service;
-pub mod stop;
-pub mod systemd;
-pub mod telemetry;

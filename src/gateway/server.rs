@@ -25,13 +25,13 @@ use crate::cycle::event_ring::{EVENT_RING_CAPACITY, EventSink, EventSource, even
 use crate::cycle::record::CycleRecord;
 use crate::cycle::turnaround::TurnaroundSummary;
 use crate::ft::SampleRecord;
-use crate::gateway::cycle_io::{CycleSide, GatewayIo};
-use crate::gateway::realtime;
-use crate::gateway::rsi_tcp::{self, TcpStats};
-use crate::gateway::rsi_udp;
-use crate::gateway::sensor_source::{self, SensorSource};
-use crate::gateway::stop::StopSignal;
-use crate::gateway::telemetry::Telemetry;
+use crate::gateway::control_plane::telemetry::Telemetry;
+use crate::gateway::cycle_thread::cycle_io::{CycleSide, GatewayIo};
+use crate::gateway::cycle_thread::realtime;
+use crate::gateway::cycle_thread::rsi_tcp::{self, TcpStats};
+use crate::gateway::cycle_thread::rsi_udp;
+use crate::gateway::cycle_thread::stop::StopSignal;
+use crate::gateway::sensor::source::{self as sensor_source, SensorSource};
 use crate::platform::clock::now_ns;
 use crate::rsi::config::{Protocol, RsiConfig};
 use crate::rsi::session::SessionStats;
@@ -267,7 +267,12 @@ impl Gateway {
             }
         };
         let mut endpoint = endpoint;
-        let state = crate::gateway::restart_state::start(cfg, rsi.protocol, addr, &mut endpoint);
+        let state = crate::gateway::cycle_thread::restart_state::start(
+            cfg,
+            rsi.protocol,
+            addr,
+            &mut endpoint,
+        );
         let mut io = GatewayIo::new(sensor);
         io.state = state;
         io.events = Some(sink);
@@ -327,7 +332,7 @@ impl Gateway {
         self.sensor.as_ref()
     }
 
-    /// The cycle thread's heartbeat: advances at least every [`HEARTBEAT`](crate::gateway::stop::HEARTBEAT).
+    /// The cycle thread's heartbeat: advances at least every [`HEARTBEAT`](crate::gateway::cycle_thread::stop::HEARTBEAT).
     pub fn heartbeat(&self) -> Arc<AtomicU64> {
         self.heartbeat.clone()
     }

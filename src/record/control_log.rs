@@ -1,6 +1,6 @@
 //! The control plane's own warnings and errors for the recordings'
 //! `/gateway/log`: a `tracing` layer ([`ControlLogTap`], installed by
-//! `gateway::logging::init`) that, while a recorder is subscribed, keeps the
+//! `gateway::control_plane::logging::init`) that, while a recorder is subscribed, keeps the
 //! last [`TAP_CAPACITY`] of them in a bounded queue per recorder, which its
 //! thread drains ([`ControlLogSubscription`]). The cycle's events are recorded
 //! from their own ring (and the recorder's notes by the recorder), so their
@@ -23,7 +23,7 @@ pub const TAP_CAPACITY: usize = 256;
 /// (`foxglove`), whose errors are its clients' (a client that resets its
 /// connection logs one): a viewer must not be able to fill `/gateway/log`.
 const NOT_TAPPED: [&str; 3] = [
-    "forcegate::gateway::events",
+    "forcegate::gateway::control_plane::events",
     "forcegate::record",
     "foxglove",
 ];
@@ -175,8 +175,8 @@ mod tests {
             let sub = ControlLogSubscription::new();
             tracing::info!(target: "forcegate::gateway::sensor", "streaming");
             tracing::warn!(target: "forcegate::gateway::sensor", sensor = "10.0.0.5:49152", "F/T sensor silent");
-            tracing::error!(target: "forcegate::gateway::service", "the recorder did not stop cleanly");
-            tracing::warn!(target: "forcegate::gateway::events", "a cycle event, recorded from its ring");
+            tracing::error!(target: "forcegate::gateway::control_plane::service", "the recorder did not stop cleanly");
+            tracing::warn!(target: "forcegate::gateway::control_plane::events", "a cycle event, recorded from its ring");
             tracing::warn!(target: "forcegate::record::session", "a recorder note");
             let mut got = Vec::new();
             assert_eq!(sub.drain(|l| got.push(l)), 0);
@@ -191,14 +191,14 @@ mod tests {
             assert_eq!(got[0].target, "forcegate::gateway::sensor");
             // Full: the oldest go, and are counted.
             for k in 0..TAP_CAPACITY + 5 {
-                tracing::warn!(target: "forcegate::gateway::http", k, "accept failed");
+                tracing::warn!(target: "forcegate::gateway::control_plane::http", k, "accept failed");
             }
             let mut n = 0;
             assert_eq!(sub.drain(|_| n += 1), 5);
             assert_eq!(n, TAP_CAPACITY);
             drop(sub);
             // Nobody subscribed: nothing is kept for a later subscriber.
-            tracing::warn!(target: "forcegate::gateway::http", "accept failed");
+            tracing::warn!(target: "forcegate::gateway::control_plane::http", "accept failed");
             let late = ControlLogSubscription::new();
             assert_eq!(late.drain(|l| panic!("{l:?}")), 0);
         });

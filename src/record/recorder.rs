@@ -9,7 +9,7 @@
 //! Attachments { cycle_records: Some(taps.cycle_records),
 //!               sensor_records: Some(taps.sensor_records), .. }
 //! EventLogger::forward_to(taps.events)         // /gateway/log (cycle events)
-//! (gateway::logging's tap, subscribed here)    // /gateway/log (control-plane warnings)
+//! (gateway::control_plane::logging's tap, subscribed here)    // /gateway/log (control-plane warnings)
 //! … recorder.stats() for /metrics …
 //! recorder.stop()?                             // after the gateway stopped: summary written
 //! ```

@@ -26,8 +26,8 @@ use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpListener, TcpStream};
 
 use crate::cycle::endpoint::Offered;
-use crate::gateway::cycle_io::CycleSide;
-use crate::gateway::stop::{StopSignal, heartbeat};
+use crate::gateway::cycle_thread::cycle_io::CycleSide;
+use crate::gateway::cycle_thread::stop::{StopSignal, heartbeat};
 use crate::platform::clock::now_ns;
 use crate::rsi::framing::Framer;
 

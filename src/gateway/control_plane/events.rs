@@ -24,10 +24,10 @@ use std::time::Duration;
 
 use crate::cycle::event::{EventKind, EventLevel, GatewayEvent};
 use crate::cycle::event_ring::{EventSink, EventSource};
-use crate::gateway::telemetry::Telemetry;
+use crate::gateway::control_plane::telemetry::Telemetry;
 
 /// How often the logger drains the ring. `serve` drains it on the control
-/// plane's one periodic tick (`gateway::service`), which also checks the stop
+/// plane's one periodic tick (`gateway::control_plane::service`), which also checks the stop
 /// flag: one runtime worker wakes every 200 ms while telegrams flow (it was a
 /// drain every 25 ms and a check every 50 ms, waking the main thread too). At
 /// one event per telegram every 4 ms that is 50 events of the ring's 1024.
@@ -420,7 +420,9 @@ mod tests {
             sink.emit(gap(i));
         }
         assert_eq!(sink.dropped(), 6);
-        let telemetry = Arc::new(crate::gateway::telemetry::test_telemetry("none", false));
+        let telemetry = Arc::new(crate::gateway::control_plane::telemetry::test_telemetry(
+            "none", false,
+        ));
         let (fwd, mut recorder) = event_ring(2);
         let mut logger = EventLogger::new(source)
             .with_telemetry(telemetry.clone())

@@ -10,7 +10,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 use super::*;
-use crate::gateway::telemetry::{ControlTelemetry, SensorTelemetry, test_telemetry};
+use crate::gateway::control_plane::telemetry::{ControlTelemetry, SensorTelemetry, test_telemetry};
 
 const GUARD: Duration = Duration::from_secs(30);
 const NOW: u64 = 1_000_000_000_000;

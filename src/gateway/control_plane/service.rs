@@ -29,12 +29,12 @@ use crate::control::LawKind;
 use crate::cycle::event_ring::{EVENT_RING_CAPACITY, EventSink, event_ring};
 use crate::cycle::record::CycleRecord;
 use crate::ft::SampleRecord;
-use crate::gateway::events::{DRAIN_PERIOD, EventLogger};
-use crate::gateway::http::{HttpConfig, HttpError, HttpServer, serve_http};
+use crate::gateway::control_plane::events::{DRAIN_PERIOD, EventLogger};
+use crate::gateway::control_plane::http::{HttpConfig, HttpError, HttpServer, serve_http};
+use crate::gateway::control_plane::systemd::{Notifier, SystemdError};
+use crate::gateway::control_plane::telemetry::{Identity, Telemetry, TelemetryInfo};
 use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
-use crate::gateway::systemd::{Notifier, SystemdError};
-use crate::gateway::telemetry::{Identity, Telemetry, TelemetryInfo};
 use crate::platform::clock::now_ns;
 use crate::record::{
     LiveError, LiveServer, LiveStats, Metadata, RecordError, Recorder, RecorderConfig, Target,

@@ -20,7 +20,9 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::gateway::telemetry::{Identity, TelemetryInfo, TelemetrySnapshot, stop_reason_label};
+use crate::gateway::control_plane::telemetry::{
+    Identity, TelemetryInfo, TelemetrySnapshot, stop_reason_label,
+};
 
 /// Thresholds of the rules.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -138,7 +140,7 @@ pub(crate) fn evaluate(
 mod tests {
     use super::*;
     use crate::cycle::StopReason;
-    use crate::gateway::telemetry::{SensorTelemetry, Telemetry, test_telemetry};
+    use crate::gateway::control_plane::telemetry::{SensorTelemetry, Telemetry, test_telemetry};
 
     const MS: u64 = 1_000_000;
 

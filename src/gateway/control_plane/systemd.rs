@@ -22,7 +22,9 @@ use std::time::Duration;
 use sd_notify::NotifyState;
 use tokio::time::Instant;
 
-use crate::gateway::telemetry::{Telemetry, TelemetryInfo, TelemetrySnapshot, stop_reason_label};
+use crate::gateway::control_plane::telemetry::{
+    Telemetry, TelemetryInfo, TelemetrySnapshot, stop_reason_label,
+};
 
 /// How often `STATUS=` is refreshed (systemd's own limit is generous; an
 /// operator reading `systemctl status` needs no more).
@@ -244,7 +246,7 @@ pub(crate) fn status_line(
 mod tests {
     use super::*;
     use crate::cycle::StopReason;
-    use crate::gateway::telemetry::{
+    use crate::gateway::control_plane::telemetry::{
         ControlTelemetry, RsiCounters, SensorTelemetry, test_telemetry,
     };
 

@@ -20,6 +20,8 @@
 //!   count when full, never wait).
 //!
 //! Timers here are tokio's: they pace re-sends and timeouts, never a cycle.
+pub mod source;
+
 use std::io::ErrorKind;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use crate::config::GatewayConfig;
 use crate::cycle::endpoint::RsiEndpoint;
 use crate::cycle::restart::{self, FailStopReason, RECORD_LEN, RecordWriter, Startup};
-use crate::gateway::cycle_io::StateRecord;
+use crate::gateway::cycle_thread::cycle_io::StateRecord;
 use crate::platform::clock::now_ns;
 use crate::platform::state_file::{StateFile, boot_id};
 use crate::rsi::config::Protocol;

@@ -40,9 +40,9 @@ use tokio::net::TcpListener;
 use tokio::sync::{Semaphore, watch};
 use tokio::task::JoinHandle;
 
-use crate::gateway::health::{self, HealthRules};
-use crate::gateway::metrics::{self, Exporter};
-use crate::gateway::telemetry::Telemetry;
+use crate::gateway::control_plane::health::{self, HealthRules};
+use crate::gateway::control_plane::metrics::{self, Exporter};
+use crate::gateway::control_plane::telemetry::Telemetry;
 
 /// The conventional address (`127.0.0.1:9464`, the Prometheus exporter port range).
 pub const DEFAULT_LISTEN: SocketAddr = SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), 9464);

@@ -14,8 +14,8 @@ use std::net::SocketAddr;
 
 use tokio::net::UdpSocket;
 
-use crate::gateway::cycle_io::CycleSide;
-use crate::gateway::stop::{HEARTBEAT, StopSignal};
+use crate::gateway::cycle_thread::cycle_io::CycleSide;
+use crate::gateway::cycle_thread::stop::{HEARTBEAT, StopSignal};
 use crate::platform::clock::now_ns;
 
 /// Receive buffer: larger than any legal telegram (64 KiB) so oversize shows.

@@ -29,7 +29,7 @@ use prometheus_client::metrics::gauge::ConstGauge;
 use prometheus_client::metrics::info::Info;
 use prometheus_client::registry::{Registry, Unit};
 
-use crate::gateway::telemetry::{
+use crate::gateway::control_plane::telemetry::{
     STOP_REASONS, TURNAROUND_BOUNDS_NS, Telemetry, TelemetrySnapshot, stop_reason_label,
 };
 
@@ -418,7 +418,9 @@ impl Collector for TelemetryCollector {
 mod tests {
     use super::*;
     use crate::cycle::StopReason;
-    use crate::gateway::telemetry::{ControlTelemetry, test_counters, test_sensor, test_telemetry};
+    use crate::gateway::control_plane::telemetry::{
+        ControlTelemetry, test_counters, test_sensor, test_telemetry,
+    };
 
     fn value(text: &str, series: &str) -> f64 {
         let line = text
@@ -433,7 +435,7 @@ mod tests {
     #[test]
     fn every_metric_the_dashboard_queries_is_exported() {
         let dashboard: serde_json::Value =
-            serde_json::from_str(include_str!("../../tools/grafana/forcegate.json")).unwrap();
+            serde_json::from_str(include_str!("../../../tools/grafana/forcegate.json")).unwrap();
         let mut exprs = Vec::new();
         for panel in dashboard["panels"].as_array().unwrap() {
             for t in panel["targets"].as_array().unwrap() {
@@ -577,7 +579,7 @@ mod tests {
 
     #[test]
     fn the_info_metric_names_version_law_robot_config_and_sensor() {
-        use crate::gateway::telemetry::Identity;
+        use crate::gateway::control_plane::telemetry::Identity;
         let t = test_telemetry("damping", true).with_identity(Identity {
             robot_model: "kr16_2".into(),
             config_file: "/etc/forcegate/robot1.toml".into(),

@@ -13,8 +13,10 @@ use crate::cycle::event_ring::EventSink;
 use crate::cycle::record::{CycleRecord, ReplyKind};
 use crate::cycle::restart::Snapshot;
 use crate::cycle::turnaround::Turnaround;
-use crate::gateway::sensor_source::SensorSource;
-use crate::gateway::telemetry::{ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry};
+use crate::gateway::control_plane::telemetry::{
+    ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry,
+};
+use crate::gateway::sensor::source::SensorSource;
 
 /// What the cycle thread owns: the endpoint and its I/O side. One task uses
 /// it at a time (the UDP task, or the TCP task that owns every connection).
