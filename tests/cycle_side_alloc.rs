@@ -9,10 +9,11 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use forcegate::cycle::StopReason;
+use forcegate::cycle::counters::RsiCounters;
 use forcegate::cycle::event::{EventKind, GatewayEvent};
 use forcegate::cycle::event_ring::event_ring;
 use forcegate::gateway::control_plane::telemetry::{
-    ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry, TelemetryInfo,
+    ControlTelemetry, SensorTelemetry, Telemetry, TelemetryInfo,
 };
 
 use common::alloc;

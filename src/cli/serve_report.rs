@@ -13,8 +13,8 @@ pub fn table(r: &ServeReport, virtual_env: Option<&std::path::Path>) -> String {
     let mut row = |label: &str, value: String| {
         let _ = writeln!(out, "  {label:<34} {value}");
     };
-    let s = &r.session;
-    let e = &r.endpoint;
+    let c = r.counters();
+    let (s, e) = (&r.session, &r.endpoint);
     row(
         "controller",
         match (r.controller, r.peer) {
@@ -25,29 +25,32 @@ pub fn table(r: &ServeReport, virtual_env: Option<&std::path::Path>) -> String {
     );
     row(
         "telegrams received / answered",
-        format!("{} / {}", s.telegrams, s.answered),
+        format!("{} / {}", c.telegrams, c.answered),
     );
     row(
         "late replies",
-        if s.answered == 0 {
+        if c.answered == 0 {
             "n/a (nothing answered)".into()
         } else {
             format!(
                 "{} ({:.2} %)",
-                s.late,
-                100.0 * s.late as f64 / s.answered as f64
+                c.late,
+                100.0 * c.late as f64 / c.answered as f64
             )
         },
     );
     row(
         "gaps (missed telegrams)",
-        format!("{} ({})", s.gaps, s.missed),
+        format!("{} ({})", c.gaps, c.missed),
     );
     row(
         "duplicates / stale / suspect",
-        format!("{} / {} / {}", s.duplicates, s.stale, s.suspect),
+        format!("{} / {} / {}", c.duplicates, c.stale, s.suspect),
     );
-    row("session restarts", s.restarts.to_string());
+    row(
+        "session restarts / resumed",
+        format!("{} / {}", c.restarts, c.resumed),
+    );
     let t = &r.turnaround;
     row(
         "turnaround p50 / p99 / max",
@@ -62,13 +65,17 @@ pub fn table(r: &ServeReport, virtual_env: Option<&std::path::Path>) -> String {
     );
     row(
         "invalid / oversize / strangers",
-        format!("{} / {} / {}", e.invalid, e.oversize, e.strangers),
+        format!("{} / {} / {}", c.invalid, e.oversize, c.strangers),
     );
     row(
         "provisional / step-limited replies",
         format!("{} / {}", e.provisional, e.step_limited),
     );
     row("send errors", e.send_errors.to_string());
+    row(
+        "setpoints refused / fail-stop",
+        format!("{} / {}", c.setpoints_refused, c.fail_stop),
+    );
     if let Some(tcp) = &r.tcp {
         row(
             "TCP connections / refused / lost",
@@ -225,6 +232,9 @@ mod tests {
         r.session.telegrams = 200;
         r.session.answered = 200;
         r.session.late = 1;
+        r.endpoint.setpoints_refused = 3;
+        r.endpoint.fail_stop = 4;
+        r.endpoint.resumed = 1;
         r.turnaround.count = 200;
         r.turnaround.p50_us = 41.25;
         r.turnaround.p99_us = 90.0;
@@ -234,6 +244,14 @@ mod tests {
         let t = table(&r, None);
         assert!(t.contains("200 / 200"), "{t}");
         assert!(t.contains("1 (0.50 %)"), "{t}");
+        assert!(
+            t.contains("setpoints refused / fail-stop      3 / 4"),
+            "{t}"
+        );
+        assert!(
+            t.contains("session restarts / resumed         0 / 1"),
+            "{t}"
+        );
         assert!(t.contains("41.2 / 90.0 / 120.0 µs (200 replies)"), "{t}");
         assert!(t.contains("192.168.1.10"), "{t}");
         assert!(t.contains("Z 800.000"), "{t}");

@@ -18,6 +18,7 @@
 
 pub mod admission;
 pub mod axis;
+pub mod counters;
 pub mod endpoint;
 pub mod event;
 pub mod event_ring;

@@ -20,6 +20,7 @@ use thiserror::Error;
 use crate::config::GatewayConfig;
 use crate::control::LawKind;
 use crate::cycle::CycleOutput;
+use crate::cycle::counters::RsiCounters;
 use crate::cycle::endpoint::{EndpointError, EndpointStats, RsiEndpoint};
 use crate::cycle::event_ring::{EVENT_RING_CAPACITY, EventSink, EventSource, event_ring};
 use crate::cycle::record::CycleRecord;
@@ -125,6 +126,13 @@ pub struct ServeReport {
     /// The cell the online identification learnt (T_Rob, T_d, c_E with their
     /// uncertainty), when it runs (approach compensation or adaptive gains).
     pub cell_estimate: Option<crate::ident::CellEstimate>,
+}
+
+impl ServeReport {
+    /// The RSI counters, in the shape `/metrics` and `/health` read.
+    pub fn counters(&self) -> RsiCounters {
+        RsiCounters::from_stats(&self.session, &self.endpoint)
+    }
 }
 
 /// What the production runtime plugs into the cycle thread; every part is

@@ -246,8 +246,9 @@ pub(crate) fn status_line(
 mod tests {
     use super::*;
     use crate::cycle::StopReason;
+    use crate::cycle::counters::RsiCounters;
     use crate::gateway::control_plane::telemetry::{
-        ControlTelemetry, RsiCounters, SensorTelemetry, test_telemetry,
+        ControlTelemetry, SensorTelemetry, test_telemetry,
     };
 
     #[test]

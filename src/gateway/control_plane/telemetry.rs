@@ -23,9 +23,8 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering::Relaxed};
 use std::time::Duration;
 
 use crate::cycle::StopReason;
-use crate::cycle::endpoint::EndpointStats;
+use crate::cycle::counters::{AtomicRsiCounters, RsiCounters};
 use crate::cycle::event::{EventKind, GatewayEvent};
-use crate::rsi::session::SessionStats;
 
 /// Upper bounds of the turnaround histogram's buckets, ns: from 10 µs to past
 /// the KR C2's 12 ms deadline. A turnaround above the last bound lands in the
@@ -61,60 +60,6 @@ pub struct Identity {
     /// Where the wrench comes from: `"ati"` (an RDT sensor), `"virtual"`
     /// (`sensor.virtual_environment`) or `"none"`.
     pub sensor: &'static str,
-}
-
-/// The endpoint's cumulative telegram counters (process totals, never reset).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct RsiCounters {
-    /// Telegrams accepted into a session.
-    pub telegrams: u64,
-    /// Replies sent.
-    pub answered: u64,
-    /// Replies later than `rsi.late_after`.
-    pub late: u64,
-    /// Telegrams the controller sent that never arrived.
-    pub missed: u64,
-    /// IPOC gap events.
-    pub gaps: u64,
-    /// Duplicate IPOCs.
-    pub duplicates: u64,
-    /// IPOCs older than one answered.
-    pub stale: u64,
-    /// RSI restarts detected from the IPOC.
-    pub restarts: u64,
-    /// Datagrams / connections from addresses that may not talk to us.
-    pub strangers: u64,
-    /// Datagrams that were not valid telegrams.
-    pub invalid: u64,
-    /// Telegrams whose run-time setpoint was outside the law's range (refused,
-    /// the last valid one held).
-    pub setpoints_refused: u64,
-    /// Telegrams left unanswered in fail-stop (after a restart that could not
-    /// resume a session this process did not see begin).
-    pub fail_stop: u64,
-    /// Sessions resumed from a predecessor's state record.
-    pub resumed: u64,
-}
-
-impl RsiCounters {
-    /// The counters from the endpoint's own statistics.
-    pub(crate) fn from_stats(session: &SessionStats, endpoint: &EndpointStats) -> Self {
-        Self {
-            telegrams: session.telegrams,
-            answered: session.answered,
-            late: session.late,
-            missed: session.missed,
-            gaps: session.gaps,
-            duplicates: session.duplicates,
-            stale: session.stale,
-            restarts: session.restarts,
-            strangers: endpoint.strangers,
-            invalid: endpoint.invalid,
-            setpoints_refused: endpoint.setpoints_refused,
-            fail_stop: endpoint.fail_stop,
-            resumed: endpoint.resumed,
-        }
-    }
 }
 
 /// The sensor hand-over as the cycle saw it.
@@ -288,17 +233,7 @@ pub struct LiveTelemetry {
 pub struct Telemetry {
     info: TelemetryInfo,
     identity: Identity,
-    telegrams: AtomicU64,
-    answered: AtomicU64,
-    late: AtomicU64,
-    missed: AtomicU64,
-    gaps: AtomicU64,
-    duplicates: AtomicU64,
-    stale: AtomicU64,
-    restarts: AtomicU64,
-    strangers: AtomicU64,
-    invalid: AtomicU64,
-    setpoints_refused: AtomicU64,
+    rsi: AtomicRsiCounters,
     sessions: AtomicU64,
     session_active: AtomicBool,
     turnaround: [AtomicU64; TURNAROUND_BUCKETS],
@@ -313,8 +248,6 @@ pub struct Telemetry {
     correction_bits: AtomicU64,
     law_enabled: AtomicBool,
     fail_stop_active: AtomicBool,
-    fail_stop: AtomicU64,
-    resumed: AtomicU64,
     safety_stop: AtomicU8,
     stop_session: AtomicU64,
     preflight_stable: AtomicBool,
@@ -339,17 +272,7 @@ impl Telemetry {
                 sensor: "none",
                 ..Identity::default()
             },
-            telegrams: AtomicU64::new(0),
-            answered: AtomicU64::new(0),
-            late: AtomicU64::new(0),
-            missed: AtomicU64::new(0),
-            gaps: AtomicU64::new(0),
-            duplicates: AtomicU64::new(0),
-            stale: AtomicU64::new(0),
-            restarts: AtomicU64::new(0),
-            strangers: AtomicU64::new(0),
-            invalid: AtomicU64::new(0),
-            setpoints_refused: AtomicU64::new(0),
+            rsi: AtomicRsiCounters::default(),
             sessions: AtomicU64::new(0),
             session_active: AtomicBool::new(false),
             turnaround: std::array::from_fn(|_| AtomicU64::new(0)),
@@ -364,8 +287,6 @@ impl Telemetry {
             correction_bits: AtomicU64::new(0.0f64.to_bits()),
             law_enabled: AtomicBool::new(true),
             fail_stop_active: AtomicBool::new(false),
-            fail_stop: AtomicU64::new(0),
-            resumed: AtomicU64::new(0),
             safety_stop: AtomicU8::new(0),
             stop_session: AtomicU64::new(0),
             preflight_stable: AtomicBool::new(true),
@@ -406,19 +327,7 @@ impl Telemetry {
 
     /// The endpoint's cumulative counters (after each telegram).
     pub fn store_rsi(&self, c: &RsiCounters) {
-        self.telegrams.store(c.telegrams, Relaxed);
-        self.answered.store(c.answered, Relaxed);
-        self.late.store(c.late, Relaxed);
-        self.missed.store(c.missed, Relaxed);
-        self.gaps.store(c.gaps, Relaxed);
-        self.duplicates.store(c.duplicates, Relaxed);
-        self.stale.store(c.stale, Relaxed);
-        self.restarts.store(c.restarts, Relaxed);
-        self.strangers.store(c.strangers, Relaxed);
-        self.invalid.store(c.invalid, Relaxed);
-        self.setpoints_refused.store(c.setpoints_refused, Relaxed);
-        self.fail_stop.store(c.fail_stop, Relaxed);
-        self.resumed.store(c.resumed, Relaxed);
+        self.rsi.store(c);
     }
 
     /// One reply's receive → send time.
@@ -523,21 +432,7 @@ impl Telemetry {
     pub fn snapshot(&self) -> TelemetrySnapshot {
         let age = self.sensor_age_ns.load(Relaxed);
         TelemetrySnapshot {
-            rsi: RsiCounters {
-                telegrams: self.telegrams.load(Relaxed),
-                answered: self.answered.load(Relaxed),
-                late: self.late.load(Relaxed),
-                missed: self.missed.load(Relaxed),
-                gaps: self.gaps.load(Relaxed),
-                duplicates: self.duplicates.load(Relaxed),
-                stale: self.stale.load(Relaxed),
-                restarts: self.restarts.load(Relaxed),
-                strangers: self.strangers.load(Relaxed),
-                invalid: self.invalid.load(Relaxed),
-                setpoints_refused: self.setpoints_refused.load(Relaxed),
-                fail_stop: self.fail_stop.load(Relaxed),
-                resumed: self.resumed.load(Relaxed),
-            },
+            rsi: self.rsi.load(),
             sessions: self.sessions.load(Relaxed),
             session_active: self.session_active.load(Relaxed),
             turnaround: TurnaroundCounts {

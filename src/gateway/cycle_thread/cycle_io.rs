@@ -7,15 +7,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::cycle::SensorInput;
+use crate::cycle::counters::RsiCounters;
 use crate::cycle::endpoint::{CycleIo, Pending, RsiEndpoint};
 use crate::cycle::event::GatewayEvent;
 use crate::cycle::event_ring::EventSink;
 use crate::cycle::record::{CycleRecord, ReplyKind};
 use crate::cycle::restart::Snapshot;
 use crate::cycle::turnaround::Turnaround;
-use crate::gateway::control_plane::telemetry::{
-    ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry,
-};
+use crate::gateway::control_plane::telemetry::{ControlTelemetry, SensorTelemetry, Telemetry};
 use crate::gateway::sensor::source::SensorSource;
 
 /// What the cycle thread owns: the endpoint and its I/O side. One task uses
@@ -180,10 +179,7 @@ impl GatewayIo {
             t.beat(now_ns);
             t.store_session_active(endpoint.session_active(now_ns));
             t.store_fail_stop(endpoint.fail_stop_active(now_ns));
-            t.store_rsi(&RsiCounters::from_stats(
-                &endpoint.session_stats(),
-                &endpoint.stats(),
-            ));
+            t.store_rsi(&RsiCounters::of(endpoint));
         }
     }
 

@@ -1,0 +1,116 @@
+//! The RSI counters in one shape: [`RsiCounters`] names the set once (the
+//! macro below is its only list), [`RsiCounters::of`] is the one place it is
+//! read off the endpoint, and [`AtomicRsiCounters`] is the same set as
+//! atomics, which the cycle thread stores (lock-free, allocation-free) and
+//! the control plane loads. `/metrics`, `/health` and systemd's `STATUS=` read
+//! the loaded [`RsiCounters`]; the exit report carries the endpoint's full
+//! statistics (`SessionStats`, `EndpointStats`: also suspect, oversize,
+//! provisional, …) and reads these through [`RsiCounters::from_stats`].
+
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+
+use crate::cycle::endpoint::{EndpointStats, RsiEndpoint};
+use crate::rsi::session::SessionStats;
+
+/// Declares the counter set: each counter once, with its doc and the
+/// statistics (`session` or `endpoint`) it is taken from.
+macro_rules! rsi_counters {
+    ($session:ident, $endpoint:ident; $($(#[doc = $doc:literal])+ $name:ident <- $src:ident,)+) => {
+        /// The endpoint's cumulative telegram counters (process totals, never reset).
+        #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+        pub struct RsiCounters {
+            $($(#[doc = $doc])+ pub $name: u64,)+
+        }
+
+        impl RsiCounters {
+            /// The counters of `e` now.
+            pub fn of(e: &RsiEndpoint) -> Self {
+                Self::from_stats(&e.session_stats(), &e.stats())
+            }
+
+            /// The counters out of the endpoint's full statistics (what the
+            /// exit report carries).
+            pub fn from_stats($session: &SessionStats, $endpoint: &EndpointStats) -> Self {
+                Self { $($name: $src.$name,)+ }
+            }
+        }
+
+        /// [`RsiCounters`] as `Relaxed` atomics: stored by the cycle thread,
+        /// loaded by the control plane (field by field, not a consistent cut).
+        #[derive(Debug, Default)]
+        pub struct AtomicRsiCounters {
+            $($name: AtomicU64,)+
+        }
+
+        impl AtomicRsiCounters {
+            /// Stores every counter (a few uncontended stores, nothing else).
+            pub fn store(&self, c: &RsiCounters) {
+                $(self.$name.store(c.$name, Relaxed);)+
+            }
+
+            /// Loads every counter.
+            pub fn load(&self) -> RsiCounters {
+                RsiCounters { $($name: self.$name.load(Relaxed),)+ }
+            }
+        }
+    };
+}
+
+rsi_counters! { session, endpoint;
+    /// Telegrams accepted into a session.
+    telegrams <- session,
+    /// Replies sent.
+    answered <- session,
+    /// Replies later than `rsi.late_after`.
+    late <- session,
+    /// Telegrams the controller sent that never arrived.
+    missed <- session,
+    /// IPOC gap events.
+    gaps <- session,
+    /// Duplicate IPOCs.
+    duplicates <- session,
+    /// IPOCs older than one answered.
+    stale <- session,
+    /// RSI restarts detected from the IPOC.
+    restarts <- session,
+    /// Datagrams / connections from addresses that may not talk to us.
+    strangers <- endpoint,
+    /// Datagrams that were not valid telegrams.
+    invalid <- endpoint,
+    /// Telegrams whose run-time setpoint was outside the law's range (refused,
+    /// the last valid one held).
+    setpoints_refused <- endpoint,
+    /// Telegrams left unanswered in fail-stop (after a restart that could not
+    /// resume a session this process did not see begin).
+    fail_stop <- endpoint,
+    /// Sessions resumed from a predecessor's state record.
+    resumed <- endpoint,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_atomics_give_back_every_counter_stored() {
+        let c = RsiCounters {
+            telegrams: 1,
+            answered: 2,
+            late: 3,
+            missed: 4,
+            gaps: 5,
+            duplicates: 6,
+            stale: 7,
+            restarts: 8,
+            strangers: 9,
+            invalid: 10,
+            setpoints_refused: 11,
+            fail_stop: 12,
+            resumed: 13,
+        };
+        let a = AtomicRsiCounters::default();
+        assert_eq!(a.load(), RsiCounters::default());
+        a.store(&c);
+        assert_eq!(a.load(), c);
+    }
+}
