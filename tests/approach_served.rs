@@ -47,7 +47,7 @@ fn start_with_cycle_records(
         cfg,
         rsi,
         None,
-        Arc::new(AtomicBool::new(false)),
+        &forcegate::platform::shutdown::Shutdown::new(),
         Attachments {
             cycle_records: Some((producer, dropped)),
             ..Attachments::default()

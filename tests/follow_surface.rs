@@ -164,7 +164,6 @@ fn served_follow_surface_presses_the_rising_pad_within_the_bounds() {
     use forcegate::gateway::server::{Attachments, Gateway};
     use forcegate::harness::sim_cell::{self, Sensor};
     use forcegate::rsi::config::RsiConfig;
-    use std::sync::Arc;
     use std::sync::atomic::AtomicBool;
 
     let mut cfg = GatewayConfig::load(
@@ -196,7 +195,7 @@ fn served_follow_surface_presses_the_rising_pad_within_the_bounds() {
         &cfg,
         &rsi,
         None,
-        Arc::new(AtomicBool::new(false)),
+        &forcegate::platform::shutdown::Shutdown::new(),
         Attachments::default(),
     )
     .unwrap();

@@ -7,16 +7,14 @@ mod common;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use forcegate::cycle::endpoint::RsiEndpoint;
 use forcegate::gateway::cycle_thread::cycle_io::{CycleSide, GatewayIo};
 use forcegate::gateway::cycle_thread::rsi_udp;
-use forcegate::gateway::cycle_thread::stop::StopSignal;
 use forcegate::gateway::sensor::source::SensorSource;
 use forcegate::gateway::server::Gateway;
+use forcegate::platform::shutdown::{Reason, Shutdown};
 use forcegate::rsi::config::RsiConfig;
 
 use common::unprivileged_config;
@@ -171,7 +169,7 @@ fn udp_backlog_answers_only_the_newest() {
     }
     robot.send_to(b"junk", addr).unwrap();
     robot.send_to(telegram(1_012).as_bytes(), addr).unwrap();
-    let stop = StopSignal::new(Arc::new(AtomicBool::new(false)));
+    let stop = Shutdown::new();
     let flag = stop.clone();
     let mut side = CycleSide {
         endpoint: RsiEndpoint::new(&rsi, &cfg).unwrap(),
@@ -199,7 +197,7 @@ fn udp_backlog_answers_only_the_newest() {
     );
     robot.send_to(telegram(1_060).as_bytes(), addr).unwrap();
     assert_eq!(ipoc_of(&recv(&robot)), 1_060);
-    stop.stop();
+    stop.stop(Reason::Requested);
     let stats = server.join().unwrap();
     assert_eq!(
         stats.backlog_skipped, 5,

@@ -93,7 +93,7 @@ fn a_served_run_reads_back_as_its_own_session_report() {
         &cfg,
         &rsi,
         None,
-        Arc::new(AtomicBool::new(false)),
+        &forcegate::platform::shutdown::Shutdown::new(),
         Attachments {
             runtime: Some(runtime.handle().clone()),
             telemetry: Some(telemetry.clone()),

@@ -18,6 +18,7 @@ use forcegate::config::GatewayConfig;
 use forcegate::gateway::control_plane::service::{
     self, RecorderTaps, ServiceHooks, ServiceOptions,
 };
+use forcegate::platform::shutdown::{Reason, Shutdown};
 use forcegate::rsi::config::RsiConfig;
 use forcegate::sim::ft_device::{DeviceConfig, Fault};
 use forcegate::sim::mock_krc::{MockKrc, MockParams};
@@ -105,12 +106,12 @@ fn metrics_move_and_health_follows_the_sensor_during_a_served_law() {
     .unwrap();
     cfg.sensor.address = Some(emu.addr);
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let stop = Arc::new(AtomicBool::new(false));
+    let stop = Shutdown::new();
     let hooks = ServiceHooks {
         on_ready: Box::new(move |rsi, metrics| {
             let _ = ready_tx.send((rsi, metrics));
         }),
-        stop: stop.clone(),
+        shutdown: stop.clone(),
         signals: false,
     };
     let options = ServiceOptions {
@@ -210,7 +211,7 @@ fn metrics_move_and_health_follows_the_sensor_during_a_served_law() {
         "{last}"
     );
 
-    stop.store(true, Ordering::Relaxed);
+    stop.stop(Reason::Requested);
     let outcome = service
         .join()
         .expect("service thread")
@@ -242,7 +243,7 @@ fn a_metrics_port_in_use_is_an_error_naming_it_before_ready() {
     let flag = ready.clone();
     let hooks = ServiceHooks {
         on_ready: Box::new(move |_, _| flag.store(true, Ordering::Relaxed)),
-        stop: Arc::new(AtomicBool::new(false)),
+        shutdown: Shutdown::new(),
         signals: false,
     };
     let options = ServiceOptions {
@@ -285,12 +286,12 @@ fn serve_records_its_session_through_the_service() {
         });
     assert!(recording.is_some());
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let stop = Arc::new(AtomicBool::new(false));
+    let stop = Shutdown::new();
     let hooks = ServiceHooks {
         on_ready: Box::new(move |rsi, _| {
             let _ = ready_tx.send(rsi);
         }),
-        stop: stop.clone(),
+        shutdown: stop.clone(),
         signals: false,
     };
     let options = ServiceOptions {
@@ -310,7 +311,7 @@ fn serve_records_its_session_through_the_service() {
     for _ in 0..40 {
         robot.cycle();
     }
-    stop.store(true, Ordering::Relaxed);
+    stop.stop(Reason::Requested);
     let outcome = service.join().unwrap().expect("service ran");
     let rec = outcome
         .report

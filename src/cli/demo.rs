@@ -8,8 +8,6 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Result;
@@ -126,7 +124,8 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         cfg,
         &serving.rsi,
         None,
-        Arc::new(AtomicBool::new(false)),
+        // Its own token: on a signal the simulated cell ends first, then the gateway.
+        &forcegate::platform::shutdown::Shutdown::new(),
         attach,
     )?;
     for w in gw.realtime_warnings() {
@@ -143,8 +142,8 @@ pub fn run(a: DemoArgs) -> Result<ExitCode> {
         sensor.local_addr(),
         scenario.duration
     );
-    let cell = sim_cell::run(&scenario, &rsi, gw.local_addr(), &sensor, &stop)?;
-    let interrupted = stop.load(Ordering::Relaxed);
+    let cell = sim_cell::run(&scenario, &rsi, gw.local_addr(), &sensor, stop.flag())?;
+    let interrupted = stop.is_stopped();
     let report = gw.stop()?;
     drop(sensor);
     if let Some(recorder) = recorder {

@@ -12,7 +12,9 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use forcegate::platform::shutdown::Shutdown;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -312,7 +314,7 @@ fn towards_surface(i: &forcegate::control::IdentificationConfig) -> Option<Strin
 
 /// Runs the command; exit 1 (the reason on stderr, no `[cell]` snippet) when T_Rob
 /// and T_d were not both identified — also after 0 telegrams.
-pub fn run(args: &Args<'_>, stop: Arc<AtomicBool>) -> Result<ExitCode> {
+pub fn run(args: &Args<'_>, stop: Shutdown) -> Result<ExitCode> {
     let mut cfg = super::flags::load_gateway(args.config, args.sets, args.allow)?;
     let i = &cfg.control.identification;
     if i.amplitude.abs() > cfg.control.limits.max_correction {
@@ -377,7 +379,7 @@ fn served(
     cfg: &mut GatewayConfig,
     rsi: &RsiConfig,
     listen: Option<SocketAddr>,
-    stop: Arc<AtomicBool>,
+    stop: Shutdown,
 ) -> Result<(CellEstimate, u64)> {
     let h = cfg.rsi.cycle.as_secs_f64();
     let n = forcegate::ident::direction::direction(&cfg.control);
@@ -389,8 +391,8 @@ fn served(
         cycle_records: Some((producer, dropped.clone())),
         ..Attachments::default()
     };
-    let mut gw = Gateway::start_with(cfg, rsi, listen, stop.clone(), attach)
-        .context("starting the gateway")?;
+    let mut gw =
+        Gateway::start_with(cfg, rsi, listen, &stop, attach).context("starting the gateway")?;
     let allowed = if cfg.rsi.allow.is_empty() {
         "the first sender (no rsi.allow / --allow)".to_string()
     } else {
@@ -409,7 +411,7 @@ fn served(
     let mut est = RecordEstimator::new(&cfg.control, h);
     let started = Instant::now();
     let mut robot_time = 0.0f64;
-    while !stop.load(Ordering::Relaxed) && !gw.finished() {
+    while !stop.is_stopped() && !gw.finished() {
         while let Ok(r) = consumer.pop() {
             est.feed(&r);
             robot_time = robot_time.max(r.output.t);

@@ -19,7 +19,9 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use forcegate::platform::shutdown::Shutdown;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -134,7 +136,7 @@ pub fn run(a: IdentifyPayloadArgs) -> Result<ExitCode> {
             };
             let tilt = a.tilt.unwrap_or(0.0);
             check_tilt(&cfg, tilt)?;
-            let stills = served(&mut cfg, &rsi, &a, tilt, stop)?;
+            let stills = served(&mut cfg, &rsi, &a, tilt, &stop)?;
             (cfg, stills, "served".to_string())
         }
     };
@@ -249,7 +251,7 @@ fn served(
     rsi: &RsiConfig,
     a: &IdentifyPayloadArgs,
     tilt: f64,
-    stop: Arc<AtomicBool>,
+    stop: &Shutdown,
 ) -> Result<Vec<Still>> {
     if cfg.sensor.address.is_none() {
         bail!("no sensor address: set sensor.address or pass --sensor ADDR");
@@ -276,8 +278,8 @@ fn served(
         sensor_records: Some(sample_producer),
         ..Attachments::default()
     };
-    let mut gw = Gateway::start_with(cfg, rsi, a.listen, stop.clone(), attach)
-        .context("starting the gateway")?;
+    let mut gw =
+        Gateway::start_with(cfg, rsi, a.listen, stop, attach).context("starting the gateway")?;
     eprintln!(
         "identify-payload: serving {} on {} ({:?}); start RSI on the controller and hold the tool still in {} orientations for {:?} each (Ctrl-C stops)",
         if end.is_some() {
@@ -305,7 +307,7 @@ fn served(
             pairing.record(&r);
         }
     };
-    while !stop.load(Ordering::Relaxed) && !gw.finished() {
+    while !stop.is_stopped() && !gw.finished() {
         drain(&mut pairing);
         if end.is_some_and(|e| pairing.robot_time >= e) {
             break;

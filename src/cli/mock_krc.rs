@@ -250,7 +250,7 @@ pub fn run(a: MockKrcArgs) -> Result<ExitCode> {
         &mut mock,
         &run,
         &a.faults,
-        &stop,
+        stop.flag(),
         |m| {
             // Before each telegram: the reply to the previous one has been applied.
             let replies = m.stats().replies;

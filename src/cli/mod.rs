@@ -21,22 +21,13 @@ pub mod serve;
 pub mod serve_report;
 pub mod sim;
 
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
-
 use anyhow::{Context, Result};
+use forcegate::platform::shutdown::Shutdown;
 
-/// A stop flag set by SIGINT, SIGTERM and SIGHUP (a closed terminal stops cleanly too).
-pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register(sig, stop.clone()).context("installing signal handler")?;
-    }
-    Ok(stop)
+/// The process's shutdown token, stopped by SIGINT, SIGTERM and SIGHUP (a
+/// closed terminal stops cleanly too).
+pub fn stop_on_signals() -> Result<Shutdown> {
+    Shutdown::on_signals().context("installing signal handler")
 }
 
 /// Whether the pre-flight analysis (`forcegate analyze`; the validation path

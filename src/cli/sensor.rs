@@ -208,7 +208,7 @@ pub fn emulator(a: FtEmulatorArgs) -> Result<ExitCode> {
             let start = std::time::Instant::now();
             for (at, fault) in schedule {
                 while start.elapsed() < at {
-                    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    if stop.is_stopped() {
                         return;
                     }
                     std::thread::sleep(
@@ -239,7 +239,7 @@ pub fn emulator(a: FtEmulatorArgs) -> Result<ExitCode> {
         c.counts_per_torque,
         w
     );
-    let (device, calibration) = emu.run_reporting(stop)?;
+    let (device, calibration) = emu.run_reporting(stop.flag().clone())?;
     println!(
         "{}",
         serde_json::to_string_pretty(&serde_json::json!({

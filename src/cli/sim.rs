@@ -120,7 +120,8 @@ pub fn run(a: SimArgs) -> Result<ExitCode> {
         recorder = Some(r);
         taps = Some(t);
     }
-    let mut report = sim_cell::run_recorded(&s, &rsi, gateway, &sensor, &stop, taps.as_mut())?;
+    let mut report =
+        sim_cell::run_recorded(&s, &rsi, gateway, &sensor, stop.flag(), taps.as_mut())?;
     // sim does not know the gateway's law: the scenario's is not what ran.
     report.metrics.law = GATEWAY_LAW.into();
     if let Some(r) = recorder {

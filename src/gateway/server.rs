@@ -12,7 +12,7 @@
 use std::io;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64};
+use std::sync::atomic::AtomicU64;
 use std::thread::JoinHandle;
 
 use thiserror::Error;
@@ -31,9 +31,9 @@ use crate::gateway::cycle_thread::cycle_io::{CycleSide, GatewayIo};
 use crate::gateway::cycle_thread::realtime;
 use crate::gateway::cycle_thread::rsi_tcp::{self, TcpStats};
 use crate::gateway::cycle_thread::rsi_udp;
-use crate::gateway::cycle_thread::stop::StopSignal;
 use crate::gateway::sensor::source::{self as sensor_source, SensorSource};
 use crate::platform::clock::now_ns;
+use crate::platform::shutdown::{Reason, Shutdown};
 use crate::rsi::config::{Protocol, RsiConfig};
 use crate::rsi::session::SessionStats;
 
@@ -161,15 +161,16 @@ enum Transport {
 /// A running gateway.
 pub struct Gateway {
     local: SocketAddr,
-    stop: StopSignal,
+    /// A child of the caller's token: the caller's stop reaches the cycle
+    /// thread; the gateway's own (`request_stop`, the thread's end) does not
+    /// stop the caller.
+    shutdown: Shutdown,
     thread: Option<JoinHandle<Result<ServeReport, ServeError>>>,
     sensor: Option<crate::gateway::sensor::SensorClient>,
     /// Runs the sensor task when no control-plane runtime was attached.
     sensor_runtime: Option<tokio::runtime::Runtime>,
     events: Option<EventSource>,
     heartbeat: Arc<AtomicU64>,
-    /// Set when the cycle thread's body has returned.
-    ended: Arc<AtomicBool>,
     warnings: Vec<String>,
 }
 
@@ -180,26 +181,17 @@ impl Gateway {
         rsi: &RsiConfig,
         listen: Option<SocketAddr>,
     ) -> Result<Self, ServeError> {
-        Self::start_with_stop(cfg, rsi, listen, Arc::new(AtomicBool::new(false)))
-    }
-
-    /// Like `start`, with a stop flag shared with signal handlers.
-    pub(crate) fn start_with_stop(
-        cfg: &GatewayConfig,
-        rsi: &RsiConfig,
-        listen: Option<SocketAddr>,
-        stop: Arc<AtomicBool>,
-    ) -> Result<Self, ServeError> {
-        Self::start_with(cfg, rsi, listen, stop, Attachments::default())
+        Self::start_with(cfg, rsi, listen, &Shutdown::new(), Attachments::default())
     }
 
     /// The production start: the control plane's runtime, telemetry, event
-    /// sink and recorder taps attached.
+    /// sink and recorder taps attached; the cycle thread stops when `shutdown`
+    /// does (or when [`request_stop`](Self::request_stop) is called).
     pub fn start_with(
         cfg: &GatewayConfig,
         rsi: &RsiConfig,
         listen: Option<SocketAddr>,
-        stop: Arc<AtomicBool>,
+        shutdown: &Shutdown,
         attach: Attachments,
     ) -> Result<Self, ServeError> {
         let addr = listen
@@ -292,16 +284,16 @@ impl Gateway {
         let heartbeat = io.heartbeat.clone();
         let side = CycleSide { endpoint, io };
         let rt = cfg.rsi.realtime.clone();
-        let stop = StopSignal::new(stop);
-        let signal = stop.clone();
+        let shutdown = shutdown.child();
+        let signal = shutdown.clone();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-        let ended = Arc::new(AtomicBool::new(false));
-        let ended_in = ended.clone();
         let thread = std::thread::Builder::new()
             .name("rsi-cycle".into())
             .spawn(move || {
-                // Set however the body ends, a panic included.
-                let _ended = SetOnDrop(ended_in);
+                // However the body ends, a panic included: the gateway's
+                // token says so (the first reason stays: a stop asked for
+                // before is not turned into a failure).
+                let _ended = StopOnDrop(signal.clone());
                 let warnings = realtime::apply(&rt);
                 let _ = ready_tx.send(warnings.clone());
                 cycle_thread(transport, side, signal, warnings)
@@ -314,13 +306,12 @@ impl Gateway {
         }
         Ok(Self {
             local,
-            stop,
+            shutdown,
             thread: Some(thread),
             sensor: client,
             sensor_runtime,
             events: source,
             heartbeat,
-            ended,
             warnings,
         })
     }
@@ -357,20 +348,21 @@ impl Gateway {
         self.thread.as_ref().is_none_or(|t| t.is_finished())
     }
 
-    /// Set once the cycle thread has ended (on its own or asked to): what
-    /// [`finished`](Self::finished) says, for a watcher that does not hold the gateway.
-    pub fn ended_flag(&self) -> Arc<AtomicBool> {
-        self.ended.clone()
+    /// The gateway's token: stopped by the caller's, by
+    /// [`request_stop`](Self::request_stop), or with
+    /// [`Reason::CycleEnded`] when the cycle thread ends on its own.
+    pub fn shutdown(&self) -> &Shutdown {
+        &self.shutdown
     }
 
     /// Asks the cycle thread to stop, at once.
     pub fn request_stop(&self) {
-        self.stop.stop();
+        self.shutdown.stop(Reason::Requested);
     }
 
     /// Stops the cycle thread and returns its report.
     pub fn stop(mut self) -> Result<ServeReport, ServeError> {
-        self.stop.stop();
+        self.request_stop();
         self.join()
     }
 
@@ -396,7 +388,7 @@ impl Gateway {
 
 impl Drop for Gateway {
     fn drop(&mut self) {
-        self.stop.stop();
+        self.request_stop();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
@@ -410,12 +402,12 @@ impl Drop for Gateway {
     }
 }
 
-/// Sets its flag when dropped.
-struct SetOnDrop(Arc<AtomicBool>);
+/// Stops its token with [`Reason::CycleEnded`] when dropped.
+struct StopOnDrop(Shutdown);
 
-impl Drop for SetOnDrop {
+impl Drop for StopOnDrop {
     fn drop(&mut self) {
-        self.0.store(true, std::sync::atomic::Ordering::Release);
+        self.0.stop(Reason::CycleEnded);
     }
 }
 
@@ -424,7 +416,7 @@ impl Drop for SetOnDrop {
 fn cycle_thread(
     transport: Transport,
     mut side: CycleSide,
-    stop: StopSignal,
+    stop: Shutdown,
     warnings: Vec<String>,
 ) -> Result<ServeReport, ServeError> {
     let runtime = tokio::runtime::Builder::new_current_thread()

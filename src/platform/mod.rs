@@ -7,5 +7,6 @@
 pub mod clock;
 pub mod fs;
 pub mod handover;
+pub mod shutdown;
 pub mod state_file;
 pub mod sys;

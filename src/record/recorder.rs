@@ -16,7 +16,7 @@
 
 use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -27,6 +27,7 @@ use crate::cycle::event_ring::{EventSink, EventSource, event_ring};
 use crate::cycle::record::{CycleRecord, RecordSink};
 use crate::ft::SampleRecord;
 use crate::platform::clock::{now_ns, unix_ns};
+use crate::platform::shutdown::{Reason, Shutdown};
 use crate::record::control_log::ControlLogSubscription;
 
 /// Cycle records the ring holds: 16 s at 4 ms.
@@ -124,7 +125,9 @@ pub struct RecorderTaps {
 /// The recorder thread.
 pub struct Recorder {
     thread: Option<JoinHandle<RecorderStats>>,
-    stop: Arc<AtomicBool>,
+    /// The thread's own token, stopped by `stop` (after the gateway's cycle
+    /// thread and sensor task ended, so their last records are flushed).
+    stop: Shutdown,
     shared: Arc<Shared>,
 }
 
@@ -161,7 +164,7 @@ impl Recorder {
         let shared = Arc::new(Shared::new(cycle_dropped.clone(), event_tx.drop_counter()));
         let offset = i128::from(unix_ns()) - i128::from(now_ns());
         let mut sessions = Sessions::new(cfg, metadata, offset, shared.clone()).with_live(live);
-        let stop = Arc::new(AtomicBool::new(false));
+        let stop = Shutdown::new();
         let flag = stop.clone();
         let mut feeds = Feeds {
             cycles,
@@ -174,7 +177,7 @@ impl Recorder {
             .name("recorder".into())
             .spawn(move || {
                 loop {
-                    let stopping = flag.load(Ordering::Acquire);
+                    let stopping = flag.is_stopped();
                     drain(&mut feeds, &mut sessions);
                     let lost = control_logs.drain(|l| sessions.on_control_log(l));
                     sessions.note_control_logs_dropped(lost);
@@ -221,7 +224,7 @@ impl Recorder {
     }
 
     fn join(&mut self) -> Result<RecorderStats, RecordError> {
-        self.stop.store(true, Ordering::Release);
+        self.stop.stop(Reason::Requested);
         match self.thread.take() {
             Some(t) => {
                 t.thread().unpark();

@@ -18,11 +18,9 @@
 
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use thiserror::Error;
-use tokio::sync::watch;
 
 use crate::config::GatewayConfig;
 use crate::control::LawKind;
@@ -36,6 +34,7 @@ use crate::gateway::control_plane::telemetry::{Identity, Telemetry, TelemetryInf
 use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
 use crate::platform::clock::now_ns;
+use crate::platform::shutdown::{Reason, Shutdown};
 use crate::record::{
     LiveError, LiveServer, LiveStats, Metadata, RecordError, Recorder, RecorderConfig, Target,
 };
@@ -135,8 +134,8 @@ pub struct ServiceOutcome {
 pub struct ServiceHooks {
     /// Called once serving, with the RSI address and the metrics address.
     pub on_ready: Box<dyn FnOnce(SocketAddr, Option<SocketAddr>) + Send>,
-    /// Set to stop the service (signals also stop it).
-    pub stop: Arc<AtomicBool>,
+    /// Stop it to stop the service (signals also stop it, with their reason).
+    pub shutdown: Shutdown,
     /// Wait for SIGINT/SIGTERM (off in tests that share a process).
     pub signals: bool,
 }
@@ -145,13 +144,13 @@ impl Default for ServiceHooks {
     fn default() -> Self {
         Self {
             on_ready: Box::new(|_, _| {}),
-            stop: Arc::new(AtomicBool::new(false)),
+            shutdown: Shutdown::new(),
             signals: true,
         }
     }
 }
 
-/// Runs `serve` until a signal, `hooks.stop`, or the cycle thread's end.
+/// Runs `serve` until a signal, `hooks.shutdown`, or the cycle thread's end.
 pub fn run(
     cfg: &GatewayConfig,
     rsi: &RsiConfig,
@@ -237,12 +236,11 @@ pub fn run_recording(
     telemetry.store_preflight_stable(options.preflight_stable);
     let options_stable = options.preflight_stable;
     let (sink, source) = event_ring(EVENT_RING_CAPACITY);
-    let stop = hooks.stop.clone();
     let mut gateway = Gateway::start_with(
         cfg,
         rsi,
         options.listen,
-        stop.clone(),
+        &hooks.shutdown,
         Attachments {
             runtime: Some(runtime.handle().clone()),
             telemetry: Some(telemetry.clone()),
@@ -264,7 +262,11 @@ pub fn run_recording(
         options,
         hooks,
     ));
-    // Whatever happened, the cycle thread stops and reports.
+    // The shutdown order (docs/architecture.md): the cycle thread stops
+    // answering (it saw the token stop; asked again here for a start-up that
+    // failed), writes its last records and the restart record, and reports;
+    // then the sensor task; then the recorder flushes (and the live view ends
+    // after it); the caller prints the exit report.
     gateway.request_stop();
     let report = gateway.join();
     runtime.shutdown_timeout(Duration::from_secs(2));
@@ -328,9 +330,17 @@ async fn serve_control_plane(
     options: ServiceOptions,
     hooks: ServiceHooks,
 ) -> Result<Option<SocketAddr>, ServiceError> {
-    // Installed first: from here on SIGINT/SIGTERM stop the service cleanly (a
-    // signal that arrives before `wait_for_stop` listens is kept, not fatal).
-    let mut signals = Signals::install(hooks.signals)?;
+    // The gateway's token: stopped by `hooks.shutdown` (and so by a signal)
+    // or by the cycle thread's own end. Signals are installed first: from here
+    // on SIGINT/SIGTERM/SIGHUP stop the service cleanly.
+    let shutdown = gateway.shutdown().clone();
+    if hooks.signals {
+        tokio::spawn(stop_on_signals(
+            Signals::install()?,
+            hooks.shutdown.clone(),
+            shutdown.clone(),
+        ));
+    }
     // Monitoring is up before the sensor wait: that is when `/health` has
     // the most to say (503, sensor not streaming).
     let http: Option<HttpServer> = match options.metrics {
@@ -344,18 +354,17 @@ async fn serve_control_plane(
             options.sensor_wait,
             sensor.address()
         );
-        // A signal (or the stop flag) during the wait stops at once: never ready.
+        // A stop during the wait stops at once: never ready.
         let wait = sensor.streaming(options.sensor_wait);
         tokio::pin!(wait);
-        let mut check = tokio::time::interval(Duration::from_millis(50));
         // A person starting the sensor by hand sees that serve is still waiting.
         let started = tokio::time::Instant::now();
         let mut progress = tokio::time::interval_at(started + SENSOR_WAIT_LOG, SENSOR_WAIT_LOG);
-        let stopped = loop {
+        loop {
             tokio::select! {
                 r = &mut wait => {
                     r.map_err(ServiceError::Sensor)?;
-                    break None;
+                    break;
                 }
                 _ = progress.tick() => {
                     tracing::info!(
@@ -365,27 +374,16 @@ async fn serve_control_plane(
                         options.sensor_wait
                     );
                 }
-                Some(()) = recv(&mut signals.term) => break Some("SIGTERM"),
-                Some(()) = recv(&mut signals.int) => break Some("SIGINT"),
-                Some(()) = recv(&mut signals.hup) => break Some("SIGHUP"),
-                _ = check.tick() => {
-                    if hooks.stop.load(Ordering::Relaxed) {
-                        break Some("stop requested");
-                    }
+                () = shutdown.stopped() => {
+                    let why = shutdown.reason().unwrap_or(Reason::Requested);
+                    tracing::info!(
+                        "{why}: stopping before start (still waiting for the sensor to stream; never ready)"
+                    );
+                    return Ok(None);
                 }
             }
-        };
-        if let Some(why) = stopped {
-            tracing::info!(
-                "{why}: stopping before start (still waiting for the sensor to stream; never ready)"
-            );
-            return Ok(None);
         }
     }
-    let (shutdown_tx, shutdown_rx) = watch::channel(false);
-    let shutdown = |mut rx: watch::Receiver<bool>| async move {
-        let _ = rx.wait_for(|v| *v).await;
-    };
     // The logger drains on `wait_for_stop`'s tick: one timer for the control
     // plane while the gateway serves, on a runtime worker.
     let mut logger = EventLogger::new(events).with_telemetry(telemetry.clone());
@@ -394,18 +392,16 @@ async fn serve_control_plane(
     }
     let mut notifier = Notifier::from_env(telemetry.clone());
     notifier.ready()?;
-    let notifier = tokio::spawn(notifier.run(shutdown(shutdown_rx.clone())));
+    let notifier = tokio::spawn(notifier.run({
+        let shutdown = shutdown.clone();
+        async move { shutdown.stopped().await }
+    }));
     (hooks.on_ready)(gateway.local_addr(), metrics_addr);
     // The watch runs as a task: its timer then wakes one runtime worker, not
     // this thread as well (a `block_on` future's timer costs a cross-thread
     // wake-up and an eventfd write per tick). This thread wakes once a second
     // for the recorder's and the live view's counts, and only when one runs.
-    let watch = tokio::spawn(wait_for_stop(Watch {
-        signals,
-        stop: hooks.stop.clone(),
-        ended: gateway.ended_flag(),
-        logger,
-    }));
+    let watch = tokio::spawn(wait_for_stop(shutdown.clone(), logger));
     tokio::pin!(watch);
     let mut second = tokio::time::interval_at(
         tokio::time::Instant::now() + Duration::from_secs(1),
@@ -419,14 +415,14 @@ async fn serve_control_plane(
             }
         }
     };
-    let (ended, logger) = match watched {
-        Ok((ended, logger)) => (ended, Some(logger)),
+    let logger = match watched {
+        Ok(logger) => Some(logger),
         Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
         // Cancelled: the runtime is going down.
-        Err(_) => (false, None),
+        Err(_) => None,
     };
-    // STOPPING=1 and the last log lines, then the cycle thread (in `run`).
-    let _ = shutdown_tx.send(true);
+    // STOPPING=1 (the notifier saw the token stop) and the last log lines,
+    // then the cycle thread (in `run`).
     let _ = notifier.await;
     if let Some(logger) = logger {
         logger.finish(now_ns());
@@ -434,93 +430,73 @@ async fn serve_control_plane(
     if let Some(h) = http {
         h.shutdown().await;
     }
-    if ended {
+    if shutdown.reason() == Some(Reason::CycleEnded) {
         return Err(ServiceError::CycleEnded);
     }
     Ok(metrics_addr)
 }
 
-/// The SIGTERM, SIGINT and SIGHUP streams (none when signals are off).
-/// SIGHUP (the terminal or ssh session closed) stops like SIGTERM: with the
-/// Stop sent, the report and `STOPPING=1`, never the default instant death.
+/// The SIGTERM, SIGINT and SIGHUP streams. SIGHUP (the terminal or ssh
+/// session closed) stops like SIGTERM: with the Stop sent, the report and
+/// `STOPPING=1`, never the default instant death.
 struct Signals {
-    term: Option<tokio::signal::unix::Signal>,
-    int: Option<tokio::signal::unix::Signal>,
-    hup: Option<tokio::signal::unix::Signal>,
+    term: tokio::signal::unix::Signal,
+    int: tokio::signal::unix::Signal,
+    hup: tokio::signal::unix::Signal,
 }
 
 impl Signals {
-    fn install(enabled: bool) -> Result<Self, ServiceError> {
+    fn install() -> Result<Self, ServiceError> {
         use tokio::signal::unix::{SignalKind, signal};
-        if !enabled {
-            return Ok(Self {
-                term: None,
-                int: None,
-                hup: None,
-            });
-        }
+        let on = |k: SignalKind| signal(k).map_err(ServiceError::Signals);
         Ok(Self {
-            term: Some(signal(SignalKind::terminate()).map_err(ServiceError::Signals)?),
-            int: Some(signal(SignalKind::interrupt()).map_err(ServiceError::Signals)?),
-            hup: Some(signal(SignalKind::hangup()).map_err(ServiceError::Signals)?),
+            term: on(SignalKind::terminate())?,
+            int: on(SignalKind::interrupt())?,
+            hup: on(SignalKind::hangup())?,
         })
     }
 }
 
-/// What the control plane watches while the gateway serves.
-struct Watch {
-    signals: Signals,
-    /// The stop flag (`ServiceHooks::stop`).
-    stop: Arc<AtomicBool>,
-    /// Set when the cycle thread ends ([`Gateway::ended_flag`]).
-    ended: Arc<AtomicBool>,
-    /// Drained every tick.
-    logger: EventLogger,
+/// Stops `shutdown` with the first signal that arrives (a signal that
+/// arrives before anything waits is kept by the stream, not lost); ends
+/// without one once `gateway` (its child) stopped.
+async fn stop_on_signals(mut s: Signals, shutdown: Shutdown, gateway: Shutdown) {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let sig = tokio::select! {
+        Some(()) = s.term.recv() => SIGTERM,
+        Some(()) = s.int.recv() => SIGINT,
+        Some(()) = s.hup.recv() => SIGHUP,
+        () = gateway.stopped() => return,
+        else => return,
+    };
+    shutdown.stop(Reason::Signal(sig));
 }
 
-/// Waits for SIGINT/SIGTERM, the stop flag, or the cycle thread's own end
-/// (`true`: it ended on its own), draining the event logger every
+/// Waits for the gateway's token to stop (a signal, `hooks.shutdown`, or the
+/// cycle thread's own end), draining the event logger every
 /// [`DRAIN_PERIOD`]; hands the logger back.
-async fn wait_for_stop(mut w: Watch) -> (bool, EventLogger) {
-    let Signals { term, int, hup } = &mut w.signals;
-    // The cycle thread and the flag are checked at a human pace: this is a
-    // control-plane poll, not a cycle clock, and the control plane's only
-    // periodic wake-up while the gateway serves.
+async fn wait_for_stop(shutdown: Shutdown, mut logger: EventLogger) -> EventLogger {
+    // The control plane's only periodic wake-up while the gateway serves: the
+    // event ring is drained at a human pace (nothing on the cycle path
+    // notifies it), and a stop a signal handler set is seen here too.
     let mut check = tokio::time::interval(DRAIN_PERIOD);
     check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let ended = loop {
+    loop {
         tokio::select! {
-            Some(()) = recv(term) => {
-                tracing::info!("SIGTERM: stopping");
-                break false;
-            }
-            Some(()) = recv(int) => {
-                tracing::info!("SIGINT: stopping");
-                break false;
-            }
-            Some(()) = recv(hup) => {
-                tracing::info!("SIGHUP: stopping");
-                break false;
-            }
+            () = shutdown.stopped() => break,
             _ = check.tick() => {
-                w.logger.drain(now_ns());
-                if w.stop.load(Ordering::Relaxed) {
-                    break false;
-                }
-                if w.ended.load(Ordering::Acquire) {
-                    break true;
+                logger.drain(now_ns());
+                if shutdown.is_stopped() {
+                    break;
                 }
             }
         }
-    };
-    (ended, w.logger)
-}
-
-async fn recv(signal: &mut Option<tokio::signal::unix::Signal>) -> Option<()> {
-    match signal {
-        Some(s) => s.recv().await,
-        None => std::future::pending().await,
     }
+    tracing::info!(
+        "{}: stopping",
+        shutdown.reason().unwrap_or(Reason::Requested)
+    );
+    logger
 }
 
 /// What the info metric and `/health` say about this gateway.

@@ -27,8 +27,9 @@ use tokio::net::{TcpListener, TcpStream};
 
 use crate::cycle::endpoint::Offered;
 use crate::gateway::cycle_thread::cycle_io::CycleSide;
-use crate::gateway::cycle_thread::stop::{StopSignal, heartbeat};
+use crate::gateway::cycle_thread::stop::heartbeat;
 use crate::platform::clock::now_ns;
+use crate::platform::shutdown::Shutdown;
 use crate::rsi::framing::Framer;
 
 /// Connections kept open at once (the controller's and a few candidates).
@@ -108,7 +109,7 @@ async fn readable(conns: &[Conn], start: usize) -> usize {
 pub async fn serve(
     listener: TcpListener,
     side: &mut CycleSide,
-    stop: StopSignal,
+    stop: Shutdown,
     stats: &mut TcpStats,
 ) -> io::Result<()> {
     let mut conns: Vec<Conn> = Vec::with_capacity(MAX_CONNECTIONS + 1);

@@ -15,8 +15,9 @@ use std::net::SocketAddr;
 use tokio::net::UdpSocket;
 
 use crate::gateway::cycle_thread::cycle_io::CycleSide;
-use crate::gateway::cycle_thread::stop::{HEARTBEAT, StopSignal};
+use crate::gateway::cycle_thread::stop::HEARTBEAT;
 use crate::platform::clock::now_ns;
+use crate::platform::shutdown::Shutdown;
 
 /// Receive buffer: larger than any legal telegram (64 KiB) so oversize shows.
 const RX_BUF: usize = 64 * 1024 + 1;
@@ -50,7 +51,7 @@ pub fn bind(addr: SocketAddr) -> io::Result<std::net::UdpSocket> {
 /// nothing (one extra `epoll_wait` per telegram, measured). Replies are a
 /// non-blocking `send_to`: a datagram socket whose send buffer is full drops
 /// the reply (counted), as `try_send_to` did.
-pub async fn serve(socket: UdpSocket, side: &mut CycleSide, stop: StopSignal) -> io::Result<()> {
+pub async fn serve(socket: UdpSocket, side: &mut CycleSide, stop: Shutdown) -> io::Result<()> {
     let socket = crate::platform::sys::register_readable(socket.into_std()?)?;
     let mut rx = vec![0u8; RX_BUF];
     // The heartbeat is for silence: while telegrams arrive they prove the

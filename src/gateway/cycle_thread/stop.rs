@@ -1,11 +1,8 @@
-//! How the cycle thread's tasks are told to stop, and the heartbeat they wake
-//! on (the watchdog's evidence that the cycle thread is alive).
+//! The heartbeat the cycle thread's tasks wake on (the watchdog's evidence
+//! that the cycle thread is alive, and when they see a stop a signal handler
+//! set: the tasks are told to stop by a `platform::shutdown::Shutdown`).
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
-
-use tokio::sync::Notify;
 
 /// The cycle thread wakes at least this often, telegrams or not.
 ///
@@ -24,52 +21,4 @@ pub fn heartbeat() -> tokio::time::Interval {
     let mut beat = tokio::time::interval(HEARTBEAT);
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     beat
-}
-
-/// How the cycle thread is told to stop: a flag (also set by signal
-/// handlers) and a wake-up for tasks waiting on their sockets.
-#[derive(Clone)]
-pub struct StopSignal {
-    flag: Arc<AtomicBool>,
-    wake: Arc<Notify>,
-}
-
-impl StopSignal {
-    /// A signal around `flag`.
-    pub fn new(flag: Arc<AtomicBool>) -> Self {
-        Self {
-            flag,
-            wake: Arc::new(Notify::new()),
-        }
-    }
-
-    /// Asks every task to stop.
-    pub fn stop(&self) {
-        self.flag.store(true, Ordering::Relaxed);
-        self.wake.notify_waiters();
-    }
-
-    /// The flag itself (shared with signal handlers).
-    pub fn flag(&self) -> Arc<AtomicBool> {
-        self.flag.clone()
-    }
-
-    /// Whether a stop was asked for.
-    pub(crate) fn is_stopped(&self) -> bool {
-        self.flag.load(Ordering::Relaxed)
-    }
-
-    /// Completes once a stop is asked for through [`stop`](Self::stop); a
-    /// flag set elsewhere is seen at the next heartbeat.
-    pub async fn stopped(&self) {
-        loop {
-            let notified = self.wake.notified();
-            tokio::pin!(notified);
-            notified.as_mut().enable();
-            if self.is_stopped() {
-                return;
-            }
-            notified.await;
-        }
-    }
 }

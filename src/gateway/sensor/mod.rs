@@ -40,6 +40,7 @@ use crate::ft::health::{HealthConfig, HealthSnapshot, UsabilityPolicy, usable};
 use crate::ft::rdt::{Calibration, Command};
 use crate::ft::{Sample, Wrench};
 use crate::platform::clock::now_ns;
+use crate::platform::shutdown::{Reason, Shutdown};
 
 /// Errors of the sensor client; each names the sensor address.
 #[derive(Debug, thiserror::Error)]
@@ -229,7 +230,7 @@ struct Signals {
     /// Wakes the task for `restart` or `shutdown`.
     wake: Notify,
     restart: AtomicBool,
-    shutdown: AtomicBool,
+    shutdown: Shutdown,
     progress: Mutex<Progress>,
     /// For blocking waiters.
     progress_changed: Condvar,
@@ -396,7 +397,7 @@ impl Task {
         let mut buf = vec![0u8; 65_536];
         loop {
             let now = now_ns();
-            if self.signals.shutdown.load(Ordering::Acquire) {
+            if self.signals.shutdown.is_stopped() {
                 self.client.stop();
             }
             if self.signals.restart.swap(false, Ordering::AcqRel) {
@@ -407,7 +408,7 @@ impl Task {
             self.publish(now_ns());
             let at = match self.client.poll_timeout() {
                 Some(at) => at,
-                None if self.signals.shutdown.load(Ordering::Acquire) => break, // Stop sent
+                None if self.signals.shutdown.is_stopped() => break, // Stop sent
                 // Nothing timed is pending (a client streaming until stopped always has a
                 // re-send deadline); wait for data or a signal only.
                 None => u64::MAX,
@@ -604,7 +605,7 @@ impl SensorClient {
         let signals = Arc::new(Signals {
             wake: Notify::new(),
             restart: AtomicBool::new(false),
-            shutdown: AtomicBool::new(false),
+            shutdown: Shutdown::new(),
             progress: Mutex::new(Progress::default()),
             progress_changed: Condvar::new(),
             progress_notify: Notify::new(),
@@ -741,7 +742,7 @@ impl SensorClient {
     }
 
     fn signal_shutdown(&self) {
-        self.signals.shutdown.store(true, Ordering::Release);
+        self.signals.shutdown.stop(Reason::Requested);
         self.signals.wake();
     }
 }
