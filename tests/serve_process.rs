@@ -210,7 +210,10 @@ fn a_control_plane_warning_is_recorded_in_gateway_log() {
         })
         .unwrap_or_else(|| panic!("not in /gateway/log: {:?}", logs.0));
     assert_eq!(warning["level"], 3, "{warning}");
-    assert_eq!(warning["name"], "forcegate.gateway.control_plane.systemd", "{warning}");
+    assert_eq!(
+        warning["name"], "forcegate.gateway.control_plane.systemd",
+        "{warning}"
+    );
     assert!(
         warning["file"].as_str().unwrap().ends_with("systemd.rs"),
         "{warning}"

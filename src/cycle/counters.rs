@@ -12,10 +12,11 @@ use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use crate::cycle::endpoint::{EndpointStats, RsiEndpoint};
 use crate::rsi::session::SessionStats;
 
-/// Declares the counter set: each counter once, with its doc and the
-/// statistics (`session` or `endpoint`) it is taken from.
+/// Declares the counter set: each counter once, with its doc, the statistics
+/// (`session` or `endpoint`) it is taken from, and its metric's name and help
+/// (the names are a contract: docs/operations.md, tools/grafana/forcegate.json).
 macro_rules! rsi_counters {
-    ($session:ident, $endpoint:ident; $($(#[doc = $doc:literal])+ $name:ident <- $src:ident,)+) => {
+    ($session:ident, $endpoint:ident; $($(#[doc = $doc:literal])+ $name:ident <- $src:ident, $metric:literal, $help:literal;)+) => {
         /// The endpoint's cumulative telegram counters (process totals, never reset).
         #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
         pub struct RsiCounters {
@@ -27,6 +28,16 @@ macro_rules! rsi_counters {
             pub fn of(e: &RsiEndpoint) -> Self {
                 Self::from_stats(&e.session_stats(), &e.stats())
             }
+
+            /// Each counter as `/metrics` exports it: the name (after
+            /// `forcegate_`, before the encoder's `_total`), the help text and
+            /// the value, in the order declared.
+            pub fn metrics(&self) -> [(&'static str, &'static str, u64); Self::COUNT] {
+                [$(($metric, $help, self.$name),)+]
+            }
+
+            /// How many counters the set has.
+            pub const COUNT: usize = [$(stringify!($name),)+].len();
 
             /// The counters out of the endpoint's full statistics (what the
             /// exit report carries).
@@ -58,33 +69,46 @@ macro_rules! rsi_counters {
 
 rsi_counters! { session, endpoint;
     /// Telegrams accepted into a session.
-    telegrams <- session,
+    telegrams <- session, "rsi_telegrams",
+        "Telegrams accepted into a session.";
     /// Replies sent.
-    answered <- session,
+    answered <- session, "rsi_answered",
+        "Replies sent to the controller.";
     /// Replies later than `rsi.late_after`.
-    late <- session,
+    late <- session, "rsi_late",
+        "Replies later than rsi.late_after.";
     /// Telegrams the controller sent that never arrived.
-    missed <- session,
+    missed <- session, "rsi_missed",
+        "Telegrams the controller sent that never arrived (IPOC gaps).";
     /// IPOC gap events.
-    gaps <- session,
+    gaps <- session, "rsi_gaps",
+        "IPOC gap events.";
     /// Duplicate IPOCs.
-    duplicates <- session,
+    duplicates <- session, "rsi_duplicates",
+        "Duplicate IPOCs.";
     /// IPOCs older than one answered.
-    stale <- session,
+    stale <- session, "rsi_stale",
+        "Telegrams older than one answered.";
     /// RSI restarts detected from the IPOC.
-    restarts <- session,
+    restarts <- session, "rsi_restarts",
+        "RSI restarts detected from the IPOC.";
     /// Datagrams / connections from addresses that may not talk to us.
-    strangers <- endpoint,
+    strangers <- endpoint, "rsi_strangers",
+        "Datagrams or connections from addresses that may not talk to the gateway.";
     /// Datagrams that were not valid telegrams.
-    invalid <- endpoint,
+    invalid <- endpoint, "rsi_invalid",
+        "Datagrams that were not valid telegrams.";
     /// Telegrams whose run-time setpoint was outside the law's range (refused,
     /// the last valid one held).
-    setpoints_refused <- endpoint,
+    setpoints_refused <- endpoint, "rsi_setpoints_refused",
+        "Telegrams whose run-time setpoint (control.setpoint_source) was outside the law's range: refused, the last valid one held.";
     /// Telegrams left unanswered in fail-stop (after a restart that could not
     /// resume a session this process did not see begin).
-    fail_stop <- endpoint,
+    fail_stop <- endpoint, "rsi_fail_stop_telegrams",
+        "Telegrams left unanswered in fail-stop (a restarted gateway that could not resume a session it did not see begin).";
     /// Sessions resumed from a predecessor's state record.
-    resumed <- endpoint,
+    resumed <- endpoint, "rsi_resumed",
+        "Sessions a restarted gateway resumed from its state record.";
 }
 
 #[cfg(test)]

@@ -78,14 +78,9 @@ impl Exporter {
 }
 
 /// `forcegate_info{version, law, robot_model, config_file, sensor} 1`.
+#[derive(Debug)]
 struct InfoCollector {
     telemetry: Arc<Telemetry>,
-}
-
-impl fmt::Debug for InfoCollector {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("InfoCollector").finish_non_exhaustive()
-    }
 }
 
 impl Collector for InfoCollector {
@@ -108,15 +103,10 @@ impl Collector for InfoCollector {
     }
 }
 
+#[derive(Debug)]
 struct TelemetryCollector {
     telemetry: Arc<Telemetry>,
     now_ns: fn() -> u64,
-}
-
-impl fmt::Debug for TelemetryCollector {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("TelemetryCollector").finish_non_exhaustive()
-    }
 }
 
 fn counter(enc: &mut DescriptorEncoder, name: &str, help: &str, v: u64) -> fmt::Result {
@@ -168,75 +158,9 @@ impl TelemetryCollector {
             info.rsi_cycle.as_secs_f64(),
         )?;
 
-        let r = &s.rsi;
-        counter(
-            enc,
-            "rsi_telegrams",
-            "Telegrams accepted into a session.",
-            r.telegrams,
-        )?;
-        counter(
-            enc,
-            "rsi_answered",
-            "Replies sent to the controller.",
-            r.answered,
-        )?;
-        counter(
-            enc,
-            "rsi_late",
-            "Replies later than rsi.late_after.",
-            r.late,
-        )?;
-        counter(
-            enc,
-            "rsi_missed",
-            "Telegrams the controller sent that never arrived (IPOC gaps).",
-            r.missed,
-        )?;
-        counter(enc, "rsi_gaps", "IPOC gap events.", r.gaps)?;
-        counter(enc, "rsi_duplicates", "Duplicate IPOCs.", r.duplicates)?;
-        counter(
-            enc,
-            "rsi_stale",
-            "Telegrams older than one answered.",
-            r.stale,
-        )?;
-        counter(
-            enc,
-            "rsi_restarts",
-            "RSI restarts detected from the IPOC.",
-            r.restarts,
-        )?;
-        counter(
-            enc,
-            "rsi_strangers",
-            "Datagrams or connections from addresses that may not talk to the gateway.",
-            r.strangers,
-        )?;
-        counter(
-            enc,
-            "rsi_invalid",
-            "Datagrams that were not valid telegrams.",
-            r.invalid,
-        )?;
-        counter(
-            enc,
-            "rsi_setpoints_refused",
-            "Telegrams whose run-time setpoint (control.setpoint_source) was outside the law's range: refused, the last valid one held.",
-            r.setpoints_refused,
-        )?;
-        counter(
-            enc,
-            "rsi_fail_stop_telegrams",
-            "Telegrams left unanswered in fail-stop (a restarted gateway that could not resume a session it did not see begin).",
-            r.fail_stop,
-        )?;
-        counter(
-            enc,
-            "rsi_resumed",
-            "Sessions a restarted gateway resumed from its state record.",
-            r.resumed,
-        )?;
+        for (name, help, v) in s.rsi.metrics() {
+            counter(enc, name, help, v)?;
+        }
         flag(
             enc,
             "rsi_fail_stop",

@@ -335,11 +335,7 @@ async fn serve_control_plane(
     // on SIGINT/SIGTERM/SIGHUP stop the service cleanly.
     let shutdown = gateway.shutdown().clone();
     if hooks.signals {
-        tokio::spawn(stop_on_signals(
-            Signals::install()?,
-            hooks.shutdown.clone(),
-            shutdown.clone(),
-        ));
+        tokio::spawn(stop_on_signals(hooks.shutdown.clone(), shutdown.clone())?);
     }
     // Monitoring is up before the sensor wait: that is when `/health` has
     // the most to say (503, sensor not streaming).
@@ -436,40 +432,30 @@ async fn serve_control_plane(
     Ok(metrics_addr)
 }
 
-/// The SIGTERM, SIGINT and SIGHUP streams. SIGHUP (the terminal or ssh
-/// session closed) stops like SIGTERM: with the Stop sent, the report and
-/// `STOPPING=1`, never the default instant death.
-struct Signals {
-    term: tokio::signal::unix::Signal,
-    int: tokio::signal::unix::Signal,
-    hup: tokio::signal::unix::Signal,
-}
-
-impl Signals {
-    fn install() -> Result<Self, ServiceError> {
-        use tokio::signal::unix::{SignalKind, signal};
-        let on = |k: SignalKind| signal(k).map_err(ServiceError::Signals);
-        Ok(Self {
-            term: on(SignalKind::terminate())?,
-            int: on(SignalKind::interrupt())?,
-            hup: on(SignalKind::hangup())?,
-        })
-    }
-}
-
-/// Stops `shutdown` with the first signal that arrives (a signal that
-/// arrives before anything waits is kept by the stream, not lost); ends
-/// without one once `gateway` (its child) stopped.
-async fn stop_on_signals(mut s: Signals, shutdown: Shutdown, gateway: Shutdown) {
+/// Stops `shutdown` with the first of SIGTERM, SIGINT and SIGHUP (SIGHUP:
+/// the terminal or ssh session closed; it stops like SIGTERM, with the Stop
+/// sent, the report and `STOPPING=1`, never the default instant death). The
+/// handlers are installed when this returns (a signal that arrives before
+/// the task runs is kept by its stream); the task ends without a signal once
+/// `gateway` (a child of `shutdown`) stopped.
+fn stop_on_signals(
+    shutdown: Shutdown,
+    gateway: Shutdown,
+) -> Result<impl Future<Output = ()>, ServiceError> {
     use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-    let sig = tokio::select! {
-        Some(()) = s.term.recv() => SIGTERM,
-        Some(()) = s.int.recv() => SIGINT,
-        Some(()) = s.hup.recv() => SIGHUP,
-        () = gateway.stopped() => return,
-        else => return,
-    };
-    shutdown.stop(Reason::Signal(sig));
+    use tokio::signal::unix::{SignalKind, signal};
+    let on = |n| signal(SignalKind::from_raw(n)).map_err(ServiceError::Signals);
+    let (mut term, mut int, mut hup) = (on(SIGTERM)?, on(SIGINT)?, on(SIGHUP)?);
+    Ok(async move {
+        let sig = tokio::select! {
+            Some(()) = term.recv() => SIGTERM,
+            Some(()) = int.recv() => SIGINT,
+            Some(()) = hup.recv() => SIGHUP,
+            () = gateway.stopped() => return,
+            else => return,
+        };
+        shutdown.stop(Reason::Signal(sig));
+    })
 }
 
 /// Waits for the gateway's token to stop (a signal, `hooks.shutdown`, or the

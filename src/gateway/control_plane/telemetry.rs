@@ -179,39 +179,34 @@ pub const STOP_REASONS: [StopReason; 6] = [
     StopReason::ModelMismatch,
 ];
 
-/// Codes 3..=14: joint limits (axis · 2 + above); 15..=17 singularities; 18 kinematics;
-/// 19 model mismatch.
+/// Every stop reason in the order of its code (index + 1; 0: none): sensor
+/// stale, force limit, the joint limits (axis by axis, below then above), the
+/// singularities, kinematics, model mismatch.
+fn stop_reasons() -> impl Iterator<Item = StopReason> {
+    use crate::kin::Singularity::{Elbow, Shoulder, Wrist};
+    let joint = |axis| [false, true].map(move |above| StopReason::JointLimit { axis, above });
+    [StopReason::SensorStale, StopReason::ForceLimit]
+        .into_iter()
+        .chain((0..6).flat_map(joint))
+        .chain([Wrist, Elbow, Shoulder].map(StopReason::Singularity))
+        .chain([StopReason::Kinematics, StopReason::ModelMismatch])
+}
+
 fn stop_code(reason: Option<StopReason>) -> u8 {
-    use crate::kin::Singularity;
-    match reason {
-        None => 0,
-        Some(StopReason::SensorStale) => 1,
-        Some(StopReason::ForceLimit) => 2,
-        Some(StopReason::JointLimit { axis, above }) => 3 + axis.min(5) * 2 + u8::from(above),
-        Some(StopReason::Singularity(Singularity::Wrist)) => 15,
-        Some(StopReason::Singularity(Singularity::Elbow)) => 16,
-        Some(StopReason::Singularity(Singularity::Shoulder)) => 17,
-        Some(StopReason::Kinematics) => 18,
-        Some(StopReason::ModelMismatch) => 19,
-    }
+    let reason = reason.map(|r| match r {
+        StopReason::JointLimit { axis, above } => StopReason::JointLimit {
+            axis: axis.min(5),
+            above,
+        },
+        r => r,
+    });
+    reason
+        .and_then(|r| stop_reasons().position(|x| x == r))
+        .map_or(0, |i| u8::try_from(i + 1).unwrap_or(0))
 }
 
 fn stop_from_code(code: u8) -> Option<StopReason> {
-    use crate::kin::Singularity;
-    match code {
-        1 => Some(StopReason::SensorStale),
-        2 => Some(StopReason::ForceLimit),
-        3..=14 => Some(StopReason::JointLimit {
-            axis: (code - 3) / 2,
-            above: (code - 3) % 2 == 1,
-        }),
-        15 => Some(StopReason::Singularity(Singularity::Wrist)),
-        16 => Some(StopReason::Singularity(Singularity::Elbow)),
-        17 => Some(StopReason::Singularity(Singularity::Shoulder)),
-        18 => Some(StopReason::Kinematics),
-        19 => Some(StopReason::ModelMismatch),
-        _ => None,
-    }
+    stop_reasons().nth(usize::from(code).checked_sub(1)?)
 }
 
 /// No sample yet (`age_ns`).
@@ -518,6 +513,23 @@ pub(crate) fn test_sensor() -> SensorTelemetry {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_stop_reason_has_its_own_code_and_comes_back_from_it() {
+        let codes: Vec<u8> = stop_reasons().map(|r| stop_code(Some(r))).collect();
+        assert_eq!(codes, (1..=19).collect::<Vec<u8>>());
+        for r in stop_reasons() {
+            assert_eq!(stop_from_code(stop_code(Some(r))), Some(r));
+        }
+        assert_eq!(stop_code(None), 0);
+        assert_eq!(stop_from_code(0), None);
+        assert_eq!(stop_from_code(20), None);
+        let beyond = StopReason::JointLimit {
+            axis: 9,
+            above: true,
+        };
+        assert_eq!(stop_code(Some(beyond)), 14, "clamped to the sixth axis");
+    }
     use std::net::SocketAddr;
 
     #[test]
