@@ -74,6 +74,42 @@ fn segments_after(code: &str, prefix: &str) -> BTreeSet<String> {
     out
 }
 
+/// The path (`a::b::c`, identifiers only) after every `prefix` in `code`, and
+/// of each member of `prefix{a::b, c}` groups.
+fn paths_after(code: &str, prefix: &str) -> Vec<Vec<String>> {
+    fn path(s: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut rest = s;
+        while let Some(id) = ident_at(rest) {
+            out.push(id.to_string());
+            match rest[id.len()..].strip_prefix("::") {
+                Some(r) => rest = r,
+                None => break,
+            }
+        }
+        out
+    }
+    let mut out = Vec::new();
+    let mut rest = code;
+    while let Some(i) = rest.find(prefix) {
+        let boundary = rest[..i]
+            .chars()
+            .last()
+            .is_none_or(|c| !(c.is_alphanumeric() || c == '_'));
+        let after = &rest[i + prefix.len()..];
+        if boundary {
+            if let Some(group) = after.strip_prefix('{') {
+                let end = group.find('}').unwrap_or(group.len());
+                out.extend(group[..end].split(',').map(|p| path(p.trim())));
+            } else {
+                out.push(path(after));
+            }
+        }
+        rest = after;
+    }
+    out
+}
+
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
@@ -215,6 +251,11 @@ fn modules_import_only_earlier_layers() {
     );
 }
 
+/// The files of each module form no cycle. A file is its module path inside
+/// the module (`gateway/control_plane/telemetry.rs` is `control_plane::telemetry`,
+/// a `mod.rs` its directory's), and a reference (`crate::gateway::a::b::Item`,
+/// `super::b`) goes to the file of the longest module path it starts with, so
+/// the files of submodules are checked one by one.
 #[test]
 fn the_files_of_a_module_form_no_cycle() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
@@ -225,34 +266,47 @@ fn the_files_of_a_module_form_no_cycle() {
             continue;
         }
         let files = files_of(&src, &m);
-        let key = |f: &Path| -> String {
-            let stem = f.file_stem().unwrap().to_string_lossy().to_string();
-            if stem == "mod" {
-                f.parent()
-                    .unwrap()
-                    .file_name()
-                    .unwrap()
-                    .to_string_lossy()
-                    .to_string()
-            } else {
-                stem
+        let module_path = |f: &Path| -> Vec<String> {
+            // `src/<m>.rs` is the module's root.
+            let Ok(rel) = f.strip_prefix(&dir) else {
+                return Vec::new();
+            };
+            let mut p: Vec<String> = rel
+                .with_extension("")
+                .components()
+                .map(|c| c.as_os_str().to_string_lossy().to_string())
+                .collect();
+            if p.last().is_some_and(|l| l == "mod") {
+                p.pop();
             }
+            p
         };
-        let names: BTreeMap<String, String> = files
+        let by_path: BTreeMap<Vec<String>, String> = files
             .iter()
-            .map(|f| (key(f), f.to_string_lossy().to_string()))
+            .map(|f| (module_path(f), f.to_string_lossy().to_string()))
             .collect();
+        let resolve = |p: &[String]| {
+            (1..=p.len())
+                .rev()
+                .find_map(|n| by_path.get(&p[..n]))
+                .cloned()
+        };
         let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
         for f in &files {
             let code = code_of(f);
             let me = f.to_string_lossy().to_string();
-            let mut deps = segments_after(&code, "super::");
-            deps.extend(segments_after(&code, &format!("crate::{m}::")));
-            let edges = deps
+            let here = module_path(f);
+            let parent = &here[..here.len().saturating_sub(1)];
+            let mut refs = paths_after(&code, &format!("crate::{m}::"));
+            refs.extend(
+                paths_after(&code, "super::")
+                    .into_iter()
+                    .map(|p| parent.iter().cloned().chain(p).collect()),
+            );
+            let edges = refs
                 .iter()
-                .filter_map(|d| names.get(d))
-                .filter(|d| **d != me)
-                .cloned()
+                .filter_map(|p| resolve(p))
+                .filter(|d| *d != me)
                 .collect();
             graph.insert(me, edges);
         }

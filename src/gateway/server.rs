@@ -62,8 +62,8 @@ pub enum ServeError {
         "control.law = {law} needs a force sensor: set sensor.address or pass --sensor (or --virtual-environment FILE)"
     )]
     NoSensor {
-        /// The configured law.
-        law: String,
+        /// The configured law (`control.law` as written).
+        law: &'static str,
     },
     /// The sensor client could not start.
     #[error(transparent)]
@@ -254,7 +254,7 @@ impl Gateway {
             }
             (None, None) if cfg.control.law != LawKind::None && cfg.script.is_empty() => {
                 return Err(ServeError::NoSensor {
-                    law: format!("{:?}", cfg.control.law).to_lowercase(),
+                    law: cfg.control.law.name(),
                 });
             }
             (None, None) => (None, SensorSource::None),
