@@ -170,7 +170,6 @@ pub struct Gateway {
     /// Runs the sensor task when no control-plane runtime was attached.
     sensor_runtime: Option<tokio::runtime::Runtime>,
     events: Option<EventSource>,
-    heartbeat: Arc<AtomicU64>,
     warnings: Vec<String>,
 }
 
@@ -281,7 +280,6 @@ impl Gateway {
             io.records = Some(ring);
             io.records_dropped = dropped;
         }
-        let heartbeat = io.heartbeat.clone();
         let side = CycleSide { endpoint, io };
         let rt = cfg.rsi.realtime.clone();
         let shutdown = shutdown.child();
@@ -311,7 +309,6 @@ impl Gateway {
             sensor: client,
             sensor_runtime,
             events: source,
-            heartbeat,
             warnings,
         })
     }
@@ -329,11 +326,6 @@ impl Gateway {
     /// The sensor client, if the law uses one.
     pub fn sensor(&self) -> Option<&crate::gateway::sensor::SensorClient> {
         self.sensor.as_ref()
-    }
-
-    /// The cycle thread's heartbeat: advances at least every [`HEARTBEAT`](crate::gateway::cycle_thread::stop::HEARTBEAT).
-    pub fn heartbeat(&self) -> Arc<AtomicU64> {
-        self.heartbeat.clone()
     }
 
     /// What the real-time set-up of the cycle thread was refused (SCHED_FIFO,

@@ -11,7 +11,7 @@
 //! owner's (docs/architecture.md, "Shutdown").
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, Weak};
+use std::sync::{Arc, Mutex, PoisonError, Weak};
 
 use tokio::sync::Notify;
 
@@ -26,29 +26,24 @@ pub enum Reason {
     CycleEnded,
 }
 
-const RUNNING: usize = 0;
-const REQUESTED: usize = 1;
-const CYCLE_ENDED: usize = 2;
-/// Signals are stored as `SIGNAL_BASE + signo` (a signal handler can store a
-/// number, nothing else).
+/// A reason is stored as a number (what a signal handler can store): 0
+/// running, 1 requested, 2 the cycle thread ended, `SIGNAL_BASE + signo`.
 const SIGNAL_BASE: usize = 100;
 
 impl Reason {
     fn code(self) -> usize {
         match self {
-            Reason::Requested => REQUESTED,
-            Reason::CycleEnded => CYCLE_ENDED,
+            Reason::Requested => 1,
+            Reason::CycleEnded => 2,
             Reason::Signal(n) => SIGNAL_BASE + usize::try_from(n).unwrap_or(0),
         }
     }
 
     fn from_code(code: usize) -> Option<Self> {
         match code {
-            RUNNING => None,
-            CYCLE_ENDED => Some(Reason::CycleEnded),
-            c if c >= SIGNAL_BASE => Some(Reason::Signal(
-                i32::try_from(c - SIGNAL_BASE).unwrap_or(i32::MAX),
-            )),
+            0 => None,
+            2 => Some(Reason::CycleEnded),
+            c if c >= SIGNAL_BASE => i32::try_from(c - SIGNAL_BASE).ok().map(Reason::Signal),
             _ => Some(Reason::Requested),
         }
     }
@@ -94,18 +89,13 @@ impl Inner {
 
     fn stop(&self, reason: Reason) {
         // The first reason stays.
-        let _ = self.reason.compare_exchange(
-            RUNNING,
-            reason.code(),
-            Ordering::AcqRel,
-            Ordering::Acquire,
-        );
+        let _ = self
+            .reason
+            .compare_exchange(0, reason.code(), Ordering::AcqRel, Ordering::Acquire);
         self.flag.store(true, Ordering::Release);
         self.wake.notify_waiters();
-        let children = match self.children.lock() {
-            Ok(mut c) => std::mem::take(&mut *c),
-            Err(poisoned) => std::mem::take(&mut *poisoned.into_inner()),
-        };
+        let children =
+            std::mem::take(&mut *self.children.lock().unwrap_or_else(PoisonError::into_inner));
         for child in children.iter().filter_map(Weak::upgrade) {
             child.stop(reason);
         }
@@ -148,13 +138,14 @@ impl Shutdown {
             parent: Some(self.inner.clone()),
             ..Inner::default()
         });
-        match self.inner.children.lock() {
-            Ok(mut c) => {
-                c.retain(|w| w.strong_count() > 0);
-                c.push(Arc::downgrade(&child));
-            }
-            Err(poisoned) => poisoned.into_inner().push(Arc::downgrade(&child)),
-        }
+        let mut children = self
+            .inner
+            .children
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        children.retain(|w| w.strong_count() > 0);
+        children.push(Arc::downgrade(&child));
+        drop(children);
         if self.inner.flag.load(Ordering::Acquire)
             && let Some(r) = self.inner.reason()
         {

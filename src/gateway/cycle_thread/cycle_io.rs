@@ -37,8 +37,6 @@ pub struct GatewayIo {
     pub events: Option<EventSink>,
     /// What the control plane reads (`/metrics`, `/health`, systemd).
     pub telemetry: Option<Arc<Telemetry>>,
-    /// Advanced on every wake-up of the cycle thread (telegram or not).
-    pub heartbeat: Arc<AtomicU64>,
     /// One record per answered telegram, for the recorder; `None`: not recorded.
     pub records: Option<rtrb::Producer<CycleRecord>>,
     /// Records the recorder's ring had no room for.
@@ -149,7 +147,6 @@ impl GatewayIo {
             turnaround: Turnaround::new(),
             events: None,
             telemetry: None,
-            heartbeat: Arc::new(AtomicU64::new(0)),
             records: None,
             records_dropped: Arc::new(AtomicU64::new(0)),
             state: None,
@@ -170,11 +167,10 @@ impl GatewayIo {
         }
     }
 
-    /// After each wake-up of the cycle thread: the heartbeat advances and the
+    /// After each wake-up of the cycle thread: the telemetry's heartbeat advances and the
     /// endpoint's state goes to the telemetry (also while nothing is sent:
     /// fail-stop counts unanswered telegrams).
     pub fn tick(&mut self, endpoint: &RsiEndpoint, now_ns: u64) {
-        self.heartbeat.fetch_add(1, Ordering::Relaxed);
         if let Some(t) = &self.telemetry {
             t.beat(now_ns);
             t.store_session_active(endpoint.session_active(now_ns));
