@@ -334,7 +334,7 @@ fn cases() -> Vec<Case> {
         },
         Case {
             sets: &["control.tracking.hold=\"20s\""],
-            expect: "--set: control.tracking.hold = 20: must be 0s..=10s",
+            expect: "--set: control.tracking.hold = 20s: must be 0s..=10s",
             ..C
         },
         Case {
@@ -406,6 +406,18 @@ fn cases() -> Vec<Case> {
         Case {
             sets: &["sensor.processing.tool_load.mass=-1"],
             expect: "--set: sensor.processing.tool_load.mass = -1: must be finite and ≥ 0",
+            ..C
+        },
+        Case {
+            // Issue 18's tool load: a hostile 1e300 kg was accepted, and its weight
+            // swamped every contact force in rounding (the law pressed blind).
+            sets: &["sensor.processing.tool_load.mass=1e300"],
+            expect: "--set: sensor.processing.tool_load.mass = 1e300: must be ≤ 10000 kg (no robot carries more; a larger weight drowns the contact force in rounding)",
+            ..C
+        },
+        Case {
+            sets: &["sensor.processing.tool_load.cog=[0, 0, 1e9]"],
+            expect: "--set: sensor.processing.tool_load.cog = [0.0, 0.0, 1000000000.0]: every component must be within ±10000 mm of the sensor",
             ..C
         },
         Case {
