@@ -32,7 +32,7 @@ use crate::gateway::cycle_thread::realtime;
 use crate::gateway::cycle_thread::rsi_tcp::{self, TcpStats};
 use crate::gateway::cycle_thread::rsi_udp;
 use crate::gateway::sensor::source::{self as sensor_source, SensorSource};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::platform::shutdown::{Reason, Shutdown};
 use crate::rsi::config::{Protocol, RsiConfig};
 use crate::rsi::session::SessionStats;
@@ -431,14 +431,14 @@ fn cycle_thread(
     });
     drop(runtime);
     served?;
-    side.io.close_state(&side.endpoint, now_ns());
+    side.io.close_state(clock::now(), &side.endpoint);
     side.tick();
     let CycleSide {
         endpoint: e,
         io: mut r,
     } = side;
     let (state, out): (_, CycleOutput) = e.last();
-    let sensor = r.sensor.read(now_ns()).1;
+    let sensor = r.sensor.read(clock::now()).1;
     let peer = e.peer();
     Ok(ServeReport {
         session: e.session_stats(),

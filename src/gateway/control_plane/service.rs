@@ -33,7 +33,7 @@ use crate::gateway::control_plane::systemd::{Notifier, SystemdError};
 use crate::gateway::control_plane::telemetry::{Identity, Telemetry, TelemetryInfo};
 use crate::gateway::sensor::SensorError;
 use crate::gateway::server::{Attachments, Gateway, ServeError, ServeReport};
-use crate::platform::clock::now_ns;
+use crate::platform::clock;
 use crate::platform::shutdown::{Reason, Shutdown};
 use crate::record::{
     LiveError, LiveServer, LiveStats, Metadata, RecordError, Recorder, RecorderConfig, Target,
@@ -421,7 +421,7 @@ async fn serve_control_plane(
     // then the cycle thread (in `run`).
     let _ = notifier.await;
     if let Some(logger) = logger {
-        logger.finish(now_ns());
+        logger.finish(clock::now());
     }
     if let Some(h) = http {
         h.shutdown().await;
@@ -471,7 +471,7 @@ async fn wait_for_stop(shutdown: Shutdown, mut logger: EventLogger) -> EventLogg
         tokio::select! {
             () = shutdown.stopped() => break,
             _ = check.tick() => {
-                logger.drain(now_ns());
+                logger.drain(clock::now());
                 if shutdown.is_stopped() {
                     break;
                 }
