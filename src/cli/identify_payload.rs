@@ -302,7 +302,7 @@ fn served(
     // sat silent until Ctrl-C.
     let mut events = gw
         .take_events()
-        .map(forcegate::gateway::events::EventLogger::new);
+        .map(forcegate::gateway::control_plane::events::EventLogger::new);
     let mut pairing = Pairing {
         samples: VecDeque::new(),
         holds: HoldDetector::new(HoldConfig::for_hold(a.hold.as_secs_f64(), h)),
