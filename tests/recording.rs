@@ -21,9 +21,9 @@ use std::time::Duration;
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::event_ring::{EVENT_RING_CAPACITY, event_ring};
 use forcegate::ft::Wrench;
-use forcegate::gateway::events::EventLogger;
+use forcegate::gateway::control_plane::events::EventLogger;
+use forcegate::gateway::control_plane::telemetry::{Telemetry, TelemetryInfo};
 use forcegate::gateway::server::{Attachments, Gateway};
-use forcegate::gateway::telemetry::{Telemetry, TelemetryInfo};
 use forcegate::harness::mock_krc::{self as mock_io, MockRun};
 use forcegate::record::{self, Metadata, Recorder, RecorderConfig};
 use forcegate::rsi::config::RsiConfig;
@@ -94,7 +94,7 @@ fn a_served_run_reads_back_as_its_own_session_report() {
         &cfg,
         &rsi,
         None,
-        Arc::new(AtomicBool::new(false)),
+        &forcegate::platform::shutdown::Shutdown::new(),
         Attachments {
             runtime: Some(runtime.handle().clone()),
             telemetry: Some(telemetry.clone()),

@@ -12,7 +12,7 @@
 use std::io;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64};
+use std::sync::atomic::AtomicU64;
 use std::thread::JoinHandle;
 
 use thiserror::Error;
@@ -20,19 +20,20 @@ use thiserror::Error;
 use crate::config::GatewayConfig;
 use crate::control::LawKind;
 use crate::cycle::CycleOutput;
+use crate::cycle::counters::RsiCounters;
 use crate::cycle::endpoint::{EndpointError, EndpointStats, RsiEndpoint};
 use crate::cycle::event_ring::{EVENT_RING_CAPACITY, EventSink, EventSource, event_ring};
 use crate::cycle::record::CycleRecord;
 use crate::cycle::turnaround::TurnaroundSummary;
 use crate::ft::SampleRecord;
-use crate::gateway::cycle_io::{CycleSide, GatewayIo};
-use crate::gateway::realtime;
-use crate::gateway::rsi_tcp::{self, TcpStats};
-use crate::gateway::rsi_udp;
-use crate::gateway::sensor_source::{self, SensorSource};
-use crate::gateway::stop::StopSignal;
-use crate::gateway::telemetry::Telemetry;
+use crate::gateway::control_plane::telemetry::Telemetry;
+use crate::gateway::cycle_thread::cycle_io::{CycleSide, GatewayIo};
+use crate::gateway::cycle_thread::realtime;
+use crate::gateway::cycle_thread::rsi_tcp::{self, TcpStats};
+use crate::gateway::cycle_thread::rsi_udp;
+use crate::gateway::sensor::source::{self as sensor_source, SensorSource};
 use crate::platform::clock;
+use crate::platform::shutdown::{Reason, Shutdown};
 use crate::rsi::config::{Protocol, RsiConfig};
 use crate::rsi::session::SessionStats;
 
@@ -61,8 +62,8 @@ pub enum ServeError {
         "control.law = {law} needs a force sensor: set sensor.address or pass --sensor (or --virtual-environment FILE)"
     )]
     NoSensor {
-        /// The configured law.
-        law: String,
+        /// The configured law (`control.law` as written).
+        law: &'static str,
     },
     /// The sensor client could not start.
     #[error(transparent)]
@@ -127,6 +128,13 @@ pub struct ServeReport {
     pub cell_estimate: Option<crate::ident::CellEstimate>,
 }
 
+impl ServeReport {
+    /// The RSI counters, in the shape `/metrics` and `/health` read.
+    pub fn counters(&self) -> RsiCounters {
+        RsiCounters::from_stats(&self.session, &self.endpoint)
+    }
+}
+
 /// What the production runtime plugs into the cycle thread; every part is
 /// optional, so tests and tools can start a bare gateway.
 #[derive(Default)]
@@ -153,15 +161,15 @@ enum Transport {
 /// A running gateway.
 pub struct Gateway {
     local: SocketAddr,
-    stop: StopSignal,
+    /// A child of the caller's token: the caller's stop reaches the cycle
+    /// thread; the gateway's own (`request_stop`, the thread's end) does not
+    /// stop the caller.
+    shutdown: Shutdown,
     thread: Option<JoinHandle<Result<ServeReport, ServeError>>>,
     sensor: Option<crate::gateway::sensor::SensorClient>,
     /// Runs the sensor task when no control-plane runtime was attached.
     sensor_runtime: Option<tokio::runtime::Runtime>,
     events: Option<EventSource>,
-    heartbeat: Arc<AtomicU64>,
-    /// Set when the cycle thread's body has returned.
-    ended: Arc<AtomicBool>,
     warnings: Vec<String>,
 }
 
@@ -172,26 +180,17 @@ impl Gateway {
         rsi: &RsiConfig,
         listen: Option<SocketAddr>,
     ) -> Result<Self, ServeError> {
-        Self::start_with_stop(cfg, rsi, listen, Arc::new(AtomicBool::new(false)))
-    }
-
-    /// Like `start`, with a stop flag shared with signal handlers.
-    pub(crate) fn start_with_stop(
-        cfg: &GatewayConfig,
-        rsi: &RsiConfig,
-        listen: Option<SocketAddr>,
-        stop: Arc<AtomicBool>,
-    ) -> Result<Self, ServeError> {
-        Self::start_with(cfg, rsi, listen, stop, Attachments::default())
+        Self::start_with(cfg, rsi, listen, &Shutdown::new(), Attachments::default())
     }
 
     /// The production start: the control plane's runtime, telemetry, event
-    /// sink and recorder taps attached.
+    /// sink and recorder taps attached; the cycle thread stops when `shutdown`
+    /// does (or when [`request_stop`](Self::request_stop) is called).
     pub fn start_with(
         cfg: &GatewayConfig,
         rsi: &RsiConfig,
         listen: Option<SocketAddr>,
-        stop: Arc<AtomicBool>,
+        shutdown: &Shutdown,
         attach: Attachments,
     ) -> Result<Self, ServeError> {
         let addr = listen
@@ -254,7 +253,7 @@ impl Gateway {
             }
             (None, None) if cfg.control.law != LawKind::None && cfg.script.is_empty() => {
                 return Err(ServeError::NoSensor {
-                    law: format!("{:?}", cfg.control.law).to_lowercase(),
+                    law: cfg.control.law.name(),
                 });
             }
             (None, None) => (None, SensorSource::None),
@@ -267,7 +266,12 @@ impl Gateway {
             }
         };
         let mut endpoint = endpoint;
-        let state = crate::gateway::restart_state::start(cfg, rsi.protocol, addr, &mut endpoint);
+        let state = crate::gateway::cycle_thread::restart_state::start(
+            cfg,
+            rsi.protocol,
+            addr,
+            &mut endpoint,
+        );
         let mut io = GatewayIo::new(sensor);
         io.state = state;
         io.events = Some(sink);
@@ -276,19 +280,18 @@ impl Gateway {
             io.records = Some(ring);
             io.records_dropped = dropped;
         }
-        let heartbeat = io.heartbeat.clone();
         let side = CycleSide { endpoint, io };
         let rt = cfg.rsi.realtime.clone();
-        let stop = StopSignal::new(stop);
-        let signal = stop.clone();
+        let shutdown = shutdown.child();
+        let signal = shutdown.clone();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-        let ended = Arc::new(AtomicBool::new(false));
-        let ended_in = ended.clone();
         let thread = std::thread::Builder::new()
             .name("rsi-cycle".into())
             .spawn(move || {
-                // Set however the body ends, a panic included.
-                let _ended = SetOnDrop(ended_in);
+                // However the body ends, a panic included: the gateway's
+                // token says so (the first reason stays: a stop asked for
+                // before is not turned into a failure).
+                let _ended = StopOnDrop(signal.clone());
                 let warnings = realtime::apply(&rt);
                 let _ = ready_tx.send(warnings.clone());
                 cycle_thread(transport, side, signal, warnings)
@@ -301,13 +304,11 @@ impl Gateway {
         }
         Ok(Self {
             local,
-            stop,
+            shutdown,
             thread: Some(thread),
             sensor: client,
             sensor_runtime,
             events: source,
-            heartbeat,
-            ended,
             warnings,
         })
     }
@@ -327,11 +328,6 @@ impl Gateway {
         self.sensor.as_ref()
     }
 
-    /// The cycle thread's heartbeat: advances at least every [`HEARTBEAT`](crate::gateway::stop::HEARTBEAT).
-    pub fn heartbeat(&self) -> Arc<AtomicU64> {
-        self.heartbeat.clone()
-    }
-
     /// What the real-time set-up of the cycle thread was refused (SCHED_FIFO,
     /// mlockall, pinning), known when `start` returns (and logged then, once).
     pub fn realtime_warnings(&self) -> &[String] {
@@ -344,20 +340,21 @@ impl Gateway {
         self.thread.as_ref().is_none_or(|t| t.is_finished())
     }
 
-    /// Set once the cycle thread has ended (on its own or asked to): what
-    /// [`finished`](Self::finished) says, for a watcher that does not hold the gateway.
-    pub fn ended_flag(&self) -> Arc<AtomicBool> {
-        self.ended.clone()
+    /// The gateway's token: stopped by the caller's, by
+    /// [`request_stop`](Self::request_stop), or with
+    /// [`Reason::CycleEnded`] when the cycle thread ends on its own.
+    pub fn shutdown(&self) -> &Shutdown {
+        &self.shutdown
     }
 
     /// Asks the cycle thread to stop, at once.
     pub fn request_stop(&self) {
-        self.stop.stop();
+        self.shutdown.stop(Reason::Requested);
     }
 
     /// Stops the cycle thread and returns its report.
     pub fn stop(mut self) -> Result<ServeReport, ServeError> {
-        self.stop.stop();
+        self.request_stop();
         self.join()
     }
 
@@ -383,7 +380,7 @@ impl Gateway {
 
 impl Drop for Gateway {
     fn drop(&mut self) {
-        self.stop.stop();
+        self.request_stop();
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
@@ -397,12 +394,12 @@ impl Drop for Gateway {
     }
 }
 
-/// Sets its flag when dropped.
-struct SetOnDrop(Arc<AtomicBool>);
+/// Stops its token with [`Reason::CycleEnded`] when dropped.
+struct StopOnDrop(Shutdown);
 
-impl Drop for SetOnDrop {
+impl Drop for StopOnDrop {
     fn drop(&mut self) {
-        self.0.store(true, std::sync::atomic::Ordering::Release);
+        self.0.stop(Reason::CycleEnded);
     }
 }
 
@@ -411,7 +408,7 @@ impl Drop for SetOnDrop {
 fn cycle_thread(
     transport: Transport,
     mut side: CycleSide,
-    stop: StopSignal,
+    stop: Shutdown,
     warnings: Vec<String>,
 ) -> Result<ServeReport, ServeError> {
     let runtime = tokio::runtime::Builder::new_current_thread()

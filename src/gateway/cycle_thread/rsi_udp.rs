@@ -14,9 +14,10 @@ use std::net::SocketAddr;
 
 use tokio::net::UdpSocket;
 
-use crate::gateway::cycle_io::CycleSide;
-use crate::gateway::stop::{HEARTBEAT, StopSignal};
+use crate::gateway::cycle_thread::cycle_io::CycleSide;
+use crate::gateway::cycle_thread::stop::HEARTBEAT;
 use crate::platform::clock;
+use crate::platform::shutdown::Shutdown;
 use crate::time::Nanos;
 
 /// Receive buffer: larger than any legal telegram (64 KiB) so oversize shows.
@@ -51,7 +52,7 @@ pub fn bind(addr: SocketAddr) -> io::Result<std::net::UdpSocket> {
 /// nothing (one extra `epoll_wait` per telegram, measured). Replies are a
 /// non-blocking `send_to`: a datagram socket whose send buffer is full drops
 /// the reply (counted), as `try_send_to` did.
-pub async fn serve(socket: UdpSocket, side: &mut CycleSide, stop: StopSignal) -> io::Result<()> {
+pub async fn serve(socket: UdpSocket, side: &mut CycleSide, stop: Shutdown) -> io::Result<()> {
     let socket = crate::platform::sys::register_readable(socket.into_std()?)?;
     let mut rx = vec![0u8; RX_BUF];
     // The heartbeat is for silence: while telegrams arrive they prove the
