@@ -87,6 +87,25 @@ impl Profile {
         }
     }
 
+    /// The height's gradient `(∂h/∂u, ∂h/∂w)` at `(u, w)`: exact for a plane
+    /// (and flat, a step), a central difference over ±0.01 mm otherwise (the
+    /// local tangent plane a flat tool face meets); `None` where there is no
+    /// surface.
+    pub fn gradient(&self, u: f64, w: f64) -> Option<(f64, f64)> {
+        match *self {
+            Profile::Flat | Profile::Step { .. } => Some((0.0, 0.0)),
+            Profile::Plane { slope, tilt } => {
+                Some((slope.to_radians().tan(), tilt.to_radians().tan()))
+            }
+            _ => {
+                const H: f64 = 0.01;
+                let du = (self.height(u + H, w)? - self.height(u - H, w)?) / (2.0 * H);
+                let dw = (self.height(u, w + H)? - self.height(u, w - H)?) / (2.0 * H);
+                Some((du, dw))
+            }
+        }
+    }
+
     /// Whether the parameters are usable (finite, radius and wavelength > 0,
     /// slopes within ±80°); the reason otherwise.
     pub fn check(&self) -> Result<(), &'static str> {
@@ -188,6 +207,56 @@ impl EnvironmentParams {
             "must be finite",
         );
     }
+}
+
+/// A flat tool face on the surface: the spring force along `n` and the moment
+/// about the face's centre of a disc of radius `r` (mm) whose penetration along
+/// `n` is `δ(ρ) = pen + ρ·g` across the face (`pen` at the centre, mm; `g` the
+/// in-face gradient, `|g| = slope` ≈ the misalignment angle in rad for small
+/// angles).
+///
+/// Model: an elastic (Winkler) foundation — independent springs along `n`
+/// under the face, pressure `p = k·δ` where `δ > 0` (K. L. Johnson, *Contact
+/// Mechanics*, Cambridge 1985, the "elastic foundation" model), with
+/// `k = c_E/(π r²)` so that the face fully in contact and aligned is the
+/// point contact of eq. (10), `F = c_E·pen`. Writing `y = r·s` along `ĝ`, the
+/// chord at `s` is `2r√(1−s²)` long, `δ = |g|·r·(a + s)` with `a = pen/(|g|·r)`,
+/// and the face touches where `s > −a`:
+///
+/// - `F = 2k|g|r³ ∫_L^1 (a+s)√(1−s²) ds`, `M = 2k|g|r⁴ ∫_L^1 (a+s)s√(1−s²) ds`,
+///   `L = max(−a, −1)`, no contact for `a ≤ −1`;
+/// - with `S0 = (s√(1−s²) + asin s)/2`, `S1 = −(1−s²)^{3/2}/3` and
+///   `S2 = (asin s − s√(1−s²)(1−2s²))/8` (the primitives of `√(1−s²)`,
+///   `s√(1−s²)`, `s²√(1−s²)`): `∫(a+s)√ = a·[S0] + [S1]`,
+///   `∫(a+s)s√ = a·[S1] + [S2]`, each `[·]` taken from `L` to 1;
+/// - fully in contact (`a ≥ 1`, `L = −1`): `F = c_E·pen` and
+///   `M = c_E·r²/4·|g|` (the disc's second moment `π r⁴/4` times `k|g|`);
+///   when the tilt lifts one edge (`a < 1`) only the segment `s > −a` carries,
+///   `F` and `M` follow the integrals above (edge contact as `a → −1`).
+///
+/// Returns `(F, M)`: N and N·mm, both ≥ 0; `M` acts to turn the face towards
+/// the surface (on the tool: `−M·ĝ × n`).
+pub fn face_contact(c_e: f64, pen: f64, slope: f64, r: f64) -> (f64, f64) {
+    use std::f64::consts::PI;
+    if !(r > 0.0 && slope * r > 1e-12 * pen.abs().max(1e-9)) {
+        return ((c_e * pen).max(0.0), 0.0);
+    }
+    let a = pen / (slope * r);
+    if a >= 1.0 {
+        return (c_e * pen, c_e * r * r / 4.0 * slope);
+    }
+    if a <= -1.0 {
+        return (0.0, 0.0);
+    }
+    let l = -a;
+    let q = (1.0 - l * l).max(0.0).sqrt();
+    let s0 = (PI / 2.0 - (l * q + l.asin())) / 2.0; // S0(1) − S0(L)
+    let s1 = q * q * q / 3.0; // S1(1) − S1(L)
+    let s2 = (PI / 2.0 - (l.asin() - l * q * (1.0 - 2.0 * l * l))) / 8.0; // S2(1) − S2(L)
+    let i_f = a * s0 + s1;
+    let i_m = a * s1 + s2;
+    let k = 2.0 / PI * c_e * slope;
+    ((k * r * i_f).max(0.0), (k * r * r * i_m).max(0.0))
 }
 
 /// The environment's state (for the damper's velocity).
@@ -306,8 +375,35 @@ impl Environment {
         self.start
     }
 
+    /// The angle between a flat face perpendicular to the unit `face_normal`
+    /// and the local tangent plane of the surface under `xyz`, deg (`None`
+    /// where there is no surface).
+    pub fn face_misalignment(&self, xyz: [f64; 3], face_normal: [f64; 3]) -> Option<f64> {
+        let (u, w) = self.tangential(xyz);
+        let (hu, hw) = self.p.profile.gradient(u, w)?;
+        let g: [f64; 3] = std::array::from_fn(|i| self.n[i] + hu * self.u[i] + hw * self.w[i]);
+        let cos = dot(g, face_normal).abs() / (dot(g, g) * dot(face_normal, face_normal)).sqrt();
+        Some(cos.clamp(-1.0, 1.0).acos().to_degrees())
+    }
+
     /// Pressing force F ≥ 0 at the tool position `xyz` after a step of `dt`.
     pub fn force(&mut self, xyz: [f64; 3], dt: f64) -> f64 {
+        self.force_face(xyz, dt, None).0
+    }
+
+    /// [`force`](Self::force) of a flat tool face: a disc of radius `r` mm
+    /// centred on the TCP at `xyz`, perpendicular to the unit `face_normal`
+    /// (base frame), on the local tangent plane of the surface under the TCP
+    /// ([`face_contact`]). Returns the force along `n` (the spring's, plus the
+    /// damper while in contact) and the moment of the contact on the tool about
+    /// the TCP, base frame, N·m. `None`: point contact at the TCP, as
+    /// [`force`](Self::force), no moment.
+    pub fn force_face(
+        &mut self,
+        xyz: [f64; 3],
+        dt: f64,
+        face: Option<([f64; 3], f64)>,
+    ) -> (f64, [f64; 3]) {
         let x = self.position(xyz);
         let v = match self.prev_x {
             Some(px) if dt > 0.0 => (x - px) / dt,
@@ -317,13 +413,40 @@ impl Environment {
         let prev_xyz = self.prev_xyz.replace(xyz);
         self.friction = [0.0; 3];
         let Some(surface) = self.surface_at(xyz) else {
-            return 0.0;
+            return (0.0, [0.0; 3]);
         };
         let pen = x - surface;
-        if pen <= 0.0 {
-            return 0.0;
-        }
-        let f = (self.p.stiffness * pen + self.p.damping * v).max(0.0);
+        let mut moment = [0.0; 3];
+        let f = match face {
+            Some((normal, r)) if r > 0.0 => {
+                let (u, w) = self.tangential(xyz);
+                let Some((hu, hw)) = self.p.profile.gradient(u, w) else {
+                    return (0.0, moment);
+                };
+                // δ along n of a face point at ρ from the TCP: pen + ρ·G.
+                let g_full: [f64; 3] =
+                    std::array::from_fn(|i| self.n[i] + hu * self.u[i] + hw * self.w[i]);
+                let along = dot(g_full, normal);
+                let g: [f64; 3] = std::array::from_fn(|i| g_full[i] - along * normal[i]);
+                let slope = dot(g, g).sqrt();
+                let (spring, m) = face_contact(self.p.stiffness, pen, slope, r);
+                if spring <= 0.0 {
+                    return (0.0, moment);
+                }
+                if m > 0.0 {
+                    // On the tool: −M·ĝ × n, N·mm → N·m.
+                    let gn = cross(g.map(|c| c / slope), self.n);
+                    moment = gn.map(|c| -m * c * 1e-3);
+                }
+                (spring + self.p.damping * v).max(0.0)
+            }
+            _ => {
+                if pen <= 0.0 {
+                    return (0.0, moment);
+                }
+                (self.p.stiffness * pen + self.p.damping * v).max(0.0)
+            }
+        };
         if self.p.friction > 0.0
             && let Some(p) = prev_xyz
         {
@@ -338,7 +461,7 @@ impl Environment {
                 self.friction = t.map(|c| -self.p.friction * f * c);
             }
         }
-        f
+        (f, moment)
     }
 }
 
@@ -399,6 +522,83 @@ mod tests {
             (fr[0] + 0.5 * f).abs() < 1e-9 && fr[1].abs() < 1e-12,
             "{fr:?}"
         );
+    }
+
+    /// The closed forms of [`face_contact`] against a direct sum over the disc
+    /// (a 2000 × 2000 grid of springs), fully in contact, with one edge lifted
+    /// and on the edge alone.
+    #[test]
+    fn a_flat_face_s_force_and_moment_are_the_winkler_integrals() {
+        let (c_e, r) = (82.0, 20.0);
+        let k = c_e / (std::f64::consts::PI * r * r);
+        let n = 2000;
+        let h = 2.0 * r / n as f64;
+        for (pen, slope) in [
+            (1.0, 0.01),
+            (0.61, 10f64.to_radians().tan()),
+            (0.5, 0.05),
+            (-0.5, 0.05),
+            (0.0, 0.1),
+        ] {
+            let (mut f, mut m) = (0.0, 0.0);
+            for i in 0..n {
+                let y = -r + (i as f64 + 0.5) * h;
+                for j in 0..n {
+                    let x = -r + (j as f64 + 0.5) * h;
+                    if x * x + y * y <= r * r {
+                        let d = pen + slope * y;
+                        if d > 0.0 {
+                            f += k * d * h * h;
+                            m += k * d * y * h * h;
+                        }
+                    }
+                }
+            }
+            let (fc, mc) = face_contact(c_e, pen, slope, r);
+            assert!(
+                (fc - f).abs() <= 2e-3 * f.max(1.0),
+                "{pen} {slope}: {fc} vs {f}"
+            );
+            assert!(
+                (mc - m).abs() <= 2e-3 * m.max(1.0),
+                "{pen} {slope}: {mc} vs {m}"
+            );
+        }
+        // Fully in contact: F = c_E·pen, M = c_E·r²/4·slope exactly.
+        let (f, m) = face_contact(82.0, 1.0, 0.01, 20.0);
+        assert_eq!(f, 82.0);
+        assert!((m - 82.0 * 400.0 / 4.0 * 0.01).abs() < 1e-9);
+        // Aligned (slope 0): point contact; off the surface: nothing.
+        assert_eq!(face_contact(82.0, 0.5, 0.0, 20.0), (41.0, 0.0));
+        assert_eq!(face_contact(82.0, -2.0, 0.05, 20.0), (0.0, 0.0));
+    }
+
+    #[test]
+    fn a_tilted_face_on_a_tilted_plate_is_turned_towards_it() {
+        // Plate rising 10° along X (n = −Z), tool pointing straight down.
+        let p = EnvironmentParams {
+            stiffness: 82.0,
+            profile: Profile::Plane {
+                slope: 10.0,
+                tilt: 0.0,
+            },
+            ..Default::default()
+        };
+        let mut e = Environment::new(p, [0.0, 0.0, -1.0], [0.0; 3]);
+        let down = [0.0, 0.0, -1.0];
+        assert!((e.face_misalignment([0.0; 3], down).unwrap() - 10.0).abs() < 1e-9);
+        // 1 mm into the plate at the TCP.
+        let (f, tau) = e.force_face([0.0, 0.0, -1.0], 0.012, Some((down, 20.0)));
+        let (fc, m) = face_contact(82.0, 1.0, 10f64.to_radians().tan(), 20.0);
+        assert!((f - fc).abs() < 1e-9 && f > 0.0);
+        // The +X side is pressed deeper (the plate rises towards the tool
+        // there), so the moment on the tool turns it about −Y... i.e. lifts
+        // its +X edge: τ = −M·x̂ × (−ẑ) = −M·ŷ.
+        assert!((tau[1] + m * 1e-3).abs() < 1e-12, "{tau:?}");
+        assert!(tau[0].abs() < 1e-12 && tau[2].abs() < 1e-12, "{tau:?}");
+        // The point contact at the same place is unchanged by any of this.
+        let mut point = Environment::new(p, [0.0, 0.0, -1.0], [0.0; 3]);
+        assert_eq!(point.force([0.0, 0.0, -1.0], 0.012), 82.0);
     }
 
     #[test]

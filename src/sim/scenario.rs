@@ -78,6 +78,25 @@ impl Default for RobotParams {
     }
 }
 
+/// `[tool]` of a scenario: the shape of the tool where it meets the surface.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ToolParams {
+    /// `tool.face_radius`, mm: a flat disc perpendicular to the tool's Z axis,
+    /// centred on the TCP, which carries a moment when it is not aligned with
+    /// the surface ([`crate::sim::environment::face_contact`]); 0 (default):
+    /// point contact at the TCP, no moment.
+    pub face_radius: f64,
+}
+
+impl ToolParams {
+    /// Point contact (the default; not written out, so a scenario without
+    /// `[tool]` serialises as before).
+    pub fn is_point(&self) -> bool {
+        self.face_radius == 0.0
+    }
+}
+
 /// A whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -95,6 +114,9 @@ pub struct Scenario {
     pub robot: RobotParams,
     /// The simulated sensor (and the gateway's processing of it).
     pub sensor: SensorModelParams,
+    /// The tool's contact shape (default: point contact).
+    #[serde(skip_serializing_if = "ToolParams::is_point")]
+    pub tool: ToolParams,
     /// Setpoints over time (X_d mm, Ẋ_d mm/s or F_d N by law); copied into
     /// `control.schedule`.
     pub schedule: Vec<SchedulePoint>,
@@ -116,6 +138,7 @@ impl Default for Scenario {
             environment: EnvironmentParams::default(),
             robot: RobotParams::default(),
             sensor: SensorModelParams::default(),
+            tool: ToolParams::default(),
             schedule: Vec::new(),
             control: ControlConfig::default(),
             link: crate::sim::link::LinkParams::default(),
@@ -182,6 +205,7 @@ impl Scenario {
             self.control.contact_direction,
             self.robot.start_pose,
         )
+        .map(|w| w.with_face_radius(self.tool.face_radius))
     }
 
     /// Loads a scenario file and applies `--set` overrides.
@@ -271,6 +295,12 @@ impl Scenario {
             secs(d),
             d.is_finite() && d > 0.0 && d <= 3600.0,
             "must be > 0s and ≤ 1h of robot time",
+        );
+        f.require(
+            "tool.face_radius",
+            self.tool.face_radius,
+            self.tool.face_radius.is_finite() && (0.0..=500.0).contains(&self.tool.face_radius),
+            "must be 0..=500 mm (0: point contact)",
         );
         f.non_negative("environment.stiffness", self.environment.stiffness);
         f.non_negative("environment.damping", self.environment.damping);

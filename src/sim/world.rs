@@ -5,7 +5,10 @@
 //! noise. The gateway must undo all of it (frames, gravity, tare) to see F.
 //!
 //! Contact acts at the tool origin (TCP): the reaction is `−F·n` in the base
-//! frame with no moment about the TCP. Sans-IO.
+//! frame with no moment about the TCP — or, with a flat tool face
+//! ([`World::with_face_radius`], a scenario's `[tool] face_radius`), a disc on
+//! the surface that also carries a moment about the TCP when it is not aligned
+//! with the surface ([`crate::sim::environment::face_contact`]). Sans-IO.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -57,6 +60,10 @@ pub struct World {
     params: SensorModelParams,
     noise: Gaussian,
     last_force: f64,
+    /// Radius of the flat tool face, mm (0: point contact).
+    face_radius: f64,
+    /// The contact's moment on the tool about the TCP at the last `sense`, base frame, N·m.
+    last_torque: [f64; 3],
 }
 
 impl World {
@@ -77,7 +84,36 @@ impl World {
             noise: Gaussian::new(sensor.seed),
             params: sensor,
             last_force: 0.0,
+            face_radius: 0.0,
+            last_torque: [0.0; 3],
         })
+    }
+
+    /// A flat tool face of radius `r` mm perpendicular to the tool's Z axis,
+    /// centred on the TCP (0: point contact, the default).
+    pub fn with_face_radius(mut self, r: f64) -> Self {
+        self.face_radius = if r.is_finite() && r > 0.0 { r } else { 0.0 };
+        self
+    }
+
+    /// The tool's Z axis in the base frame at `pose` (the face's normal).
+    fn face_normal(pose: [f64; 6]) -> [f64; 3] {
+        let r = crate::kin::pose::rotation_from_abc(pose[3], pose[4], pose[5]);
+        let z = r * Vector3::z();
+        [z.x, z.y, z.z]
+    }
+
+    /// The angle between the tool face (perpendicular to the tool's Z axis) at
+    /// `pose` and the surface under the TCP, deg; `None` without a surface there.
+    pub fn misalignment(&self, pose: [f64; 6]) -> Option<f64> {
+        self.env
+            .face_misalignment([pose[0], pose[1], pose[2]], Self::face_normal(pose))
+    }
+
+    /// The contact's true moment on the tool about the TCP at the last
+    /// `sense`, base frame, N·m (zero for point contact).
+    pub fn true_torque(&self) -> [f64; 3] {
+        self.last_torque
     }
 
     /// True pressing force at the last `sense`, N.
@@ -110,6 +146,18 @@ impl World {
     /// [`raw_wrench`](Self::raw_wrench) with a tangential friction force
     /// `friction` (base frame, N) on the tool as well.
     pub fn raw_wrench_with(&self, f: f64, friction: [f64; 3], pose: [f64; 6]) -> Wrench {
+        self.raw_wrench_full(f, friction, [0.0; 3], pose)
+    }
+
+    /// [`raw_wrench_with`](Self::raw_wrench_with) with a moment `torque` of the
+    /// contact on the tool about the TCP (base frame, N·m) as well.
+    pub fn raw_wrench_full(
+        &self,
+        f: f64,
+        friction: [f64; 3],
+        torque: [f64; 3],
+        pose: [f64; 6],
+    ) -> Wrench {
         let n = self.env.direction();
         let reaction_base = Vector3::new(
             -f * n[0] + friction[0],
@@ -126,10 +174,13 @@ impl World {
         // frame (child of the tool): f_s = Rᵀ·f_t, τ_s = −Rᵀ·(p × f_t).
         let r_ts = self.mounting.rotation().inverse();
         let p = self.mounting.origin_m();
-        let contact = Wrench {
+        let mut contact = Wrench {
             force: r_ts * f_tool,
             torque: -(r_ts * p.cross(&f_tool)),
         };
+        if torque != [0.0; 3] {
+            contact.torque += r_ts * (r_bt.inverse() * Vector3::from(torque));
+        }
         let weight = self
             .gravity
             .expected_gravity_wrench([pose[3], pose[4], pose[5]])
@@ -140,7 +191,15 @@ impl World {
     /// Advances the world to `pose` after `dt`; returns the noise-free raw
     /// sensor-frame wrench (for the RDT emulator, which adds its own noise).
     pub fn update(&mut self, pose: [f64; 6], dt: f64) -> Wrench {
-        let f = self.env.force([pose[0], pose[1], pose[2]], dt);
+        let xyz = [pose[0], pose[1], pose[2]];
+        if self.face_radius > 0.0 {
+            let face = Some((Self::face_normal(pose), self.face_radius));
+            let (f, torque) = self.env.force_face(xyz, dt, face);
+            self.last_force = f;
+            self.last_torque = torque;
+            return self.raw_wrench_full(f, self.env.friction(), torque, pose);
+        }
+        let f = self.env.force(xyz, dt);
         self.last_force = f;
         self.raw_wrench_with(f, self.env.friction(), pose)
     }
