@@ -120,6 +120,18 @@ pub struct ControlConfig {
     /// `control.axes`: if set, per-axis mode (X Y Z A B C) instead of the contact direction.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub axes: Option<[bool; 6]>,
+    /// `control.frame`: the task frame of per-axis mode — `base` (default) or
+    /// `tool` (the selection, targets, the measured wrench and the correction
+    /// in the current tool frame, its rotation from `RIst` every cycle).
+    #[serde(skip_serializing_if = "TaskFrame::is_base")]
+    pub frame: TaskFrame,
+    /// `control.turn_about`: where the rotational axes' torque laws turn the
+    /// tool — `tcp` (default: the orientation correction alone) or `contact`
+    /// (the centre of pressure, from the measured wrench: the selected
+    /// translational axes also move by what the turn would lift the contact
+    /// point, so the face rolls onto the surface instead of lifting its edge).
+    #[serde(skip_serializing_if = "TurnAbout::is_tcp")]
+    pub turn_about: TurnAbout,
     /// `control.stiffness`.
     pub stiffness: StiffnessConfig,
     /// `control.damping`.
@@ -178,6 +190,8 @@ impl Default for ControlConfig {
             law: LawKind::None,
             contact_direction: [0.0, 0.0, -1.0],
             axes: None,
+            frame: TaskFrame::Base,
+            turn_about: TurnAbout::Tcp,
             stiffness: StiffnessConfig::default(),
             damping: DampingConfig::default(),
             impedance: ImpedanceConfig::default(),
@@ -354,6 +368,67 @@ impl Default for IdentificationConfig {
     }
 }
 
+/// The task frame of per-axis mode (`control.frame`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskFrame {
+    /// The robot's base frame (`RKorr`'s frame): axis X is base X, A turns about base Z.
+    #[default]
+    Base,
+    /// The current tool frame (`RIst`'s A B C each cycle): axis Z is the tool's Z.
+    Tool,
+}
+
+impl TaskFrame {
+    /// The default (`base`): not written out.
+    pub fn is_base(&self) -> bool {
+        *self == TaskFrame::Base
+    }
+}
+
+/// Where the torque laws turn the tool (`control.turn_about`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TurnAbout {
+    /// About the TCP: only A B C change.
+    #[default]
+    Tcp,
+    /// About the centre of pressure: the selected X Y Z follow the contact point.
+    Contact,
+}
+
+impl TurnAbout {
+    /// The default (`tcp`): not written out.
+    pub fn is_tcp(&self) -> bool {
+        *self == TurnAbout::Tcp
+    }
+}
+
+/// `control.per_axis.<A|B|C>.torque`: the torque law of a rotational axis
+/// ([`super::torque`]): `φ̇ = (τ_d − τ)/d`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TorqueConfig {
+    /// `…torque.d`, N·m·s/deg: the rotational damping (1/d is deg/s per N·m).
+    pub d: f64,
+    /// `…torque.torque`, N·m: the torque target τ_d (0: align with the surface).
+    pub torque: f64,
+    /// `…torque.lead`: T_L, the law's lead (`φ = ∫u + T_L·u`); the robot's
+    /// lag T_Rob cancels its pole (0: plain damping form).
+    #[serde(with = "crate::units::duration::seconds")]
+    pub lead: f64,
+}
+
+impl Default for TorqueConfig {
+    fn default() -> Self {
+        Self {
+            d: 0.05,
+            torque: 0.0,
+            lead: 0.0,
+        }
+    }
+}
+
 /// One axis's own parameters in per-axis mode: any law section present replaces
 /// the common one for that axis.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -374,6 +449,9 @@ pub struct AxisOverride {
     /// Explicit I parameters for this axis.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub explicit_i: Option<ExplicitIConfig>,
+    /// The torque law of a rotational axis (A, B, C only; required there).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque: Option<TorqueConfig>,
 }
 
 /// Axis names of `control.axes` and `control.per_axis`.
@@ -736,6 +814,10 @@ impl ControlConfig {
                     if self.per_axis.contains_key(*axis) {
                         let (mut c, _) = self.for_axis(k);
                         c.per_axis.clear();
+                        // The selection and frame are checked once, above.
+                        c.axes = None;
+                        c.frame = TaskFrame::Base;
+                        c.turn_about = TurnAbout::Tcp;
                         for e in c.problems() {
                             out.push(ControlError::PerAxis {
                                 axis,
@@ -746,6 +828,7 @@ impl ControlConfig {
                 }
             }
         }
+        self.task_frame_problems(&mut out);
         match self.law {
             LawKind::None => {}
             LawKind::Stiffness => {
@@ -886,6 +969,69 @@ impl ControlConfig {
         self.tracking_problems(&mut out);
         self.adaptation_problems(&mut out);
         out.0
+    }
+
+    /// `control.frame` and the torque laws of the rotational axes.
+    fn task_frame_problems(&self, out: &mut Problems) {
+        if self.frame == TaskFrame::Tool && self.axes.is_none() {
+            out.push(ControlError::Structure {
+                key: "control.frame",
+                why: "the tool frame is a per-axis mode (set control.axes)",
+            });
+        }
+        if self.turn_about == TurnAbout::Contact
+            && !self.axes.is_some_and(|s| s[3..].iter().any(|a| *a))
+        {
+            out.push(ControlError::Structure {
+                key: "control.turn_about",
+                why: "turning about the contact needs a rotational axis (A, B or C) in control.axes",
+            });
+        }
+        let Some(sel) = self.axes else {
+            return;
+        };
+        for (k, axis) in AXIS_NAMES.iter().enumerate() {
+            let torque = self.per_axis.get(*axis).and_then(|o| o.torque.as_ref());
+            match (k < 3, torque) {
+                (true, Some(_)) => out.push(ControlError::PerAxis {
+                    axis,
+                    error: Box::new(ControlError::Structure {
+                        key: "control.torque",
+                        why: "a torque law is for a rotational axis (A, B, C); X, Y, Z run control.law",
+                    }),
+                }),
+                (false, None) if sel[k] && self.law != LawKind::None => {
+                    out.push(ControlError::PerAxis {
+                        axis,
+                        error: Box::new(ControlError::Structure {
+                            key: "control.torque",
+                            why: "a selected rotational axis runs the torque law: set its d (N·m·s/deg) and torque (N·m)",
+                        }),
+                    })
+                }
+                (false, Some(t)) => {
+                    for e in [
+                        positive("control.torque.d", t.d),
+                        require("control.torque.torque", t.torque, true, "must be finite"),
+                        require(
+                            "control.torque.lead",
+                            t.lead,
+                            (0.0..=5.0).contains(&t.lead),
+                            "must be 0s..=5s",
+                        ),
+                    ]
+                    .into_iter()
+                    .filter_map(Result::err)
+                    {
+                        out.push(ControlError::PerAxis {
+                            axis,
+                            error: Box::new(e),
+                        });
+                    }
+                }
+                _ => {}
+            }
+        }
     }
 
     fn approach_problems(&self, out: &mut Problems) {

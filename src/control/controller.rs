@@ -8,7 +8,7 @@
 
 use super::approach::{Approach, ApproachInput, LagModel, Target};
 use super::axis::AxisInput;
-use super::config::{ControlConfig, DT_CAP_CYCLES, LawKind};
+use super::config::{AXIS_NAMES, ControlConfig, DT_CAP_CYCLES, LawKind, TaskFrame, TurnAbout};
 use super::contact::ContactDetector;
 use super::damping::Damping;
 use super::error::ControlError;
@@ -19,8 +19,25 @@ use super::limits::AxisLimit;
 use super::schedule::Schedule;
 use super::stiffness::Stiffness;
 use super::task_space::TaskSpace;
+use super::torque::Torque;
 use super::tracking::SurfaceTracker;
-use nalgebra::Vector3;
+use crate::kin::pose::{AbcRotation, abc_from_rotation};
+use nalgebra::{Rotation3, Vector3};
+
+/// The robot's pose for per-axis mode's task frame: the actual pose (`RIst`)
+/// and the pose at RSI start, X Y Z (mm) A B C (deg). Without them the
+/// rotational axes and the tool frame hold their correction.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PoseInput {
+    /// The actual pose this cycle.
+    pub actual: Option<[f64; 6]>,
+    /// The pose at RSI start (what `RKorr` offsets).
+    pub start: Option<[f64; 6]>,
+}
+
+/// Rotational axes A, B, C turn about Z, Y, X (KUKA's `Rz(A)·Ry(B)·Rx(C)`):
+/// the index of each one's torque / rotation-vector component.
+const ROT_COMPONENT: [usize; 3] = [2, 1, 0];
 
 /// What the cycle hands the controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,12 +89,14 @@ enum AxisLaw {
     Impedance(Impedance),
     ExplicitP(ExplicitP),
     ExplicitI(ExplicitI),
+    Torque(Torque),
 }
 
 impl AxisLaw {
     fn step(&mut self, i: &AxisInput) -> f64 {
         match self {
             AxisLaw::None => 0.0,
+            AxisLaw::Torque(l) => l.step(i),
             AxisLaw::Stiffness(l) => l.step(i),
             AxisLaw::Damping(l) => l.step(i),
             AxisLaw::Impedance(l) => l.step(i),
@@ -92,6 +111,7 @@ impl AxisLaw {
             AxisLaw::Damping(l) => l.track(applied),
             AxisLaw::Impedance(l) => l.track(setpoint, applied),
             AxisLaw::ExplicitI(l) => l.track(applied),
+            AxisLaw::Torque(l) => l.track(applied),
             AxisLaw::None | AxisLaw::Stiffness(_) | AxisLaw::ExplicitP(_) => {}
         }
     }
@@ -105,6 +125,7 @@ impl AxisLaw {
             AxisLaw::Impedance(l) => l.rebase(i.setpoint, applied),
             AxisLaw::ExplicitP(l) => l.rebase(applied, i),
             AxisLaw::ExplicitI(l) => l.track(applied),
+            AxisLaw::Torque(l) => l.track(applied),
         }
     }
 
@@ -114,7 +135,9 @@ impl AxisLaw {
             AxisLaw::Stiffness(l) => Some(l.contact_gain()),
             AxisLaw::Damping(l) => Some(l.contact_gain()),
             AxisLaw::ExplicitI(l) => Some(l.contact_gain()),
-            AxisLaw::None | AxisLaw::Impedance(_) | AxisLaw::ExplicitP(_) => None,
+            AxisLaw::None | AxisLaw::Impedance(_) | AxisLaw::ExplicitP(_) | AxisLaw::Torque(_) => {
+                None
+            }
         }
     }
 
@@ -123,14 +146,14 @@ impl AxisLaw {
             AxisLaw::Stiffness(l) => l.set_contact_gain(g, force),
             AxisLaw::Damping(l) => l.set_contact_gain(g),
             AxisLaw::ExplicitI(l) => l.set_contact_gain(g),
-            AxisLaw::None | AxisLaw::Impedance(_) | AxisLaw::ExplicitP(_) => {}
+            AxisLaw::None | AxisLaw::Impedance(_) | AxisLaw::ExplicitP(_) | AxisLaw::Torque(_) => {}
         }
     }
 
     /// Where the law settles with setpoint `r`, for the landing target.
     fn target(&self, r: f64, d_nominal: f64) -> Target {
         match self {
-            AxisLaw::None => Target::Surface,
+            AxisLaw::None | AxisLaw::Torque(_) => Target::Surface,
             AxisLaw::Stiffness(l) => Target::Spring {
                 c: l.contact_gain(),
                 x_d: r,
@@ -152,7 +175,12 @@ impl AxisLaw {
             AxisLaw::Impedance(l) => l.reset(),
             AxisLaw::ExplicitP(l) => l.reset(),
             AxisLaw::ExplicitI(l) => l.reset(),
+            AxisLaw::Torque(l) => l.reset(),
         }
+    }
+
+    fn is_torque(&self) -> bool {
+        matches!(self, AxisLaw::Torque(_))
     }
 }
 
@@ -170,6 +198,10 @@ struct Channel {
     tracking: Option<SurfaceTracker>,
     /// The feed-forward in the last command sent, mm.
     feed_forward: f64,
+    /// `control.turn_about = "contact"`: how far this (translational) axis
+    /// has followed the contact point the tool turns about, mm; added to the
+    /// law's command like the tracking feed-forward.
+    pivot: f64,
     /// Landing steps: `max_step` per reply instead of `max_rate·dt`.
     landing_step: f64,
     /// The nominal damping d of eq. (8) (damping law), for the landing target.
@@ -194,6 +226,26 @@ pub struct Controller {
     setpoint_bound: f64,
     /// The last run-time setpoint inside the bound.
     last_external: Option<f64>,
+    /// Per-axis mode's task frame (`control.frame`).
+    frame: TaskFrame,
+    /// Tool frame: the translation commanded so far, base frame, mm (the
+    /// channels' increments, each turned into the base by the tool's
+    /// orientation of its cycle).
+    acc_translation: Vector3<f64>,
+    /// Per-axis mode with rotational axes: the rotation commanded so far, base
+    /// frame (commanded orientation = this · start orientation).
+    acc_rotation: Rotation3<f64>,
+    /// A resumed session in per-axis mode: its correction, turned into the
+    /// accumulators at the next step that knows the start pose.
+    resume_axes: Option<[f64; 6]>,
+    /// `control.turn_about = "contact"`, with the force above which the
+    /// centre of pressure is taken from the wrench (`gain_switching.force_on`), N.
+    turn_about_contact: Option<f64>,
+    /// The rotation the last cycle commanded, task frame, rad.
+    last_turn: Vector3<f64>,
+    /// The start and actual orientations' rotations (kept between cycles).
+    start_rot: AbcRotation,
+    actual_rot: AbcRotation,
 }
 
 /// The largest magnitude a run-time setpoint (`control.setpoint_source`)
@@ -296,11 +348,23 @@ impl Controller {
         });
         let channels = std::array::from_fn(|i| {
             let (axis_cfg, own) = cfg.for_axis(i);
+            let torque = (i >= 3 && cfg.axes.is_some())
+                .then(|| cfg.per_axis.get(AXIS_NAMES[i]))
+                .flatten()
+                .and_then(|o| o.torque.clone());
+            let (law, own_setpoint) = match &torque {
+                Some(t) => (AxisLaw::Torque(Torque::new(t.d, t.lead)), Some(t.torque)),
+                None => (
+                    build_law(&axis_cfg, dt),
+                    own.then(|| axis_cfg.default_setpoint()),
+                ),
+            };
+            let approach_on = cfg.approach.enabled && torque.is_none();
             Channel {
-                law: build_law(&axis_cfg, dt),
-                own_setpoint: own.then(|| axis_cfg.default_setpoint()),
+                law,
+                own_setpoint,
                 contact: ContactDetector::new(g.force_on, g.force_off),
-                approach: cfg.approach.enabled.then(|| {
+                approach: approach_on.then(|| {
                     Approach::new(
                         &cfg.approach,
                         g.force_on,
@@ -314,6 +378,7 @@ impl Controller {
                 tracking: (cfg.tracking.enabled && cfg.law != LawKind::None)
                     .then(|| SurfaceTracker::new(cfg.tracking, g.force_on, 82.0, 0.5 + 0.036)),
                 feed_forward: 0.0,
+                pivot: 0.0,
                 landing_step,
                 d_nominal: axis_cfg.damping.d,
                 limit: if i < 3 {
@@ -339,6 +404,15 @@ impl Controller {
             channels,
             setpoint_bound: setpoint_bound(cfg),
             last_external: None,
+            frame: cfg.frame,
+            acc_translation: Vector3::zeros(),
+            acc_rotation: Rotation3::identity(),
+            resume_axes: None,
+            turn_about_contact: (cfg.turn_about == TurnAbout::Contact)
+                .then_some(cfg.gain_switching.force_on),
+            last_turn: Vector3::zeros(),
+            start_rot: AbcRotation::default(),
+            actual_rot: AbcRotation::default(),
         })
     }
 
@@ -347,8 +421,15 @@ impl Controller {
         self.setpoint_bound
     }
 
-    /// One cycle. No allocation, no clock.
+    /// One cycle without the robot's pose ([`step_at`](Self::step_at) with
+    /// none): what the contact direction and the base frame's X Y Z need.
     pub fn step(&mut self, input: &ControlInput) -> ControlOutput {
+        self.step_at(input, &PoseInput::default())
+    }
+
+    /// One cycle. No allocation, no clock. `pose` carries the actual and
+    /// start poses per-axis mode's rotational axes and tool frame work with.
+    pub fn step_at(&mut self, input: &ControlInput, pose: &PoseInput) -> ControlOutput {
         let dt = if input.dt.is_finite() && input.dt > 0.0 {
             input.dt
         } else {
@@ -410,30 +491,11 @@ impl Controller {
                 }
             }
             TaskSpace::Axes(sel) => {
-                let mut first = true;
-                for (k, ch) in self.channels.iter_mut().enumerate() {
-                    if !sel[k] {
-                        continue;
-                    }
-                    let force = -input.reaction_base[k];
-                    let axis_setpoint = ch.own_setpoint.unwrap_or(setpoint);
-                    let (v, s) = run(
-                        ch,
-                        force,
-                        input.actual_offset[k],
-                        [0.0; 3],
-                        axis_setpoint,
-                        input.force_usable,
-                        dt,
-                    );
-                    saturated |= s;
-                    in_contact |= ch.in_contact();
-                    correction[k] = v;
-                    if first {
-                        along_n = v;
-                        first = false;
-                    }
-                }
+                let (s, c, n, a) = self.step_axes(sel, input, pose, setpoint, dt);
+                saturated = s;
+                in_contact = c;
+                along_n = n;
+                correction = a;
             }
         }
         ControlOutput {
@@ -445,6 +507,148 @@ impl Controller {
             along_n,
             gain: self.contact_gain().unwrap_or(0.0),
             setpoint_refused,
+        }
+    }
+
+    /// Per-axis mode: each selected axis's law in the task frame, the
+    /// correction in `RKorr`'s frame (the base: X Y Z offsets and the A B C
+    /// of the commanded orientation minus the start's). Returns (saturated,
+    /// in contact, the first selected axis's command, the correction).
+    fn step_axes(
+        &mut self,
+        sel: [bool; 6],
+        input: &ControlInput,
+        pose: &PoseInput,
+        setpoint: f64,
+        dt: f64,
+    ) -> (bool, bool, f64, [f64; 6]) {
+        let rotational = sel[3..].iter().any(|s| *s);
+        let tool = self.frame == TaskFrame::Tool;
+        let start_r = pose.start.map(|p| self.start_rot.get([p[3], p[4], p[5]]));
+        let actual_r = pose.actual.map(|p| self.actual_rot.get([p[3], p[4], p[5]]));
+        if let (Some(c), Some(s)) = (self.resume_axes, start_r) {
+            self.resume_axes = None;
+            self.rebase_axes(&c, &s, sel);
+        }
+        // The frame's rotation into the base; without it (no pose) the
+        // rotational axes and the tool frame hold what is in force.
+        let to_base = if tool {
+            actual_r
+        } else {
+            Some(Rotation3::identity())
+        };
+        let usable = input.force_usable && to_base.is_some() && (!rotational || start_r.is_some());
+        let r = to_base.unwrap_or_else(Rotation3::identity);
+        let w = &input.reaction_base;
+        let o = &input.actual_offset;
+        let (mut force, mut torque) = (
+            Vector3::new(w[0], w[1], w[2]),
+            Vector3::new(w[3], w[4], w[5]),
+        );
+        let mut offset = Vector3::new(o[0], o[1], o[2]);
+        if tool {
+            // The base frame's values as they are (bit for bit); the tool
+            // frame's seen along the tool's axes of this cycle.
+            force = r.inverse_transform_vector(&force);
+            torque = r.inverse_transform_vector(&torque);
+            offset = r.inverse_transform_vector(&offset);
+        }
+        if let Some(force_on) = self.turn_about_contact
+            && usable
+        {
+            // The centre of pressure ρ (⊥ f) of the reaction f, τ = ρ × f about
+            // the TCP: ρ = f × τ / |f|² (m → mm). Last cycle's turn Δφ moved it
+            // by Δφ × ρ: the pressed axes follow it back.
+            let f2 = force.norm_squared();
+            if f2 > force_on * force_on {
+                let rho = force.cross(&torque) * (1e3 / f2);
+                let moved = self.last_turn.cross(&rho);
+                for k in 0..3 {
+                    if sel[k] {
+                        self.channels[k].pivot -= moved[k];
+                    }
+                }
+            }
+        }
+        let (mut saturated, mut in_contact) = (false, false);
+        let mut first = None;
+        let mut step = [0.0; 6];
+        for (k, ch) in self.channels.iter_mut().enumerate() {
+            if !sel[k] {
+                continue;
+            }
+            let (f, position) = if k < 3 {
+                // Pressing force positive: −reaction (N), position along the axis.
+                (-force[k], offset[k])
+            } else {
+                // Pressing torque positive: −reaction about the axis (N·m).
+                (-torque[ROT_COMPONENT[k - 3]], o[k])
+            };
+            let before = ch.last;
+            let axis_setpoint = ch.own_setpoint.unwrap_or(setpoint);
+            let (v, s) = run(ch, f, position, [0.0; 3], axis_setpoint, usable, dt);
+            saturated |= s;
+            if !ch.law.is_torque() {
+                in_contact |= ch.in_contact();
+            }
+            step[k] = v - before;
+            first.get_or_insert(v);
+        }
+        let mut correction = [0.0; 6];
+        if tool {
+            self.acc_translation += r * Vector3::new(step[0], step[1], step[2]);
+            correction[..3].copy_from_slice(self.acc_translation.as_slice());
+        } else {
+            for k in 0..3 {
+                correction[k] = if sel[k] { self.channels[k].last } else { 0.0 };
+            }
+        }
+        self.last_turn = Vector3::zeros();
+        for (i, c) in ROT_COMPONENT.iter().enumerate() {
+            self.last_turn[*c] = step[3 + i].to_radians();
+        }
+        if rotational && let Some(s) = start_r {
+            let mut phi = Vector3::zeros();
+            for (i, c) in ROT_COMPONENT.iter().enumerate() {
+                if sel[3 + i] {
+                    phi[*c] = if tool {
+                        step[3 + i]
+                    } else {
+                        self.channels[3 + i].last
+                    };
+                }
+            }
+            let phi = phi.map(f64::to_radians);
+            self.acc_rotation = if tool {
+                Rotation3::from_scaled_axis(r * phi) * self.acc_rotation
+            } else {
+                Rotation3::from_scaled_axis(phi)
+            };
+            let abc = abc_from_rotation(&(self.acc_rotation * s));
+            let p = pose.start.unwrap_or_default();
+            for i in 0..3 {
+                correction[3 + i] = wrap_deg(abc[i] - p[3 + i]);
+            }
+        }
+        (saturated, in_contact, first.unwrap_or(0.0), correction)
+    }
+
+    /// A resumed per-axis session: the accumulators from the correction in
+    /// force, the channels' commands from them (base frame: the offsets and
+    /// the rotation vector; tool frame: increments from zero).
+    fn rebase_axes(&mut self, c: &[f64; 6], start: &Rotation3<f64>, sel: [bool; 6]) {
+        self.acc_translation = Vector3::new(c[0], c[1], c[2]);
+        let p = abc_from_rotation(start);
+        let commanded = crate::kin::pose::rotation_from_abc(p[0] + c[3], p[1] + c[4], p[2] + c[5]);
+        self.acc_rotation = commanded * start.inverse();
+        let phi = self.acc_rotation.scaled_axis().map(f64::to_degrees);
+        for (k, ch) in self.channels.iter_mut().enumerate() {
+            ch.last = match (self.frame, k) {
+                (TaskFrame::Tool, _) => 0.0,
+                (TaskFrame::Base, 0..3) => c[k],
+                (TaskFrame::Base, _) if sel[k] => phi[ROT_COMPONENT[k - 3]],
+                _ => 0.0,
+            };
         }
     }
 
@@ -464,6 +668,13 @@ impl Controller {
             ch.resumed = false;
         }
         self.last_external = None;
+        self.acc_translation = Vector3::zeros();
+        self.acc_rotation = Rotation3::identity();
+        self.resume_axes = None;
+        self.last_turn = Vector3::zeros();
+        for ch in &mut self.channels {
+            ch.pivot = 0.0;
+        }
     }
 
     /// Continues a session that a previous gateway process ran (a restart
@@ -490,6 +701,9 @@ impl Controller {
             }
             TaskSpace::Axes(_) => None,
         };
+        if along.is_none() {
+            self.resume_axes = Some(*correction);
+        }
         for (k, ch) in self.channels.iter_mut().enumerate() {
             let v = along.unwrap_or(correction[k]);
             ch.last = v;
@@ -606,10 +820,13 @@ fn run(
         return (ch.last, false);
     }
     // The law runs in the frame that moves with the tracked surface.
-    let ff = match &mut ch.tracking {
+    let mut ff = match &mut ch.tracking {
         Some(t) => t.update(force, position, tangential, in_contact, dt),
         None => 0.0,
     };
+    if ch.pivot != 0.0 {
+        ff += ch.pivot;
+    }
     ch.feed_forward = ff;
     let raw = ch.law.step(&input) + ff;
     let target = ch.law.target(setpoint, ch.d_nominal);
@@ -649,4 +866,10 @@ fn run(
     }
     ch.last = out;
     (out, clipped)
+}
+
+/// An angle difference in (−180°, 180°].
+fn wrap_deg(d: f64) -> f64 {
+    let w = d - 360.0 * (d / 360.0).round();
+    if w <= -180.0 { w + 360.0 } else { w }
 }

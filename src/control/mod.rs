@@ -23,16 +23,17 @@ pub mod limits;
 pub mod schedule;
 pub mod stiffness;
 pub mod task_space;
+pub mod torque;
 pub mod tracking;
 pub mod trajectory;
 
 pub use config::{
     AdaptationConfig, ApproachConfig, ControlConfig, DampingConfig, ExplicitIConfig,
     ExplicitPConfig, GainSwitchingConfig, IdentificationConfig, ImpedanceConfig, LandingMode,
-    LawKind, LimitsConfig, MoveShape, SchedulePoint, SetpointMeaning, StiffnessConfig,
-    TrajectoryConfig,
+    LawKind, LimitsConfig, MoveShape, SchedulePoint, SetpointMeaning, StiffnessConfig, TaskFrame,
+    TorqueConfig, TrajectoryConfig,
 };
-pub use controller::{ControlInput, ControlOutput, Controller};
+pub use controller::{ControlInput, ControlOutput, Controller, PoseInput};
 pub use error::ControlError;
 pub use task_space::TaskSpace;
 pub use tracking::TrackingConfig;

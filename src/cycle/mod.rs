@@ -32,7 +32,7 @@ use thiserror::Error;
 use crate::analysis::CellModel;
 use crate::analysis::adaptive::{Adapter, CellUncertainty};
 use crate::config::GatewayConfig;
-use crate::control::{ControlError, ControlInput, Controller, LawKind};
+use crate::control::{ControlError, ControlInput, Controller, LawKind, PoseInput};
 use crate::ft::Wrench;
 use crate::ft::processing::{ProcessingError, TareAccumulator, WrenchProcessor};
 use crate::ident::{CellEstimate, CellEstimator, Sample};
@@ -734,15 +734,21 @@ impl Cycle {
             (Some(a), Some(s)) => std::array::from_fn(|i| a[i] - s[i]),
             _ => [0.0; 6],
         };
-        let control = self.controller.step(&ControlInput {
-            t,
-            dt,
-            reaction_base: reaction,
-            contact_force: force,
-            actual_offset: offset,
-            force_usable: usable && state.actual.is_some(),
-            external_setpoint: state.setpoint,
-        });
+        let control = self.controller.step_at(
+            &ControlInput {
+                t,
+                dt,
+                reaction_base: reaction,
+                contact_force: force,
+                actual_offset: offset,
+                force_usable: usable && state.actual.is_some(),
+                external_setpoint: state.setpoint,
+            },
+            &PoseInput {
+                actual: state.actual,
+                start: self.start_pose,
+            },
+        );
         if let Some(l) = &mut self.learning {
             let along = |v: &[f64; 6]| -> f64 { (0..6).map(|i| v[i] * l.n[i]).sum() };
             l.estimator.push(&Sample {
