@@ -314,6 +314,52 @@ fn cases() -> Vec<Case> {
             expect: "--set: control.limits.max_correction = 0: must be > 0",
             ..C
         },
+        // Issue 18's task frame and torque laws.
+        Case {
+            sets: &["control.frame=\"tool\""],
+            expect: "--set: control.frame = tool: the tool frame is a per-axis mode (set control.axes)",
+            ..C
+        },
+        Case {
+            sets: &["control.turn_about=\"contact\""],
+            expect: "--set: control.turn_about = contact: turning about the contact needs a rotational axis (A, B or C) in control.axes",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.approach.enabled=false",
+            ],
+            expect: "{F} (default): control.per_axis.B.torque: a selected rotational axis runs the torque law: set its d (N·m·s/deg) and torque (N·m)",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.approach.enabled=false",
+                "control.per_axis.B.torque.d=0",
+            ],
+            expect: "--set: control.per_axis.B.torque.d = 0: must be > 0",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.approach.enabled=false",
+                "control.per_axis.B.torque.lead=\"9s\"",
+            ],
+            expect: "--set: control.per_axis.B.torque.lead = 9s: must be 0s..=5s",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,false,false]",
+                "control.approach.enabled=false",
+                "control.per_axis.Z.torque.d=1",
+            ],
+            expect: "--set: control.per_axis.Z.torque = …",
+            ..C
+        },
         Case {
             sets: &["control.tracking.time_constant=\"0s\""],
             expect: "--set: control.tracking.time_constant = 0s: must be 10ms..=5s",

@@ -1,8 +1,10 @@
 //! Per-axis mode with 6-D parameters: two axes pressing with different laws'
 //! parameters reach their own setpoints; an unselected axis gets no correction.
 
-use forcegate::control::{ControlConfig, ControlInput, Controller};
+use forcegate::control::{ControlConfig, ControlInput, Controller, PoseInput};
+use forcegate::kin::pose::{abc_from_rotation, rotation_from_abc};
 use forcegate::sim::plant::{Plant, PlantParams};
+use nalgebra::{Rotation3, Vector3};
 
 #[test]
 fn x_and_z_press_with_their_own_force_setpoints() {
@@ -91,4 +93,116 @@ fn per_axis_errors_name_the_axis_and_need_per_axis_mode() {
     let bad_name: ControlConfig =
         toml::from_str("law = \"damping\"\naxes = [true, false, false, false, false, false]\n[per_axis.Q.damping]\nd = 5.0\n").unwrap();
     assert!(bad_name.validate().is_err());
+}
+
+fn input(reaction: [f64; 6], offset: [f64; 6]) -> ControlInput {
+    ControlInput {
+        t: 0.0,
+        dt: 0.012,
+        reaction_base: reaction,
+        contact_force: 0.0,
+        actual_offset: offset,
+        force_usable: true,
+        external_setpoint: None,
+    }
+}
+
+/// Issue 18's task frame: with `frame = "tool"` a Z press on a tool tilted 30°
+/// about base Y (and turned 40° about its axis) moves along the tool's Z —
+/// RKorr X Y Z is that direction in the base frame — and the force the law
+/// sees is the reaction along the tool's Z; in the base frame the same Z press
+/// moves along base Z only.
+#[test]
+fn a_tool_frame_z_press_on_a_tilted_tool_presses_along_the_tool_axis() {
+    let text = |frame: &str| {
+        format!(
+            "law = \"damping\"\nframe = \"{frame}\"\naxes = [false, false, true, false, false, false]\n[damping]\nd = 5.0\nvelocity = 10.0\n"
+        )
+    };
+    let pose = [500.0, 0.0, 800.0, 40.0, 30.0, 180.0];
+    let poses = PoseInput {
+        actual: Some(pose),
+        start: Some(pose),
+    };
+    let r = rotation_from_abc(pose[3], pose[4], pose[5]);
+    let tool_z = r * Vector3::z();
+    let cfg: ControlConfig = toml::from_str(&text("tool")).unwrap();
+    let mut c = Controller::new(&cfg, 0.012).unwrap();
+    // Free space: Ẋ_d = 10 mm/s along the tool's Z, 0.12 mm per cycle.
+    let out = c.step_at(&input([0.0; 6], [0.0; 6]), &poses);
+    let moved = Vector3::new(out.correction[0], out.correction[1], out.correction[2]);
+    assert!(
+        (moved - tool_z * 0.12).norm() < 1e-12,
+        "{moved:?} vs {tool_z:?}"
+    );
+    assert_eq!(
+        &out.correction[3..],
+        &[0.0; 3],
+        "no rotational axis selected"
+    );
+    // A reaction of 50 N against the tool's Z (the environment pushing back
+    // along −z_tool) holds it: F = d·Ẋ_d, nothing moves further.
+    let w = -tool_z * 50.0;
+    let held = c.step_at(&input([w.x, w.y, w.z, 0.0, 0.0, 0.0], [0.0; 6]), &poses);
+    assert!((held.correction[0] - out.correction[0]).abs() < 1e-12);
+    assert!((held.correction[2] - out.correction[2]).abs() < 1e-12);
+    // A 50 N reaction straight up (base +Z) is not along the tool's axis: in
+    // the tool frame the law sees its projection, 50·cos 30° N, and moves on.
+    let base_w = [0.0, 0.0, 50.0, 0.0, 0.0, 0.0];
+    let mut c2 = Controller::new(&cfg, 0.012).unwrap();
+    let o2 = c2.step_at(&input(base_w, [0.0; 6]), &poses);
+    let along = Vector3::new(o2.correction[0], o2.correction[1], o2.correction[2]).dot(&tool_z);
+    let expected = 0.012 * (50.0 - 50.0 * tool_z.z.abs()) / 5.0;
+    assert!((along - expected).abs() < 1e-12, "{along} vs {expected}");
+    // Base frame: the Z press moves along base Z, whatever the tool's tilt.
+    let cfg: ControlConfig = toml::from_str(&text("base")).unwrap();
+    let mut b = Controller::new(&cfg, 0.012).unwrap();
+    let o = b.step_at(&input([0.0; 6], [0.0; 6]), &poses);
+    assert_eq!([o.correction[0], o.correction[1]], [0.0, 0.0]);
+    assert!((o.correction[2] - 0.12).abs() < 1e-12);
+}
+
+/// A rotational axis in the tool frame turns about the tool's own axis: a
+/// pressing torque about the tool's X (axis C) with the torque law makes the
+/// commanded orientation R_start·Rx(φ), φ = −τ·dt/d, and RKorr A B C is that
+/// orientation's A B C minus the start's; in the base frame C turns about
+/// base X: Rx(φ)·R_start.
+#[test]
+fn the_torque_law_turns_about_the_task_frame_s_axis() {
+    let text = |frame: &str| {
+        format!(
+            "law = \"damping\"\nframe = \"{frame}\"\naxes = [false, false, false, false, false, true]\n[per_axis.C.torque]\nd = 0.1\n[limits]\nmax_rotation_rate = 1000.0\n"
+        )
+    };
+    let start = [500.0, 0.0, 800.0, 20.0, 30.0, 170.0];
+    let poses = PoseInput {
+        actual: Some(start),
+        start: Some(start),
+    };
+    let r0 = rotation_from_abc(start[3], start[4], start[5]);
+    for frame in ["tool", "base"] {
+        let cfg: ControlConfig = toml::from_str(&text(frame)).unwrap();
+        let mut c = Controller::new(&cfg, 0.012).unwrap();
+        // The tool presses 2 N·m about the task frame's X: the reaction is −2 N·m
+        // about it, the law turns the other way at 2/0.1 = 20 deg/s.
+        let x = if frame == "tool" {
+            r0 * Vector3::x()
+        } else {
+            Vector3::x()
+        };
+        let t = -x * 2.0;
+        let out = c.step_at(&input([0.0, 0.0, 0.0, t.x, t.y, t.z], [0.0; 6]), &poses);
+        let phi = (-20.0f64 * 0.012).to_radians();
+        let want = if frame == "tool" {
+            r0 * Rotation3::from_axis_angle(&Vector3::x_axis(), phi)
+        } else {
+            Rotation3::from_axis_angle(&Vector3::x_axis(), phi) * r0
+        };
+        let abc = abc_from_rotation(&want);
+        for i in 0..3 {
+            let d = out.correction[3 + i] - (abc[i] - start[3 + i]);
+            assert!(d.abs() < 1e-9, "{frame}: {:?} vs {abc:?}", out.correction);
+        }
+        assert_eq!(&out.correction[..3], &[0.0; 3], "{frame}");
+    }
 }

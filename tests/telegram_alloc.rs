@@ -11,9 +11,10 @@ use common::alloc;
 #[global_allocator]
 static GLOBAL: alloc::Counting = alloc::Counting;
 
-/// The shipped laws (`rsi_configs/gateway/{law}.toml`), and the config for
-/// pressing while the robot moves (surface tracking).
-const LAWS: [&str; 7] = [
+/// The shipped laws (`rsi_configs/gateway/{law}.toml`), the config for
+/// pressing while the robot moves (surface tracking) and the one that aligns a
+/// flat tool (tool frame, torque laws on B and C).
+const LAWS: [&str; 8] = [
     "none",
     "stiffness",
     "damping",
@@ -21,6 +22,7 @@ const LAWS: [&str; 7] = [
     "explicit_p",
     "explicit_i",
     "follow_surface",
+    "align_flat_tool",
 ];
 const KRC2: &str = include_str!("../rsi_configs/krc2/ethernet_udp.xml");
 const ROB: [&[u8]; 6] = [
@@ -125,11 +127,13 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
             ..MockParams::default()
         };
         let mut mock = MockKrc::new(&rsi, params).unwrap();
+        // align_flat_tool: a flat face on a plate tilted 10°, turning while counted.
+        let tilted = law == "align_flat_tool";
         let env = forcegate::sim::environment::EnvironmentParams {
-            surface: 1.0,
-            profile: if moving {
+            surface: if tilted { 4.6 } else { 1.0 },
+            profile: if moving || tilted {
                 forcegate::sim::environment::Profile::Plane {
-                    slope: 5.0,
+                    slope: if tilted { 10.0 } else { 5.0 },
                     tilt: 0.0,
                 }
             } else {
@@ -138,6 +142,9 @@ fn the_whole_cycle_does_not_allocate_for_any_law() {
             ..Default::default()
         };
         let mut world = alloc::world(env, &cfg, &mock);
+        if tilted {
+            world = world.with_face_radius(25.0);
+        }
         let mut telegram = Vec::with_capacity(4096);
         let mut reply = Vec::with_capacity(4096);
         let mut counted = 0u64;

@@ -20,6 +20,7 @@ const DURATION_KEYS: &[&str] = &[
     "filter_f3",
     "hold_max",
     "late_after",
+    "lead",
     "max_dead_time",
     "max_duration",
     "max_hold",

@@ -96,11 +96,18 @@ pub fn during(f: impl FnOnce()) -> u64 {
 }
 
 /// The world the allocation proofs run the endpoint in: `env` ahead of `mock`'s start
-/// pose along the law's contact direction, the default sensor model.
+/// pose along the law's contact direction, the default sensor model with the config's
+/// processing (mounting, tool load, orientation source).
 pub fn world(env: EnvironmentParams, cfg: &GatewayConfig, mock: &MockKrc) -> World {
+    // The sensor model processed as the config processes it (a config that
+    // follows RIst's orientation reads the tool frame's wrench).
+    let sensor = forcegate::sim::world::SensorModelParams {
+        processing: cfg.sensor.processing.clone(),
+        ..Default::default()
+    };
     World::new(
         env,
-        Default::default(),
+        sensor,
         cfg.control.contact_direction,
         mock.start_pose(),
     )
