@@ -361,6 +361,38 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            sets: &["control.limits.per_axis.Z.max_force=50"],
+            expect: "--set: control.limits.per_axis = { Z = { max_force = 50.0 } }: per-axis limits need per-axis mode (set control.axes)",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.per_axis.B.torque.d=0.1",
+                "control.limits.per_axis.Z.max_rate=150",
+            ],
+            expect: "--set: control.limits.per_axis.Z.max_rate = 150: must be > 0 and ≤ control.limits.max_rate (mm/s)",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.per_axis.B.torque.d=0.1",
+                "control.limits.per_axis.B.max_force=8",
+            ],
+            expect: "--set: control.limits.per_axis.B.max_force = 8: max_force is for X, Y, Z (N); max_torque for A, B, C (N·m)",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.per_axis.B.torque.d=0.1",
+                "control.limits.per_axis.B.max_torque=0",
+            ],
+            expect: "--set: control.limits.per_axis.B.max_torque = 0: must be > 0",
+            ..C
+        },
+        Case {
             sets: &["control.tracking.time_constant=\"0s\""],
             expect: "--set: control.tracking.time_constant = 0s: must be 10ms..=5s",
             ..C

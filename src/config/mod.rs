@@ -174,7 +174,7 @@ pub struct StatusSection {
     /// on, tared, not stopped, not a script), else 0.
     pub law_active: Option<String>,
     /// The stop reason as a number: 0 none, 1 sensor stale, 2 force limit,
-    /// 3 joint limit, 4 singularity, 5 kinematics, 6 model mismatch.
+    /// 3 joint limit, 4 singularity, 5 kinematics, 6 model mismatch, 7 per-axis load limit.
     pub stop_code: Option<String>,
     /// Band of `in_tolerance`, N.
     pub tolerance: f64,

@@ -714,6 +714,96 @@ pub struct LimitsConfig {
     /// `control.limits.max_force`, N: a pressing force above this stops RSI
     /// (RECEIVE `Stop` = 1, reason in `EStr`); 0 = off. Enforced by the cycle.
     pub max_force: f64,
+    /// `control.limits.per_axis.<X..C>`: per-axis mode's own limits, in the
+    /// task frame (`control.frame`). They tighten the scalar ones above, which
+    /// stay in force (the reply guard bounds every reply by them).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub per_axis: std::collections::BTreeMap<String, AxisLimitsConfig>,
+}
+
+/// The keys of `control.limits.per_axis.<axis>`: `max_force`, `max_torque`,
+/// `max_correction`, `max_rate` of each axis (errors name them as written).
+const AXIS_LIMIT_KEYS: [[&str; 4]; 6] = [
+    [
+        "control.limits.per_axis.X.max_force",
+        "control.limits.per_axis.X.max_torque",
+        "control.limits.per_axis.X.max_correction",
+        "control.limits.per_axis.X.max_rate",
+    ],
+    [
+        "control.limits.per_axis.Y.max_force",
+        "control.limits.per_axis.Y.max_torque",
+        "control.limits.per_axis.Y.max_correction",
+        "control.limits.per_axis.Y.max_rate",
+    ],
+    [
+        "control.limits.per_axis.Z.max_force",
+        "control.limits.per_axis.Z.max_torque",
+        "control.limits.per_axis.Z.max_correction",
+        "control.limits.per_axis.Z.max_rate",
+    ],
+    [
+        "control.limits.per_axis.A.max_force",
+        "control.limits.per_axis.A.max_torque",
+        "control.limits.per_axis.A.max_correction",
+        "control.limits.per_axis.A.max_rate",
+    ],
+    [
+        "control.limits.per_axis.B.max_force",
+        "control.limits.per_axis.B.max_torque",
+        "control.limits.per_axis.B.max_correction",
+        "control.limits.per_axis.B.max_rate",
+    ],
+    [
+        "control.limits.per_axis.C.max_force",
+        "control.limits.per_axis.C.max_torque",
+        "control.limits.per_axis.C.max_correction",
+        "control.limits.per_axis.C.max_rate",
+    ],
+];
+
+/// `control.limits.per_axis.<axis>`: one axis's limits (unset: the scalar one).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AxisLimitsConfig {
+    /// `…max_force`, N (X Y Z): the magnitude of the force along the axis
+    /// above which the cycle stops RSI, naming the axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<f64>,
+    /// `…max_torque`, N·m (A B C): the same for the torque about the axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_torque: Option<f64>,
+    /// `…max_correction`, mm (X Y Z) or deg (A B C): the axis's largest
+    /// correction (≤ `max_correction` / `max_rotation`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_correction: Option<f64>,
+    /// `…max_rate`, mm/s or deg/s: the axis's correction speed (≤ `max_rate`
+    /// / `max_rotation_rate`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_rate: Option<f64>,
+}
+
+impl LimitsConfig {
+    /// Axis `k`'s (0 = X … 5 = C) limits on the correction: (largest
+    /// magnitude, largest rate) — its own where set, else the scalar ones.
+    pub fn axis_correction(&self, k: usize) -> (f64, f64) {
+        let own = AXIS_NAMES.get(k).and_then(|n| self.per_axis.get(*n));
+        let (abs, rate) = if k < 3 {
+            (self.max_correction, self.max_rate)
+        } else {
+            (self.max_rotation, self.max_rotation_rate)
+        };
+        (
+            own.and_then(|o| o.max_correction).unwrap_or(abs),
+            own.and_then(|o| o.max_rate).unwrap_or(rate),
+        )
+    }
+
+    /// Axis `k`'s force (X Y Z, N) or torque (A B C, N·m) limit, if set.
+    pub fn axis_load(&self, k: usize) -> Option<f64> {
+        let own = AXIS_NAMES.get(k).and_then(|n| self.per_axis.get(*n))?;
+        if k < 3 { own.max_force } else { own.max_torque }
+    }
 }
 
 impl Default for LimitsConfig {
@@ -724,6 +814,7 @@ impl Default for LimitsConfig {
             max_rotation: 5.0,
             max_rotation_rate: 10.0,
             max_force: 0.0,
+            per_axis: std::collections::BTreeMap::new(),
         }
     }
 }
@@ -818,6 +909,7 @@ impl ControlConfig {
                         c.axes = None;
                         c.frame = TaskFrame::Base;
                         c.turn_about = TurnAbout::Tcp;
+                        c.limits.per_axis.clear();
                         for e in c.problems() {
                             out.push(ControlError::PerAxis {
                                 axis,
@@ -965,10 +1057,76 @@ impl ControlConfig {
             l.max_force >= 0.0,
             "must be ≥ 0 (0 = off)",
         ));
+        self.axis_limit_problems(&mut out);
         self.approach_problems(&mut out);
         self.tracking_problems(&mut out);
         self.adaptation_problems(&mut out);
         out.0
+    }
+
+    /// `control.limits.per_axis`: in per-axis mode, known axes, each value > 0
+    /// and no looser than the scalar limit it tightens.
+    fn axis_limit_problems(&self, out: &mut Problems) {
+        let l = &self.limits;
+        if l.per_axis.is_empty() {
+            return;
+        }
+        if self.axes.is_none() {
+            out.push(ControlError::Structure {
+                key: "control.limits.per_axis",
+                why: "per-axis limits need per-axis mode (set control.axes)",
+            });
+            return;
+        }
+        if l.per_axis.keys().any(|k| !AXIS_NAMES.contains(&k.as_str())) {
+            out.push(ControlError::Structure {
+                key: "control.limits.per_axis",
+                why: "axis names are X, Y, Z, A, B, C",
+            });
+        }
+        for (k, axis) in AXIS_NAMES.iter().enumerate() {
+            let Some(o) = l.per_axis.get(*axis) else {
+                continue;
+            };
+            let [k_force, k_torque, k_abs, k_rate] = AXIS_LIMIT_KEYS[k];
+            let (load_key, wrong) = if k < 3 {
+                (k_force, o.max_torque.map(|_| k_torque))
+            } else {
+                (k_torque, o.max_force.map(|_| k_force))
+            };
+            if let Some(key) = wrong {
+                out.push(ControlError::Structure {
+                    key,
+                    why: "max_force is for X, Y, Z (N); max_torque for A, B, C (N·m)",
+                });
+            }
+            let load = if k < 3 { o.max_force } else { o.max_torque };
+            if let Some(v) = load {
+                out.add(positive(load_key, v));
+            }
+            let (abs, rate, why_abs, why_rate) = if k < 3 {
+                (
+                    l.max_correction,
+                    l.max_rate,
+                    "must be > 0 and ≤ control.limits.max_correction (mm)",
+                    "must be > 0 and ≤ control.limits.max_rate (mm/s)",
+                )
+            } else {
+                (
+                    l.max_rotation,
+                    l.max_rotation_rate,
+                    "must be > 0 and ≤ control.limits.max_rotation (deg)",
+                    "must be > 0 and ≤ control.limits.max_rotation_rate (deg/s)",
+                )
+            };
+            let within = |v: f64, bound: f64| v > 0.0 && (bound.is_nan() || v <= bound);
+            if let Some(v) = o.max_correction {
+                out.add(require(k_abs, v, within(v, abs), why_abs));
+            }
+            if let Some(v) = o.max_rate {
+                out.add(require(k_rate, v, within(v, rate), why_rate));
+            }
+        }
     }
 
     /// `control.frame` and the torque laws of the rotational axes.

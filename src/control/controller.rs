@@ -381,16 +381,10 @@ impl Controller {
                 pivot: 0.0,
                 landing_step,
                 d_nominal: axis_cfg.damping.d,
-                limit: if i < 3 {
-                    AxisLimit {
-                        max_abs: l.max_correction,
-                        max_rate: l.max_rate,
-                    }
-                } else {
-                    AxisLimit {
-                        max_abs: l.max_rotation,
-                        max_rate: l.max_rotation_rate,
-                    }
+                limit: {
+                    // The axis's own limits (`control.limits.per_axis`), else the scalar ones.
+                    let (max_abs, max_rate) = l.axis_correction(i);
+                    AxisLimit { max_abs, max_rate }
                 },
                 last: 0.0,
                 resumed: false,

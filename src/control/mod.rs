@@ -28,10 +28,10 @@ pub mod tracking;
 pub mod trajectory;
 
 pub use config::{
-    AdaptationConfig, ApproachConfig, ControlConfig, DampingConfig, ExplicitIConfig,
-    ExplicitPConfig, GainSwitchingConfig, IdentificationConfig, ImpedanceConfig, LandingMode,
-    LawKind, LimitsConfig, MoveShape, SchedulePoint, SetpointMeaning, StiffnessConfig, TaskFrame,
-    TorqueConfig, TrajectoryConfig,
+    AdaptationConfig, ApproachConfig, AxisLimitsConfig, ControlConfig, DampingConfig,
+    ExplicitIConfig, ExplicitPConfig, GainSwitchingConfig, IdentificationConfig, ImpedanceConfig,
+    LandingMode, LawKind, LimitsConfig, MoveShape, SchedulePoint, SetpointMeaning, StiffnessConfig,
+    TaskFrame, TorqueConfig, TrajectoryConfig,
 };
 pub use controller::{ControlInput, ControlOutput, Controller, PoseInput};
 pub use error::ControlError;

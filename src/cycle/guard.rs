@@ -166,6 +166,7 @@ mod tests {
             max_rotation: 5.0,
             max_rotation_rate: 10.0,
             max_force: 0.0,
+            ..LimitsConfig::default()
         };
         ReplyGuard::new(&limits, 0.012)
     }

@@ -146,6 +146,12 @@ pub enum StopReason {
     SensorStale,
     /// The pressing force exceeded `control.limits.max_force`.
     ForceLimit,
+    /// The force along (X Y Z) or the torque about (A B C) a task-frame axis
+    /// exceeded its `control.limits.per_axis.<axis>` limit.
+    AxisLimit {
+        /// 0-based task-frame axis (0 = X … 5 = C).
+        axis: u8,
+    },
     /// An axis correction would take an axis beyond its software limit (`[robot]`).
     JointLimit {
         /// 0-based axis (0 = A1).
@@ -161,6 +167,16 @@ pub enum StopReason {
     /// the start axes is not the TCP pose the controller reports.
     ModelMismatch,
 }
+
+/// `EStr` texts of [`StopReason::AxisLimit`], per task-frame axis.
+const AXIS_LIMIT_MESSAGES: [&str; 6] = [
+    "forcegate: force along X above control.limits.per_axis.X.max_force - RSI stop",
+    "forcegate: force along Y above control.limits.per_axis.Y.max_force - RSI stop",
+    "forcegate: force along Z above control.limits.per_axis.Z.max_force - RSI stop",
+    "forcegate: torque about A above control.limits.per_axis.A.max_torque - RSI stop",
+    "forcegate: torque about B above control.limits.per_axis.B.max_torque - RSI stop",
+    "forcegate: torque about C above control.limits.per_axis.C.max_torque - RSI stop",
+];
 
 /// `EStr` texts of [`StopReason::JointLimit`], per axis, `[below, above]`.
 const JOINT_LIMIT_MESSAGES: [[&str; 2]; 6] = [
@@ -193,7 +209,8 @@ const JOINT_LIMIT_MESSAGES: [[&str; 2]; 6] = [
 impl StopReason {
     /// The number `[rsi.status] stop_code` writes for KRL (0 is "no stop"):
     /// 1 sensor stale, 2 force limit, 3 joint limit, 4 singularity, 5 kinematics,
-    /// 6 model mismatch. Stable: robot programs branch on it.
+    /// 6 model mismatch, 7 a per-axis force / torque limit. Stable: robot
+    /// programs branch on it.
     pub fn code(self) -> u8 {
         match self {
             StopReason::SensorStale => 1,
@@ -202,6 +219,7 @@ impl StopReason {
             StopReason::Singularity(_) => 4,
             StopReason::Kinematics => 5,
             StopReason::ModelMismatch => 6,
+            StopReason::AxisLimit { .. } => 7,
         }
     }
 
@@ -214,6 +232,7 @@ impl StopReason {
             StopReason::Singularity(_) => "singularity",
             StopReason::Kinematics => "kinematics",
             StopReason::ModelMismatch => "model_mismatch",
+            StopReason::AxisLimit { .. } => "axis_limit",
         }
     }
 
@@ -225,6 +244,10 @@ impl StopReason {
                 "forcegate: no usable force for longer than sensor.max_hold - RSI stop"
             }
             StopReason::ForceLimit => "forcegate: force above control.limits.max_force - RSI stop",
+            StopReason::AxisLimit { axis } => AXIS_LIMIT_MESSAGES
+                .get(usize::from(axis))
+                .copied()
+                .unwrap_or("forcegate: force above a per-axis limit - RSI stop"),
             StopReason::JointLimit { axis, above } => {
                 JOINT_LIMIT_MESSAGES.get(usize::from(axis)).map_or(
                     "forcegate: correction would pass a software limit - RSI stop",
@@ -363,6 +386,10 @@ pub struct Cycle {
     max_hold_s: f64,
     max_hold_ns: u64,
     max_force: f64,
+    /// `control.limits.per_axis.<axis>.max_force` / `max_torque`, per task-frame axis.
+    axis_loads: [Option<f64>; 6],
+    /// The per-axis limits are in the tool frame (`control.frame = "tool"`).
+    tool_frame: bool,
     /// Robot time without usable force, s.
     unusable_for_s: f64,
     /// Gateway time of the last usable force (or of the session's start), ns.
@@ -434,6 +461,8 @@ impl Cycle {
             max_hold_s: cfg.sensor.max_hold.as_secs_f64(),
             max_hold_ns: u64::try_from(cfg.sensor.max_hold.as_nanos()).unwrap_or(u64::MAX),
             max_force: cfg.control.limits.max_force,
+            axis_loads: std::array::from_fn(|k| cfg.control.limits.axis_load(k)),
+            tool_frame: cfg.control.frame == crate::control::TaskFrame::Tool,
             unusable_for_s: 0.0,
             last_usable_ns: None,
             stop: None,
@@ -622,8 +651,8 @@ impl Cycle {
                     out.force = p.contact_force;
                     out.force_usable = true;
                     self.last_usable_ns = Some(now_ns);
-                    if self.over_force_limit(&p) {
-                        self.stop = Some(StopReason::ForceLimit);
+                    if let Some(r) = self.load_limit(&p, state.actual) {
+                        self.stop = Some(r);
                     }
                 }
                 None => {
@@ -671,7 +700,7 @@ impl Cycle {
             self.reset_used = true;
         }
         if let Some(reason) = self.stop {
-            if self.stop_condition_gone(reason, raw, abc, operator_reset) {
+            if self.stop_condition_gone(reason, raw, abc, state.actual, operator_reset) {
                 self.stop = None;
                 self.stop_from_earlier_session = false;
                 out.stop_cleared = true;
@@ -713,7 +742,9 @@ impl Cycle {
             }
         }
         let processed = raw.and_then(|w| self.processor.process(w, abc, dt).ok());
-        let over_limit = processed.as_ref().is_some_and(|p| self.over_force_limit(p));
+        let over_limit = processed
+            .as_ref()
+            .and_then(|p| self.load_limit(p, state.actual));
         let (force, reaction, usable) = match processed {
             Some(p) => (p.contact_force, p.base.to_array(), true),
             None => (0.0, [0.0; 6], false),
@@ -721,8 +752,8 @@ impl Cycle {
         if usable {
             self.unusable_for_s = 0.0;
             self.last_usable_ns = Some(now_ns);
-            if over_limit {
-                self.stop = Some(StopReason::ForceLimit);
+            if let Some(r) = over_limit {
+                self.stop = Some(r);
                 out.stop = self.stop;
                 out.force = force;
                 return self.in_force;
@@ -808,6 +839,7 @@ impl Cycle {
         reason: StopReason,
         raw: Option<Wrench>,
         abc: [f64; 3],
+        actual: Option<[f64; 6]>,
         operator_reset: bool,
     ) -> bool {
         if !(self.stop_from_earlier_session || operator_reset) {
@@ -823,7 +855,9 @@ impl Cycle {
         };
         match reason {
             StopReason::SensorStale => true,
-            StopReason::ForceLimit => !self.over_force_limit(&p),
+            StopReason::ForceLimit | StopReason::AxisLimit { .. } => {
+                self.load_limit(&p, actual).is_none()
+            }
             _ => true,
         }
     }
@@ -835,6 +869,40 @@ impl Cycle {
     fn over_force_limit(&self, p: &crate::ft::processing::Processed) -> bool {
         let [fx, fy, fz, ..] = p.base.to_array();
         self.max_force > 0.0 && (fx * fx + fy * fy + fz * fz).sqrt() > self.max_force
+    }
+
+    /// Every load limit on this reading: `max_force` (the magnitude), then
+    /// each axis's own (`control.limits.per_axis`: |force along| or |torque
+    /// about| the task-frame axis; in the tool frame at `actual`'s A B C — a
+    /// telegram without `RIst` leaves only the magnitude to check).
+    fn load_limit(
+        &self,
+        p: &crate::ft::processing::Processed,
+        actual: Option<[f64; 6]>,
+    ) -> Option<StopReason> {
+        if self.over_force_limit(p) {
+            return Some(StopReason::ForceLimit);
+        }
+        if self.axis_loads.iter().all(Option::is_none) {
+            return None;
+        }
+        let w = p.base.to_array();
+        let (mut f, mut t) = (
+            nalgebra::Vector3::new(w[0], w[1], w[2]),
+            nalgebra::Vector3::new(w[3], w[4], w[5]),
+        );
+        if self.tool_frame {
+            let a = actual?;
+            let r = crate::kin::pose::rotation_from_abc(a[3], a[4], a[5]);
+            f = r.inverse_transform_vector(&f);
+            t = r.inverse_transform_vector(&t);
+        }
+        // A B C turn about Z Y X.
+        let load = [f.x, f.y, f.z, t.z, t.y, t.x];
+        (0u8..6).find_map(|k| {
+            let limit = self.axis_loads[usize::from(k)]?;
+            (load[usize::from(k)].abs() > limit).then_some(StopReason::AxisLimit { axis: k })
+        })
     }
 
     /// Counts time without usable force; `true` once it exceeds `max_hold`
@@ -1037,6 +1105,73 @@ mod tests {
             usable: true,
         };
         assert_eq!(c.step(&st(0), &input, 0).stop, None);
+    }
+
+    #[test]
+    fn a_per_axis_load_limit_stops_naming_its_axis_in_the_task_frame() {
+        // Issue 18: per-axis mode in the tool frame, Z pressed, B turned by the
+        // torque law; Z may take 80 N along the tool's axis, B 2 N·m; the
+        // scalar max_force (the magnitude, 500 N) still holds.
+        let text = "[control]\nlaw = \"damping\"\nframe = \"tool\"\naxes = [false, false, true, false, true, false]\n[control.per_axis.B.torque]\nd = 0.1\n[control.limits]\nmax_force = 500.0\nmax_rotation = 15.0\n[control.limits.per_axis.Z]\nmax_force = 80.0\nmax_rate = 20.0\n[control.limits.per_axis.B]\nmax_torque = 2.0\n[sensor.processing]\norientation = \"robot\"\n[sensor.processing.tare]\nat_start = false\n";
+        // Tool pointing down, tilted 30° about base Y: sensor frame = tool frame.
+        let pose = [500.0, 0.0, 800.0, 0.0, 30.0, 180.0];
+        let st = |k| RobotState {
+            cycle_index: k,
+            actual: Some(pose),
+            ..RobotState::default()
+        };
+        let at = |w: [f64; 6]| SensorInput {
+            wrench: Some(Wrench::from(w)),
+            samples: 10,
+            usable: true,
+        };
+        // 70 N along the tool's Z (the sensor reads the reaction, −z): no stop.
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        assert_eq!(
+            c.step(&st(0), &at([0.0, 0.0, -70.0, 0.0, 0.0, 0.0]), 0)
+                .stop,
+            None
+        );
+        // 90 N along it: the Z limit, by name.
+        let out = c.step(&st(1), &at([0.0, 0.0, -90.0, 0.0, 0.0, 0.0]), 0);
+        assert_eq!(out.stop, Some(StopReason::AxisLimit { axis: 2 }));
+        let stop = out.stop.unwrap();
+        assert_eq!(stop.code(), 7);
+        assert!(
+            stop.message().contains("along Z") && stop.message().contains("per_axis.Z.max_force")
+        );
+        // 90 N across the tool's axis is no Z load: only the magnitude counts there.
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        assert_eq!(
+            c.step(&st(0), &at([90.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0).stop,
+            None
+        );
+        // 2.5 N·m about the tool's Y: B's limit.
+        let out = c.step(&st(1), &at([0.0, 0.0, 0.0, 0.0, 2.5, 0.0]), 0);
+        assert_eq!(out.stop, Some(StopReason::AxisLimit { axis: 4 }));
+        assert!(out.stop.unwrap().message().contains("about B"));
+        // The scalar magnitude limit keeps working alongside: 600 N across.
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        assert_eq!(
+            c.step(&st(0), &at([600.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0)
+                .stop,
+            Some(StopReason::ForceLimit)
+        );
+        // A held (duplicate) telegram evaluates the per-axis limits too.
+        let mut c = Cycle::new(&cfg(text)).unwrap();
+        assert_eq!(c.step(&st(0), &at([0.0; 6]), 0).stop, None);
+        assert_eq!(
+            c.hold(&st(0), &at([0.0, 0.0, -90.0, 0.0, 0.0, 0.0]), 0)
+                .stop,
+            Some(StopReason::AxisLimit { axis: 2 })
+        );
+        // Z's own correction speed (20 mm/s, tighter than max_rate): free
+        // space moves 10·5/5 = 10 mm/s → within; the per-axis rate caps a faster law.
+        let fast = text.replace("max_rate = 20.0", "max_rate = 5.0");
+        let mut c = Cycle::new(&cfg(&fast)).unwrap();
+        let a = c.step(&st(0), &at([0.0; 6]), 0).absolute;
+        let moved = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        assert!((moved - 5.0 * 0.012).abs() < 1e-12, "{moved}");
     }
 
     #[test]

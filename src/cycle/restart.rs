@@ -428,6 +428,7 @@ fn stop_code(stop: Option<StopReason>) -> (u8, u8, u8) {
         Some(StopReason::Singularity(Singularity::Shoulder)) => (4, 2, 0),
         Some(StopReason::Kinematics) => (5, 0, 0),
         Some(StopReason::ModelMismatch) => (6, 0, 0),
+        Some(StopReason::AxisLimit { axis }) => (7, axis, 0),
     }
 }
 
@@ -445,6 +446,7 @@ fn stop_from_code(code: u8, axis: u8, above: u8) -> Option<Option<StopReason>> {
         (4, 2, 0) => Some(StopReason::Singularity(Singularity::Shoulder)),
         (5, 0, 0) => Some(StopReason::Kinematics),
         (6, 0, 0) => Some(StopReason::ModelMismatch),
+        (7, a @ 0..=5, 0) => Some(StopReason::AxisLimit { axis: a }),
         _ => return None,
     })
 }

@@ -222,9 +222,10 @@ pub(crate) fn stop_reason_label(reason: StopReason) -> &'static str {
 }
 
 /// One stop reason of each label, for exporting one series per label.
-pub const STOP_REASONS: [StopReason; 6] = [
+pub const STOP_REASONS: [StopReason; 7] = [
     StopReason::SensorStale,
     StopReason::ForceLimit,
+    StopReason::AxisLimit { axis: 0 },
     StopReason::JointLimit {
         axis: 0,
         above: true,
@@ -235,7 +236,7 @@ pub const STOP_REASONS: [StopReason; 6] = [
 ];
 
 /// Codes 3..=14: joint limits (axis · 2 + above); 15..=17 singularities; 18 kinematics;
-/// 19 model mismatch.
+/// 19 model mismatch; 20..=25 per-axis load limits (20 + axis).
 fn stop_code(reason: Option<StopReason>) -> u8 {
     use crate::kin::Singularity;
     match reason {
@@ -248,6 +249,7 @@ fn stop_code(reason: Option<StopReason>) -> u8 {
         Some(StopReason::Singularity(Singularity::Shoulder)) => 17,
         Some(StopReason::Kinematics) => 18,
         Some(StopReason::ModelMismatch) => 19,
+        Some(StopReason::AxisLimit { axis }) => 20 + axis.min(5),
     }
 }
 
@@ -265,6 +267,7 @@ fn stop_from_code(code: u8) -> Option<StopReason> {
         17 => Some(StopReason::Singularity(Singularity::Shoulder)),
         18 => Some(StopReason::Kinematics),
         19 => Some(StopReason::ModelMismatch),
+        20..=25 => Some(StopReason::AxisLimit { axis: code - 20 }),
         _ => None,
     }
 }

@@ -245,7 +245,7 @@ pub fn schema(topic: Topic) -> Value {
                         "in_contact": boolean("The law's contact detection says in contact"),
                         "in_tolerance": boolean("The law runs and the force is within rsi.status.tolerance of its target"),
                         "law_active": boolean("The force law is in charge of the correction"),
-                        "stop_code": integer("Stop reason code: 0 none, 1 sensor stale, 2 force limit, 3 joint limit, 4 singularity, 5 kinematics, 6 model mismatch")
+                        "stop_code": integer("Stop reason code: 0 none, 1 sensor stale, 2 force limit, 3 joint limit, 4 singularity, 5 kinematics, 6 model mismatch, 7 per-axis load limit")
                     },
                     "required": ["in_contact", "in_tolerance", "law_active", "stop_code"]
                 })
