@@ -361,6 +361,20 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            sets: &["control.selection_source=\"Tech.C14\""],
+            expect: "--set: control.selection_source = Tech.C14: a run-time selection is per-axis mode's (set control.axes: the axes it may select)",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.per_axis.B.torque.d=0.1",
+                "control.target_sources.B=\"Tech.C15\"",
+            ],
+            expect: "--set: control.target_sources = …",
+            ..C
+        },
+        Case {
             sets: &["control.limits.per_axis.Z.max_force=50"],
             expect: "--set: control.limits.per_axis = { Z = { max_force = 50.0 } }: per-axis limits need per-axis mode (set control.axes)",
             ..C

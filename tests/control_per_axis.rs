@@ -1,7 +1,7 @@
 //! Per-axis mode with 6-D parameters: two axes pressing with different laws'
 //! parameters reach their own setpoints; an unselected axis gets no correction.
 
-use forcegate::control::{ControlConfig, ControlInput, Controller, PoseInput};
+use forcegate::control::{ControlConfig, ControlInput, Controller, TaskInput};
 use forcegate::kin::pose::{abc_from_rotation, rotation_from_abc};
 use forcegate::sim::plant::{Plant, PlantParams};
 use nalgebra::{Rotation3, Vector3};
@@ -120,9 +120,10 @@ fn a_tool_frame_z_press_on_a_tilted_tool_presses_along_the_tool_axis() {
         )
     };
     let pose = [500.0, 0.0, 800.0, 40.0, 30.0, 180.0];
-    let poses = PoseInput {
+    let poses = TaskInput {
         actual: Some(pose),
         start: Some(pose),
+        ..TaskInput::default()
     };
     let r = rotation_from_abc(pose[3], pose[4], pose[5]);
     let tool_z = r * Vector3::z();
@@ -175,9 +176,10 @@ fn the_torque_law_turns_about_the_task_frame_s_axis() {
         )
     };
     let start = [500.0, 0.0, 800.0, 20.0, 30.0, 170.0];
-    let poses = PoseInput {
+    let poses = TaskInput {
         actual: Some(start),
         start: Some(start),
+        ..TaskInput::default()
     };
     let r0 = rotation_from_abc(start[3], start[4], start[5]);
     for frame in ["tool", "base"] {

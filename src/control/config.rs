@@ -163,6 +163,17 @@ pub struct ControlConfig {
     /// setpoint from (opaque to the control core, which only sees the number).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub setpoint_source: Option<String>,
+    /// `control.selection_source`: a telegram field (e.g. `Tech.C14`) the robot
+    /// program writes to choose the force-controlled axes in per-axis mode: a
+    /// bitmask, bit 0 = X (1), Y (2), Z (4), A (8), B (16), C (32), a subset of
+    /// `control.axes`; unset: `control.axes` all the time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub selection_source: Option<String>,
+    /// `control.target_sources.<axis>`: telegram fields with per-axis targets
+    /// (X Y Z: the law's setpoint unit, bounded as `control.setpoint_source`;
+    /// A B C: τ_d in N·m, bounded by `control.limits.per_axis.<axis>.max_torque`).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub target_sources: std::collections::BTreeMap<String, String>,
     /// `control.reset_source`: a telegram field (e.g. `Tech.C13`) the robot program
     /// sets (≥ 0.5) to clear a latched safety stop within the session, once its
     /// condition is gone (operator acknowledgement). Unset: only a confirmed new
@@ -202,6 +213,8 @@ impl Default for ControlConfig {
             limits: LimitsConfig::default(),
             per_axis: std::collections::BTreeMap::new(),
             enable_source: None,
+            selection_source: None,
+            target_sources: std::collections::BTreeMap::new(),
             setpoint_source: None,
             reset_source: None,
             approach: ApproachConfig::default(),
@@ -910,6 +923,8 @@ impl ControlConfig {
                         c.frame = TaskFrame::Base;
                         c.turn_about = TurnAbout::Tcp;
                         c.limits.per_axis.clear();
+                        c.selection_source = None;
+                        c.target_sources.clear();
                         for e in c.problems() {
                             out.push(ControlError::PerAxis {
                                 axis,
@@ -1144,6 +1159,34 @@ impl ControlConfig {
                 key: "control.turn_about",
                 why: "turning about the contact needs a rotational axis (A, B or C) in control.axes",
             });
+        }
+        if self.axes.is_none() && self.selection_source.is_some() {
+            out.push(ControlError::Structure {
+                key: "control.selection_source",
+                why: "a run-time selection is per-axis mode's (set control.axes: the axes it may select)",
+            });
+        }
+        if !self.target_sources.is_empty() {
+            let sel = self.axes.unwrap_or([false; 6]);
+            for name in self.target_sources.keys() {
+                match AXIS_NAMES.iter().position(|a| a == name) {
+                    None => out.push(ControlError::Structure {
+                        key: "control.target_sources",
+                        why: "axis names are X, Y, Z, A, B, C",
+                    }),
+                    Some(k) if !sel[k] => out.push(ControlError::Structure {
+                        key: "control.target_sources",
+                        why: "a target source needs its axis in control.axes",
+                    }),
+                    Some(k) if k >= 3 && self.limits.axis_load(k).is_none() => {
+                        out.push(ControlError::Structure {
+                            key: "control.target_sources",
+                            why: "a torque target from the telegram is bounded by control.limits.per_axis.<A|B|C>.max_torque: set it",
+                        })
+                    }
+                    Some(_) => {}
+                }
+            }
         }
         let Some(sel) = self.axes else {
             return;

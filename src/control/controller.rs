@@ -24,15 +24,36 @@ use super::tracking::SurfaceTracker;
 use crate::kin::pose::{AbcRotation, abc_from_rotation};
 use nalgebra::{Rotation3, Vector3};
 
-/// The robot's pose for per-axis mode's task frame: the actual pose (`RIst`)
-/// and the pose at RSI start, X Y Z (mm) A B C (deg). Without them the
-/// rotational axes and the tool frame hold their correction.
+/// What per-axis mode's task frame needs besides [`ControlInput`]: the
+/// actual pose (`RIst`) and the pose at RSI start, X Y Z (mm) A B C (deg) —
+/// without them the rotational axes and the tool frame hold their correction —
+/// and the robot program's run-time selection and targets, if it sends them.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct PoseInput {
+pub struct TaskInput {
     /// The actual pose this cycle.
     pub actual: Option<[f64; 6]>,
     /// The pose at RSI start (what `RKorr` offsets).
     pub start: Option<[f64; 6]>,
+    /// `control.selection_source`: the force-controlled axes as a bitmask
+    /// (bit 0 = X … bit 5 = C), a subset of `control.axes`.
+    pub selection: Option<f64>,
+    /// `control.target_sources.<axis>`: the axis's target (the law's setpoint
+    /// unit; A B C: τ_d, N·m).
+    pub targets: [Option<f64>; 6],
+}
+
+/// Whether `v` is a selection bitmask within `available`: a whole number
+/// 0..=63 with no bit outside it.
+fn selection_mask(v: f64, available: [bool; 6]) -> Option<[bool; 6]> {
+    if !(v.is_finite() && (0.0..=63.0).contains(&v) && v.fract() == 0.0) {
+        return None;
+    }
+    let bits = v as u8;
+    let mask: [bool; 6] = std::array::from_fn(|k| bits & (1 << k) != 0);
+    mask.iter()
+        .zip(available)
+        .all(|(m, a)| !m || a)
+        .then_some(mask)
 }
 
 /// Rotational axes A, B, C turn about Z, Y, X (KUKA's `Rz(A)·Ry(B)·Rx(C)`):
@@ -79,6 +100,10 @@ pub struct ControlOutput {
     /// The run-time setpoint from the telegram was outside the law's range
     /// ([`setpoint_bound`]) or not finite: refused, the last valid one held.
     pub setpoint_refused: bool,
+    /// The run-time selection or an axis target from the telegram was refused
+    /// (not a bitmask within `control.axes`; a target not finite or beyond its
+    /// bound): the last valid one stays in effect.
+    pub task_refused: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -238,6 +263,15 @@ pub struct Controller {
     /// A resumed session in per-axis mode: its correction, turned into the
     /// accumulators at the next step that knows the start pose.
     resume_axes: Option<[f64; 6]>,
+    /// The axes the robot program may select (`control.axes`).
+    available: [bool; 6],
+    /// The selection in effect (`control.axes`, or the last valid one from
+    /// `control.selection_source`).
+    active: [bool; 6],
+    /// The largest magnitude of each axis's run-time target.
+    target_bounds: [f64; 6],
+    /// The last valid run-time target of each axis.
+    targets: [Option<f64>; 6],
     /// `control.turn_about = "contact"`, with the force above which the
     /// centre of pressure is taken from the wrench (`gain_switching.force_on`), N.
     turn_about_contact: Option<f64>,
@@ -402,6 +436,16 @@ impl Controller {
             acc_translation: Vector3::zeros(),
             acc_rotation: Rotation3::identity(),
             resume_axes: None,
+            available: cfg.axes.unwrap_or([false; 6]),
+            active: cfg.axes.unwrap_or([false; 6]),
+            target_bounds: std::array::from_fn(|k| {
+                if k < 3 {
+                    setpoint_bound(cfg)
+                } else {
+                    cfg.limits.axis_load(k).unwrap_or(0.0)
+                }
+            }),
+            targets: [None; 6],
             turn_about_contact: (cfg.turn_about == TurnAbout::Contact)
                 .then_some(cfg.gain_switching.force_on),
             last_turn: Vector3::zeros(),
@@ -418,12 +462,12 @@ impl Controller {
     /// One cycle without the robot's pose ([`step_at`](Self::step_at) with
     /// none): what the contact direction and the base frame's X Y Z need.
     pub fn step(&mut self, input: &ControlInput) -> ControlOutput {
-        self.step_at(input, &PoseInput::default())
+        self.step_at(input, &TaskInput::default())
     }
 
     /// One cycle. No allocation, no clock. `pose` carries the actual and
     /// start poses per-axis mode's rotational axes and tool frame work with.
-    pub fn step_at(&mut self, input: &ControlInput, pose: &PoseInput) -> ControlOutput {
+    pub fn step_at(&mut self, input: &ControlInput, pose: &TaskInput) -> ControlOutput {
         let dt = if input.dt.is_finite() && input.dt > 0.0 {
             input.dt
         } else {
@@ -446,6 +490,7 @@ impl Controller {
         let mut in_contact = false;
         let mut correction = [0.0; 6];
         let mut along_n = 0.0;
+        let task_refused = matches!(self.space, TaskSpace::Axes(_)) && !self.take_task(pose);
         if self.kind == LawKind::None {
             return ControlOutput {
                 correction,
@@ -456,6 +501,7 @@ impl Controller {
                 along_n,
                 gain: 0.0,
                 setpoint_refused,
+                task_refused: false,
             };
         }
         match self.space {
@@ -484,8 +530,8 @@ impl Controller {
                     correction[k] = v * n[k];
                 }
             }
-            TaskSpace::Axes(sel) => {
-                let (s, c, n, a) = self.step_axes(sel, input, pose, setpoint, dt);
+            TaskSpace::Axes(_) => {
+                let (s, c, n, a) = self.step_axes(self.active, input, pose, setpoint, dt);
                 saturated = s;
                 in_contact = c;
                 along_n = n;
@@ -501,7 +547,40 @@ impl Controller {
             along_n,
             gain: self.contact_gain().unwrap_or(0.0),
             setpoint_refused,
+            task_refused,
         }
+    }
+
+    /// The robot program's selection and targets (`TaskInput`): a valid
+    /// selection takes effect now — an axis switched on re-bases its law on
+    /// the command it holds (the next step sends that again: bumpless), one
+    /// switched off keeps its correction; a valid target replaces the axis's
+    /// setpoint. `false` when any of them was refused (the last valid stays).
+    fn take_task(&mut self, pose: &TaskInput) -> bool {
+        let mut ok = true;
+        if let Some(v) = pose.selection {
+            match selection_mask(v, self.available) {
+                Some(mask) => {
+                    for (k, ch) in self.channels.iter_mut().enumerate() {
+                        if mask[k] && !self.active[k] {
+                            ch.resumed = true;
+                        }
+                    }
+                    self.active = mask;
+                }
+                None => ok = false,
+            }
+        }
+        for k in 0..6 {
+            if let Some(v) = pose.targets[k] {
+                if self.available[k] && setpoint_in_range(v, self.target_bounds[k]) {
+                    self.targets[k] = Some(v);
+                } else {
+                    ok = false;
+                }
+            }
+        }
+        ok
     }
 
     /// Per-axis mode: each selected axis's law in the task frame, the
@@ -512,11 +591,11 @@ impl Controller {
         &mut self,
         sel: [bool; 6],
         input: &ControlInput,
-        pose: &PoseInput,
+        pose: &TaskInput,
         setpoint: f64,
         dt: f64,
     ) -> (bool, bool, f64, [f64; 6]) {
-        let rotational = sel[3..].iter().any(|s| *s);
+        let rotational = self.available[3..].iter().any(|s| *s);
         let tool = self.frame == TaskFrame::Tool;
         let start_r = pose.start.map(|p| self.start_rot.get([p[3], p[4], p[5]]));
         let actual_r = pose.actual.map(|p| self.actual_rot.get([p[3], p[4], p[5]]));
@@ -579,7 +658,7 @@ impl Controller {
                 (-torque[ROT_COMPONENT[k - 3]], o[k])
             };
             let before = ch.last;
-            let axis_setpoint = ch.own_setpoint.unwrap_or(setpoint);
+            let axis_setpoint = self.targets[k].or(ch.own_setpoint).unwrap_or(setpoint);
             let (v, s) = run(ch, f, position, [0.0; 3], axis_setpoint, usable, dt);
             saturated |= s;
             if !ch.law.is_torque() {
@@ -593,8 +672,9 @@ impl Controller {
             self.acc_translation += r * Vector3::new(step[0], step[1], step[2]);
             correction[..3].copy_from_slice(self.acc_translation.as_slice());
         } else {
-            for k in 0..3 {
-                correction[k] = if sel[k] { self.channels[k].last } else { 0.0 };
+            // An axis switched off keeps the correction it reached.
+            for (c, ch) in correction[..3].iter_mut().zip(&self.channels) {
+                *c = ch.last;
             }
         }
         self.last_turn = Vector3::zeros();
@@ -604,7 +684,7 @@ impl Controller {
         if rotational && let Some(s) = start_r {
             let mut phi = Vector3::zeros();
             for (i, c) in ROT_COMPONENT.iter().enumerate() {
-                if sel[3 + i] {
+                if self.available[3 + i] {
                     phi[*c] = if tool {
                         step[3 + i]
                     } else {
@@ -666,6 +746,8 @@ impl Controller {
         self.acc_rotation = Rotation3::identity();
         self.resume_axes = None;
         self.last_turn = Vector3::zeros();
+        self.active = self.available;
+        self.targets = [None; 6];
         for ch in &mut self.channels {
             ch.pivot = 0.0;
         }

@@ -33,7 +33,7 @@ pub use config::{
     LandingMode, LawKind, LimitsConfig, MoveShape, SchedulePoint, SetpointMeaning, StiffnessConfig,
     TaskFrame, TorqueConfig, TrajectoryConfig,
 };
-pub use controller::{ControlInput, ControlOutput, Controller, PoseInput};
+pub use controller::{ControlInput, ControlOutput, Controller, TaskInput};
 pub use error::ControlError;
 pub use task_space::TaskSpace;
 pub use tracking::TrackingConfig;

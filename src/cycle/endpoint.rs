@@ -413,6 +413,16 @@ impl StatusSlots {
     }
 }
 
+/// The keys of `control.target_sources.<axis>` (errors name them).
+const TARGET_SOURCE_KEYS: [&str; 6] = [
+    "control.target_sources.X",
+    "control.target_sources.Y",
+    "control.target_sources.Z",
+    "control.target_sources.A",
+    "control.target_sources.B",
+    "control.target_sources.C",
+];
+
 /// Where the values the cycle needs sit in a parsed telegram.
 #[derive(Debug, Clone)]
 struct Fields {
@@ -424,6 +434,8 @@ struct Fields {
     setpoint: Option<usize>,
     enable: Option<usize>,
     reset: Option<usize>,
+    selection: Option<usize>,
+    targets: [Option<usize>; 6],
 }
 
 impl Fields {
@@ -447,6 +459,8 @@ impl Fields {
             setpoint: self.setpoint.and_then(|s| t.value(s)),
             enabled: flag(self.enable),
             reset: flag(self.reset),
+            selection: self.selection.and_then(|s| t.value(s)),
+            targets: self.targets.map(|slot| slot.and_then(|s| t.value(s))),
             cycle_index: 0,
         }
     }
@@ -642,6 +656,16 @@ impl RsiEndpoint {
             setpoint: field("control.setpoint_source", &cfg.control.setpoint_source)?,
             enable: field("control.enable_source", &cfg.control.enable_source)?,
             reset: field("control.reset_source", &cfg.control.reset_source)?,
+            selection: field("control.selection_source", &cfg.control.selection_source)?,
+            targets: {
+                let mut t = [None; 6];
+                for (k, slot) in t.iter_mut().enumerate() {
+                    let name = crate::control::config::AXIS_NAMES[k];
+                    let f = cfg.control.target_sources.get(name).cloned();
+                    *slot = field(TARGET_SOURCE_KEYS[k], &f)?;
+                }
+                t
+            },
         };
         let axis = match correction.kind {
             CorrectionKind::Cartesian => None,

@@ -32,7 +32,7 @@ use thiserror::Error;
 use crate::analysis::CellModel;
 use crate::analysis::adaptive::{Adapter, CellUncertainty};
 use crate::config::GatewayConfig;
-use crate::control::{ControlError, ControlInput, Controller, LawKind, PoseInput};
+use crate::control::{ControlError, ControlInput, Controller, LawKind, TaskInput};
 use crate::ft::Wrench;
 use crate::ft::processing::{ProcessingError, TareAccumulator, WrenchProcessor};
 use crate::ident::{CellEstimate, CellEstimator, Sample};
@@ -63,6 +63,11 @@ pub struct RobotState {
     /// Law switch from the configured telegram field (`control.enable_source`):
     /// `Some(false)` holds the correction; `None` (no field) runs the law.
     pub enabled: Option<bool>,
+    /// Per-axis mode's selection from the configured field
+    /// (`control.selection_source`): a bitmask, bit 0 = X … bit 5 = C.
+    pub selection: Option<f64>,
+    /// Per-axis targets from the configured fields (`control.target_sources`).
+    pub targets: [Option<f64>; 6],
     /// Operator's stop reset from the configured field (`control.reset_source`):
     /// a latched stop is cleared when this was set in [`RESET_HOLD_TELEGRAMS`]
     /// consecutive telegrams and its condition is gone.
@@ -117,6 +122,10 @@ pub struct CycleOutput {
     /// The telegram's run-time setpoint was outside the law's range (or not
     /// finite): refused for this cycle, the last valid one held.
     pub setpoint_refused: bool,
+    /// The telegram's per-axis selection or an axis target was refused
+    /// (`control.selection_source`, `control.target_sources`): the last valid
+    /// one stays in effect, the robot is not stopped.
+    pub task_refused: bool,
     /// Contact state from the law's gain switching.
     pub in_contact: bool,
     /// A correction limit clipped the output.
@@ -775,9 +784,11 @@ impl Cycle {
                 force_usable: usable && state.actual.is_some(),
                 external_setpoint: state.setpoint,
             },
-            &PoseInput {
+            &TaskInput {
                 actual: state.actual,
                 start: self.start_pose,
+                selection: state.selection,
+                targets: state.targets,
             },
         );
         if let Some(l) = &mut self.learning {
@@ -826,6 +837,7 @@ impl Cycle {
         out.in_contact = control.in_contact;
         out.saturated = control.saturated;
         out.gain = control.gain;
+        out.task_refused = control.task_refused;
         out.law_ran = usable && state.actual.is_some();
         out.dt = dt;
         control.correction

@@ -84,6 +84,7 @@ fn record(session: u64, k: u64) -> CycleRecord {
             enabled: Some(true),
             reset: None,
             cycle_index: k,
+            ..RobotState::default()
         },
         output: CycleOutput {
             correction: [0.0, 0.0, -0.01 * kf, 0.0, 0.0, 0.0],
