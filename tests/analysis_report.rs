@@ -162,3 +162,81 @@ fn plots_draw_the_margins_on_fitted_axes_and_both_loops() {
     assert!((-300.0..=-200.0).contains(&lowest), "phase ticks {ticks:?}");
     assert!(nyquist.contains("|L| = 1"), "unit circle");
 }
+
+/// Issue 18: the pre-flight covers every force-controlled axis of per-axis
+/// mode. The torque law with its lead equal to the robot's lag is the loop
+/// `K/(d_rot·s)·e^{−s·T_d}` (the zero cancels the robot's pole): its
+/// continuous phase margin is `90° − ω_c·T_d` at `ω_c = K/d_rot` — checked
+/// against that formula, not against the code. A too small `d_rot` on one
+/// axis makes the whole pre-flight unstable.
+#[test]
+fn the_pre_flight_covers_every_force_controlled_axis_and_the_torque_law() {
+    use forcegate::analysis::preflight;
+    use forcegate::analysis::report::{analyze_axes, analyze_on};
+    #[derive(serde::Deserialize)]
+    struct Gw {
+        control: ControlConfig,
+        cell: CellModel,
+    }
+    let text = std::fs::read_to_string("rsi_configs/gateway/align_flat_tool.toml").unwrap();
+    let Gw { control, cell } = toml::from_str::<toml::Table>(&text)
+        .map(|t| {
+            let pick = |k: &str| toml::Value::Table(t[k].as_table().unwrap().clone());
+            Gw {
+                control: pick("control").try_into().unwrap(),
+                cell: pick("cell").try_into().unwrap(),
+            }
+        })
+        .unwrap();
+    let axes = analyze_axes(&control, &cell, &cell).unwrap();
+    let names: Vec<&str> = axes.iter().map(|a| a.axis).collect();
+    assert_eq!(names, ["Z", "B", "C"]);
+    assert!(
+        axes.iter().all(|a| a.stable_discrete == Some(true)),
+        "{axes:?}"
+    );
+    // The torque loop analytically.
+    let t = control.per_axis["B"].torque.clone().unwrap();
+    let k = t.stiffness.unwrap();
+    let law = LawParams::ExplicitPi {
+        ki: 1.0 / t.d,
+        kp: t.lead / t.d,
+        force: 0.0,
+    };
+    let p = preflight(&CellModel { c_e: k, ..cell }, &law).unwrap();
+    let wc = k / t.d;
+    let expected = 90.0 - (wc * cell.t_d).to_degrees();
+    let pm = p.phase_margin_deg.unwrap();
+    assert!((pm - expected).abs() < 0.5, "{pm} vs {expected}");
+    assert!((p.gain_crossover_rad_s.unwrap() - wc).abs() < 0.02 * wc);
+    // One unstable rotational axis: the pre-flight says so, naming it.
+    let mut bad = control.clone();
+    bad.per_axis
+        .get_mut("B")
+        .unwrap()
+        .torque
+        .as_mut()
+        .unwrap()
+        .d = 0.005;
+    let p = analyze_on(&bad, &cell, &cell).unwrap();
+    assert!(!p.stable_discrete);
+    assert!(
+        p.warnings
+            .iter()
+            .any(|w| w.starts_with("axis B (torque): UNSTABLE")),
+        "{:?}",
+        p.warnings
+    );
+    // Without its stiffness a rotational axis is named as not analysed.
+    let mut unknown = control;
+    unknown
+        .per_axis
+        .get_mut("C")
+        .unwrap()
+        .torque
+        .as_mut()
+        .unwrap()
+        .stiffness = None;
+    let axes = analyze_axes(&unknown, &cell, &cell).unwrap();
+    assert!(axes[2].stable_discrete.is_none() && axes[2].note.contains("torque.stiffness"));
+}

@@ -86,6 +86,137 @@ pub fn law_params(cfg: &ControlConfig) -> Result<LawParams, AnalysisError> {
     })
 }
 
+/// The pre-flight of one force-controlled axis of per-axis mode.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AxisPreflight {
+    /// X Y Z A B C.
+    pub axis: &'static str,
+    /// The law the axis runs (`damping`, …, or `torque`).
+    pub law: &'static str,
+    /// The discrete loop is stable; `None`: not analysed (see `note`).
+    pub stable_discrete: Option<bool>,
+    /// Largest pole magnitude of the discrete loop.
+    pub spectral_radius: Option<f64>,
+    /// Phase margin of the discrete loop, deg.
+    pub phase_margin_deg: Option<f64>,
+    /// What the numbers are on, or why there are none.
+    pub note: String,
+}
+
+impl AxisPreflight {
+    /// One line for the pre-flight's warnings.
+    pub fn summary(&self) -> String {
+        let margin = self
+            .phase_margin_deg
+            .map_or_else(|| "none".into(), |m| format!("{m:.1}°"));
+        match (self.stable_discrete, self.spectral_radius) {
+            (Some(s), Some(r)) => format!(
+                "axis {} ({}): {}, |z| = {r:.6}, phase margin {margin} — {}",
+                self.axis,
+                self.law,
+                if s { "stable" } else { "UNSTABLE" },
+                self.note
+            ),
+            _ => format!(
+                "axis {} ({}): not analysed — {}",
+                self.axis, self.law, self.note
+            ),
+        }
+    }
+}
+
+/// Every force-controlled axis of per-axis mode (`control.axes`), each as its
+/// own 1-D loop on the cell: X Y Z with their own law parameters
+/// (`control.per_axis`) on `[cell]`; A B C with the torque law, which is the
+/// explicit (P)I law with `k_i = 1/d_rot`, `k_p = lead/d_rot` (the same
+/// discrete steps, `control::torque`), on a contact of rotational stiffness
+/// `control.per_axis.<axis>.torque.stiffness` with the cell's robot lag and
+/// dead time. Empty outside per-axis mode.
+pub fn analyze_axes(
+    cfg: &ControlConfig,
+    expected: &CellModel,
+    cell: &CellModel,
+) -> Result<Vec<AxisPreflight>, AnalysisError> {
+    use crate::control::config::AXIS_NAMES;
+    let Some(sel) = cfg.axes else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for (k, axis) in AXIS_NAMES.iter().enumerate() {
+        if !sel[k] {
+            continue;
+        }
+        if k < 3 {
+            let (mut c, _) = cfg.for_axis(k);
+            c.axes = None;
+            c.frame = crate::control::TaskFrame::Base;
+            c.turn_about = crate::control::TurnAbout::Tcp;
+            c.per_axis.clear();
+            c.limits.per_axis.clear();
+            c.selection_source = None;
+            c.target_sources.clear();
+            let p = analyze_on(&c, expected, cell)?;
+            out.push(AxisPreflight {
+                axis,
+                law: c.law.name(),
+                stable_discrete: Some(p.stable_discrete),
+                spectral_radius: Some(p.spectral_radius),
+                phase_margin_deg: p.phase_margin_discrete_deg,
+                note: format!("on c_E = {} N/mm", crate::units::number(cell.c_e)),
+            });
+            continue;
+        }
+        let Some(t) = cfg.per_axis.get(*axis).and_then(|o| o.torque.as_ref()) else {
+            continue;
+        };
+        let Some(stiffness) = t.stiffness else {
+            out.push(AxisPreflight {
+                axis,
+                law: "torque",
+                stable_discrete: None,
+                spectral_radius: None,
+                phase_margin_deg: None,
+                note: format!(
+                    "set control.per_axis.{axis}.torque.stiffness (N·m/deg; a flat face of radius r on c_E: c_E·r²/4)"
+                ),
+            });
+            continue;
+        };
+        let ki = 1.0 / t.d;
+        let law = if t.lead > 0.0 {
+            LawParams::ExplicitPi {
+                ki,
+                kp: t.lead / t.d,
+                force: t.torque,
+            }
+        } else {
+            LawParams::ExplicitI {
+                ki,
+                force: t.torque,
+            }
+        };
+        let rot = CellModel {
+            c_e: stiffness,
+            ..*cell
+        };
+        let p = super::preflight(&rot, &law)?;
+        out.push(AxisPreflight {
+            axis,
+            law: "torque",
+            stable_discrete: Some(p.stable_discrete),
+            spectral_radius: Some(p.spectral_radius),
+            phase_margin_deg: p.phase_margin_discrete_deg,
+            note: format!(
+                "on K = {} N·m/deg, T_Rob = {} s, T_d = {} ms",
+                crate::units::number(stiffness),
+                crate::units::number(cell.t_rob),
+                crate::units::number(cell.t_d * 1e3)
+            ),
+        });
+    }
+    Ok(out)
+}
+
 /// Config key of the gain the model's parameter stands for.
 fn config_key(cfg: &ControlConfig, name: &'static str) -> &'static str {
     match name {
@@ -196,8 +327,12 @@ pub fn analyze_on(
         );
     }
     if cfg.axes.is_some() {
-        p.warnings
-            .push("per-axis mode: every selected axis is analysed as this 1-D loop".into());
+        for a in analyze_axes(cfg, expected, cell)? {
+            p.warnings.push(a.summary());
+            if a.stable_discrete == Some(false) {
+                p.stable_discrete = false;
+            }
+        }
     }
     if !cfg.schedule.is_empty() {
         p.warnings.push(format!(

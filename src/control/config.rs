@@ -430,6 +430,12 @@ pub struct TorqueConfig {
     /// lag T_Rob cancels its pole (0: plain damping form).
     #[serde(with = "crate::units::duration::seconds")]
     pub lead: f64,
+    /// `…torque.stiffness`, N·m/deg: the rotational stiffness the contact is
+    /// expected to have (a flat face of radius r fully on a surface of c_E:
+    /// `c_E·r²/4`), for the pre-flight (`forcegate analyze`) only; unset: the
+    /// axis is not analysed (a warning says so).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stiffness: Option<f64>,
 }
 
 impl Default for TorqueConfig {
@@ -438,6 +444,7 @@ impl Default for TorqueConfig {
             d: 0.05,
             torque: 0.0,
             lead: 0.0,
+            stiffness: None,
         }
     }
 }
@@ -1214,6 +1221,7 @@ impl ControlConfig {
                     for e in [
                         positive("control.torque.d", t.d),
                         require("control.torque.torque", t.torque, true, "must be finite"),
+                        opt_positive("control.torque.stiffness", t.stiffness),
                         require(
                             "control.torque.lead",
                             t.lead,

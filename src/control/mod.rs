@@ -31,7 +31,7 @@ pub use config::{
     AdaptationConfig, ApproachConfig, AxisLimitsConfig, ControlConfig, DampingConfig,
     ExplicitIConfig, ExplicitPConfig, GainSwitchingConfig, IdentificationConfig, ImpedanceConfig,
     LandingMode, LawKind, LimitsConfig, MoveShape, SchedulePoint, SetpointMeaning, StiffnessConfig,
-    TaskFrame, TorqueConfig, TrajectoryConfig,
+    TaskFrame, TorqueConfig, TrajectoryConfig, TurnAbout,
 };
 pub use controller::{ControlInput, ControlOutput, Controller, TaskInput};
 pub use error::ControlError;
