@@ -78,8 +78,15 @@ impl Trace {
                 .unwrap_or(self.t.len() - 1);
             format!("{:.2}°/{:.1} N", self.misalignment[k], self.tool_force[k])
         };
+        // From when on the face stays within 1° of the plate, after contact.
+        let within = match self.misalignment.iter().rposition(|m| *m > 1.0) {
+            None => "0 s".to_string(),
+            Some(k) if k + 1 == self.t.len() => "never".to_string(),
+            Some(k) => format!("{:.3} s", self.t[k + 1] - self.t[i]),
+        };
+        let peak = self.force.iter().copied().fold(0.0, f64::max);
         format!(
-            "contact at {:.3} s; after 0.5 s {}, 1 s {}, 1.5 s {}, 2 s {}, end {}; worst after 2 s {:.3}°",
+            "contact at {:.3} s; within 1° from {within} after it; peak {peak:.1} N; after 0.5 s {}, 1 s {}, 1.5 s {}, 2 s {}, end {}; worst after 2 s {:.3}°",
             self.t[i],
             at(0.5),
             at(1.0),
@@ -167,6 +174,7 @@ fn without_the_torque_law_the_face_stays_off_and_on_a_level_plate_nothing_turns(
     // The scenario's own [control]: Z pressed along the tool, no rotational axis.
     let tr = run(&[], None);
     let line = tr.summary();
+    eprintln!("no torque law: {line}");
     assert!(!tr.stop, "{line}");
     assert!(tr.worst_after(2.0) > 9.9, "{line}");
     assert!(tr.abc.iter().all(|a| *a == [0.0; 3]), "{line}");
@@ -177,6 +185,7 @@ fn without_the_torque_law_the_face_stays_off_and_on_a_level_plate_nothing_turns(
         Some(CONFIG),
     );
     let line = tr.summary();
+    eprintln!("level plate: {line}");
     assert!(!tr.stop, "{line}");
     assert!(tr.misalignment[0] < 1e-9, "{line}");
     assert!(tr.worst_after(0.0) < 0.1, "{line}");
