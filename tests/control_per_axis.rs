@@ -208,3 +208,58 @@ fn the_torque_law_turns_about_the_task_frame_s_axis() {
         assert_eq!(&out.correction[..3], &[0.0; 3], "{frame}");
     }
 }
+
+/// A restarted gateway resuming a per-axis session (tool frame, a turned
+/// tool): the first step sends the correction in force again, bit for bit, and
+/// the next moves on from it by one cycle's worth, never a jump.
+#[test]
+fn a_resumed_tool_frame_session_goes_on_from_the_correction_in_force() {
+    let cfg: ControlConfig = toml::from_str(
+        "law = \"damping\"\nframe = \"tool\"\naxes = [false, false, true, false, true, false]\n[damping]\nd = 5.0\nvelocity = 10.0\n[per_axis.B.torque]\nd = 0.1\n[limits]\nmax_rotation = 15.0\nmax_rotation_rate = 30.0\n",
+    )
+    .unwrap();
+    let start = [500.0, 0.0, 800.0, 0.0, 0.0, 180.0];
+    // 1 N·m pressed about the tool's Y (reaction −1 N·m about it, base frame).
+    let r0 = rotation_from_abc(start[3], start[4], start[5]);
+    let t = r0 * Vector3::new(0.0, -1.0, 0.0);
+    let w = [0.0, 0.0, 0.0, t.x, t.y, t.z];
+    let mut a = Controller::new(&cfg, 0.012).unwrap();
+    let mut pose = start;
+    let mut last = [0.0; 6];
+    for _ in 0..50 {
+        let out = a.step_at(
+            &input(w, [0.0; 6]),
+            &TaskInput {
+                actual: Some(pose),
+                start: Some(start),
+                ..TaskInput::default()
+            },
+        );
+        last = out.correction;
+        // The robot follows at once (a plant-free check of the mapping).
+        for i in 0..6 {
+            pose[i] = start[i] + last[i];
+        }
+    }
+    assert!(last[4].abs() > 1.0 && last[2] != 0.0, "{last:?}");
+    let mut b = Controller::new(&cfg, 0.012).unwrap();
+    b.resume(&last, false, 0.0, None);
+    let poses = TaskInput {
+        actual: Some(pose),
+        start: Some(start),
+        ..TaskInput::default()
+    };
+    let held = b.step_at(&input(w, [0.0; 6]), &poses).correction;
+    assert_eq!(
+        held, last,
+        "the first resumed step sends the correction in force"
+    );
+    let next = b.step_at(&input(w, [0.0; 6]), &poses).correction;
+    let dz = Vector3::new(next[0] - held[0], next[1] - held[1], next[2] - held[2]).norm();
+    assert!(dz <= 10.0 * 0.012 + 1e-9, "{dz}");
+    assert!(
+        (next[4] - held[4]).abs() <= 30.0 * 0.012 + 1e-9,
+        "{next:?} {held:?}"
+    );
+    assert!(next[4] != held[4], "the torque law goes on");
+}

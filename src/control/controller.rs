@@ -599,9 +599,13 @@ impl Controller {
         let tool = self.frame == TaskFrame::Tool;
         let start_r = pose.start.map(|p| self.start_rot.get([p[3], p[4], p[5]]));
         let actual_r = pose.actual.map(|p| self.actual_rot.get([p[3], p[4], p[5]]));
+        let mut resent = None;
         if let (Some(c), Some(s)) = (self.resume_axes, start_r) {
             self.resume_axes = None;
             self.rebase_axes(&c, &s, sel);
+            // Every channel holds this step: send the correction in force as it
+            // was, bit for bit (the accumulators hold it to rounding).
+            resent = Some(c);
         }
         // The frame's rotation into the base; without it (no pose) the
         // rotational axes and the tool frame hold what is in force.
@@ -703,6 +707,9 @@ impl Controller {
             for i in 0..3 {
                 correction[3 + i] = wrap_deg(abc[i] - p[3 + i]);
             }
+        }
+        if let Some(c) = resent {
+            correction = c;
         }
         (saturated, in_contact, first.unwrap_or(0.0), correction)
     }
