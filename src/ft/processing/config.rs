@@ -197,20 +197,73 @@ impl ProcessingConfig {
 
     /// Every problem at once, in the order of the keys.
     pub fn problems(&self) -> Vec<ProcessingError> {
+        let g = self.gravity.iter().map(|v| v * v).sum::<f64>().sqrt();
         let checks = [
             finite3("gravity", &self.gravity),
+            if g > MAX_GRAVITY {
+                Err(invalid(
+                    "gravity",
+                    "its magnitude must be ≤ 20 m/s² (Earth's is 9.81)",
+                ))
+            } else if self.tool_load.mass > 0.0 && g < MIN_GRAVITY {
+                Err(invalid(
+                    "gravity",
+                    "its magnitude must be ≥ 1 m/s² with a tool_load.mass (Earth's is 9.81; without it the load is not compensated)",
+                ))
+            } else {
+                Ok(())
+            },
             finite3(
                 "sensor_to_tool.translation",
                 &self.sensor_to_tool.translation,
             ),
+            within3(
+                "sensor_to_tool.translation",
+                &self.sensor_to_tool.translation,
+                MAX_TOOL_COG_MM,
+                "every component must be within ±10000 mm",
+            ),
             finite3("sensor_to_tool.abc", &self.sensor_to_tool.abc),
+            within3(
+                "sensor_to_tool.abc",
+                &self.sensor_to_tool.abc,
+                360.0,
+                "every angle must be within ±360°",
+            ),
             non_negative("tool_load.mass", self.tool_load.mass),
-            finite3("tool_load.cog", &self.tool_load.cog),
-            finite3("fixed_abc", &self.fixed_abc),
-            if self.tare.bias.iter().all(|v| v.is_finite()) {
-                Ok(())
+            if self.tool_load.mass > MAX_TOOL_MASS_KG {
+                Err(invalid(
+                    "tool_load.mass",
+                    "must be ≤ 10000 kg (no robot carries more; a larger weight drowns the contact force in rounding)",
+                ))
             } else {
+                Ok(())
+            },
+            finite3("tool_load.cog", &self.tool_load.cog),
+            if self.tool_load.cog.iter().any(|c| c.abs() > MAX_TOOL_COG_MM) {
+                Err(invalid(
+                    "tool_load.cog",
+                    "every component must be within ±10000 mm of the sensor",
+                ))
+            } else {
+                Ok(())
+            },
+            finite3("fixed_abc", &self.fixed_abc),
+            within3(
+                "fixed_abc",
+                &self.fixed_abc,
+                360.0,
+                "every angle must be within ±360°",
+            ),
+            if !self.tare.bias.iter().all(|v| v.is_finite()) {
                 Err(invalid("tare.bias", "every component must be finite"))
+            } else if self.tare.bias.iter().any(|v| v.abs() > MAX_BIAS) {
+                Err(invalid(
+                    "tare.bias",
+                    "every component must be within ±100000 N (N·m): beyond any sensor's range",
+                ))
+            } else {
+                Ok(())
             },
             if self.tare.samples == 0 {
                 Err(invalid("tare.samples", "must be at least 1"))
@@ -239,6 +292,15 @@ impl ProcessingConfig {
     }
 }
 
+/// The heaviest tool load accepted, kg: beyond any robot's payload (the largest
+/// carry about 1.3 t), well before the weight `m·g` swamps a contact force of a
+/// few newtons in rounding (at 1e300 kg the compensated force is 0 whatever
+/// the tool touches).
+const MAX_TOOL_MASS_KG: f64 = 10_000.0;
+
+/// The farthest centre of gravity accepted, mm from the sensor, per component.
+const MAX_TOOL_COG_MM: f64 = 10_000.0;
+
 fn invalid(key: &'static str, reason: &'static str) -> ProcessingError {
     ProcessingError::InvalidConfig { key, reason }
 }
@@ -250,6 +312,28 @@ fn finite3(key: &'static str, v: &[f64; 3]) -> Result<(), ProcessingError> {
         Err(invalid(key, "every component must be finite"))
     }
 }
+
+/// Every component within ±`max` (a finite value beyond it is a typo, and one such
+/// as 1e300 turns every wrench into inf or NaN).
+fn within3(
+    key: &'static str,
+    v: &[f64; 3],
+    max: f64,
+    reason: &'static str,
+) -> Result<(), ProcessingError> {
+    if v.iter().any(|x| x.abs() > max) {
+        Err(invalid(key, reason))
+    } else {
+        Ok(())
+    }
+}
+
+/// Largest magnitude of `gravity`, m/s².
+const MAX_GRAVITY: f64 = 20.0;
+/// Smallest magnitude of `gravity` with a tool load, m/s².
+const MIN_GRAVITY: f64 = 1.0;
+/// Largest magnitude of a `tare.bias` component, N or N·m.
+const MAX_BIAS: f64 = 100_000.0;
 
 fn non_negative(key: &'static str, v: f64) -> Result<(), ProcessingError> {
     if v.is_finite() && v >= 0.0 {
@@ -352,6 +436,9 @@ mod tests {
             ("gravity = [0, nan, 1]\n", "gravity"),
             ("[tool_load]\nmass = -1\n", "tool_load.mass"),
             ("[tool_load]\ncog = [0, inf, 0]\n", "tool_load.cog"),
+            ("[tool_load]\nmass = 1e300\n", "tool_load.mass"),
+            ("[tool_load]\nmass = 10000.1\n", "tool_load.mass"),
+            ("[tool_load]\ncog = [0, 0, -1e300]\n", "tool_load.cog"),
             (
                 "[sensor_to_tool]\nabc = [nan, 0, 0]\n",
                 "sensor_to_tool.abc",
