@@ -14,6 +14,7 @@ use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::cycle::{CycleOutput, SensorInput};
 use forcegate::ft::Wrench;
 use forcegate::rsi::config::RsiConfig;
+use forcegate::time::Mono;
 
 fn telegram(ipoc: u64, selection: &str, z_target: &str) -> String {
     format!(
@@ -61,7 +62,7 @@ impl Cell {
         let t = telegram(1_000 + 12 * self.k, selection, z_target);
         self.k += 1;
         let h = self.e.exchange(
-            0,
+            Mono::from_ns(0),
             SIMULATED_CONTROLLER,
             t.as_bytes(),
             &mut self.sensor,

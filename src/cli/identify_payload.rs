@@ -345,8 +345,8 @@ mod tests {
 
     fn record(k: u64, pose: [f64; 6]) -> CycleRecord {
         CycleRecord {
-            rx_ns: k * 12_000_000,
-            turnaround_ns: 0,
+            rx_ns: forcegate::time::Mono::from_ns(k * 12_000_000),
+            turnaround_ns: forcegate::time::Nanos::ZERO,
             late: false,
             sent: true,
             session: 1,
@@ -370,7 +370,7 @@ mod tests {
 
     fn sample(t_ns: u64, fz: f64, usable: bool) -> SampleRecord {
         SampleRecord {
-            t_ns,
+            t_ns: forcegate::time::Mono::from_ns(t_ns),
             rdt_sequence: 0,
             ft_sequence: 0,
             status: 0,
