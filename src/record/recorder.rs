@@ -9,14 +9,14 @@
 //! Attachments { cycle_records: Some(taps.cycle_records),
 //!               sensor_records: Some(taps.sensor_records), .. }
 //! EventLogger::forward_to(taps.events)         // /gateway/log (cycle events)
-//! (gateway::logging's tap, subscribed here)    // /gateway/log (control-plane warnings)
+//! (gateway::control_plane::logging's tap, subscribed here)    // /gateway/log (control-plane warnings)
 //! … recorder.stats() for /metrics …
 //! recorder.stop()?                             // after the gateway stopped: summary written
 //! ```
 
 use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -27,6 +27,7 @@ use crate::cycle::event_ring::{EventSink, EventSource, event_ring};
 use crate::cycle::record::{CycleRecord, RecordSink};
 use crate::ft::SampleRecord;
 use crate::platform::clock;
+use crate::platform::shutdown::{Reason, Shutdown};
 use crate::record::control_log::ControlLogSubscription;
 use crate::time::UnixNs;
 
@@ -125,7 +126,9 @@ pub struct RecorderTaps {
 /// The recorder thread.
 pub struct Recorder {
     thread: Option<JoinHandle<RecorderStats>>,
-    stop: Arc<AtomicBool>,
+    /// The thread's own token, stopped by `stop` (after the gateway's cycle
+    /// thread and sensor task ended, so their last records are flushed).
+    stop: Shutdown,
     shared: Arc<Shared>,
 }
 
@@ -162,7 +165,7 @@ impl Recorder {
         let shared = Arc::new(Shared::new(cycle_dropped.clone(), event_tx.drop_counter()));
         let offset = i128::from(clock::unix_now().as_ns()) - i128::from(clock::now().as_ns());
         let mut sessions = Sessions::new(cfg, metadata, offset, shared.clone()).with_live(live);
-        let stop = Arc::new(AtomicBool::new(false));
+        let stop = Shutdown::new();
         let flag = stop.clone();
         let mut feeds = Feeds {
             cycles,
@@ -175,7 +178,7 @@ impl Recorder {
             .name("recorder".into())
             .spawn(move || {
                 loop {
-                    let stopping = flag.load(Ordering::Acquire);
+                    let stopping = flag.is_stopped();
                     drain(&mut feeds, &mut sessions);
                     let lost = control_logs.drain(|l| sessions.on_control_log(l));
                     sessions.note_control_logs_dropped(lost);
@@ -222,7 +225,7 @@ impl Recorder {
     }
 
     fn join(&mut self) -> Result<RecorderStats, RecordError> {
-        self.stop.store(true, Ordering::Release);
+        self.stop.stop(Reason::Requested);
         match self.thread.take() {
             Some(t) => {
                 t.thread().unpark();

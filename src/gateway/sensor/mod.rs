@@ -20,6 +20,8 @@
 //!   count when full, never wait).
 //!
 //! Timers here are tokio's: they pace re-sends and timeouts, never a cycle.
+pub mod source;
+
 use std::io::ErrorKind;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -38,6 +40,7 @@ use crate::ft::health::{HealthConfig, HealthSnapshot, UsabilityPolicy, usable};
 use crate::ft::rdt::{Calibration, Command};
 use crate::ft::{Sample, Wrench};
 use crate::platform::clock;
+use crate::platform::shutdown::{Reason, Shutdown};
 use crate::time::{Mono, Nanos};
 
 /// Errors of the sensor client; each names the sensor address.
@@ -224,7 +227,7 @@ struct Signals {
     /// Wakes the task for `restart` or `shutdown`.
     wake: Notify,
     restart: AtomicBool,
-    shutdown: AtomicBool,
+    shutdown: Shutdown,
     progress: Mutex<Progress>,
     /// For blocking waiters.
     progress_changed: Condvar,
@@ -391,7 +394,7 @@ impl Task {
         let mut buf = vec![0u8; 65_536];
         loop {
             let now = clock::now();
-            if self.signals.shutdown.load(Ordering::Acquire) {
+            if self.signals.shutdown.is_stopped() {
                 self.client.stop();
             }
             if self.signals.restart.swap(false, Ordering::AcqRel) {
@@ -402,7 +405,7 @@ impl Task {
             self.publish(clock::now());
             let at = match self.client.poll_timeout() {
                 Some(at) => Some(at),
-                None if self.signals.shutdown.load(Ordering::Acquire) => break, // Stop sent
+                None if self.signals.shutdown.is_stopped() => break, // Stop sent
                 // Nothing timed is pending (a client streaming until stopped always has a
                 // re-send deadline); wait for data or a signal only.
                 None => None,
@@ -601,7 +604,7 @@ impl SensorClient {
         let signals = Arc::new(Signals {
             wake: Notify::new(),
             restart: AtomicBool::new(false),
-            shutdown: AtomicBool::new(false),
+            shutdown: Shutdown::new(),
             progress: Mutex::new(Progress::default()),
             progress_changed: Condvar::new(),
             progress_notify: Notify::new(),
@@ -738,7 +741,7 @@ impl SensorClient {
     }
 
     fn signal_shutdown(&self) {
-        self.signals.shutdown.store(true, Ordering::Release);
+        self.signals.shutdown.stop(Reason::Requested);
         self.signals.wake();
     }
 }

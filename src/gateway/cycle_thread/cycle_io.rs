@@ -7,14 +7,15 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::cycle::SensorInput;
+use crate::cycle::counters::RsiCounters;
 use crate::cycle::endpoint::{CycleIo, Pending, RsiEndpoint};
 use crate::cycle::event::GatewayEvent;
 use crate::cycle::event_ring::EventSink;
 use crate::cycle::record::{CycleRecord, ReplyKind};
 use crate::cycle::restart::Snapshot;
 use crate::cycle::turnaround::Turnaround;
-use crate::gateway::sensor_source::SensorSource;
-use crate::gateway::telemetry::{ControlTelemetry, RsiCounters, SensorTelemetry, Telemetry};
+use crate::gateway::control_plane::telemetry::{ControlTelemetry, SensorTelemetry, Telemetry};
+use crate::gateway::sensor::source::SensorSource;
 use crate::time::{Mono, Nanos};
 
 /// What the cycle thread owns: the endpoint and its I/O side. One task uses
@@ -37,8 +38,6 @@ pub struct GatewayIo {
     pub events: Option<EventSink>,
     /// What the control plane reads (`/metrics`, `/health`, systemd).
     pub telemetry: Option<Arc<Telemetry>>,
-    /// Advanced on every wake-up of the cycle thread (telegram or not).
-    pub heartbeat: Arc<AtomicU64>,
     /// One record per answered telegram, for the recorder; `None`: not recorded.
     pub records: Option<rtrb::Producer<CycleRecord>>,
     /// Records the recorder's ring had no room for.
@@ -149,7 +148,6 @@ impl GatewayIo {
             turnaround: Turnaround::new(),
             events: None,
             telemetry: None,
-            heartbeat: Arc::new(AtomicU64::new(0)),
             records: None,
             records_dropped: Arc::new(AtomicU64::new(0)),
             state: None,
@@ -170,19 +168,15 @@ impl GatewayIo {
         }
     }
 
-    /// After each wake-up of the cycle thread: the heartbeat advances and the
+    /// After each wake-up of the cycle thread: the telemetry's heartbeat advances and the
     /// endpoint's state goes to the telemetry (also while nothing is sent:
     /// fail-stop counts unanswered telegrams).
     pub fn tick(&mut self, now: Mono, endpoint: &RsiEndpoint) {
-        self.heartbeat.fetch_add(1, Ordering::Relaxed);
         if let Some(t) = &self.telemetry {
             t.beat(now);
             t.store_session_active(endpoint.session_active(now));
             t.store_fail_stop(endpoint.fail_stop_active(now));
-            t.store_rsi(&RsiCounters::from_stats(
-                &endpoint.session_stats(),
-                &endpoint.stats(),
-            ));
+            t.store_rsi(&RsiCounters::of(endpoint));
         }
     }
 

@@ -29,7 +29,7 @@ use prometheus_client::metrics::gauge::ConstGauge;
 use prometheus_client::metrics::info::Info;
 use prometheus_client::registry::{Registry, Unit};
 
-use crate::gateway::telemetry::{
+use crate::gateway::control_plane::telemetry::{
     STOP_REASONS, TURNAROUND_BOUNDS_NS, Telemetry, TelemetrySnapshot, stop_reason_label,
 };
 use crate::time::Mono;
@@ -79,14 +79,9 @@ impl Exporter {
 }
 
 /// `forcegate_info{version, law, robot_model, config_file, sensor} 1`.
+#[derive(Debug)]
 struct InfoCollector {
     telemetry: Arc<Telemetry>,
-}
-
-impl fmt::Debug for InfoCollector {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("InfoCollector").finish_non_exhaustive()
-    }
 }
 
 impl Collector for InfoCollector {
@@ -109,15 +104,10 @@ impl Collector for InfoCollector {
     }
 }
 
+#[derive(Debug)]
 struct TelemetryCollector {
     telemetry: Arc<Telemetry>,
     now: fn() -> Mono,
-}
-
-impl fmt::Debug for TelemetryCollector {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("TelemetryCollector").finish_non_exhaustive()
-    }
 }
 
 fn counter(enc: &mut DescriptorEncoder, name: &str, help: &str, v: u64) -> fmt::Result {
@@ -169,75 +159,9 @@ impl TelemetryCollector {
             info.rsi_cycle.as_secs_f64(),
         )?;
 
-        let r = &s.rsi;
-        counter(
-            enc,
-            "rsi_telegrams",
-            "Telegrams accepted into a session.",
-            r.telegrams,
-        )?;
-        counter(
-            enc,
-            "rsi_answered",
-            "Replies sent to the controller.",
-            r.answered,
-        )?;
-        counter(
-            enc,
-            "rsi_late",
-            "Replies later than rsi.late_after.",
-            r.late,
-        )?;
-        counter(
-            enc,
-            "rsi_missed",
-            "Telegrams the controller sent that never arrived (IPOC gaps).",
-            r.missed,
-        )?;
-        counter(enc, "rsi_gaps", "IPOC gap events.", r.gaps)?;
-        counter(enc, "rsi_duplicates", "Duplicate IPOCs.", r.duplicates)?;
-        counter(
-            enc,
-            "rsi_stale",
-            "Telegrams older than one answered.",
-            r.stale,
-        )?;
-        counter(
-            enc,
-            "rsi_restarts",
-            "RSI restarts detected from the IPOC.",
-            r.restarts,
-        )?;
-        counter(
-            enc,
-            "rsi_strangers",
-            "Datagrams or connections from addresses that may not talk to the gateway.",
-            r.strangers,
-        )?;
-        counter(
-            enc,
-            "rsi_invalid",
-            "Datagrams that were not valid telegrams.",
-            r.invalid,
-        )?;
-        counter(
-            enc,
-            "rsi_setpoints_refused",
-            "Telegrams whose run-time setpoint (control.setpoint_source) was outside the law's range: refused, the last valid one held.",
-            r.setpoints_refused,
-        )?;
-        counter(
-            enc,
-            "rsi_fail_stop_telegrams",
-            "Telegrams left unanswered in fail-stop (a restarted gateway that could not resume a session it did not see begin).",
-            r.fail_stop,
-        )?;
-        counter(
-            enc,
-            "rsi_resumed",
-            "Sessions a restarted gateway resumed from its state record.",
-            r.resumed,
-        )?;
+        for (name, help, v) in s.rsi.metrics() {
+            counter(enc, name, help, v)?;
+        }
         flag(
             enc,
             "rsi_fail_stop",
@@ -419,7 +343,9 @@ impl Collector for TelemetryCollector {
 mod tests {
     use super::*;
     use crate::cycle::StopReason;
-    use crate::gateway::telemetry::{ControlTelemetry, test_counters, test_sensor, test_telemetry};
+    use crate::gateway::control_plane::telemetry::{
+        ControlTelemetry, test_counters, test_sensor, test_telemetry,
+    };
 
     fn value(text: &str, series: &str) -> f64 {
         let line = text
@@ -434,7 +360,7 @@ mod tests {
     #[test]
     fn every_metric_the_dashboard_queries_is_exported() {
         let dashboard: serde_json::Value =
-            serde_json::from_str(include_str!("../../tools/grafana/forcegate.json")).unwrap();
+            serde_json::from_str(include_str!("../../../tools/grafana/forcegate.json")).unwrap();
         let mut exprs = Vec::new();
         for panel in dashboard["panels"].as_array().unwrap() {
             for t in panel["targets"].as_array().unwrap() {
@@ -580,7 +506,7 @@ mod tests {
 
     #[test]
     fn the_info_metric_names_version_law_robot_config_and_sensor() {
-        use crate::gateway::telemetry::Identity;
+        use crate::gateway::control_plane::telemetry::Identity;
         let t = test_telemetry("damping", true).with_identity(Identity {
             robot_model: "kr16_2".into(),
             config_file: "/etc/forcegate/robot1.toml".into(),

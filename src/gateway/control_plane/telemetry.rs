@@ -23,9 +23,8 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering::Relaxed};
 use std::time::Duration;
 
 use crate::cycle::StopReason;
-use crate::cycle::endpoint::EndpointStats;
+use crate::cycle::counters::{AtomicRsiCounters, RsiCounters};
 use crate::cycle::event::{EventKind, GatewayEvent};
-use crate::rsi::session::SessionStats;
 use crate::time::{Mono, Nanos};
 
 /// Upper bounds of the turnaround histogram's buckets, ns: from 10 µs to past
@@ -62,60 +61,6 @@ pub struct Identity {
     /// Where the wrench comes from: `"ati"` (an RDT sensor), `"virtual"`
     /// (`sensor.virtual_environment`) or `"none"`.
     pub sensor: &'static str,
-}
-
-/// The endpoint's cumulative telegram counters (process totals, never reset).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct RsiCounters {
-    /// Telegrams accepted into a session.
-    pub telegrams: u64,
-    /// Replies sent.
-    pub answered: u64,
-    /// Replies later than `rsi.late_after`.
-    pub late: u64,
-    /// Telegrams the controller sent that never arrived.
-    pub missed: u64,
-    /// IPOC gap events.
-    pub gaps: u64,
-    /// Duplicate IPOCs.
-    pub duplicates: u64,
-    /// IPOCs older than one answered.
-    pub stale: u64,
-    /// RSI restarts detected from the IPOC.
-    pub restarts: u64,
-    /// Datagrams / connections from addresses that may not talk to us.
-    pub strangers: u64,
-    /// Datagrams that were not valid telegrams.
-    pub invalid: u64,
-    /// Telegrams whose run-time setpoint was outside the law's range (refused,
-    /// the last valid one held).
-    pub setpoints_refused: u64,
-    /// Telegrams left unanswered in fail-stop (after a restart that could not
-    /// resume a session this process did not see begin).
-    pub fail_stop: u64,
-    /// Sessions resumed from a predecessor's state record.
-    pub resumed: u64,
-}
-
-impl RsiCounters {
-    /// The counters from the endpoint's own statistics.
-    pub(crate) fn from_stats(session: &SessionStats, endpoint: &EndpointStats) -> Self {
-        Self {
-            telegrams: session.telegrams,
-            answered: session.answered,
-            late: session.late,
-            missed: session.missed,
-            gaps: session.gaps,
-            duplicates: session.duplicates,
-            stale: session.stale,
-            restarts: session.restarts,
-            strangers: endpoint.strangers,
-            invalid: endpoint.invalid,
-            setpoints_refused: endpoint.setpoints_refused,
-            fail_stop: endpoint.fail_stop,
-            resumed: endpoint.resumed,
-        }
-    }
 }
 
 /// The sensor hand-over as the cycle saw it.
@@ -236,41 +181,36 @@ pub const STOP_REASONS: [StopReason; 7] = [
     StopReason::ModelMismatch,
 ];
 
-/// Codes 3..=14: joint limits (axis · 2 + above); 15..=17 singularities; 18 kinematics;
-/// 19 model mismatch; 20..=25 per-axis load limits (20 + axis).
+/// Every stop reason in the order of its code (index + 1; 0: none): sensor
+/// stale, force limit, the joint limits (axis by axis, below then above), the
+/// singularities, kinematics, model mismatch, the per-axis load limits (axis
+/// by axis: codes 20..=25).
+fn stop_reasons() -> impl Iterator<Item = StopReason> {
+    use crate::kin::Singularity::{Elbow, Shoulder, Wrist};
+    let joint = |axis| [false, true].map(move |above| StopReason::JointLimit { axis, above });
+    [StopReason::SensorStale, StopReason::ForceLimit]
+        .into_iter()
+        .chain((0..6).flat_map(joint))
+        .chain([Wrist, Elbow, Shoulder].map(StopReason::Singularity))
+        .chain([StopReason::Kinematics, StopReason::ModelMismatch])
+        .chain((0..6).map(|axis| StopReason::AxisLimit { axis }))
+}
+
 fn stop_code(reason: Option<StopReason>) -> u8 {
-    use crate::kin::Singularity;
-    match reason {
-        None => 0,
-        Some(StopReason::SensorStale) => 1,
-        Some(StopReason::ForceLimit) => 2,
-        Some(StopReason::JointLimit { axis, above }) => 3 + axis.min(5) * 2 + u8::from(above),
-        Some(StopReason::Singularity(Singularity::Wrist)) => 15,
-        Some(StopReason::Singularity(Singularity::Elbow)) => 16,
-        Some(StopReason::Singularity(Singularity::Shoulder)) => 17,
-        Some(StopReason::Kinematics) => 18,
-        Some(StopReason::ModelMismatch) => 19,
-        Some(StopReason::AxisLimit { axis }) => 20 + axis.min(5),
-    }
+    let reason = reason.map(|r| match r {
+        StopReason::JointLimit { axis, above } => StopReason::JointLimit {
+            axis: axis.min(5),
+            above,
+        },
+        r => r,
+    });
+    reason
+        .and_then(|r| stop_reasons().position(|x| x == r))
+        .map_or(0, |i| u8::try_from(i + 1).unwrap_or(0))
 }
 
 fn stop_from_code(code: u8) -> Option<StopReason> {
-    use crate::kin::Singularity;
-    match code {
-        1 => Some(StopReason::SensorStale),
-        2 => Some(StopReason::ForceLimit),
-        3..=14 => Some(StopReason::JointLimit {
-            axis: (code - 3) / 2,
-            above: (code - 3) % 2 == 1,
-        }),
-        15 => Some(StopReason::Singularity(Singularity::Wrist)),
-        16 => Some(StopReason::Singularity(Singularity::Elbow)),
-        17 => Some(StopReason::Singularity(Singularity::Shoulder)),
-        18 => Some(StopReason::Kinematics),
-        19 => Some(StopReason::ModelMismatch),
-        20..=25 => Some(StopReason::AxisLimit { axis: code - 20 }),
-        _ => None,
-    }
+    stop_reasons().nth(usize::from(code).checked_sub(1)?)
 }
 
 /// No sample yet (`age_ns`).
@@ -292,17 +232,7 @@ pub struct LiveTelemetry {
 pub struct Telemetry {
     info: TelemetryInfo,
     identity: Identity,
-    telegrams: AtomicU64,
-    answered: AtomicU64,
-    late: AtomicU64,
-    missed: AtomicU64,
-    gaps: AtomicU64,
-    duplicates: AtomicU64,
-    stale: AtomicU64,
-    restarts: AtomicU64,
-    strangers: AtomicU64,
-    invalid: AtomicU64,
-    setpoints_refused: AtomicU64,
+    rsi: AtomicRsiCounters,
     sessions: AtomicU64,
     session_active: AtomicBool,
     turnaround: [AtomicU64; TURNAROUND_BUCKETS],
@@ -317,8 +247,6 @@ pub struct Telemetry {
     correction_bits: AtomicU64,
     law_enabled: AtomicBool,
     fail_stop_active: AtomicBool,
-    fail_stop: AtomicU64,
-    resumed: AtomicU64,
     safety_stop: AtomicU8,
     stop_session: AtomicU64,
     preflight_stable: AtomicBool,
@@ -343,17 +271,7 @@ impl Telemetry {
                 sensor: "none",
                 ..Identity::default()
             },
-            telegrams: AtomicU64::new(0),
-            answered: AtomicU64::new(0),
-            late: AtomicU64::new(0),
-            missed: AtomicU64::new(0),
-            gaps: AtomicU64::new(0),
-            duplicates: AtomicU64::new(0),
-            stale: AtomicU64::new(0),
-            restarts: AtomicU64::new(0),
-            strangers: AtomicU64::new(0),
-            invalid: AtomicU64::new(0),
-            setpoints_refused: AtomicU64::new(0),
+            rsi: AtomicRsiCounters::default(),
             sessions: AtomicU64::new(0),
             session_active: AtomicBool::new(false),
             turnaround: std::array::from_fn(|_| AtomicU64::new(0)),
@@ -368,8 +286,6 @@ impl Telemetry {
             correction_bits: AtomicU64::new(0.0f64.to_bits()),
             law_enabled: AtomicBool::new(true),
             fail_stop_active: AtomicBool::new(false),
-            fail_stop: AtomicU64::new(0),
-            resumed: AtomicU64::new(0),
             safety_stop: AtomicU8::new(0),
             stop_session: AtomicU64::new(0),
             preflight_stable: AtomicBool::new(true),
@@ -410,19 +326,7 @@ impl Telemetry {
 
     /// The endpoint's cumulative counters (after each telegram).
     pub fn store_rsi(&self, c: &RsiCounters) {
-        self.telegrams.store(c.telegrams, Relaxed);
-        self.answered.store(c.answered, Relaxed);
-        self.late.store(c.late, Relaxed);
-        self.missed.store(c.missed, Relaxed);
-        self.gaps.store(c.gaps, Relaxed);
-        self.duplicates.store(c.duplicates, Relaxed);
-        self.stale.store(c.stale, Relaxed);
-        self.restarts.store(c.restarts, Relaxed);
-        self.strangers.store(c.strangers, Relaxed);
-        self.invalid.store(c.invalid, Relaxed);
-        self.setpoints_refused.store(c.setpoints_refused, Relaxed);
-        self.fail_stop.store(c.fail_stop, Relaxed);
-        self.resumed.store(c.resumed, Relaxed);
+        self.rsi.store(c);
     }
 
     /// One reply's receive → send time.
@@ -528,21 +432,7 @@ impl Telemetry {
     pub fn snapshot(&self) -> TelemetrySnapshot {
         let age = self.sensor_age_ns.load(Relaxed);
         TelemetrySnapshot {
-            rsi: RsiCounters {
-                telegrams: self.telegrams.load(Relaxed),
-                answered: self.answered.load(Relaxed),
-                late: self.late.load(Relaxed),
-                missed: self.missed.load(Relaxed),
-                gaps: self.gaps.load(Relaxed),
-                duplicates: self.duplicates.load(Relaxed),
-                stale: self.stale.load(Relaxed),
-                restarts: self.restarts.load(Relaxed),
-                strangers: self.strangers.load(Relaxed),
-                invalid: self.invalid.load(Relaxed),
-                setpoints_refused: self.setpoints_refused.load(Relaxed),
-                fail_stop: self.fail_stop.load(Relaxed),
-                resumed: self.resumed.load(Relaxed),
-            },
+            rsi: self.rsi.load(),
             sessions: self.sessions.load(Relaxed),
             session_active: self.session_active.load(Relaxed),
             turnaround: TurnaroundCounts {
@@ -628,6 +518,23 @@ pub(crate) fn test_sensor() -> SensorTelemetry {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_stop_reason_has_its_own_code_and_comes_back_from_it() {
+        let codes: Vec<u8> = stop_reasons().map(|r| stop_code(Some(r))).collect();
+        assert_eq!(codes, (1..=19).collect::<Vec<u8>>());
+        for r in stop_reasons() {
+            assert_eq!(stop_from_code(stop_code(Some(r))), Some(r));
+        }
+        assert_eq!(stop_code(None), 0);
+        assert_eq!(stop_from_code(0), None);
+        assert_eq!(stop_from_code(20), None);
+        let beyond = StopReason::JointLimit {
+            axis: 9,
+            above: true,
+        };
+        assert_eq!(stop_code(Some(beyond)), 14, "clamped to the sixth axis");
+    }
     use std::net::SocketAddr;
 
     #[test]
