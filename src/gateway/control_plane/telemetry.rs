@@ -522,13 +522,14 @@ mod tests {
     #[test]
     fn every_stop_reason_has_its_own_code_and_comes_back_from_it() {
         let codes: Vec<u8> = stop_reasons().map(|r| stop_code(Some(r))).collect();
-        assert_eq!(codes, (1..=19).collect::<Vec<u8>>());
+        // 1..=19 as before the per-axis load limits, which take 20..=25.
+        assert_eq!(codes, (1..=25).collect::<Vec<u8>>());
         for r in stop_reasons() {
             assert_eq!(stop_from_code(stop_code(Some(r))), Some(r));
         }
         assert_eq!(stop_code(None), 0);
         assert_eq!(stop_from_code(0), None);
-        assert_eq!(stop_from_code(20), None);
+        assert_eq!(stop_from_code(26), None);
         let beyond = StopReason::JointLimit {
             axis: 9,
             above: true,
