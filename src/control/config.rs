@@ -120,6 +120,18 @@ pub struct ControlConfig {
     /// `control.axes`: if set, per-axis mode (X Y Z A B C) instead of the contact direction.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub axes: Option<[bool; 6]>,
+    /// `control.frame`: the task frame of per-axis mode — `base` (default) or
+    /// `tool` (the selection, targets, the measured wrench and the correction
+    /// in the current tool frame, its rotation from `RIst` every cycle).
+    #[serde(skip_serializing_if = "TaskFrame::is_base")]
+    pub frame: TaskFrame,
+    /// `control.turn_about`: where the rotational axes' torque laws turn the
+    /// tool — `tcp` (default: the orientation correction alone) or `contact`
+    /// (the centre of pressure, from the measured wrench: the selected
+    /// translational axes also move by what the turn would lift the contact
+    /// point, so the face rolls onto the surface instead of lifting its edge).
+    #[serde(skip_serializing_if = "TurnAbout::is_tcp")]
+    pub turn_about: TurnAbout,
     /// `control.stiffness`.
     pub stiffness: StiffnessConfig,
     /// `control.damping`.
@@ -151,6 +163,17 @@ pub struct ControlConfig {
     /// setpoint from (opaque to the control core, which only sees the number).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub setpoint_source: Option<String>,
+    /// `control.selection_source`: a telegram field (e.g. `Tech.C14`) the robot
+    /// program writes to choose the force-controlled axes in per-axis mode: a
+    /// bitmask, bit 0 = X (1), Y (2), Z (4), A (8), B (16), C (32), a subset of
+    /// `control.axes`; unset: `control.axes` all the time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub selection_source: Option<String>,
+    /// `control.target_sources.<axis>`: telegram fields with per-axis targets
+    /// (X Y Z: the law's setpoint unit, bounded as `control.setpoint_source`;
+    /// A B C: τ_d in N·m, bounded by `control.limits.per_axis.<axis>.max_torque`).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub target_sources: std::collections::BTreeMap<String, String>,
     /// `control.reset_source`: a telegram field (e.g. `Tech.C13`) the robot program
     /// sets (≥ 0.5) to clear a latched safety stop within the session, once its
     /// condition is gone (operator acknowledgement). Unset: only a confirmed new
@@ -178,6 +201,8 @@ impl Default for ControlConfig {
             law: LawKind::None,
             contact_direction: [0.0, 0.0, -1.0],
             axes: None,
+            frame: TaskFrame::Base,
+            turn_about: TurnAbout::Tcp,
             stiffness: StiffnessConfig::default(),
             damping: DampingConfig::default(),
             impedance: ImpedanceConfig::default(),
@@ -188,6 +213,8 @@ impl Default for ControlConfig {
             limits: LimitsConfig::default(),
             per_axis: std::collections::BTreeMap::new(),
             enable_source: None,
+            selection_source: None,
+            target_sources: std::collections::BTreeMap::new(),
             setpoint_source: None,
             reset_source: None,
             approach: ApproachConfig::default(),
@@ -354,6 +381,74 @@ impl Default for IdentificationConfig {
     }
 }
 
+/// The task frame of per-axis mode (`control.frame`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskFrame {
+    /// The robot's base frame (`RKorr`'s frame): axis X is base X, A turns about base Z.
+    #[default]
+    Base,
+    /// The current tool frame (`RIst`'s A B C each cycle): axis Z is the tool's Z.
+    Tool,
+}
+
+impl TaskFrame {
+    /// The default (`base`): not written out.
+    pub fn is_base(&self) -> bool {
+        *self == TaskFrame::Base
+    }
+}
+
+/// Where the torque laws turn the tool (`control.turn_about`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TurnAbout {
+    /// About the TCP: only A B C change.
+    #[default]
+    Tcp,
+    /// About the centre of pressure: the selected X Y Z follow the contact point.
+    Contact,
+}
+
+impl TurnAbout {
+    /// The default (`tcp`): not written out.
+    pub fn is_tcp(&self) -> bool {
+        *self == TurnAbout::Tcp
+    }
+}
+
+/// `control.per_axis.<A|B|C>.torque`: the torque law of a rotational axis
+/// ([`super::torque`]): `φ̇ = (τ_d − τ)/d`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TorqueConfig {
+    /// `…torque.d`, N·m·s/deg: the rotational damping (1/d is deg/s per N·m).
+    pub d: f64,
+    /// `…torque.torque`, N·m: the torque target τ_d (0: align with the surface).
+    pub torque: f64,
+    /// `…torque.lead`: T_L, the law's lead (`φ = ∫u + T_L·u`); the robot's
+    /// lag T_Rob cancels its pole (0: plain damping form).
+    #[serde(with = "crate::units::duration::seconds")]
+    pub lead: f64,
+    /// `…torque.stiffness`, N·m/deg: the rotational stiffness the contact is
+    /// expected to have (a flat face of radius r fully on a surface of c_E:
+    /// `c_E·r²/4`), for the pre-flight (`forcegate analyze`) only; unset: the
+    /// axis is not analysed (a warning says so).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stiffness: Option<f64>,
+}
+
+impl Default for TorqueConfig {
+    fn default() -> Self {
+        Self {
+            d: 0.05,
+            torque: 0.0,
+            lead: 0.0,
+            stiffness: None,
+        }
+    }
+}
+
 /// One axis's own parameters in per-axis mode: any law section present replaces
 /// the common one for that axis.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -374,6 +469,9 @@ pub struct AxisOverride {
     /// Explicit I parameters for this axis.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub explicit_i: Option<ExplicitIConfig>,
+    /// The torque law of a rotational axis (A, B, C only; required there).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub torque: Option<TorqueConfig>,
 }
 
 /// Axis names of `control.axes` and `control.per_axis`.
@@ -636,6 +734,96 @@ pub struct LimitsConfig {
     /// `control.limits.max_force`, N: a pressing force above this stops RSI
     /// (RECEIVE `Stop` = 1, reason in `EStr`); 0 = off. Enforced by the cycle.
     pub max_force: f64,
+    /// `control.limits.per_axis.<X..C>`: per-axis mode's own limits, in the
+    /// task frame (`control.frame`). They tighten the scalar ones above, which
+    /// stay in force (the reply guard bounds every reply by them).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub per_axis: std::collections::BTreeMap<String, AxisLimitsConfig>,
+}
+
+/// The keys of `control.limits.per_axis.<axis>`: `max_force`, `max_torque`,
+/// `max_correction`, `max_rate` of each axis (errors name them as written).
+const AXIS_LIMIT_KEYS: [[&str; 4]; 6] = [
+    [
+        "control.limits.per_axis.X.max_force",
+        "control.limits.per_axis.X.max_torque",
+        "control.limits.per_axis.X.max_correction",
+        "control.limits.per_axis.X.max_rate",
+    ],
+    [
+        "control.limits.per_axis.Y.max_force",
+        "control.limits.per_axis.Y.max_torque",
+        "control.limits.per_axis.Y.max_correction",
+        "control.limits.per_axis.Y.max_rate",
+    ],
+    [
+        "control.limits.per_axis.Z.max_force",
+        "control.limits.per_axis.Z.max_torque",
+        "control.limits.per_axis.Z.max_correction",
+        "control.limits.per_axis.Z.max_rate",
+    ],
+    [
+        "control.limits.per_axis.A.max_force",
+        "control.limits.per_axis.A.max_torque",
+        "control.limits.per_axis.A.max_correction",
+        "control.limits.per_axis.A.max_rate",
+    ],
+    [
+        "control.limits.per_axis.B.max_force",
+        "control.limits.per_axis.B.max_torque",
+        "control.limits.per_axis.B.max_correction",
+        "control.limits.per_axis.B.max_rate",
+    ],
+    [
+        "control.limits.per_axis.C.max_force",
+        "control.limits.per_axis.C.max_torque",
+        "control.limits.per_axis.C.max_correction",
+        "control.limits.per_axis.C.max_rate",
+    ],
+];
+
+/// `control.limits.per_axis.<axis>`: one axis's limits (unset: the scalar one).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AxisLimitsConfig {
+    /// `…max_force`, N (X Y Z): the magnitude of the force along the axis
+    /// above which the cycle stops RSI, naming the axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<f64>,
+    /// `…max_torque`, N·m (A B C): the same for the torque about the axis.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_torque: Option<f64>,
+    /// `…max_correction`, mm (X Y Z) or deg (A B C): the axis's largest
+    /// correction (≤ `max_correction` / `max_rotation`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_correction: Option<f64>,
+    /// `…max_rate`, mm/s or deg/s: the axis's correction speed (≤ `max_rate`
+    /// / `max_rotation_rate`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_rate: Option<f64>,
+}
+
+impl LimitsConfig {
+    /// Axis `k`'s (0 = X … 5 = C) limits on the correction: (largest
+    /// magnitude, largest rate) — its own where set, else the scalar ones.
+    pub fn axis_correction(&self, k: usize) -> (f64, f64) {
+        let own = AXIS_NAMES.get(k).and_then(|n| self.per_axis.get(*n));
+        let (abs, rate) = if k < 3 {
+            (self.max_correction, self.max_rate)
+        } else {
+            (self.max_rotation, self.max_rotation_rate)
+        };
+        (
+            own.and_then(|o| o.max_correction).unwrap_or(abs),
+            own.and_then(|o| o.max_rate).unwrap_or(rate),
+        )
+    }
+
+    /// Axis `k`'s force (X Y Z, N) or torque (A B C, N·m) limit, if set.
+    pub fn axis_load(&self, k: usize) -> Option<f64> {
+        let own = AXIS_NAMES.get(k).and_then(|n| self.per_axis.get(*n))?;
+        if k < 3 { own.max_force } else { own.max_torque }
+    }
 }
 
 impl Default for LimitsConfig {
@@ -646,6 +834,7 @@ impl Default for LimitsConfig {
             max_rotation: 5.0,
             max_rotation_rate: 10.0,
             max_force: 0.0,
+            per_axis: std::collections::BTreeMap::new(),
         }
     }
 }
@@ -736,6 +925,13 @@ impl ControlConfig {
                     if self.per_axis.contains_key(*axis) {
                         let (mut c, _) = self.for_axis(k);
                         c.per_axis.clear();
+                        // The selection and frame are checked once, above.
+                        c.axes = None;
+                        c.frame = TaskFrame::Base;
+                        c.turn_about = TurnAbout::Tcp;
+                        c.limits.per_axis.clear();
+                        c.selection_source = None;
+                        c.target_sources.clear();
                         for e in c.problems() {
                             out.push(ControlError::PerAxis {
                                 axis,
@@ -746,6 +942,7 @@ impl ControlConfig {
                 }
             }
         }
+        self.task_frame_problems(&mut out);
         match self.law {
             LawKind::None => {}
             LawKind::Stiffness => {
@@ -882,10 +1079,168 @@ impl ControlConfig {
             l.max_force >= 0.0,
             "must be ≥ 0 (0 = off)",
         ));
+        self.axis_limit_problems(&mut out);
         self.approach_problems(&mut out);
         self.tracking_problems(&mut out);
         self.adaptation_problems(&mut out);
         out.0
+    }
+
+    /// `control.limits.per_axis`: in per-axis mode, known axes, each value > 0
+    /// and no looser than the scalar limit it tightens.
+    fn axis_limit_problems(&self, out: &mut Problems) {
+        let l = &self.limits;
+        if l.per_axis.is_empty() {
+            return;
+        }
+        if self.axes.is_none() {
+            out.push(ControlError::Structure {
+                key: "control.limits.per_axis",
+                why: "per-axis limits need per-axis mode (set control.axes)",
+            });
+            return;
+        }
+        if l.per_axis.keys().any(|k| !AXIS_NAMES.contains(&k.as_str())) {
+            out.push(ControlError::Structure {
+                key: "control.limits.per_axis",
+                why: "axis names are X, Y, Z, A, B, C",
+            });
+        }
+        for (k, axis) in AXIS_NAMES.iter().enumerate() {
+            let Some(o) = l.per_axis.get(*axis) else {
+                continue;
+            };
+            let [k_force, k_torque, k_abs, k_rate] = AXIS_LIMIT_KEYS[k];
+            let (load_key, wrong) = if k < 3 {
+                (k_force, o.max_torque.map(|_| k_torque))
+            } else {
+                (k_torque, o.max_force.map(|_| k_force))
+            };
+            if let Some(key) = wrong {
+                out.push(ControlError::Structure {
+                    key,
+                    why: "max_force is for X, Y, Z (N); max_torque for A, B, C (N·m)",
+                });
+            }
+            let load = if k < 3 { o.max_force } else { o.max_torque };
+            if let Some(v) = load {
+                out.add(positive(load_key, v));
+            }
+            let (abs, rate, why_abs, why_rate) = if k < 3 {
+                (
+                    l.max_correction,
+                    l.max_rate,
+                    "must be > 0 and ≤ control.limits.max_correction (mm)",
+                    "must be > 0 and ≤ control.limits.max_rate (mm/s)",
+                )
+            } else {
+                (
+                    l.max_rotation,
+                    l.max_rotation_rate,
+                    "must be > 0 and ≤ control.limits.max_rotation (deg)",
+                    "must be > 0 and ≤ control.limits.max_rotation_rate (deg/s)",
+                )
+            };
+            let within = |v: f64, bound: f64| v > 0.0 && (bound.is_nan() || v <= bound);
+            if let Some(v) = o.max_correction {
+                out.add(require(k_abs, v, within(v, abs), why_abs));
+            }
+            if let Some(v) = o.max_rate {
+                out.add(require(k_rate, v, within(v, rate), why_rate));
+            }
+        }
+    }
+
+    /// `control.frame` and the torque laws of the rotational axes.
+    fn task_frame_problems(&self, out: &mut Problems) {
+        if self.frame == TaskFrame::Tool && self.axes.is_none() {
+            out.push(ControlError::Structure {
+                key: "control.frame",
+                why: "the tool frame is a per-axis mode (set control.axes)",
+            });
+        }
+        if self.turn_about == TurnAbout::Contact
+            && !self.axes.is_some_and(|s| s[3..].iter().any(|a| *a))
+        {
+            out.push(ControlError::Structure {
+                key: "control.turn_about",
+                why: "turning about the contact needs a rotational axis (A, B or C) in control.axes",
+            });
+        }
+        if self.axes.is_none() && self.selection_source.is_some() {
+            out.push(ControlError::Structure {
+                key: "control.selection_source",
+                why: "a run-time selection is per-axis mode's (set control.axes: the axes it may select)",
+            });
+        }
+        if !self.target_sources.is_empty() {
+            let sel = self.axes.unwrap_or([false; 6]);
+            for name in self.target_sources.keys() {
+                match AXIS_NAMES.iter().position(|a| a == name) {
+                    None => out.push(ControlError::Structure {
+                        key: "control.target_sources",
+                        why: "axis names are X, Y, Z, A, B, C",
+                    }),
+                    Some(k) if !sel[k] => out.push(ControlError::Structure {
+                        key: "control.target_sources",
+                        why: "a target source needs its axis in control.axes",
+                    }),
+                    Some(k) if k >= 3 && self.limits.axis_load(k).is_none() => {
+                        out.push(ControlError::Structure {
+                            key: "control.target_sources",
+                            why: "a torque target from the telegram is bounded by control.limits.per_axis.<A|B|C>.max_torque: set it",
+                        })
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+        let Some(sel) = self.axes else {
+            return;
+        };
+        for (k, axis) in AXIS_NAMES.iter().enumerate() {
+            let torque = self.per_axis.get(*axis).and_then(|o| o.torque.as_ref());
+            match (k < 3, torque) {
+                (true, Some(_)) => out.push(ControlError::PerAxis {
+                    axis,
+                    error: Box::new(ControlError::Structure {
+                        key: "control.torque",
+                        why: "a torque law is for a rotational axis (A, B, C); X, Y, Z run control.law",
+                    }),
+                }),
+                (false, None) if sel[k] && self.law != LawKind::None => {
+                    out.push(ControlError::PerAxis {
+                        axis,
+                        error: Box::new(ControlError::Structure {
+                            key: "control.torque",
+                            why: "a selected rotational axis runs the torque law: set its d (N·m·s/deg) and torque (N·m)",
+                        }),
+                    })
+                }
+                (false, Some(t)) => {
+                    for e in [
+                        positive("control.torque.d", t.d),
+                        require("control.torque.torque", t.torque, true, "must be finite"),
+                        opt_positive("control.torque.stiffness", t.stiffness),
+                        require(
+                            "control.torque.lead",
+                            t.lead,
+                            (0.0..=5.0).contains(&t.lead),
+                            "must be 0s..=5s",
+                        ),
+                    ]
+                    .into_iter()
+                    .filter_map(Result::err)
+                    {
+                        out.push(ControlError::PerAxis {
+                            axis,
+                            error: Box::new(e),
+                        });
+                    }
+                }
+                _ => {}
+            }
+        }
     }
 
     fn approach_problems(&self, out: &mut Problems) {

@@ -21,6 +21,7 @@ const DURATION_KEYS: &[&str] = &[
     "hold",
     "hold_max",
     "late_after",
+    "lead",
     "max_dead_time",
     "max_duration",
     "max_hold",

@@ -168,9 +168,10 @@ pub(crate) fn stop_reason_label(reason: StopReason) -> &'static str {
 }
 
 /// One stop reason of each label, for exporting one series per label.
-pub const STOP_REASONS: [StopReason; 6] = [
+pub const STOP_REASONS: [StopReason; 7] = [
     StopReason::SensorStale,
     StopReason::ForceLimit,
+    StopReason::AxisLimit { axis: 0 },
     StopReason::JointLimit {
         axis: 0,
         above: true,
@@ -182,7 +183,8 @@ pub const STOP_REASONS: [StopReason; 6] = [
 
 /// Every stop reason in the order of its code (index + 1; 0: none): sensor
 /// stale, force limit, the joint limits (axis by axis, below then above), the
-/// singularities, kinematics, model mismatch.
+/// singularities, kinematics, model mismatch, the per-axis load limits (axis
+/// by axis: codes 20..=25).
 fn stop_reasons() -> impl Iterator<Item = StopReason> {
     use crate::kin::Singularity::{Elbow, Shoulder, Wrist};
     let joint = |axis| [false, true].map(move |above| StopReason::JointLimit { axis, above });
@@ -191,6 +193,7 @@ fn stop_reasons() -> impl Iterator<Item = StopReason> {
         .chain((0..6).flat_map(joint))
         .chain([Wrist, Elbow, Shoulder].map(StopReason::Singularity))
         .chain([StopReason::Kinematics, StopReason::ModelMismatch])
+        .chain((0..6).map(|axis| StopReason::AxisLimit { axis }))
 }
 
 fn stop_code(reason: Option<StopReason>) -> u8 {
@@ -519,13 +522,14 @@ mod tests {
     #[test]
     fn every_stop_reason_has_its_own_code_and_comes_back_from_it() {
         let codes: Vec<u8> = stop_reasons().map(|r| stop_code(Some(r))).collect();
-        assert_eq!(codes, (1..=19).collect::<Vec<u8>>());
+        // 1..=19 as before the per-axis load limits, which take 20..=25.
+        assert_eq!(codes, (1..=25).collect::<Vec<u8>>());
         for r in stop_reasons() {
             assert_eq!(stop_from_code(stop_code(Some(r))), Some(r));
         }
         assert_eq!(stop_code(None), 0);
         assert_eq!(stop_from_code(0), None);
-        assert_eq!(stop_from_code(20), None);
+        assert_eq!(stop_from_code(26), None);
         let beyond = StopReason::JointLimit {
             axis: 9,
             above: true,
