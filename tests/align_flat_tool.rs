@@ -160,6 +160,10 @@ fn the_torque_law_aligns_a_flat_tool_on_a_10_degree_plate_within_1_degree_in_2_s
     assert!(tr.worst_after(2.0) <= 1.0, "{line}");
     let f = tr.mean_tool_force_over_last(1.0);
     assert!((f - 50.0).abs() <= 1.0, "{line}: pressing {f:.2} N");
+    // No impact while the face seats (the config's lead-compensated approach:
+    // without it the force peaked at 152.7 N).
+    let peak = tr.force.iter().copied().fold(0.0, f64::max);
+    assert!(peak <= 1.25 * 50.0, "{line}: peak {peak:.1} N");
     // It turned about the tool's Y only (the plate rises along X): B moves, A and C stay.
     let last = tr.abc.last().unwrap();
     assert!((last[1].abs() - 10.0).abs() < 1.0, "{line}: {last:?}");
