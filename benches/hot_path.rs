@@ -133,7 +133,10 @@ fn pressing() -> SensorInput {
     }
 }
 
-#[divan::bench(args = ["none", "damping"])]
+/// `follow_surface` (issue 18: the surface tracker) and `align_flat_tool` (the tool
+/// frame, Z pressed and the B C torque law) beside the paper's damping law: the
+/// cost of pressing while moving and of the task frame per telegram.
+#[divan::bench(args = ["none", "damping", "follow_surface", "align_flat_tool"])]
 fn handle_datagram(b: Bencher, law: &str) {
     let cfg = gateway_config(law);
     let mut endpoint = RsiEndpoint::new(&rsi(), &cfg).expect("endpoint");
@@ -310,7 +313,7 @@ fn handle_datagram_with_state_record(b: Bencher, law: &str) {
     });
 }
 
-#[divan::bench(args = ["none", "damping"])]
+#[divan::bench(args = ["none", "damping", "follow_surface", "align_flat_tool"])]
 fn cycle_step(b: Bencher, law: &str) {
     let cfg = gateway_config(law);
     let mut cycle = Cycle::new(&cfg).expect("cycle");
