@@ -36,7 +36,7 @@ pub struct Sample {
     pub force_usable: bool,
     /// The tool's position perpendicular to n from the start pose (`RIst` X Y Z),
     /// mm. While it moves along the surface faster than
-    /// [`MOVING_SPEED`](crate::control::tracking::MOVING_SPEED) the stiffness fit
+    /// `control::tracking::MOVING_SPEED` (1 mm/s) the stiffness fit
     /// takes no sample and restarts: the surface under the tool moves (a slope, a
     /// curve), `X_E` is not one constant and `F` against `X` no line — on a 20 N/mm
     /// pad rising 5° it read 17.3 ± 0.3 N/mm. The value trusted before stays.

@@ -518,7 +518,7 @@ impl Robot {
     }
 
     /// The singularity `axes` is too close to (per `robot.singularity`), if any:
-    /// the verdict of [`Self::singularity_measures`] against the thresholds, with
+    /// the verdict of `singularity_measures` against the thresholds, with
     /// a bend's `asin` only when its sine is near or below the threshold's.
     pub fn singularity(&self, axes: &Axes) -> Option<Singularity> {
         let q = self.singular_frame(axes);
