@@ -11,6 +11,7 @@ use std::path::Path;
 
 use forcegate::config::GatewayConfig;
 use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
+use forcegate::cycle::event::{EventKind, GatewayEvent};
 use forcegate::cycle::{CycleOutput, SensorInput};
 use forcegate::ft::Wrench;
 use forcegate::rsi::config::RsiConfig;
@@ -28,8 +29,9 @@ struct Cell {
     k: u64,
     out: Vec<u8>,
     /// 1 N·m about the tool's Y pressed on the part (the sensor, mounted as
-    /// the tool, reads the reaction −1 N·m): B turns when selected.
-    sensor: SensorInput,
+    /// the tool, reads the reaction −1 N·m): B turns when selected; and the
+    /// events the endpoint emits.
+    io: (SensorInput, Vec<GatewayEvent>),
 }
 
 impl Cell {
@@ -50,11 +52,14 @@ impl Cell {
             e: RsiEndpoint::new(&rsi, &cfg).unwrap(),
             k: 0,
             out: Vec::new(),
-            sensor: SensorInput {
-                wrench: Some(Wrench::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0])),
-                samples: 10,
-                usable: true,
-            },
+            io: (
+                SensorInput {
+                    wrench: Some(Wrench::from([0.0, 0.0, 0.0, 0.0, -1.0, 0.0])),
+                    samples: 10,
+                    usable: true,
+                },
+                Vec::new(),
+            ),
         }
     }
 
@@ -65,7 +70,7 @@ impl Cell {
             Mono::from_ns(0),
             SIMULATED_CONTROLLER,
             t.as_bytes(),
-            &mut self.sensor,
+            &mut self.io,
             &mut self.out,
         );
         assert_eq!(h, Handled::Reply, "cycle {}", self.k);
@@ -124,6 +129,24 @@ fn the_robot_program_selects_axes_and_targets_bumplessly_and_hostile_values_are_
         ((b.absolute[2] - c2.absolute[2]) - 0.12).abs() < 1e-9,
         "{b:?} {c2:?}"
     );
+    // The refusals are visible: every refused telegram counted (6 selections,
+    // 1 target), one event when a run of refusals begins (IPOC 1 000 + 12·k of
+    // its first telegram, with the selection it carried) and one when it ends.
+    assert_eq!(c.e.stats().tasks_refused, 7);
+    let mut refused = Vec::new();
+    let mut accepted = Vec::new();
+    for ev in &c.io.1 {
+        match ev.kind {
+            EventKind::TaskRefused { ipoc, selection } => {
+                assert!(ev.kind.to_string().contains("tasks_refused"), "{}", ev.kind);
+                refused.push((ipoc, selection));
+            }
+            EventKind::TaskAccepted { ipoc } => accepted.push(ipoc),
+            _ => {}
+        }
+    }
+    assert_eq!(refused, [(1_000 + 12 * 7, 1e308), (1_000 + 12 * 16, 4.0)]);
+    assert_eq!(accepted, [1_000 + 12 * 13, 1_000 + 12 * 17]);
 }
 
 #[test]

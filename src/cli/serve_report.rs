@@ -73,9 +73,10 @@ pub fn table(r: &ServeReport, virtual_env: Option<&std::path::Path>) -> String {
     );
     row("send errors", e.send_errors.to_string());
     row(
-        "setpoints refused / fail-stop",
-        format!("{} / {}", c.setpoints_refused, c.fail_stop),
+        "setpoints / tasks refused",
+        format!("{} / {}", c.setpoints_refused, c.tasks_refused),
     );
+    row("fail-stop telegrams", c.fail_stop.to_string());
     if let Some(tcp) = &r.tcp {
         row(
             "TCP connections / refused / lost",
@@ -233,6 +234,7 @@ mod tests {
         r.session.answered = 200;
         r.session.late = 1;
         r.endpoint.setpoints_refused = 3;
+        r.endpoint.tasks_refused = 5;
         r.endpoint.fail_stop = 4;
         r.endpoint.resumed = 1;
         r.turnaround.count = 200;
@@ -245,9 +247,10 @@ mod tests {
         assert!(t.contains("200 / 200"), "{t}");
         assert!(t.contains("1 (0.50 %)"), "{t}");
         assert!(
-            t.contains("setpoints refused / fail-stop      3 / 4"),
+            t.contains("setpoints / tasks refused          3 / 5"),
             "{t}"
         );
+        assert!(t.contains("fail-stop telegrams                4"), "{t}");
         assert!(
             t.contains("session restarts / resumed         0 / 1"),
             "{t}"

@@ -102,6 +102,10 @@ rsi_counters! { session, endpoint;
     /// the last valid one held).
     setpoints_refused <- endpoint, "rsi_setpoints_refused",
         "Telegrams whose run-time setpoint (control.setpoint_source) was outside the law's range: refused, the last valid one held.";
+    /// Per-axis mode: telegrams whose selection or a target was refused (the
+    /// selection and targets in effect held).
+    tasks_refused <- endpoint, "rsi_tasks_refused",
+        "Telegrams whose per-axis selection (control.selection_source) or a target (control.target_sources) was refused: the selection and targets in effect held.";
     /// Telegrams left unanswered in fail-stop (after a restart that could not
     /// resume a session this process did not see begin).
     fail_stop <- endpoint, "rsi_fail_stop_telegrams",
@@ -129,6 +133,7 @@ mod tests {
             strangers: 9,
             invalid: 10,
             setpoints_refused: 11,
+            tasks_refused: 14,
             fail_stop: 12,
             resumed: 13,
         };

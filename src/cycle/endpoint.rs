@@ -273,6 +273,10 @@ pub struct EndpointStats {
     /// Telegrams whose run-time setpoint (`control.setpoint_source`) was
     /// outside the law's range or not finite: refused, the last valid one held.
     pub setpoints_refused: u64,
+    /// Per-axis mode: telegrams whose selection (`control.selection_source`)
+    /// or a target (`control.target_sources`) was refused (hostile): the
+    /// selection and targets in effect held.
+    pub tasks_refused: u64,
     /// Replies the OS refused to send (unreachable peer, port 0, …).
     pub send_errors: u64,
     /// Events dropped because the control plane did not poll in time.
@@ -563,6 +567,8 @@ pub struct RsiEndpoint {
     enabled_was: bool,
     /// The previous law telegram's setpoint was refused.
     setpoint_refused_was: bool,
+    /// The previous law telegram's task (selection, targets) was refused.
+    task_refused_was: bool,
     law: crate::control::LawKind,
     record: Option<CycleRecord>,
     lifecycle: Lifecycle,
@@ -742,6 +748,7 @@ impl RsiEndpoint {
             unusable_since_ns: Mono::ZERO,
             enabled_was: true,
             setpoint_refused_was: false,
+            task_refused_was: false,
             law: cfg.control.law,
             record: None,
             lifecycle: Lifecycle::Normal,
@@ -1127,6 +1134,7 @@ impl RsiEndpoint {
         self.new_session = true;
         self.usable_was = None;
         self.setpoint_refused_was = false;
+        self.task_refused_was = false;
         self.event(
             now,
             EventKind::SessionStarted {
@@ -1286,6 +1294,7 @@ impl RsiEndpoint {
             Plan::Advance => {
                 let output = self.cycle.step(now, &state, &sensor);
                 self.note_setpoint(now, &state, output.setpoint_refused);
+                self.note_task(now, &state, output.task_refused);
                 let (absolute, clipped) = self.guard.bound(previous, output.absolute);
                 self.cycle.commit(absolute);
                 if clipped {
@@ -1408,6 +1417,24 @@ impl RsiEndpoint {
             _ => {}
         }
         self.setpoint_refused_was = refused;
+    }
+
+    /// Counts a refused per-axis task (selection, targets); an event when
+    /// refusals begin or end.
+    fn note_task(&mut self, now: Mono, state: &RobotState, refused: bool) {
+        let ipoc = state.ipoc;
+        if refused {
+            self.stats.tasks_refused += 1;
+        }
+        match (self.task_refused_was, refused) {
+            (false, true) => {
+                let selection = state.selection.unwrap_or(f64::NAN);
+                self.event(now, EventKind::TaskRefused { ipoc, selection });
+            }
+            (true, false) => self.event(now, EventKind::TaskAccepted { ipoc }),
+            _ => {}
+        }
+        self.task_refused_was = refused;
     }
 
     /// Events for changes the control plane should hear about once.

@@ -193,6 +193,22 @@ pub enum EventKind {
         /// The value it carried.
         value: f64,
     },
+    /// Per-axis mode: the telegram's selection (`control.selection_source`) or
+    /// a target (`control.target_sources`) is hostile (not a whole bitmask
+    /// 0..=63 within `control.axes`, out of range, not finite): refused for
+    /// that cycle, the selection and targets in effect are held. Emitted when
+    /// the refusals begin; every refused cycle is counted.
+    TaskRefused {
+        /// IPOC of the first refused telegram.
+        ipoc: u64,
+        /// The selection it carried (NaN when the telegram carried none).
+        selection: f64,
+    },
+    /// The telegram's selection and targets are accepted again.
+    TaskAccepted {
+        /// IPOC of the first accepted telegram.
+        ipoc: u64,
+    },
 }
 
 impl EventKind {
@@ -204,7 +220,8 @@ impl EventKind {
             | EventKind::StopCleared { .. }
             | EventKind::LawEnabled { .. }
             | EventKind::FailStopEnded
-            | EventKind::SetpointAccepted { .. } => EventLevel::Info,
+            | EventKind::SetpointAccepted { .. }
+            | EventKind::TaskAccepted { .. } => EventLevel::Info,
             EventKind::SafetyStop { .. } | EventKind::FailStop { .. } => EventLevel::Error,
             _ => EventLevel::Warn,
         }
@@ -235,6 +252,8 @@ impl EventKind {
             EventKind::FailStopEnded => "fail_stop_ended",
             EventKind::SetpointRefused { .. } => "setpoint_refused",
             EventKind::SetpointAccepted { .. } => "setpoint_accepted",
+            EventKind::TaskRefused { .. } => "task_refused",
+            EventKind::TaskAccepted { .. } => "task_accepted",
         }
     }
 }
@@ -373,6 +392,15 @@ impl fmt::Display for EventKind {
                 f,
                 "setpoint {} from the telegram at IPOC {ipoc} is inside the law's range again",
                 crate::units::number(value)
+            ),
+            EventKind::TaskRefused { ipoc, selection } => write!(
+                f,
+                "task from the telegram at IPOC {ipoc} refused (selection {}): control.selection_source must be a whole bitmask 0..=63 with no bit outside control.axes, each control.target_sources value finite and within its bound; the selection and targets in effect are held (counted in tasks_refused)",
+                crate::units::number(selection)
+            ),
+            EventKind::TaskAccepted { ipoc } => write!(
+                f,
+                "task (selection, targets) from the telegram at IPOC {ipoc} accepted again"
             ),
         }
     }

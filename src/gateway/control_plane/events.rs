@@ -38,7 +38,7 @@ pub const DRAIN_PERIOD: Duration = Duration::from_millis(200);
 pub const RATE_WINDOW: Duration = Duration::from_secs(1);
 
 /// Number of [`EventKind`] variants.
-pub const KINDS: usize = 22;
+pub const KINDS: usize = 24;
 
 /// A dense index per kind. Exhaustive on purpose: a new kind does not
 /// compile until it has its own rate-limit slot.
@@ -66,6 +66,8 @@ fn kind_index(kind: &EventKind) -> usize {
         EventKind::FailStopEnded => 19,
         EventKind::SetpointRefused { .. } => 20,
         EventKind::SetpointAccepted { .. } => 21,
+        EventKind::TaskRefused { .. } => 22,
+        EventKind::TaskAccepted { .. } => 23,
     }
 }
 

@@ -447,6 +447,7 @@ mod tests {
             ("rsi_strangers", 6.0),
             ("rsi_invalid", 7.0),
             ("rsi_setpoints_refused", 8.0),
+            ("rsi_tasks_refused", 13.0),
             ("rsi_fail_stop_telegrams", 11.0),
             ("rsi_resumed", 12.0),
             ("rsi_sessions", 1.0),

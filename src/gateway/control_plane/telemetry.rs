@@ -498,6 +498,7 @@ pub(crate) fn test_counters() -> RsiCounters {
         strangers: 6,
         invalid: 7,
         setpoints_refused: 8,
+        tasks_refused: 13,
         fail_stop: 11,
         resumed: 12,
     }
