@@ -248,6 +248,33 @@ fn cases() -> Vec<Case> {
             ..C
         },
         Case {
+            // Per-axis mode's selection and targets: check-config said ok
+            // where serve refused (review 18b finding).
+            sets: &[
+                "control.axes=[false,false,true,false,false,false]",
+                "control.selection_source=\"Tech.C99\"",
+            ],
+            expect: "--set: control.selection_source = Tech.C99: not in the SEND list of …",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,false,false]",
+                "control.target_sources.Z=\"Tech.C98\"",
+            ],
+            expect: "--set: control.target_sources.Z = Tech.C98: not in the SEND list of …",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,false,false]",
+                "control.setpoint_source=\"Tech.C11\"",
+                "control.selection_source=\"Tech.C11\"",
+            ],
+            expect: "--set: control.selection_source = Tech.C11: is also control.setpoint_source: each needs its own field",
+            ..C
+        },
+        Case {
             sets: &[
                 "sensor.address=\"127.0.0.1:49152\"",
                 "rsi.listen=\"127.0.0.1:49152\"",

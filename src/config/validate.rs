@@ -752,43 +752,43 @@ fn serve_status(cx: &Context<'_>, f: &mut Findings) {
     }
 }
 
-/// The telegram fields the law reads its setpoint, switch and reset from
-/// must be in the controller's SEND list, exactly as the endpoint looks them up.
+/// The telegram fields the law reads its setpoint, switch and reset from (and
+/// per-axis mode its selection and targets) must be in the controller's SEND
+/// list, exactly as the endpoint looks them up, each in its own field.
 fn serve_fields(cx: &Context<'_>, f: &mut Findings) {
     let Some(rsi) = cx.rsi else {
         return;
     };
     let send = rsi.send_layout();
     let c = &cx.config.control;
-    let sources = [
+    let mut sources: Vec<(String, &String)> = [
         ("control.setpoint_source", &c.setpoint_source),
         ("control.enable_source", &c.enable_source),
         ("control.reset_source", &c.reset_source),
-    ];
-    for (i, (key, source)) in sources.iter().enumerate() {
-        let Some(field) = source else { continue };
-        if let Some((other, _)) = sources
+        ("control.selection_source", &c.selection_source),
+    ]
+    .into_iter()
+    .filter_map(|(key, source)| source.as_ref().map(|s| (key.to_string(), s)))
+    .collect();
+    sources.extend(
+        c.target_sources
             .iter()
-            .take(i)
-            .find(|(_, s)| s.as_deref() == Some(field.as_str()))
-        {
+            .map(|(axis, field)| (format!("control.target_sources.{axis}"), field)),
+    );
+    for (i, (key, field)) in sources.iter().enumerate() {
+        if let Some((other, _)) = sources.iter().take(i).find(|(_, s)| *s == *field) {
             f.push(Finding::refuse(
-                *key,
-                Some(field.clone()),
+                key.clone(),
+                Some((*field).clone()),
                 format!("is also {other}: each needs its own field"),
             ));
         }
     }
-    for (key, source) in [
-        ("control.setpoint_source", &c.setpoint_source),
-        ("control.enable_source", &c.enable_source),
-        ("control.reset_source", &c.reset_source),
-    ] {
-        let Some(field) = source else { continue };
+    for (key, field) in &sources {
         if send.slot_named(field).is_none() {
             f.push(Finding::refuse(
-                key,
-                Some(field.clone()),
+                key.clone(),
+                Some((*field).clone()),
                 format!(
                     "not in the SEND list of {} (a field such as Tech.C11 that the controller sends)",
                     rsi.origin
