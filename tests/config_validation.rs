@@ -366,7 +366,38 @@ fn cases() -> Vec<Case> {
                 "control.approach.enabled=false",
                 "control.per_axis.B.torque.d=0",
             ],
-            expect: "--set: control.per_axis.B.torque.d = 0: must be > 0",
+            expect: "--set: control.per_axis.B.torque.d = 0: must be > 0 and ≤ 1e6 N·m·s/deg",
+            ..C
+        },
+        // A finite 1e308 τ_d made u = τ_d/d inf and the cycle panicked in the
+        // rate limit (review 18b finding); d and stiffness bounded alike.
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.approach.enabled=false",
+                "control.per_axis.B.torque.d=0.1",
+                "control.per_axis.B.torque.torque=1e308",
+            ],
+            expect: "--set: control.per_axis.B.torque.torque = 1e308: must be within ±10000 N·m",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.approach.enabled=false",
+                "control.per_axis.B.torque.d=1e308",
+            ],
+            expect: "--set: control.per_axis.B.torque.d = 1e308: must be > 0 and ≤ 1e6 N·m·s/deg",
+            ..C
+        },
+        Case {
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.approach.enabled=false",
+                "control.per_axis.B.torque.d=0.1",
+                "control.per_axis.B.torque.stiffness=1e308",
+            ],
+            expect: "--set: control.per_axis.B.torque.stiffness = 1e308: must be > 0 and ≤ 1e6 N·m/deg",
             ..C
         },
         Case {
@@ -430,7 +461,17 @@ fn cases() -> Vec<Case> {
                 "control.per_axis.B.torque.d=0.1",
                 "control.limits.per_axis.B.max_torque=0",
             ],
-            expect: "--set: control.limits.per_axis.B.max_torque = 0: must be > 0",
+            expect: "--set: control.limits.per_axis.B.max_torque = 0: must be > 0 and ≤ 10000 N·m: a larger limit is no limit for a robot",
+            ..C
+        },
+        Case {
+            // It bounds the telegram's torque target: 1e308 let one overflow.
+            sets: &[
+                "control.axes=[false,false,true,false,true,false]",
+                "control.per_axis.B.torque.d=0.1",
+                "control.limits.per_axis.B.max_torque=1e308",
+            ],
+            expect: "--set: control.limits.per_axis.B.max_torque = 1e308: must be > 0 and ≤ 10000 N·m: …",
             ..C
         },
         Case {

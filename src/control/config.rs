@@ -855,6 +855,13 @@ impl Problems {
     }
 }
 
+/// The largest `control.limits.per_axis.<X|Y|Z>.max_force`, N (as the scalar
+/// `control.limits.max_force`).
+const MAX_AXIS_FORCE: f64 = 50_000.0;
+/// The largest `control.limits.per_axis.<A|B|C>.max_torque` and torque
+/// target τ_d, N·m.
+const MAX_AXIS_TORQUE: f64 = 10_000.0;
+
 fn positive(key: &'static str, v: f64) -> Result<(), ControlError> {
     require(key, v, v > 0.0, "must be > 0")
 }
@@ -1124,7 +1131,20 @@ impl ControlConfig {
             }
             let load = if k < 3 { o.max_force } else { o.max_torque };
             if let Some(v) = load {
-                out.add(positive(load_key, v));
+                // Bounded: a torque target from the telegram is bounded by
+                // max_torque (a finite 1e308 let τ_d/d overflow to inf).
+                let (hi, why) = if k < 3 {
+                    (
+                        MAX_AXIS_FORCE,
+                        "must be > 0 and ≤ 50000 N: a larger limit is no limit for a robot",
+                    )
+                } else {
+                    (
+                        MAX_AXIS_TORQUE,
+                        "must be > 0 and ≤ 10000 N·m: a larger limit is no limit for a robot",
+                    )
+                };
+                out.add(require(load_key, v, v > 0.0 && v <= hi, why));
             }
             let (abs, rate, why_abs, why_rate) = if k < 3 {
                 (
@@ -1219,9 +1239,26 @@ impl ControlConfig {
                 }
                 (false, Some(t)) => {
                     for e in [
-                        positive("control.torque.d", t.d),
-                        require("control.torque.torque", t.torque, true, "must be finite"),
-                        opt_positive("control.torque.stiffness", t.stiffness),
+                        require(
+                            "control.torque.d",
+                            t.d,
+                            t.d > 0.0 && t.d <= 1e6,
+                            "must be > 0 and ≤ 1e6 N·m·s/deg",
+                        ),
+                        require(
+                            "control.torque.torque",
+                            t.torque,
+                            t.torque.abs() <= MAX_AXIS_TORQUE,
+                            "must be within ±10000 N·m",
+                        ),
+                        t.stiffness.map_or(Ok(()), |k| {
+                            require(
+                                "control.torque.stiffness",
+                                k,
+                                k > 0.0 && k <= 1e6,
+                                "must be > 0 and ≤ 1e6 N·m/deg",
+                            )
+                        }),
                         require(
                             "control.torque.lead",
                             t.lead,
