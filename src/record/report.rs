@@ -634,11 +634,12 @@ fn pass_of(rows: &[ControlRow], n: [f64; 3]) -> Option<metrics::PassMetrics> {
     let (from, to) = metrics::motion_interval(&t, &tool, n, metrics::MOTION_SPEED_MM_S)?;
     let force: Vec<f64> = used.iter().map(|r| r.force).collect();
     let target: Vec<f64> = used.iter().map(|r| r.target_force).collect();
-    let moving = t
+    // A law without a target force (stiffness, impedance) has no pass.
+    let untargeted = t
         .iter()
         .zip(&target)
-        .filter(|(t, _)| (from..=to).contains(*t));
-    if moving.clone().next().is_none() || moving.clone().any(|(_, f)| !f.is_finite()) {
+        .any(|(t, f)| (from..=to).contains(t) && !f.is_finite());
+    if untargeted {
         return None;
     }
     metrics::pass(
