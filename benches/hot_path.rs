@@ -9,12 +9,11 @@
 //! goals live here and in `tools/bench`, never in tests.
 
 use std::hint::black_box;
-use std::net::SocketAddr;
 use std::path::Path;
 
 use divan::Bencher;
 use forcegate::config::GatewayConfig;
-use forcegate::cycle::endpoint::{Handled, RsiEndpoint, SIMULATED_CONTROLLER};
+use forcegate::cycle::endpoint::{CycleIo, Handled, RsiEndpoint, SIMULATED_CONTROLLER};
 use forcegate::cycle::{Cycle, RobotState, SensorInput};
 use forcegate::ft::Wrench;
 use forcegate::rsi::{RsiConfig, TelegramEncoder, TelegramParser};
@@ -73,6 +72,51 @@ impl Stream {
             n /= 10;
         }
         &self.bytes
+    }
+}
+
+/// An endpoint fed the advancing telegram stream of the simulated controller, one
+/// cycle apart: the set-up every `exchange` bench shares.
+struct Driven {
+    endpoint: RsiEndpoint,
+    stream: Stream,
+    out: Vec<u8>,
+    now: u64,
+}
+
+impl Driven {
+    fn new(rsi: &RsiConfig, cfg: &GatewayConfig) -> Self {
+        Self {
+            endpoint: RsiEndpoint::new(rsi, cfg).expect("endpoint"),
+            stream: Stream::new(),
+            out: Vec::with_capacity(4096),
+            now: 0,
+        }
+    }
+
+    /// The next telegram, one cycle later.
+    fn next<I: CycleIo + ?Sized>(&mut self, io: &mut I) -> Handled {
+        self.now += CYCLE_NS;
+        self.endpoint.exchange(
+            Mono::from_ns(self.now),
+            SIMULATED_CONTROLLER,
+            black_box(self.stream.next()),
+            io,
+            &mut self.out,
+        )
+    }
+
+    /// 201 telegrams — session confirmed, tare done: the steady state; what the
+    /// last one got.
+    fn steady<I: CycleIo + ?Sized>(&mut self, io: &mut I) -> Handled {
+        for _ in 0..200 {
+            self.next(io);
+        }
+        self.next(io)
+    }
+
+    fn bench<I: CycleIo + ?Sized>(mut self, b: Bencher, io: &mut I) {
+        b.bench_local(|| black_box(self.next(io)));
     }
 }
 
@@ -138,48 +182,15 @@ fn pressing() -> SensorInput {
 /// cost of pressing while moving and of the task frame per telegram.
 #[divan::bench(args = ["none", "damping", "follow_surface", "align_flat_tool"])]
 fn handle_datagram(b: Bencher, law: &str) {
-    let cfg = gateway_config(law);
-    let mut endpoint = RsiEndpoint::new(&rsi(), &cfg).expect("endpoint");
+    let mut d = Driven::new(&rsi(), &gateway_config(law));
     let mut sensor = if law == "none" {
         SensorInput::NONE
     } else {
         pressing()
     };
-    let from: SocketAddr = SIMULATED_CONTROLLER;
-    let mut stream = Stream::new();
-    let mut out = Vec::with_capacity(4096);
-    let mut now = 0u64;
-    // Session confirmed, tare done: the steady state.
-    for _ in 0..200 {
-        now += CYCLE_NS;
-        endpoint.exchange(
-            Mono::from_ns(now),
-            from,
-            stream.next(),
-            &mut sensor,
-            &mut out,
-        );
-    }
-    let handled = endpoint.exchange(
-        Mono::from_ns(now + CYCLE_NS),
-        from,
-        stream.next(),
-        &mut sensor,
-        &mut out,
-    );
+    let handled = d.steady(&mut sensor);
     assert_eq!(handled, Handled::Reply, "steady state answers with the law");
-    now += CYCLE_NS;
-    b.bench_local(|| {
-        now += CYCLE_NS;
-        let bytes = stream.next();
-        black_box(endpoint.exchange(
-            Mono::from_ns(now),
-            from,
-            black_box(bytes),
-            &mut sensor,
-            &mut out,
-        ))
-    });
+    d.bench(b, &mut sensor);
 }
 
 /// The cost of `[rsi.status]` (issue 18) per telegram, law damping, the
@@ -205,31 +216,11 @@ fn handle_datagram_status(b: Bencher, variant: &str) {
             tolerance: 5.0,
         };
     }
-    let mut endpoint = RsiEndpoint::new(&rsi, &cfg).expect("endpoint");
+    let mut d = Driven::new(&rsi, &cfg);
     let mut sensor = pressing();
-    let from: SocketAddr = SIMULATED_CONTROLLER;
-    let mut stream = Stream::new();
-    let mut out = Vec::with_capacity(4096);
-    let mut now = 0u64;
-    for _ in 0..200 {
-        now += CYCLE_NS;
-        endpoint.exchange(
-            Mono::from_ns(now),
-            from,
-            stream.next(),
-            &mut sensor,
-            &mut out,
-        );
-    }
-    let handled = endpoint.exchange(
-        Mono::from_ns(now + CYCLE_NS),
-        from,
-        stream.next(),
-        &mut sensor,
-        &mut out,
-    );
+    let handled = d.steady(&mut sensor);
     assert_eq!(handled, Handled::Reply, "steady state answers with the law");
-    let reply = String::from_utf8_lossy(&out).into_owned();
+    let reply = String::from_utf8_lossy(&d.out).into_owned();
     assert_eq!(
         reply.contains("<Fg "),
         variant != "plain",
@@ -240,18 +231,7 @@ fn handle_datagram_status(b: Bencher, variant: &str) {
         variant == "status",
         "{variant}: the law's status written only when mapped: {reply}"
     );
-    now += CYCLE_NS;
-    b.bench_local(|| {
-        now += CYCLE_NS;
-        let bytes = stream.next();
-        black_box(endpoint.exchange(
-            Mono::from_ns(now),
-            from,
-            black_box(bytes),
-            &mut sensor,
-            &mut out,
-        ))
-    });
+    d.bench(b, &mut sensor);
 }
 
 /// `handle_datagram` plus what `serve` adds after every reply for a restart
@@ -266,7 +246,7 @@ fn handle_datagram_with_state_record(b: Bencher, law: &str) {
         state: Vec<u8>,
         writer: RecordWriter,
     }
-    impl forcegate::cycle::endpoint::CycleIo for StateRecord {
+    impl CycleIo for StateRecord {
         fn sensor(
             &mut self,
             _now: Mono,
@@ -281,36 +261,18 @@ fn handle_datagram_with_state_record(b: Bencher, law: &str) {
             self.writer.write(&mut self.state, snapshot);
         }
     }
-    let cfg = gateway_config(law);
-    let mut endpoint = RsiEndpoint::new(&rsi(), &cfg).expect("endpoint");
+    let mut d = Driven::new(&rsi(), &gateway_config(law));
     let mut io = StateRecord {
         sensor: pressing(),
         state: vec![0u8; RECORD_LEN],
         writer: RecordWriter::default(),
     };
-    let from: SocketAddr = SIMULATED_CONTROLLER;
-    let mut stream = Stream::new();
-    let mut out = Vec::with_capacity(4096);
-    let mut now = 0u64;
-    for _ in 0..201 {
-        now += CYCLE_NS;
-        endpoint.exchange(Mono::from_ns(now), from, stream.next(), &mut io, &mut out);
-    }
+    d.steady(&mut io);
     assert!(
-        endpoint.snapshot(Mono::from_ns(now), 1).is_some(),
+        d.endpoint.snapshot(Mono::from_ns(d.now), 1).is_some(),
         "a session to record"
     );
-    b.bench_local(|| {
-        now += CYCLE_NS;
-        let bytes = stream.next();
-        black_box(endpoint.exchange(
-            Mono::from_ns(now),
-            from,
-            black_box(bytes),
-            &mut io,
-            &mut out,
-        ))
-    });
+    d.bench(b, &mut io);
 }
 
 #[divan::bench(args = ["none", "damping", "follow_surface", "align_flat_tool"])]
